@@ -1,0 +1,29 @@
+"""ament_python build of the ptss_aftc ROS 2 package (two Python packages)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'ptss_aftc'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=['ptss_aftc', 'ptss_aftc.*', 'ptss_sim', 'ptss_sim.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools', 'numpy', 'rosbags', 'pyyaml', 'matplotlib'],
+    zip_safe=True,
+    maintainer='ptss_aftc developers',
+    maintainer_email='ptss-aftc@example.org',
+    description='Adaptive fuzzy torque control of an electric load simulator, with simulator.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'paper_batch = ptss_sim.batch:main',
+        ],
+    },
+)
