@@ -1,0 +1,186 @@
+"""Linear time-invariant systems given as transfer functions, simulated exactly.
+
+A proper transfer function num(s)/den(s) (coefficients highest power first, as in
+Eq. (71)) is realized in controllable canonical form on a frequency-scaled time axis,
+so that coefficients as large as the 5th-order actuator model's (2.4e16) stay well
+conditioned, and discretized *exactly* for a zero-order-hold input (matrix
+exponential). Besides the output y, the realization gives y' and y'' from the state,
+without numerical differentiation: for a strictly proper model of relative degree r,
+y^(k) = C A^k x for k < r and y^(r) = C A^r x + C A^(r-1) B u (input derivatives,
+which a sampled command does not have, are taken as zero).
+
+Pure numpy; no ROS.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class LtiError(ValueError):
+    """A transfer function or a time step that cannot be simulated."""
+
+
+def _coefficients(values, what: str) -> np.ndarray:
+    try:
+        arr = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError) as exc:
+        raise LtiError(f'{what} must be a list of numbers, got {values!r}') from exc
+    if arr.ndim != 1 or arr.size == 0:
+        raise LtiError(f'{what} must be a non-empty 1-D list of numbers, got {values!r}')
+    if not np.all(np.isfinite(arr)):
+        raise LtiError(f'{what} must be finite, got {list(arr)}')
+    nz = np.flatnonzero(arr)
+    if nz.size == 0:
+        raise LtiError(f'{what} must not be all zeros')
+    return arr[nz[0]:]
+
+
+def expm(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring with a degree-16 Taylor series.
+
+    Accurate to double precision for the small, well-scaled matrices used here.
+    """
+    m = np.asarray(m, dtype=float)
+    norm = np.linalg.norm(m, ord=1)
+    squarings = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
+    a = m / (2.0 ** squarings)
+    result = np.eye(m.shape[0])
+    term = np.eye(m.shape[0])
+    for k in range(1, 17):
+        term = term @ a / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    """A proper continuous-time transfer function num(s)/den(s)."""
+
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+
+    @classmethod
+    def from_coefficients(cls, num, den) -> 'TransferFunction':
+        """Validate and normalize coefficient lists (highest power of s first).
+
+        Raises:
+            LtiError: non-finite or empty coefficients, an improper model (numerator
+                of higher degree than the denominator), or a zero denominator.
+        """
+        n = _coefficients(num, 'numerator')
+        d = _coefficients(den, 'denominator')
+        if n.size > d.size:
+            raise LtiError(
+                f'transfer function must be proper: numerator degree {n.size - 1} '
+                f'exceeds denominator degree {d.size - 1}')
+        if d.size < 2:
+            raise LtiError('denominator must have degree >= 1 (a dynamic system)')
+        return cls(tuple(n / d[0]), tuple(d / d[0]))
+
+    @property
+    def order(self) -> int:
+        return len(self.den) - 1
+
+    @property
+    def relative_degree(self) -> int:
+        return len(self.den) - len(self.num)
+
+    def poles(self) -> np.ndarray:
+        return np.roots(self.den)
+
+    def is_stable(self) -> bool:
+        return bool(np.all(self.poles().real < 0.0))
+
+    def dc_gain(self) -> float:
+        if self.den[-1] == 0.0:
+            raise LtiError('a transfer function with a pole at s = 0 has no DC gain')
+        return self.num[-1] / self.den[-1]
+
+    def freqresp(self, omega) -> np.ndarray:
+        """Complex frequency response at angular frequencies omega (rad/s)."""
+        s = 1j * np.asarray(omega, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.den, s)
+
+
+class DiscreteLti:
+    """Exact zero-order-hold discretization of a transfer function, stepped in time.
+
+    The state lives on a time axis scaled by w0 = |a0|^(1/n) (a0: constant term of the
+    monic denominator), which balances the companion matrix. ``step(u)`` advances the
+    state by ``dt`` holding ``u`` and returns the output and its first two time
+    derivatives at the new sample instant, evaluated with that same ``u``.
+    """
+
+    def __init__(self, tf: TransferFunction, dt: float):
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0.0):
+            raise LtiError(f'time step dt must be a finite number > 0 s, got {dt!r}')
+        self.tf = tf
+        self.dt = float(dt)
+        n = tf.order
+        den = np.asarray(tf.den)
+        a0 = abs(den[-1])
+        self.w0 = a0 ** (1.0 / n) if a0 > 0.0 else 1.0
+        # Scaled variable s' = s / w0: monic denominator coefficients d_k / w0^k.
+        scale = self.w0 ** np.arange(n + 1)
+        dsc = den / scale
+        num = np.zeros(n + 1)
+        num[n + 1 - len(tf.num):] = tf.num
+        nsc = num / scale
+        feed = nsc[0]
+        nsc = nsc - feed * dsc  # strictly proper remainder (in the scaled variable)
+        a = np.zeros((n, n))
+        a[:-1, 1:] = np.eye(n - 1)
+        a[-1, :] = -dsc[:0:-1]
+        b = np.zeros(n)
+        b[-1] = 1.0
+        c = nsc[:0:-1].copy()
+        self._a = a * self.w0  # true-time dynamics of the scaled state
+        self._b = b * self.w0
+        self._c = c
+        self._d = feed
+        m = np.zeros((n + 1, n + 1))
+        m[:n, :n] = self._a * self.dt
+        m[:n, n] = self._b * self.dt
+        em = expm(m)
+        self._ad = em[:n, :n]
+        self._bd = em[:n, n]
+        # Rows giving y, y', y'' from [x, u]: y^(k) = C A^k x + C A^(k-1) B u (+ D u
+        # for k = 0); C A^(k-1) B vanishes below the relative degree.
+        rows = [(self._c.copy(), self._d)]
+        ca = self._c.copy()
+        for _ in range(2):
+            cu = float(ca @ self._b)
+            ca = ca @ self._a
+            rows.append((ca.copy(), cu))
+        self._rows = rows
+        self.x = np.zeros(n)
+
+    def reset(self, u0: float = 0.0) -> None:
+        """Start at rest, or in the steady state for a constant input u0."""
+        self.x = np.zeros(self.tf.order)
+        if u0 != 0.0:
+            self.x = -np.linalg.solve(self._a, self._b) * float(u0)
+
+    def outputs(self, u: float) -> tuple[float, float, float]:
+        """(y, y', y'') at the current state for the input u."""
+        return tuple(float(ca @ self.x + cu * u) for ca, cu in self._rows)
+
+    def step(self, u: float) -> tuple[float, float, float]:
+        """Hold u for dt, advance, and return (y, y', y'') at the new instant."""
+        self.x = self._ad @ self.x + self._bd * float(u)
+        return self.outputs(u)
+
+    def freqresp(self, omega) -> np.ndarray:
+        """Frequency response of the sampled system from u[k] to the y that step(u[k])
+        returns: z C (zI - Ad)^-1 Bd + D. Against the continuous system it carries the
+        hold's half-sample lead, a phase of +omega*dt/2."""
+        n = self.tf.order
+        out = []
+        for zi in np.atleast_1d(np.exp(1j * np.asarray(omega, dtype=float) * self.dt)):
+            out.append(zi * (self._c @ np.linalg.solve(zi * np.eye(n) - self._ad, self._bd))
+                       + self._d)
+        return np.asarray(out)
