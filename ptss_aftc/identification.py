@@ -132,7 +132,8 @@ def fundamental_period(omega) -> float:
 
     Raises:
         IdentificationError: no tones, a tone <= 0, or tones that are not integer
-            multiples (within 1e-6) of a fundamental at least 1/1000 of the lowest tone.
+            multiples (within 1e-6 cycle) of a fundamental at least 1/1000 of the lowest
+            tone.
     """
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     if w.size == 0 or not np.all(np.isfinite(w)) or np.any(w <= 0.0):
@@ -140,7 +141,7 @@ def fundamental_period(omega) -> float:
     ratios = w / w.min()
     for k in range(1, 1001):
         harmonics = ratios * k
-        if np.all(np.abs(harmonics - np.round(harmonics)) < 1e-6 * np.maximum(1.0, harmonics)):
+        if np.all(np.abs(harmonics - np.round(harmonics)) < 1e-6):
             return 2.0 * np.pi * k / w.min()
     raise IdentificationError(
         'tones are not on a common frequency grid (no fundamental down to 1/1000 of the '
