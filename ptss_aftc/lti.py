@@ -184,3 +184,40 @@ class DiscreteLti:
             out.append(zi * (self._c @ np.linalg.solve(zi * np.eye(n) - self._ad, self._bd))
                        + self._d)
         return np.asarray(out)
+
+
+class LtiObserver(DiscreteLti):
+    """The model of ``DiscreteLti`` corrected by a measurement of its output.
+
+    x̂[k+1] = Ad x̂[k] + Bd u[k] + L (y_meas[k] - C x̂[k]), with L placed by Ackermann's
+    formula so that Ad - L C has all its eigenvalues at exp(-bandwidth·dt): model error
+    and offsets decay at ``bandwidth`` (rad/s) instead of being kept.
+    """
+
+    def __init__(self, tf: TransferFunction, dt: float, bandwidth: float):
+        super().__init__(tf, dt)
+        if not (np.isfinite(bandwidth) and bandwidth > 0.0):
+            raise LtiError(f'observer bandwidth must be a finite number > 0 rad/s, got {bandwidth!r}')
+        if self._d != 0.0:
+            raise LtiError('an observer needs a strictly proper model')
+        n = tf.order
+        obs = np.vstack([self._c @ np.linalg.matrix_power(self._ad, k) for k in range(n)])
+        if np.linalg.cond(obs) > 1e12:
+            raise LtiError('model is not observable from its output')
+        pole = np.exp(-bandwidth * self.dt)
+        coeffs = np.poly(np.full(n, pole))
+        p_ad = sum(c * np.linalg.matrix_power(self._ad, n - i) for i, c in enumerate(coeffs))
+        e_n = np.zeros(n)
+        e_n[-1] = 1.0
+        self._gain = p_ad @ np.linalg.solve(obs, e_n)
+        self.bandwidth = float(bandwidth)
+
+    def correct_and_step(self, u: float, y_meas: float) -> tuple[float, float, float]:
+        """Inject the output error at the current instant, advance holding u, and
+        return (y, y', y'') of the corrected model at the new instant."""
+        innovation = float(y_meas) - float(self._c @ self.x)
+        self.x = self._ad @ self.x + self._bd * float(u) + self._gain * innovation
+        y, yd, ydd = self.outputs(u)
+        # The injection moves the state too: its rate (gain·innovation/dt) adds to y'.
+        rate = self._gain * (innovation / self.dt)
+        return y, yd + float(self._c @ rate), ydd + float(self._c @ self._a @ rate)

@@ -1,0 +1,46 @@
+"""What every controller gets each tick, and the checks all of them share."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+INTERNAL_LABELS: tuple[str, ...] = (
+    'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat', 'u')
+
+
+class ControllerInputError(ValueError):
+    """A sample or a time step that a controller must not act on."""
+
+
+@dataclass(frozen=True)
+class ControlInput:
+    """One sample of the loop, SI units.
+
+    torque: x1 = Tl, the torque-sensor reading (N·m); theta_m, omega_m: loading-motor
+    angle (rad) and velocity x2 (rad/s); theta_d: actuator angle command (rad);
+    xd: torque reference (N·m); xd_dot: its derivative (N·m/s) when the reference
+    generator knows it, else None (the controller then filters a derivative).
+    """
+
+    torque: float
+    theta_m: float
+    omega_m: float
+    theta_d: float
+    xd: float
+    xd_dot: float | None = None
+
+
+def check_step(inp: ControlInput, dt: float) -> None:
+    """Raise ControllerInputError unless dt > 0 and every field is finite."""
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+        raise ControllerInputError(f'time step dt must be a finite number > 0 s, got {dt!r}')
+    for name in ('torque', 'theta_m', 'omega_m', 'theta_d', 'xd'):
+        v = getattr(inp, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise ControllerInputError(f'input {name} must be a finite number, got {v!r}')
+    if inp.xd_dot is not None and not (isinstance(inp.xd_dot, (int, float)) and math.isfinite(inp.xd_dot)):
+        raise ControllerInputError(f'input xd_dot must be a finite number or None, got {inp.xd_dot!r}')
+
+
+def clamp(value: float, limit: float) -> float:
+    return limit if value > limit else (-limit if value < -limit else value)

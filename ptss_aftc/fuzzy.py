@@ -1,0 +1,64 @@
+"""T-S fuzzy basis of the paper (Eq. 8, 11, 12) and the norm the AFTC law needs.
+
+Seven Gaussian membership functions per input, NB..PB centred at -3..3, width
+h = 1/(2·sqrt(2 ln 2)) so that neighbours cross at 0.5. For the full rule grid (all
+7^n label combinations) the squared norm of the basis vector factorizes exactly:
+
+    ||ξ(z)||² = Π_j ( Σ_k μ_k(z_j)² / (Σ_k μ_k(z_j))² )
+
+so its cost is 7 exponentials per input, not 7^n. Plain Python (math); no ROS.
+"""
+from __future__ import annotations
+
+from itertools import product
+import math
+
+import numpy as np
+
+CENTERS: tuple[float, ...] = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
+LABELS: tuple[str, ...] = ('NB', 'NM', 'NS', 'ZE', 'PS', 'PM', 'PB')
+H: float = 1.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))  # 0.42466: μ = 0.5 halfway
+UNIVERSE: float = 3.0
+_INV_2H2 = 1.0 / (2.0 * H * H)
+
+
+def memberships(z: float) -> list[float]:
+    """μ_k(z) for the seven labels, Eq. (12): exp(-(z - b_k)² / (2 h²))."""
+    return [math.exp(-(z - b) * (z - b) * _INV_2H2) for b in CENTERS]
+
+
+def scale(value: float, span: float) -> float:
+    """Map a physical value into the universe [-3, 3]: 3·value/span, clipped."""
+    z = UNIVERSE * value / span
+    return UNIVERSE if z > UNIVERSE else (-UNIVERSE if z < -UNIVERSE else z)
+
+
+def norm_sq_1d(z: float) -> tuple[float, float]:
+    """(Σμ²/(Σμ)², its derivative d/dz) for one input: the factor of the product formula."""
+    s1 = s2 = d1 = d2 = 0.0
+    for b in CENTERS:
+        m = math.exp(-(z - b) * (z - b) * _INV_2H2)
+        dm = -(z - b) * 2.0 * _INV_2H2 * m
+        s1 += m
+        s2 += m * m
+        d1 += dm
+        d2 += 2.0 * m * dm
+    inv = 1.0 / s1
+    n = s2 * inv * inv
+    return n, (d2 * s1 - 2.0 * s2 * d1) * inv * inv * inv
+
+
+def xi_norm_sq(zs) -> float:
+    """||ξ(z)||² of the full 7^n rule grid by the product formula."""
+    out = 1.0
+    for z in zs:
+        out *= norm_sq_1d(z)[0]
+    return out
+
+
+def basis_vector(zs) -> np.ndarray:
+    """The full basis vector ξ(z) of Eq. (8), all 7^n rules (brute force, for checks)."""
+    mus = [memberships(z) for z in zs]
+    w = np.array([math.prod(m[i] for m, i in zip(mus, idx))
+                  for idx in product(range(len(CENTERS)), repeat=len(mus))])
+    return w / w.sum()

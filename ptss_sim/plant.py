@@ -1,0 +1,167 @@
+"""The electric load simulator plant, Eq. (14)-(18), with Table 1's identified values.
+
+    Tm = Km u                                       (14)
+    Jm ωm' = Tm + Td - Bm ωm - Tl - Tf(ωm)          (15)
+    Tl = Ks (θm - θa) + dn                          (16)
+
+The motor state (θm, ωm) is integrated by classic RK4 at a fixed sub-step (default
+50 µs, 10 per 2 kHz control period: the stiffest dynamics are the friction's
+smoothing, slope Tc/ε/Jm ≈ 7300 1/s, giving h·λ ≈ 0.37, far inside RK4's stability
+limit of 2.78, and the shaft mode at sqrt(Ks/Jm) ≈ 209 rad/s, h·ω ≈ 0.01). The
+voltage is held over each control period (zero-order hold, the DA card) and clipped
+to its range. The actuator angle θa enters through the elastic shaft; it is advanced
+exactly per sub-step (actuator.Actuator) and Hermite-interpolated inside the RK4
+stages. The sensor adds Gaussian noise dn (seeded) and 16-bit quantization over
+±300 N·m; the encoder is quantized and differenced to give ωm, as on the rig.
+
+Friction (decision 1): Tf = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε), a Stribeck
+curve smoothed at zero velocity. Calibrated against Table 2's open-loop row
+(eF = 12.461 N·m); see docs/deviations.md for the command. Plain numpy; no ROS.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Callable
+
+import numpy as np
+
+from .actuator import Actuator
+
+
+@dataclass(frozen=True)
+class FrictionParams:
+    """Stribeck friction: Coulomb Tc, static Ts (N·m), Stribeck velocity ωs and
+    smoothing velocity ε (rad/s)."""
+
+    Tc: float = 3.3
+    Ts: float = 4.6
+    omega_s: float = 0.05
+    epsilon: float = 0.01
+
+    def torque(self, omega: float) -> float:
+        return ((self.Tc + (self.Ts - self.Tc) * math.exp(-(omega / self.omega_s) ** 2))
+                * math.tanh(omega / self.epsilon))
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Table 1 values and the simulated instrumentation."""
+
+    Km: float = 37.7        # N·m/V
+    Ks: float = 1964.7      # N·m/rad
+    Jm: float = 0.045       # kg·m²
+    Bm: float = 2.16        # N·m/(rad/s)
+    friction: FrictionParams = FrictionParams()
+    voltage_limit: float = 10.0         # V, DA card range
+    substep: float = 50e-6              # s, RK4 step
+    torque_noise_std: float = 0.0       # N·m, dn
+    torque_range: float = 300.0         # N·m, sensor full scale
+    torque_bits: int = 16               # AD resolution over ±range (0: none)
+    encoder_counts: int = 2 ** 18       # counts per revolution (0: ideal)
+    disturbance: float = 0.0            # N·m, Td
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the rig's sensors report at time t, plus the simulator's ground truth."""
+
+    t: float
+    torque: float        # Tl as measured (N·m)
+    theta_m: float       # encoder angle (rad)
+    omega_m: float       # encoder difference over the last step (rad/s)
+    theta_a: float       # true actuator angle (rad)
+    omega_a: float       # true actuator velocity (rad/s)
+    torque_true: float   # Ks (θm - θa), noise-free (N·m)
+    omega_m_true: float  # rad/s
+
+
+class PlantError(ValueError):
+    """A voltage or step the plant cannot take."""
+
+
+class ElsPlant:
+    """The loading motor on its elastic shaft, driven by a voltage and an actuator."""
+
+    def __init__(self, params: PlantParams = PlantParams(), actuator: Actuator | None = None,
+                 seed: int | None = 0):
+        self.p = params
+        self.actuator = actuator if actuator is not None else Actuator.fifth_order()
+        self._seed = seed
+        self.reset()
+
+    def reset(self) -> None:
+        self.t = 0.0
+        self.theta_m = 0.0
+        self.omega_m = 0.0
+        self.actuator.reset()
+        self._rng = np.random.default_rng(self._seed)
+        self._enc_prev = 0.0
+        self._last = self._measure(0.0)
+
+    @property
+    def measurement(self) -> Measurement:
+        return self._last
+
+    def _quantize_angle(self, theta: float) -> float:
+        n = self.p.encoder_counts
+        if n <= 0:
+            return theta
+        q = 2.0 * math.pi / n
+        return math.floor(theta / q + 0.5) * q
+
+    def _measure(self, dt: float) -> Measurement:
+        p = self.p
+        tl = p.Ks * (self.theta_m - self.actuator.theta_a)
+        reading = tl
+        if p.torque_noise_std > 0.0:
+            reading += float(self._rng.normal(0.0, p.torque_noise_std))
+        if p.torque_bits > 0:
+            lsb = 2.0 * p.torque_range / 2 ** p.torque_bits
+            reading = max(-p.torque_range, min(p.torque_range, math.floor(reading / lsb + 0.5) * lsb))
+        enc = self._quantize_angle(self.theta_m)
+        omega = (enc - self._enc_prev) / dt if dt > 0.0 else 0.0
+        self._enc_prev = enc
+        return Measurement(self.t, reading, enc, omega, self.actuator.theta_a,
+                           self.actuator.omega_a, tl, self.omega_m)
+
+    def step(self, volts: float, theta_d: float | Callable[[float], float], dt: float) -> Measurement:
+        """Hold ``volts`` (clipped to ±voltage_limit) for dt seconds while the actuator
+        follows θd (a value held over dt, or a function of time evaluated at each
+        sub-step's midpoint); return the measurement at the end.
+
+        Raises:
+            PlantError: non-finite voltage or dt <= 0.
+        """
+        if not math.isfinite(volts):
+            raise PlantError(f'voltage must be finite, got {volts!r}')
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise PlantError(f'time step dt must be a finite number > 0 s, got {dt!r}')
+        p = self.p
+        u = max(-p.voltage_limit, min(p.voltage_limit, volts))
+        n = max(1, int(math.ceil(dt / p.substep - 1e-9)))
+        h = dt / n
+        tm = p.Km * u + p.disturbance
+        ks, jm, bm, fr = p.Ks, p.Jm, p.Bm, p.friction
+        act = self.actuator
+        th, om = self.theta_m, self.omega_m
+
+        def accel(theta_m: float, omega_m: float, theta_a: float) -> float:
+            return (tm - bm * omega_m - ks * (theta_m - theta_a) - fr.torque(omega_m)) / jm
+
+        for i in range(n):
+            t0 = self.t + i * h
+            a0, w0 = act.theta_a, act.omega_a
+            cmd = theta_d(t0 + 0.5 * h) if callable(theta_d) else theta_d
+            a1, w1 = act.step(cmd, h)
+            am = 0.5 * (a0 + a1) + h * (w0 - w1) / 8.0  # cubic Hermite at the midpoint
+            k1t, k1w = om, accel(th, om, a0)
+            k2t, k2w = om + 0.5 * h * k1w, accel(th + 0.5 * h * k1t, om + 0.5 * h * k1w, am)
+            k3t, k3w = om + 0.5 * h * k2w, accel(th + 0.5 * h * k2t, om + 0.5 * h * k2w, am)
+            k4t, k4w = om + h * k3w, accel(th + h * k3t, om + h * k3w, a1)
+            th += h * (k1t + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0
+            om += h * (k1w + 2.0 * k2w + 2.0 * k3w + k4w) / 6.0
+        self.theta_m, self.omega_m = th, om
+        self.t += dt
+        self._last = self._measure(dt)
+        return self._last
