@@ -693,8 +693,10 @@ def _collect(path: Path, reader: AnyReader, matched: dict[str, list[Connection]]
     name_of = {conn.id: name for name, conns in matched.items() for conn in conns}
     wanted = [c for conns in matched.values() for c in conns]
     typestore = reader.typestore
+    got = dict.fromkeys(name_of, 0)
     for conn, t_ns, raw in reader.messages(connections=wanted):
         name = name_of[conn.id]
+        got[conn.id] += 1
         msg = _deserialize(path, typestore, raw, conn.msgtype, conn.topic)
         recv, stamps, msgs = rows[name]
         recv.append(t_ns)
@@ -702,6 +704,11 @@ def _collect(path: Path, reader: AnyReader, matched: dict[str, list[Connection]]
         stamps.append(header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
                       if header is not None else 0)
         msgs.append(msg)
+    for conn in wanted:  # rosbags skips a file's topic whose QoS/type differ from metadata.yaml
+        if got[conn.id] < conn.msgcount:
+            raise BagError(f'{path}: {conn.topic}: the metadata lists {conn.msgcount} messages '
+                           f'but the storage yields {got[conn.id]} (metadata.yaml and storage '
+                           'files disagree on its type or QoS)')
     return rows
 
 
