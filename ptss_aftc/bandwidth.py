@@ -12,7 +12,8 @@ as a Markdown table and a Bode plot.
 
 Crossing frequencies are interpolated linearly in log-frequency between the two
 samples that bracket them: the amplitude in dB, the phase in degrees. A crossing that
-the data do not bracket is None. Units: signal frequencies in Hz (as scenarios.py),
+the data do not bracket is None. No sampling hold is divided out: the controller's
+hold is part of the loop under test. Units: signal frequencies in Hz (as scenarios.py),
 analysis frequencies in rad/s, time in s, xd and Tl in N·m. Pure numpy; no ROS.
 """
 from __future__ import annotations
@@ -68,8 +69,9 @@ class SteppedSine(Signal):
         if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0.0):
             raise BandwidthError(
                 f'frequencies must be a non-empty list of finite numbers > 0 Hz, got {self.frequencies!r}')
-        if not (isinstance(self.periods, int) and self.periods >= 1):
+        if not (isinstance(self.periods, (int, np.integer)) and self.periods >= 1):
             raise BandwidthError(f'periods must be an integer >= 1, got {self.periods!r}')
+        object.__setattr__(self, 'periods', int(self.periods))
         if not (math.isfinite(self.settle) and self.settle >= 0.0):
             raise BandwidthError(f'settle must be a finite number >= 0 s, got {self.settle!r}')
         object.__setattr__(self, 'frequencies', tuple(float(x) for x in f))

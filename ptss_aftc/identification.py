@@ -184,8 +184,7 @@ def tone_response(t, u, y, omega, settle_time: float = 0.0) -> FrequencyResponse
             f'tones must lie below the Nyquist frequency {np.pi / dt:g} rad/s, got max {w.max():g}')
     if not (np.isfinite(settle_time) and settle_time >= 0.0):
         raise IdentificationError(f'settle_time must be a finite number >= 0 s, got {settle_time!r}')
-    order = np.argsort(w)
-    w = w[order]
+    w = np.sort(w)
     available = t.size - int(np.ceil(settle_time / dt - 1e-9))
     per_block = period / dt
     blocks = int(np.floor((available + 0.5) / per_block))
@@ -224,9 +223,10 @@ def welch_response(t, u, y, segment_time: float = 4.0,
     """H1 frequency-response estimate Suy/Suu with Welch averaging, and the coherence.
 
     Segments of ``segment_time`` s (frequency resolution 2*pi/segment_time rad/s),
-    50 % overlap, Hann window, mean removed per segment. Suited to a chirp: every
-    frequency it sweeps is seen by some segments, and the coherence flags bins the
-    sweep did not excite (or where noise dominates).
+    Hann window, 75 % overlap, the record's mean removed and the record padded at both
+    ends (see the comments in the code). Suited to a chirp recorded from rest to rest:
+    every frequency it sweeps is seen by several segments, and the coherence flags
+    bins the sweep did not excite (or where noise dominates).
 
     Args:
         t, u, y: uniformly sampled time (s), input and output.
