@@ -49,7 +49,7 @@ class SteppedSine(Signal):
 
     Attributes:
         amplitude: sine amplitude (signal units, N·m for a torque reference), > 0.
-        frequencies: step frequencies, Hz, > 0, in playing order.
+        frequencies: step frequencies, Hz, > 0, distinct, in playing order.
         periods: whole periods analysed per step, >= 1.
         settle: minimum settling time before the analysed periods, s, >= 0.
     """
@@ -69,6 +69,8 @@ class SteppedSine(Signal):
         if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0.0):
             raise BandwidthError(
                 f'frequencies must be a non-empty list of finite numbers > 0 Hz, got {self.frequencies!r}')
+        if np.unique(f).size != f.size:
+            raise BandwidthError(f'frequencies must be distinct, got {self.frequencies!r}')
         if not (isinstance(self.periods, (int, np.integer)) and self.periods >= 1):
             raise BandwidthError(f'periods must be an integer >= 1, got {self.periods!r}')
         object.__setattr__(self, 'periods', int(self.periods))

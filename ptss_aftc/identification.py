@@ -330,16 +330,19 @@ class TfFit:
     Attributes:
         tf: the model, coefficients highest power of s first, monic denominator.
         quality: its error against the data over the band.
-        stable: all poles in the open left half plane.
         iterations: Sanathanan-Koerner iterations run after Levy's solution.
         converged: the coefficients settled to the tolerance before the limit.
     """
 
     tf: TransferFunction
     quality: FitQuality
-    stable: bool
     iterations: int
     converged: bool
+
+    @property
+    def stable(self) -> bool:
+        """All poles of the fit in the open left half plane."""
+        return self.tf.is_stable()
 
     def summary(self) -> str:
         """Multi-line text: the model, its poles, stability and band errors."""
@@ -488,7 +491,7 @@ def fit_transfer_function(fr: FrequencyResponse, order: int = 2, num_order: int 
         consider(theta)
     if best is None:
         raise IdentificationError('the fit produced no finite proper transfer function')
-    return TfFit(best, fit_quality(best, fr), best.is_stable(), iterations, converged)
+    return TfFit(best, fit_quality(best, fr), iterations, converged)
 
 
 def actuator_yaml(tf: TransferFunction, comment: str | None = None) -> str:

@@ -92,6 +92,7 @@ def test_stepped_sine_derivative_is_the_analytic_slope():
     ({'amplitude': 0.0}, 'amplitude'),
     ({'frequencies': ()}, 'frequencies'),
     ({'frequencies': (1.0, -2.0)}, 'frequencies'),
+    ({'frequencies': (1.0, 2.0, 1.0)}, 'distinct'),
     ({'periods': 0}, 'periods'),
     ({'periods': 2.5}, 'periods'),
     ({'settle': -0.1}, 'settle'),
