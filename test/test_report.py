@@ -1,0 +1,369 @@
+"""Tests of ptss_aftc.report: numbers from bags of known sinusoids, files, the CLI.
+
+The expected figures follow from the signals written: with xd = A sin(ωt) and
+Tl = R·A sin(ωt − φ), e1 = Tl − xd is a sinusoid of amplitude A·|R·e^{−jφ} − 1|, so
+eF is that amplitude, the final RMS is that amplitude / √2, Tl/xd = R and the lag φ.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ptss_aftc.bagio import (
+    FLOAT64,
+    FLOAT64_MULTI_ARRAY,
+    JOINT_STATE,
+    BagRecorder,
+    float64_msg,
+    float64_multiarray_msg,
+    joint_state_msg,
+)
+from ptss_aftc.metrics import MetricsError
+from ptss_aftc.report import (
+    ReportError,
+    analyze_bag,
+    main,
+    markdown_summary,
+    tone_response,
+    write_report,
+)
+from ptss_aftc.scenarios import get_scenario
+
+T0_NS = 1_700_000_000_000_000_000
+DT = 5e-4  # s, 2 kHz
+F, A = 2.0, 40.0  # Hz, N·m
+SCENARIO = {'name': 'synthetic_2hz', 'period': 1 / F, 'frequency': F}
+
+
+def error_amplitude(ratio: float, lag_deg: float, amplitude: float = A) -> float:
+    """|R e^{-jφ} - 1| · A, N·m."""
+    return amplitude * abs(ratio * np.exp(-1j * math.radians(lag_deg)) - 1.0)
+
+
+def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
+                    amplitude: float = A, frequency: float = F, duration: float = 3.0,
+                    scenario=SCENARIO, spike: tuple[float, float] | None = None,
+                    jitter: float = 0.0, extras: bool = True, xd_every: int = 1,
+                    topics: dict[str, str] | None = None) -> dict[str, np.ndarray]:
+    """A loading test with xd = A sin(ωt), Tl = R A sin(ωt − φ) (+ a spike of
+    (time, N·m) on one sample), the signals taken at header stamps jittered by up to
+    ``jitter`` s; returns what was written."""
+    rng = np.random.default_rng(1)
+    k = np.arange(int(round(duration / DT)) + 1)
+    stamp = k * DT + rng.uniform(-jitter, jitter, k.size)
+    w = 2 * math.pi * frequency
+    xd = amplitude * np.sin(w * stamp)
+    tl = ratio * amplitude * np.sin(w * stamp - math.radians(lag_deg))
+    if spike is not None:
+        tl[int(round(spike[0] / DT))] += spike[1]
+    types = topics or {'els/joint_states': JOINT_STATE, 'load/torque_reference': FLOAT64}
+    if extras and topics is None:
+        types |= {'els/motor_voltage': FLOAT64, 'aftc/internal': FLOAT64_MULTI_ARRAY}
+    with BagRecorder(path, scenario=scenario, parameters={'controller': 'aftc', 'k1': 0.25}
+                     ) as bag:
+        for topic, msgtype in types.items():
+            bag.add_topic(topic, msgtype)
+        for i in k:
+            recv = T0_NS + int(i) * 500_000
+            stamp_ns = T0_NS + int(round(stamp[i] * 1e9))
+            bag.write('els/joint_states', recv,
+                      joint_state_msg(stamp_ns, 'load_motor', 0.0, 0.0, tl[i]))
+            if 'load/torque_reference' in types and i % xd_every == 0:
+                bag.write('load/torque_reference', recv, float64_msg(xd[i]))
+            if 'els/motor_voltage' in types:
+                bag.write('els/motor_voltage', recv, float64_msg(0.01 * i))
+            if 'aftc/internal' in types:
+                bag.write('aftc/internal', recv, float64_multiarray_msg(
+                    ['xd', 'lambda1_hat', 'lambda2_hat'], [xd[i], 1e-3 * i, 2e-3 * i]))
+    return {'stamp': stamp, 'xd': xd, 'tl': tl}
+
+
+# --- tone_response --------------------------------------------------------------
+
+@pytest.mark.parametrize('ratio, lag', [(0.9, 10.0), (1.2, -30.0), (0.5, 170.0)])
+def test_tone_response_recovers_ratio_and_lag_from_jittered_samples(ratio, lag):
+    rng = np.random.default_rng(0)
+    t = np.sort(rng.uniform(0.0, 2.0, 3000))
+    w = 2 * math.pi * 3.0
+    xd = 5.0 * np.sin(w * t + 0.3) + 1.0  # an offset must not leak into the tone
+    tl = ratio * 5.0 * np.sin(w * t + 0.3 - math.radians(lag)) - 2.0
+    r = tone_response(t, xd, tl, 3.0)
+    assert r.reference_amplitude == pytest.approx(5.0, rel=1e-9)
+    assert r.measured_amplitude == pytest.approx(5.0 * ratio, rel=1e-9)
+    assert r.amplitude_ratio == pytest.approx(ratio, rel=1e-9)
+    assert r.phase_lag_deg == pytest.approx(lag, abs=1e-7)
+    assert r.error_amplitude == pytest.approx(error_amplitude(ratio, lag, 5.0), rel=1e-9)
+    whole = math.floor((t[-1] - t[0]) * 3.0)
+    assert r.periods == whole - 1  # the first period is left out
+    assert r.t_end == t[-1] and r.t_start >= t[-1] - r.periods / 3.0
+
+
+def test_tone_response_without_reference_tone_has_no_ratio():
+    t = np.arange(0.0, 1.0, DT)
+    r = tone_response(t, np.zeros_like(t), 12.0 * np.sin(2 * math.pi * 4 * t), 4.0)
+    assert r.amplitude_ratio is None and r.phase_lag_deg is None
+    assert r.measured_amplitude == pytest.approx(12.0, rel=1e-9)
+
+
+@pytest.mark.parametrize('frequency, match', [(0.0, 'finite number > 0'),
+                                              (float('nan'), 'finite number > 0'),
+                                              (0.5, 'shorter than one period')])
+def test_tone_response_rejects_bad_frequency(frequency, match):
+    t = np.arange(0.0, 1.0, DT)
+    with pytest.raises(ReportError, match=match):
+        tone_response(t, np.sin(t), np.sin(t), frequency)
+
+
+# --- analyze_bag ----------------------------------------------------------------
+
+def test_analysis_of_a_known_sinusoid_matches_the_signal_written(tmp_path):
+    ratio, lag, spike = 0.9, 10.0, (0.1, 100.0)
+    sig = write_sine_test(tmp_path / 'run', ratio=ratio, lag_deg=lag, spike=spike,
+                          jitter=5e-5)
+    a = analyze_bag(tmp_path / 'run')
+    ae = error_amplitude(ratio, lag)
+    # The spike sample: e1 = R A sin(ωt − φ) − A sin(ωt) + B at its stamp.
+    ts = sig['stamp'][int(round(spike[0] / DT))]
+    w = 2 * math.pi * F
+    e_spike = ratio * A * math.sin(w * ts - math.radians(lag)) - A * math.sin(w * ts) + spike[1]
+    assert a.metrics.eM == pytest.approx(e_spike, rel=1e-12)
+    assert a.metrics.eF == pytest.approx(ae, rel=1e-4)  # max of a 1000-sample sinusoid
+    assert a.metrics.rms_final == pytest.approx(ae / math.sqrt(2), rel=2e-3)
+    assert a.period == 0.5 and a.frequency == F
+    assert a.time_base == 'header stamps'
+    np.testing.assert_allclose(a.t, sig['stamp'] - sig['stamp'][0], atol=1e-9)
+    r = a.response
+    assert r is not None
+    assert r.amplitude_ratio == pytest.approx(ratio, rel=1e-9)
+    assert r.phase_lag_deg == pytest.approx(lag, abs=1e-6)
+    assert r.reference_amplitude == pytest.approx(A, rel=1e-9)
+    assert r.error_amplitude == pytest.approx(ae, rel=1e-9)
+    span = sig['stamp'][-1] - sig['stamp'][0]  # just under 3 s with the jitter
+    assert r.periods == math.floor(span * F) - 1  # whole periods, the first one left out
+    np.testing.assert_array_equal(a.internals['lambda2_hat'], 2e-3 * np.arange(a.t.size))
+    np.testing.assert_array_equal(a.voltage, 0.01 * np.arange(a.t.size))
+
+
+def test_extra_torque_removed_against_an_open_loop_bag(tmp_path):
+    write_sine_test(tmp_path / 'closed', ratio=0.95, lag_deg=3.0)
+    write_sine_test(tmp_path / 'open', ratio=0.6, lag_deg=40.0)
+    a = analyze_bag(tmp_path / 'closed', open_loop=tmp_path / 'open')
+    expected = 100.0 * (1.0 - error_amplitude(0.95, 3.0) / error_amplitude(0.6, 40.0))
+    assert a.extra_torque_removed == pytest.approx(expected, abs=0.01)
+    assert a.open_loop is not None
+    assert a.open_loop.metrics.eF == pytest.approx(error_amplitude(0.6, 40.0), rel=1e-4)
+
+
+def test_extra_torque_test_with_zero_reference(tmp_path):
+    scenario = {'name': 'extra_torque', 'period': 0.25, 'frequency': 4.0}
+    write_sine_test(tmp_path / 'run', ratio=1.0, lag_deg=0.0, amplitude=12.0, frequency=4.0,
+                    scenario=scenario, duration=1.0, extras=False)
+    bag = tmp_path / 'zero'
+    with BagRecorder(bag, scenario=scenario) as rec:  # same Tl, xd = 0
+        rec.add_topic('els/joint_states', JOINT_STATE)
+        rec.add_topic('load/torque_reference', FLOAT64)
+        for i in range(2001):
+            t = T0_NS + i * 500_000
+            tl = 12.0 * math.sin(2 * math.pi * 4.0 * i * DT)
+            rec.write('els/joint_states', t, joint_state_msg(t, 'load_motor', effort=tl))
+            rec.write('load/torque_reference', t, float64_msg(0.0))
+    a = analyze_bag(bag)
+    assert a.metrics.eF == pytest.approx(12.0, rel=1e-4)
+    assert a.response is not None and a.response.amplitude_ratio is None
+    assert a.response.measured_amplitude == pytest.approx(12.0, rel=1e-9)
+
+
+def test_reference_is_held_at_the_samples(tmp_path):
+    sig = write_sine_test(tmp_path / 'run', xd_every=2, extras=False)
+    a = analyze_bag(tmp_path / 'run')
+    k = np.arange(sig['xd'].size)
+    np.testing.assert_array_equal(a.xd, sig['xd'][k - k % 2])
+    np.testing.assert_array_equal(a.error, sig['tl'] - sig['xd'][k - k % 2])
+
+
+def test_samples_before_the_first_reference_are_dropped(tmp_path):
+    path = tmp_path / 'run'
+    with BagRecorder(path, scenario=SCENARIO) as rec:
+        rec.add_topic('els/joint_states', JOINT_STATE)
+        rec.add_topic('load/torque_reference', FLOAT64)
+        for i in range(3000):
+            t = T0_NS + i * 500_000
+            rec.write('els/joint_states', t, joint_state_msg(t, 'load_motor', effort=1.0))
+            if i >= 10:
+                rec.write('load/torque_reference', t, float64_msg(0.5))
+    a = analyze_bag(path)
+    assert a.t.size == 2990 and a.t[0] == 0.0
+    np.testing.assert_array_equal(a.error, 0.5)
+    assert any('10 of 3000 samples dropped' in w for w in a.warnings)
+
+
+def test_period_and_frequency_default_from_the_stored_scenario(tmp_path):
+    scenario = get_scenario('static_6hz')
+    write_sine_test(tmp_path / 'run', frequency=6.0, duration=1.0, scenario=scenario,
+                    extras=False)
+    a = analyze_bag(tmp_path / 'run')
+    assert a.period == pytest.approx(1 / 6) and a.frequency == 6.0
+    assert 'static_6hz' in a.period_source and 'static_6hz' in a.frequency_source
+    b = analyze_bag(tmp_path / 'run', period=0.25, frequency=3.0)
+    assert (b.period, b.frequency) == (0.25, 3.0)
+    assert b.period_source == b.frequency_source == 'command line'
+
+
+def test_a_bag_without_scenario_needs_a_period(tmp_path):
+    write_sine_test(tmp_path / 'run', scenario=None, extras=False)
+    with pytest.raises(ReportError, match='pass --period'):
+        analyze_bag(tmp_path / 'run')
+    a = analyze_bag(tmp_path / 'run', period=0.5)
+    assert a.frequency == 2.0 and a.frequency_source == '1 / period'
+    assert a.response is not None and a.response.amplitude_ratio == pytest.approx(0.9)
+
+
+def test_a_stored_multitone_scenario_gets_no_tone_response(tmp_path):
+    write_sine_test(tmp_path / 'run', scenario={'name': 'chirp', 'period': 1.0}, extras=False)
+    a = analyze_bag(tmp_path / 'run')
+    assert a.response is None and a.frequency is None
+
+
+def test_a_record_shorter_than_two_periods_is_refused(tmp_path):
+    write_sine_test(tmp_path / 'run', duration=0.8, extras=False)
+    with pytest.raises(MetricsError, match='shorter than two periods'):
+        analyze_bag(tmp_path / 'run')
+
+
+def test_joint_states_without_effort_is_refused(tmp_path):
+    path = tmp_path / 'run'
+    with BagRecorder(path, scenario=SCENARIO) as rec:
+        rec.add_topic('els/joint_states', JOINT_STATE)
+        rec.add_topic('load/torque_reference', FLOAT64)
+        for i in range(10):
+            rec.write('els/joint_states', T0_NS + i, joint_state_msg(T0_NS + i, 'load_motor', 0.0))
+            rec.write('load/torque_reference', T0_NS + i, float64_msg(0.0))
+    with pytest.raises(ReportError, match='no effort'):
+        analyze_bag(path)
+
+
+# --- files ----------------------------------------------------------------------
+
+def test_write_report_writes_markdown_and_plots(tmp_path):
+    write_sine_test(tmp_path / 'closed')
+    write_sine_test(tmp_path / 'open', ratio=0.6, lag_deg=40.0, extras=False)
+    a = analyze_bag(tmp_path / 'closed', open_loop=tmp_path / 'open')
+    md = write_report(a, tmp_path / 'out')
+    names = sorted(p.name for p in (tmp_path / 'out').iterdir())
+    assert names == ['adaptive.png', 'error.png', 'report.md', 'torque.png', 'voltage.png']
+    for png in (tmp_path / 'out').glob('*.png'):
+        assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    text = md.read_text()
+    assert f'| {a.metrics.eM:.3f} | {a.metrics.eF:.3f} |' in text
+    assert f'**{a.extra_torque_removed:.1f} %**' in text
+    assert '| 40.000 | 36.000 | 0.9000 | 10.00 |' in text
+    assert 'synthetic_2hz' in text and '| k1 | 0.25 |' in text
+    assert '![adaptive](adaptive.png)' in text
+    with pytest.raises(ReportError, match='exists already'):
+        write_report(a, tmp_path / 'out')
+    write_report(a, tmp_path / 'out', force=True)
+
+
+def test_plots_follow_the_topics_present(tmp_path):
+    write_sine_test(tmp_path / 'run', extras=False)
+    md = write_report(analyze_bag(tmp_path / 'run'), tmp_path / 'out')
+    assert sorted(p.name for p in md.parent.iterdir()) == ['error.png', 'report.md',
+                                                           'torque.png']
+    assert 'adaptive' not in markdown_summary(analyze_bag(tmp_path / 'run'))
+
+
+# --- command line ---------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def good_bag(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp('bags') / 'run'
+    write_sine_test(path, extras=False)
+    return path
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert 'Traceback' not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('bag_report: error: '), err
+    return lines[0]
+
+
+def test_cli_writes_the_report_next_to_the_bag(good_bag, capsys):
+    out = Path(f'{good_bag}_report')
+    assert main([str(good_bag)]) == 0
+    assert capsys.readouterr().out.strip() == str(out / 'report.md')
+    assert (out / 'torque.png').exists()
+    assert main([str(good_bag)]) == 1
+    assert '--force' in _one_error_line(capsys)
+    assert main([str(good_bag), '--force', '--period', '1.0', '--frequency', '2']) == 0
+    assert '| period t_p | 1 s (command line) |' in (out / 'report.md').read_text()
+
+
+def test_cli_with_open_loop_and_out(good_bag, tmp_path, capsys):
+    write_sine_test(tmp_path / 'open', ratio=0.6, lag_deg=40.0, extras=False)
+    assert main([str(good_bag), '--open-loop', str(tmp_path / 'open'),
+                 '--out', str(tmp_path / 'r')]) == 0
+    assert 'Extra torque removed' in (tmp_path / 'r' / 'report.md').read_text()
+
+
+def _bag_without_reference(path: Path) -> Path:
+    write_sine_test(path, topics={'els/joint_states': JOINT_STATE})
+    return path
+
+
+def _bag_with_wrong_type(path: Path) -> Path:
+    with BagRecorder(path) as rec:
+        rec.add_topic('els/joint_states', JOINT_STATE)
+        rec.add_topic('load/torque_reference', JOINT_STATE)
+        rec.write('els/joint_states', T0_NS, joint_state_msg(T0_NS, 'load_motor', effort=1.0))
+    return path
+
+
+def _empty_bag(path: Path) -> Path:
+    with BagRecorder(path) as rec:
+        rec.add_topic('els/joint_states', JOINT_STATE)
+    return path
+
+
+def _truncated_bag(path: Path) -> Path:
+    write_sine_test(path, extras=False, duration=1.0)
+    for file in path.glob('*.mcap'):
+        file.write_bytes(file.read_bytes()[:100])
+    return path
+
+
+def _short_bag(path: Path) -> Path:
+    write_sine_test(path, duration=0.8, extras=False)
+    return path
+
+
+@pytest.mark.parametrize('make, match', [
+    (lambda p: p, 'no bag at'),
+    (_empty_bag, 'holds no messages'),
+    (_truncated_bag, 'truncated or corrupt'),
+    (_bag_without_reference, 'missing topic'),
+    (_bag_with_wrong_type, 'expected std_msgs/msg/Float64'),
+    (_short_bag, 'shorter than two'),
+], ids=['missing', 'empty', 'truncated', 'no-reference', 'wrong-type', 'too-short'])
+def test_cli_reports_bad_bags_in_one_line(tmp_path, capsys, make, match):
+    bag = make(tmp_path / 'bag')
+    assert main([str(bag), '--out', str(tmp_path / 'out')]) == 1
+    assert match in _one_error_line(capsys)
+    assert not (tmp_path / 'out').exists()
+
+
+@pytest.mark.parametrize('argv', [['--period', 'abc', 'x'], [], ['x', '--bogus']])
+def test_cli_usage_errors_exit_2_in_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    _one_error_line(capsys)
+
+
+def test_cli_non_positive_period_is_one_line(good_bag, tmp_path, capsys):
+    assert main([str(good_bag), '--period', '-1', '--out', str(tmp_path / 'o')]) == 1
+    assert 'period must be' in _one_error_line(capsys)
