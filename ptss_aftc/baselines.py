@@ -51,8 +51,9 @@ class PidGains:
 PID_PRESETS: dict[str, PidGains] = {
     # Section 5.1 of the paper, read in SI units.
     'paper': PidGains(kp=0.7, ki=0.1, kd=0.0001),
-    # Retuned for the 2 kHz sampled loop: proportional gain below the sampled-data limit.
-    'retuned': PidGains(kp=0.3, ki=10.0, kd=0.0),
+    # Retuned for the 2 kHz sampled loop: a lower proportional gain and enough derivative
+    # to damp the shaft resonance (sqrt(Ks/Jm) = 209 rad/s, ζ = 0.11 open loop).
+    'retuned': PidGains(kp=0.15, ki=10.0, kd=2e-4, derivative_cutoff_hz=500.0),
 }
 
 

@@ -1,0 +1,228 @@
+"""Closed-loop runs without ROS: any controller × scenario, and the paper's tables.
+
+The loop is the one the ROS graph runs (simulator_node + controller_node in lockstep):
+at sample k the controller reads the measurement taken at t_k, its voltage is held
+over [t_k, t_k+1) (or, with ``delay_samples`` = d, over [t_k+d, t_k+d+1)), and the
+plant advances one control period. ``paper_batch --paper`` (``make paper-batch``)
+prints Table 2 beside the paper's numbers, the static and gradient experiments, the
+adaptation ablation and the robustness checks.
+"""
+from __future__ import annotations
+
+import argparse
+from collections import deque
+from dataclasses import dataclass, field, replace
+import sys
+import time
+
+import numpy as np
+
+from ptss_aftc.control_input import INTERNAL_LABELS, ControlInput
+from ptss_aftc.controllers import CONTROLLERS, make_controller
+from ptss_aftc.metrics import TrackingMetrics, extra_torque_removed, tracking_metrics
+from ptss_aftc.scenarios import SCENARIOS, Scenario, get_scenario
+
+from .actuator import Actuator
+from .plant import ElsPlant, PlantParams
+
+# Table 2 of the paper (N·m).
+PAPER_TABLE2: dict[str, tuple[float, float]] = {
+    'open_loop': (22.256, 12.461), 'fuzzy': (8.615, 6.846), 'aftc': (3.076, 2.231)}
+
+
+@dataclass
+class RunResult:
+    """Time series of one closed-loop run (arrays over samples) and its metrics."""
+
+    scenario: Scenario
+    controller: str
+    t: np.ndarray
+    xd: np.ndarray
+    torque: np.ndarray        # measured Tl (N·m)
+    torque_true: np.ndarray   # noise-free Tl (N·m)
+    voltage: np.ndarray       # applied u (V)
+    theta_d: np.ndarray
+    theta_a: np.ndarray
+    internals: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.torque - self.xd
+
+    @property
+    def metrics(self) -> TrackingMetrics:
+        """eM, eF, RMS of the measured error, as on the rig."""
+        return tracking_metrics(self.t, self.error, self.scenario.period)
+
+    @property
+    def metrics_true(self) -> TrackingMetrics:
+        """The same of the noise-free torque (the simulator's ground truth)."""
+        return tracking_metrics(self.t, self.torque_true - self.xd, self.scenario.period)
+
+
+def actuator_for(scenario: Scenario) -> Actuator:
+    """Fixed shaft for static loading, else the 5th-order actuator."""
+    return Actuator.shaft_fixed() if scenario.fixed_shaft else Actuator.fifth_order()
+
+
+def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = PlantParams(),
+             actuator: Actuator | None = None, seed: int | None = 0, rate_hz: float = 2000.0,
+             delay_samples: int = 0, analytic_xd_dot: bool = True) -> RunResult:
+    """Run ``controller`` (any object with ``step(ControlInput, dt)``) on the plant.
+
+    Raises:
+        ValueError: delay_samples < 0 or rate_hz <= 0.
+    """
+    if delay_samples < 0:
+        raise ValueError(f'delay_samples must be >= 0, got {delay_samples}')
+    if not rate_hz > 0.0:
+        raise ValueError(f'rate_hz must be > 0, got {rate_hz}')
+    dt = 1.0 / rate_hz
+    n = int(round(scenario.duration * rate_hz))
+    plant = ElsPlant(plant_params, actuator if actuator is not None else actuator_for(scenario),
+                     seed=seed)
+    controller.reset()
+    t = np.arange(n) * dt
+    theta_d = np.asarray(scenario.theta_d(t), dtype=float)
+    xd = np.asarray(scenario.xd(t), dtype=float)
+    xd_dot = np.asarray(scenario.xd_dot(t), dtype=float)
+    out = {k: np.zeros(n) for k in ('torque', 'torque_true', 'voltage', 'theta_a')}
+    internals = {k: np.zeros(n) for k in INTERNAL_LABELS}
+    queue: deque[float] = deque([0.0] * delay_samples)
+    meas = plant.measurement
+    for k in range(n):
+        inp = ControlInput(meas.torque, meas.theta_m, meas.omega_m, float(theta_d[k]),
+                           float(xd[k]), float(xd_dot[k]) if analytic_xd_dot else None)
+        queue.append(controller.step(inp, dt))
+        u = queue.popleft()
+        out['torque'][k] = meas.torque
+        out['torque_true'][k] = meas.torque_true
+        out['theta_a'][k] = meas.theta_a
+        out['voltage'][k] = u
+        for key, value in controller.internals().items():
+            if key in internals:
+                internals[key][k] = value
+        meas = plant.step(u, scenario.theta_d, dt)
+    return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t, xd,
+                     out['torque'], out['torque_true'], out['voltage'], theta_d, out['theta_a'],
+                     internals)
+
+
+def run(controller: str, scenario: str, *, noise: float = 0.0, delay_samples: int = 0,
+        duration: float | None = None, seed: int = 0, **controller_kw) -> RunResult:
+    """Convenience: controller and scenario by name."""
+    sc = get_scenario(scenario)
+    if duration is not None:
+        sc = sc.with_duration(duration)
+    return simulate(make_controller(controller, **controller_kw), sc,
+                    plant_params=PlantParams(torque_noise_std=noise), seed=seed,
+                    delay_samples=delay_samples)
+
+
+def _fmt(x: float) -> str:
+    return f'{x:.3f}' if np.isfinite(x) and abs(x) < 1e4 else 'diverged'
+
+
+def _status(r: RunResult) -> str:
+    return 'saturated' if np.mean(np.abs(r.voltage) >= 0.999 * 10.0) > 0.5 else 'ok'
+
+
+def paper_tables(duration: float | None = None, progress=None) -> str:
+    """Markdown: Table 2 beside the paper, static and gradient loading, ablation and
+    robustness, all from fresh batch runs on the nominal plant."""
+    def go(label, *a, **kw):
+        if progress:
+            progress(label)
+        return run(*a, duration=duration, **kw)
+
+    lines = []
+    rows = [('open loop', 'open_loop', {}), ('PID (retuned)', 'pid', {}),
+            ('PID (paper gains)', 'pid', {'pid_gains': 'paper'}), ('fuzzy', 'fuzzy', {}),
+            ('AFTC (default preset)', 'aftc', {}), ('AFTC (paper preset)', 'aftc', {'aftc_gains': 'paper'})]
+    et = {label: go(f'extra_torque {label}', name, 'extra_torque', **kw) for label, name, kw in rows}
+    e_open = et['open loop'].metrics.eF
+    lines += ['### Table 2: extra torque, θd = 0.1 sin(8πt) rad, xd = 0 (N·m)', '',
+              '| controller | eM | eF | removed (eF) | paper eM | paper eF | paper removed |',
+              '|---|---|---|---|---|---|---|']
+    paper_key = {'open loop': 'open_loop', 'fuzzy': 'fuzzy', 'AFTC (default preset)': 'aftc'}
+    p_open = PAPER_TABLE2['open_loop'][1]
+    for label, r in et.items():
+        m = r.metrics
+        rem = '—' if label == 'open loop' else f'{extra_torque_removed(e_open, m.eF):.1f} %'
+        if _status(r) != 'ok':
+            rem += ' (saturated)'
+        pk = paper_key.get(label)
+        if pk:
+            pm, pf = PAPER_TABLE2[pk]
+            prem = '—' if pk == 'open_loop' else f'{100 * (1 - pf / p_open):.0f} %'
+            paper = f'{pm:.3f} | {pf:.3f} | {prem}'
+        else:
+            paper = '— | — | —'
+        lines.append(f'| {label} | {_fmt(m.eM)} | {_fmt(m.eF)} | {rem} | {paper} |')
+
+    lines += ['', '### Static and gradient loading (eM / eF, N·m; eF as % of the amplitude)', '',
+              '| controller | static 80 N·m 1 Hz | static 40 N·m 6 Hz | gradient 100 N·m/rad, 2 Hz |',
+              '|---|---|---|---|']
+    amp = {'static_1hz': 80.0, 'static_6hz': 40.0, 'gradient': 20.0}
+    for label, name, kw in rows[1:]:
+        cells = []
+        for sc in ('static_1hz', 'static_6hz', 'gradient'):
+            m = go(f'{sc} {label}', name, sc, **kw).metrics
+            cells.append(f'{_fmt(m.eM)} / {_fmt(m.eF)} ({100 * m.eF / amp[sc]:.1f} %)'
+                         if np.isfinite(m.eF) and m.eF < 1e4 else 'diverged')
+        lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
+
+    lines += ['', '### Ablation: AFTC default preset, adaptation on vs frozen (eF, N·m)', '',
+              '| experiment | adaptive (λ̂1, λ̂2, T̂c) | frozen at λ10, λ20, T̂c = 0 |', '|---|---|---|']
+    for sc in ('extra_torque', 'static_1hz', 'static_6hz', 'gradient'):
+        on = go(f'ablation {sc}', 'aftc', sc).metrics.eF
+        off = go(f'ablation {sc} frozen', 'aftc', sc, adapt=False).metrics.eF
+        lines.append(f'| {sc} | {_fmt(on)} | {_fmt(off)} |')
+
+    lines += ['', '### Robustness of the default AFTC in the extra-torque experiment', '',
+              '| condition | eF (N·m) | removed | eF of the noise-free torque |', '|---|---|---|---|']
+    for label, kw in [('nominal', {}), ('one-sample delay', {'delay_samples': 1}),
+                      ('0.2 N·m torque noise (σ)', {'noise': 0.2}),
+                      ('delay + noise', {'delay_samples': 1, 'noise': 0.2})]:
+        r = go(f'robustness {label}', 'aftc', 'extra_torque', **kw)
+        lines.append(f'| {label} | {_fmt(r.metrics.eF)} | '
+                     f'{extra_torque_removed(e_open, r.metrics.eF):.1f} % | {_fmt(r.metrics_true.eF)} |')
+    return '\n'.join(lines) + '\n'
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog='paper_batch', description='Closed-loop runs of the ELS without ROS.')
+    parser.add_argument('--paper', action='store_true', help="print the paper's tables")
+    parser.add_argument('--controller', choices=CONTROLLERS, default='aftc')
+    parser.add_argument('--preset', default='default', help='AFTC preset (default | paper)')
+    parser.add_argument('--scenario', choices=sorted(SCENARIOS), default='extra_torque')
+    parser.add_argument('--duration', type=float, default=None, help='s (default: the scenario\'s)')
+    parser.add_argument('--delay', type=int, default=0, help='computation delay, samples')
+    parser.add_argument('--noise', type=float, default=0.0, help='torque noise σ, N·m')
+    parser.add_argument('--output', help='also write the Markdown to this file')
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        if args.paper:
+            text = paper_tables(args.duration, progress=lambda s: print(f'  running {s}', file=sys.stderr))
+        else:
+            kw = {'aftc_gains': args.preset} if args.controller == 'aftc' else {}
+            r = run(args.controller, args.scenario, noise=args.noise, delay_samples=args.delay,
+                    duration=args.duration, **kw)
+            m = r.metrics
+            text = (f'| controller | scenario | eM | eF | RMS |\n|---|---|---|---|---|\n'
+                    f'| {args.controller} | {args.scenario} | {_fmt(m.eM)} | {_fmt(m.eF)} | {_fmt(m.rms)} |\n')
+    except ValueError as exc:
+        print(f'paper_batch: {exc}', file=sys.stderr)
+        return 2
+    print(text)
+    print(f'({time.perf_counter() - t0:.1f} s wall)', file=sys.stderr)
+    if args.output:
+        with open(args.output, 'w', encoding='utf-8') as fh:
+            fh.write(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""The paper's experiments in batch: what the default AFTC must reach (issue 2).
+
+The bounds come from the paper and the issue, not from this code's output: Table 2
+reports 82 % of the open-loop extra torque removed; we require 85 %, with the
+5th-order actuator, with and without a one-sample delay and with 0.2 N·m noise.
+Static loading: eF <= 2 % of 80 N·m at 1 Hz and <= 5 % of 40 N·m at 6 Hz; gradient
+loading: eF <= 15 % of the 20 N·m command amplitude.
+"""
+import numpy as np
+import pytest
+
+from ptss_aftc.metrics import extra_torque_removed
+from ptss_sim.batch import run
+
+
+@pytest.fixture(scope='module')
+def open_loop_ef():
+    return run('open_loop', 'extra_torque').metrics.eF
+
+
+@pytest.mark.parametrize('delay, noise', [(0, 0.0), (1, 0.0), (0, 0.2), (1, 0.2)])
+def test_default_aftc_removes_at_least_85_percent_of_extra_torque(open_loop_ef, delay, noise):
+    r = run('aftc', 'extra_torque', delay_samples=delay, noise=noise)
+    assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
+    assert np.all(np.abs(r.voltage) <= 10.0)
+
+
+@pytest.mark.parametrize('scenario, amplitude, share', [
+    ('static_1hz', 80.0, 0.02), ('static_6hz', 40.0, 0.05), ('gradient', 20.0, 0.15)])
+def test_default_aftc_static_and_gradient_loading(scenario, amplitude, share):
+    assert run('aftc', scenario).metrics.eF <= share * amplitude
+
+
+def test_adaptation_does_measurable_work(open_loop_ef):
+    adaptive = run('aftc', 'extra_torque').metrics.eF
+    frozen = run('aftc', 'extra_torque', adapt=False).metrics.eF
+    assert adaptive < 0.5 * frozen
+
+
+def test_paper_preset_runs_to_the_end_with_bounded_voltage():
+    # As printed, in SI units at 2 kHz, the law saturates the ±10 V card (reported in
+    # docs/deviations.md); the implementation must still never leave the limits.
+    r = run('aftc', 'extra_torque', duration=2.0, aftc_gains='paper')
+    assert np.all(np.isfinite(r.voltage)) and np.all(np.abs(r.voltage) <= 10.0)
+
+
+def test_bad_run_arguments_are_rejected():
+    from ptss_aftc.scenarios import ScenarioError
+    with pytest.raises(ScenarioError):
+        run('aftc', 'no_such_scenario')
+    with pytest.raises(ValueError):
+        run('aftc', 'extra_torque', delay_samples=-1)

@@ -1,0 +1,89 @@
+"""Every controller: the step interface, bad inputs, limits; the paper's printed gains."""
+import math
+
+import pytest
+
+from ptss_aftc.aftc import PAPER_GAINS, AftcController
+from ptss_aftc.controllers import CONTROLLERS, ControlInput, ControllerInputError, make_controller
+
+GOOD = ControlInput(torque=1.0, theta_m=0.0, omega_m=0.0, theta_d=0.0, xd=0.0, xd_dot=0.0)
+NAN = float('nan')
+
+
+@pytest.mark.parametrize('name', CONTROLLERS)
+@pytest.mark.parametrize('dt', [0.0, -5e-4, NAN, math.inf])
+def test_controller_rejects_bad_time_step(name, dt):
+    with pytest.raises(ControllerInputError, match='dt'):
+        make_controller(name).step(GOOD, dt)
+
+
+@pytest.mark.parametrize('name', CONTROLLERS)
+@pytest.mark.parametrize('field', ['torque', 'theta_m', 'omega_m', 'theta_d', 'xd', 'xd_dot'])
+def test_controller_rejects_non_finite_input(name, field):
+    bad = ControlInput(**{**GOOD.__dict__, field: NAN})
+    with pytest.raises(ControllerInputError, match=field):
+        make_controller(name).step(bad, 5e-4)
+
+
+@pytest.mark.parametrize('name', CONTROLLERS)
+def test_output_stays_within_voltage_limit_for_huge_errors(name):
+    c = make_controller(name, voltage_limit=3.0)
+    for torque in (1e6, -1e6, 250.0, -250.0):
+        u = c.step(ControlInput(torque, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+        assert -3.0 <= u <= 3.0 and math.isfinite(u)
+
+
+def test_unknown_names_are_rejected():
+    with pytest.raises(ValueError, match='unknown controller'):
+        make_controller('lqr')
+    with pytest.raises(ValueError, match='unknown AFTC preset'):
+        make_controller('aftc', aftc_gains='fast')
+
+
+def test_paper_preset_holds_the_gains_of_section_5_1():
+    g = PAPER_GAINS
+    assert (g.k1, g.k2, g.Gamma1, g.Gamma2, g.sigma1, g.sigma2) == (1.1, 0.5, 0.2, 0.6, 0.15, 0.25)
+    assert (g.gamma1, g.gamma2, g.rho1, g.rho2, g.lambda10, g.lambda20) == (0.5, 0.5, 10, 8.5, 0.4, 0.5)
+    assert math.isinf(g.K1_max) and math.isinf(g.K2_max) and not g.feedforward
+
+
+def test_paper_gains_satisfy_theorem_2_conditions():
+    # γ = sqrt(γ1² + γ2²) < 1, k1 > 1/g1min, k2 > 1/g2min (g1min = Ks, g2min = Km/Jm).
+    g = PAPER_GAINS
+    assert math.hypot(g.gamma1, g.gamma2) < 1.0
+    assert g.k1 > 1 / 1964.7 and g.k2 > 0.045 / 37.7
+
+
+def test_aftc_adaptive_estimates_freeze_while_saturated():
+    c = AftcController(voltage_limit=0.01)
+    lam = c.internals()['lambda1_hat']
+    for _ in range(100):
+        c.step(ControlInput(50.0, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+    assert c.internals()['lambda1_hat'] == lam
+    assert c.state.saturated_steps == 100
+
+
+def test_aftc_adaptive_estimate_grows_with_error_and_reset_restores_it():
+    c = AftcController()
+    lam0 = c.internals()['lambda1_hat']
+    for _ in range(200):
+        c.step(ControlInput(0.2, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+    assert c.internals()['lambda1_hat'] > lam0
+    c.reset()
+    assert c.internals()['lambda1_hat'] == lam0
+
+
+def test_aftc_voltage_opposes_a_torque_excess():
+    # Tl above xd at rest: e1 > 0, μ1 < 0, the motor is driven back (u below u2 = x1/Km).
+    c = AftcController()
+    u = c.step(ControlInput(5.0, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+    assert u < 5.0 / 37.7
+
+
+def test_aftc_velocity_synchronization_drives_the_motor_with_the_actuator():
+    # θd ramps: the actuator model's velocity makes μ2 > 0, so u > 0 with no torque error.
+    c = make_controller('aftc', aftc_gains='paper')
+    for k in range(200):
+        u = c.step(ControlInput(0.0, 0.0, 0.0, 0.001 * k, 0.0, 0.0), 5e-4)
+    assert c.internals()['omega_a_hat'] > 0.0
+    assert u > 0.0

@@ -1,0 +1,63 @@
+"""The T-S fuzzy basis (Eq. 8-12) against facts that do not depend on the code."""
+import math
+import random
+
+import numpy as np
+import pytest
+
+from ptss_aftc import fuzzy
+
+
+def test_memberships_peak_at_their_centres():
+    for k, b in enumerate(fuzzy.CENTERS):
+        mu = fuzzy.memberships(b)
+        assert mu[k] == pytest.approx(1.0)
+        assert max(mu) == mu[k]
+
+
+def test_neighbouring_memberships_cross_at_one_half():
+    for left, right in zip(fuzzy.CENTERS, fuzzy.CENTERS[1:]):
+        mid = 0.5 * (left + right)
+        mu = fuzzy.memberships(mid)
+        i = fuzzy.CENTERS.index(left)
+        assert mu[i] == pytest.approx(0.5, abs=1e-4)
+        assert mu[i + 1] == pytest.approx(0.5, abs=1e-4)
+
+
+@pytest.mark.parametrize('n', [1, 2, 3])
+def test_basis_functions_sum_to_one(n):
+    rng = random.Random(n)
+    for _ in range(20):
+        z = [rng.uniform(-3.5, 3.5) for _ in range(n)]
+        xi = fuzzy.basis_vector(z)
+        assert xi.shape == (7 ** n,)
+        assert xi.sum() == pytest.approx(1.0, abs=1e-12)
+        assert np.all(xi >= 0.0)
+
+
+@pytest.mark.parametrize('n', [1, 2, 3, 4])
+def test_product_formula_equals_brute_force_grid(n):
+    rng = random.Random(10 + n)
+    for _ in range(10):
+        z = [rng.uniform(-3.0, 3.0) for _ in range(n)]
+        brute = float(np.sum(fuzzy.basis_vector(z) ** 2))
+        assert fuzzy.xi_norm_sq(z) == pytest.approx(brute, rel=1e-12)
+
+
+def test_norm_derivative_matches_finite_difference():
+    for z in np.linspace(-2.9, 2.9, 23):
+        _, d = fuzzy.norm_sq_1d(z)
+        h = 1e-6
+        fd = (fuzzy.norm_sq_1d(z + h)[0] - fuzzy.norm_sq_1d(z - h)[0]) / (2 * h)
+        assert d == pytest.approx(fd, rel=1e-5, abs=1e-8)
+
+
+def test_scale_maps_span_onto_universe_and_clips():
+    assert fuzzy.scale(150.0, 300.0) == pytest.approx(1.5)
+    assert fuzzy.scale(-1e9, 300.0) == -3.0
+    assert fuzzy.scale(1e9, 300.0) == 3.0
+
+
+def test_width_gives_half_membership_halfway():
+    assert math.exp(-0.25 / (2 * fuzzy.H ** 2)) == pytest.approx(0.5)
+    assert fuzzy.H == pytest.approx(0.4247, abs=1e-4)

@@ -1,0 +1,120 @@
+"""The ELS plant (Eq. 14-18) and the simulated actuator against physics."""
+import math
+
+import numpy as np
+import pytest
+
+from ptss_aftc.metrics import tracking_metrics
+from ptss_aftc.scenarios import get_scenario
+from ptss_sim.actuator import Actuator
+from ptss_sim.plant import ElsPlant, FrictionParams, PlantError, PlantParams
+
+DT = 5e-4
+IDEAL = dict(torque_bits=0, encoder_counts=0)
+
+
+def test_open_loop_extra_torque_within_10_percent_of_paper():
+    # Table 2, open loop: eF = 12.461 N·m (the friction is calibrated against it).
+    sc = get_scenario('extra_torque')
+    plant = ElsPlant(PlantParams(), Actuator.fifth_order())
+    n = int(sc.duration / DT)
+    t = np.arange(n) * DT
+    tl = np.empty(n)
+    for k in range(n):
+        tl[k] = plant.measurement.torque
+        plant.step(0.0, sc.theta_d, DT)
+    ef = tracking_metrics(t, tl, sc.period).eF
+    assert ef == pytest.approx(12.461, rel=0.10)
+
+
+def test_constant_voltage_on_fixed_shaft_settles_at_km_times_u():
+    # ωm → 0, smooth friction vanishes at rest: Km u = Tl at steady state (Eq. 14-16).
+    plant = ElsPlant(PlantParams(**IDEAL), Actuator.shaft_fixed())
+    for _ in range(4000):
+        m = plant.step(1.0, 0.0, DT)
+    assert m.torque == pytest.approx(37.7, rel=1e-3)
+    assert abs(m.omega_m_true) < 1e-3
+
+
+def test_negative_voltage_gives_negative_torque():
+    plant = ElsPlant(PlantParams(**IDEAL), Actuator.shaft_fixed())
+    for _ in range(400):
+        m = plant.step(-2.0, 0.0, DT)
+    assert m.torque < 0.0
+
+
+def test_unforced_shaft_energy_never_increases():
+    # With u = 0 and the shaft fixed the plant is passive: ½Jm ωm² + ½Ks θm² decays.
+    p = PlantParams(**IDEAL)
+    plant = ElsPlant(p, Actuator.shaft_fixed())
+    plant.omega_m = 5.0
+    energy = []
+    for _ in range(2000):
+        plant.step(0.0, 0.0, DT)
+        energy.append(0.5 * p.Jm * plant.omega_m ** 2 + 0.5 * p.Ks * plant.theta_m ** 2)
+    assert np.all(np.diff(energy) <= 1e-12)
+    assert energy[-1] < 1e-3 * energy[0]
+
+
+def test_friction_opposes_motion_and_is_stribeck_shaped():
+    f = FrictionParams()
+    assert f.torque(1.0) == pytest.approx(f.Tc, rel=1e-3)
+    assert f.torque(-1.0) == pytest.approx(-f.Tc, rel=1e-3)
+    assert max(f.torque(w) for w in np.linspace(0.001, 0.2, 200)) > f.Tc
+    assert f.torque(0.0) == 0.0
+
+
+def test_voltage_beyond_the_card_range_is_clipped():
+    a = ElsPlant(PlantParams(**IDEAL), Actuator.shaft_fixed())
+    b = ElsPlant(PlantParams(**IDEAL), Actuator.shaft_fixed())
+    for _ in range(100):
+        ma = a.step(50.0, 0.0, DT)
+        mb = b.step(10.0, 0.0, DT)
+    assert ma.torque == mb.torque
+
+
+@pytest.mark.parametrize('volts', [float('nan'), float('inf')])
+def test_non_finite_voltage_is_rejected(volts):
+    with pytest.raises(PlantError):
+        ElsPlant().step(volts, 0.0, DT)
+
+
+@pytest.mark.parametrize('dt', [0.0, -1e-3, float('nan')])
+def test_bad_time_step_is_rejected(dt):
+    with pytest.raises(PlantError):
+        ElsPlant().step(0.0, 0.0, dt)
+
+
+def test_noise_is_seeded_and_has_the_requested_spread():
+    def readings(seed):
+        plant = ElsPlant(PlantParams(torque_noise_std=0.2, torque_bits=0), Actuator.shaft_fixed(), seed=seed)
+        return np.array([plant.step(0.0, 0.0, DT).torque for _ in range(4000)])
+    a, b, c = readings(1), readings(1), readings(2)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert np.std(a) == pytest.approx(0.2, rel=0.1)
+
+
+def test_encoder_is_quantized_and_velocity_is_its_difference():
+    p = PlantParams(encoder_counts=4096)
+    plant = ElsPlant(p, Actuator.fifth_order())
+    q = 2 * math.pi / 4096
+    prev = plant.measurement.theta_m
+    for k in range(400):
+        m = plant.step(0.0, 0.1 * math.sin(8 * math.pi * k * DT), DT)
+        assert m.theta_m / q == pytest.approx(round(m.theta_m / q), abs=1e-9)
+        assert m.omega_m == pytest.approx((m.theta_m - prev) / DT)
+        prev = m.theta_m
+
+
+def test_actuator_follows_its_model_and_fixed_shaft_stays_put():
+    act = Actuator.fifth_order()
+    for _ in range(40000):
+        theta, omega = act.step(0.01, 5e-5)
+    assert theta == pytest.approx(0.01 * 2.8 / 2.4, rel=1e-6)
+    assert Actuator.shaft_fixed().step(1.0, DT) == (0.0, 0.0)
+
+
+def test_unstable_actuator_model_is_rejected():
+    with pytest.raises(ValueError, match='unstable'):
+        Actuator([1.0], [1.0, -1.0])
