@@ -1,0 +1,69 @@
+aftc_controller:
+  ros__parameters:
+    controller: aftc
+    rate_hz: 2000.0
+    voltage_limit: 10.0
+    sample_timeout: 0.01
+    adapt: true
+    reference:
+      mode: topic
+      gradient: 100.0
+    aftc:
+      preset: default
+      k1: 0.1
+      k2: 0.5
+      Gamma1: 0.2
+      Gamma2: 0.6
+      sigma1: 0.15
+      sigma2: 0.25
+      gamma1: 0.5
+      gamma2: 0.5
+      rho1: 10.0
+      rho2: 8.5
+      lambda10: 0.05
+      lambda20: 0.2
+      phi1: 0.0
+      phi2: 0.0
+      K1_max: 0.35
+      K2_max: 0.7
+      lambda_max: 10.0
+      torque_scale: 300.0
+      rate_scale: 3000.0
+      w2_scale: 500.0
+      e1_scale: 1.0
+      e2_scale: 0.1
+      feedforward: true
+      observer_bandwidth: 300.0
+      friction_rate: 20.0
+      friction_max: 10.0
+      friction_smoothing: 0.05
+      span_x1: 300.0
+      span_e1: 30.0
+      span_x2: 10.0
+      span_dmu: 2.0
+      span_xd: 300.0
+      span_w2: 500.0
+    pid:
+      kp: 0.15
+      ki: 10.0
+      kd: 0.0002
+      derivative_cutoff_hz: 500.0
+    fuzzy:
+      e_span: 30.0
+      de_span: 6000.0
+      u_scale: 4.0
+      derivative_cutoff_hz: 200.0
+    model:
+      Km: 37.7
+      Ks: 1964.7
+      Jm: 0.045
+      Bm: 2.16
+      g1_min: 1964.7
+      g2_min: 837.7777777777778
+    actuator_model:
+      num:
+      - 7328.0
+      den:
+      - 1.0
+      - 108.0
+      - 7372.0

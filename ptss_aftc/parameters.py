@@ -1,0 +1,397 @@
+"""The ROS parameters of the controller node: one table, built from the core dataclasses.
+
+Each :class:`ParamSpec` holds a parameter's name, default, unit, allowed range or
+choices, description and whether it is read-only. The node declares its ROS
+parameters from :data:`CONTROLLER_PARAMS` and validates updates with
+:meth:`ParamSpec.check`; ``config/aftc_controller.yaml`` holds the same defaults (a
+test keeps them equal). Defaults are read from the core at import time (``PRESETS
+['default']``, ``PID_PRESETS['retuned']``, ``FuzzyGains()``, ``NominalModel()``), so a
+gain retuned in ``aftc.py`` changes the table; regenerate the YAML files with
+``python -m ptss_aftc.parameters``.
+
+This module imports no rclpy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+import math
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+from .aftc import PRESETS, AftcGains, NominalModel
+from .baselines import PID_PRESETS, FuzzyGains, PidGains
+from .controllers import CONTROLLERS, make_controller
+from .scenarios import K_TG
+
+Value = bool | int | float | str | tuple[float, ...]
+
+
+class ParameterError(ValueError):
+    """A parameter value outside what its table entry allows."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter.
+
+    ``low``/``high`` bound numbers (inclusive; ``low_open`` makes the lower bound
+    exclusive, for divisors); ``choices`` lists the allowed strings.
+    """
+
+    name: str
+    default: Value
+    unit: str
+    description: str
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+
+    @property
+    def kind(self) -> type:
+        """bool, int, float, str or tuple (a double array)."""
+        return type(self.default)
+
+    def allowed(self) -> str:
+        """The allowed values, in words."""
+        if self.choices:
+            return 'one of ' + ', '.join(self.choices)
+        if self.kind is bool:
+            return 'true or false'
+        lo = '(' if self.low_open else '['
+        rng = f'{lo}{self.low:g}, {self.high:g}]'
+        return f'finite numbers in {rng}' if self.kind is tuple else f'{rng}'
+
+    def full_description(self) -> str:
+        unit = f' [{self.unit}]' if self.unit else ''
+        return f'{self.description}{unit}; allowed: {self.allowed()}'
+
+    def coerce(self, value: Any) -> Value:
+        """``value`` in this parameter's type (ints accepted for doubles, sequences
+        for arrays).
+
+        Raises:
+            ParameterError: the value has the wrong type.
+        """
+        kind = self.kind
+        ok = True
+        if kind is bool:
+            ok = isinstance(value, bool)
+        elif kind is int:
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        elif kind is float:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            value = float(value) if ok else value
+        elif kind is str:
+            ok = isinstance(value, str)
+        else:
+            try:
+                value = tuple(float(v) for v in value)
+            except (TypeError, ValueError):
+                ok = False
+        if not ok:
+            raise ParameterError(
+                f'parameter {self.name} must be {kind.__name__ if kind is not tuple else "a double array"}, '
+                f'got {value!r}')
+        return value
+
+    def check(self, value: Any) -> Value:
+        """``value`` coerced and checked against the range or choices.
+
+        Raises:
+            ParameterError: naming the parameter, the value and what is allowed.
+        """
+        value = self.coerce(value)
+        bad = False
+        if self.choices:
+            bad = value not in self.choices
+        elif self.kind in (int, float):
+            bad = not self._in_range(value)
+        elif self.kind is tuple:
+            bad = not value or not all(math.isfinite(v) and self._in_range(v) for v in value)
+        if bad:
+            raise ParameterError(
+                f'parameter {self.name} = {value!r} rejected: allowed {self.allowed()}'
+                + (f' {self.unit}' if self.unit and not self.choices else ''))
+        return value
+
+    def _in_range(self, v: float) -> bool:
+        if math.isnan(v):
+            return False
+        return (v > self.low if self.low_open else v >= self.low) and v <= self.high
+
+
+POSITIVE = dict(low=0.0, low_open=True)
+NON_NEGATIVE = dict(low=0.0)
+
+# Unit, range and description of each core field; a field added to a core dataclass
+# without an entry here still becomes a parameter, with the generic description.
+AFTC_FIELDS: dict[str, tuple[str, dict, str]] = {
+    'k1': ('rad/(s·N·m)', NON_NEGATIVE, 'torque-loop gain k1, Eq. (36)'),
+    'k2': ('V/(rad/s)', NON_NEGATIVE, 'velocity-loop gain k2, Eq. (55)'),
+    'Gamma1': ('1/s', NON_NEGATIVE, 'adaptation rate Γ1 of λ̂1, Eq. (37)'),
+    'Gamma2': ('1/s', NON_NEGATIVE, 'adaptation rate Γ2 of λ̂2, Eq. (56)'),
+    'sigma1': ('', NON_NEGATIVE, 'leakage σ1 of λ̂1, Eq. (37)'),
+    'sigma2': ('', NON_NEGATIVE, 'leakage σ2 of λ̂2, Eq. (56)'),
+    'gamma1': ('', POSITIVE, 'robust-term weight γ1 of ψ1 (divides)'),
+    'gamma2': ('', POSITIVE, 'robust-term weight γ2 of ψ2 (divides)'),
+    'rho1': ('', POSITIVE, 'robust-term weight ρ1 of ψ1 (divides)'),
+    'rho2': ('', POSITIVE, 'robust-term weight ρ2 of ψ2 (divides)'),
+    'lambda10': ('', NON_NEGATIVE, 'initial value and leakage target λ10 of λ̂1'),
+    'lambda20': ('', NON_NEGATIVE, 'initial value and leakage target λ20 of λ̂2'),
+    'phi1': ('', NON_NEGATIVE, 'constant bound φ1 of Eq. (24)'),
+    'phi2': ('', NON_NEGATIVE, 'constant bound φ2 of Eq. (24)'),
+    'K1_max': ('rad/(s·N·m)', NON_NEGATIVE, 'cap on the total torque-loop gain K1 (D2)'),
+    'K2_max': ('V/(rad/s)', NON_NEGATIVE, 'cap on the total velocity-loop gain K2 (D2)'),
+    'lambda_max': ('', NON_NEGATIVE, 'projection bound of λ̂1, λ̂2 (D5)'),
+    'torque_scale': ('N·m', POSITIVE, 'torque normalization of the robust terms (D3)'),
+    'rate_scale': ('N·m/s', POSITIVE, 'torque-rate normalization of q1 (D3)'),
+    'w2_scale': ('rad/s²', POSITIVE, 'w2 normalization of q2 (D3)'),
+    'e1_scale': ('N·m', POSITIVE, 'e1 normalization in Eq. (37) (D3)'),
+    'e2_scale': ('rad/s', POSITIVE, 'e2 normalization in Eq. (56) (D3)'),
+    'feedforward': ('', {}, 'certainty-equivalence feed-forward terms (D4)'),
+    'observer_bandwidth': ('rad/s', NON_NEGATIVE,
+                           'actuator-model observer bandwidth (D6); 0 = open-loop model'),
+    'span_x1': ('N·m', POSITIVE, 'fuzzy universe of x1 mapped onto [-3, 3]'),
+    'span_e1': ('N·m', POSITIVE, 'fuzzy universe of e1 mapped onto [-3, 3]'),
+    'span_x2': ('rad/s', POSITIVE, 'fuzzy universe of x2 mapped onto [-3, 3]'),
+    'span_dmu': ('rad/(s·N·m)', POSITIVE, 'fuzzy universe of ∂μ/∂x1 mapped onto [-3, 3]'),
+    'span_xd': ('N·m', POSITIVE, 'fuzzy universe of xd mapped onto [-3, 3]'),
+    'span_w2': ('rad/s²', POSITIVE, 'fuzzy universe of w2 mapped onto [-3, 3]'),
+}
+PID_FIELDS: dict[str, tuple[str, dict, str]] = {
+    'kp': ('V/(N·m)', NON_NEGATIVE, 'PID proportional gain on xd - Tl'),
+    'ki': ('V/(N·m·s)', NON_NEGATIVE, 'PID integral gain'),
+    'kd': ('V·s/(N·m)', NON_NEGATIVE, 'PID derivative gain'),
+    'derivative_cutoff_hz': ('Hz', POSITIVE, 'PID derivative low-pass cut-off'),
+}
+FUZZY_FIELDS: dict[str, tuple[str, dict, str]] = {
+    'e_span': ('N·m', POSITIVE, 'fuzzy PD: error universe mapped onto [-3, 3]'),
+    'de_span': ('N·m/s', POSITIVE, 'fuzzy PD: error-rate universe mapped onto [-3, 3]'),
+    'u_scale': ('V', NON_NEGATIVE, 'fuzzy PD: output scale'),
+    'derivative_cutoff_hz': ('Hz', POSITIVE, 'fuzzy PD: derivative low-pass cut-off'),
+}
+MODEL_FIELDS: dict[str, tuple[str, dict, str]] = {
+    'Km': ('N·m/V', POSITIVE, 'nominal motor torque constant Km (Table 1)'),
+    'Ks': ('N·m/rad', POSITIVE, 'nominal shaft stiffness Ks (Table 1)'),
+    'Jm': ('kg·m²', POSITIVE, 'nominal motor inertia Jm (Table 1)'),
+    'Bm': ('N·m·s/rad', NON_NEGATIVE, 'nominal motor damping Bm (Table 1)'),
+    'g1_min': ('N·m/rad', POSITIVE, 'lower bound g1min of g1 = Ks, Eq. (28)'),
+    'g2_min': ('rad/(V·s²)', POSITIVE, 'lower bound g2min of g2 = Km/Jm, Eq. (44)'),
+}
+ARRAY_FIELDS = {'actuator_num': 'num', 'actuator_den': 'den'}
+
+
+def _group(prefix: str, obj: Any, meta: Mapping[str, tuple[str, dict, str]]) -> list[ParamSpec]:
+    specs = []
+    for f in fields(obj):
+        if f.name in ARRAY_FIELDS:
+            continue
+        unit, rng, desc = meta.get(
+            f.name, ('', {}, f'{type(obj).__name__}.{f.name} (see the core dataclass)'))
+        default = getattr(obj, f.name)
+        specs.append(ParamSpec(f'{prefix}.{f.name}', default, unit, desc, **rng))
+    return specs
+
+
+def _table(specs: Sequence[ParamSpec]) -> dict[str, ParamSpec]:
+    return {s.name: s for s in specs}
+
+
+_MODEL = NominalModel()
+CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
+    ParamSpec('controller', 'aftc', '', 'control law', choices=CONTROLLERS),
+    ParamSpec('rate_hz', 2000.0, 'Hz', 'control rate (timer); read-only: the discretization '
+              'and the timer are built for it', low=10.0, high=20000.0, read_only=True),
+    ParamSpec('voltage_limit', 10.0, 'V', 'output voltage clamp', low=0.0, low_open=True,
+              high=100.0),
+    ParamSpec('sample_timeout', 0.01, 's', 'oldest els/joint_states sample (by header stamp, '
+              'against the node clock) acted on; older: 0 V is published', **POSITIVE, high=10.0),
+    ParamSpec('adapt', True, '', 'AFTC adaptive laws on (false: λ̂ frozen at λ0)'),
+    ParamSpec('reference.mode', 'topic', '', 'torque reference: topic = load/torque_reference, '
+              'gradient = reference.gradient · θd from actuator/command',
+              choices=('topic', 'gradient')),
+    ParamSpec('reference.gradient', K_TG, 'N·m/rad', 'gradient-loading coefficient',
+              low=-1e5, high=1e5),
+    ParamSpec('aftc.preset', 'default', '', 'AFTC gain preset; setting it loads the preset '
+              'into every aftc.* gain not set in the same call', choices=tuple(sorted(PRESETS))),
+    *_group('aftc', PRESETS['default'], AFTC_FIELDS),
+    *_group('pid', PID_PRESETS['retuned'], PID_FIELDS),
+    *_group('fuzzy', FuzzyGains(), FUZZY_FIELDS),
+    *_group('model', _MODEL, MODEL_FIELDS),
+    ParamSpec('actuator_model.num', tuple(_MODEL.actuator_num), '',
+              'identified actuator model numerator, highest power of s first, Eq. (71)'),
+    ParamSpec('actuator_model.den', tuple(_MODEL.actuator_den), '',
+              'identified actuator model denominator, highest power of s first; must be '
+              'stable, of higher degree than num'),
+])
+
+AFTC_GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(AftcGains))
+
+
+def preset_values(preset: str) -> dict[str, Value]:
+    """The ``aftc.<field>`` parameter values of an AFTC preset.
+
+    Raises:
+        ParameterError: unknown preset.
+    """
+    if preset not in PRESETS:
+        raise ParameterError(f'parameter aftc.preset = {preset!r} rejected: allowed one of '
+                             f'{", ".join(sorted(PRESETS))}')
+    gains = PRESETS[preset]
+    return {f'aftc.{n}': getattr(gains, n) for n in AFTC_GAIN_NAMES}
+
+
+def with_preset(values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` with the gains of ``aftc.preset`` (if given) filled in wherever an
+    ``aftc.<field>`` is not given explicitly."""
+    out = dict(values)
+    if 'aftc.preset' in out:
+        for name, value in preset_values(out['aftc.preset']).items():
+            out.setdefault(name, value)
+    return out
+
+
+def defaults(table: Mapping[str, ParamSpec]) -> dict[str, Value]:
+    """Every parameter's default, by name."""
+    return {name: spec.default for name, spec in table.items()}
+
+
+def checked(table: Mapping[str, ParamSpec], values: Mapping[str, Any]) -> dict[str, Value]:
+    """The table's defaults updated with ``values``, each checked.
+
+    Raises:
+        ParameterError: an unknown name or a value its entry does not allow.
+    """
+    out = defaults(table)
+    for name, value in values.items():
+        if name not in table:
+            raise ParameterError(f'unknown parameter {name!r}')
+        out[name] = table[name].check(value)
+    return out
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the controller node builds its core controller from."""
+
+    controller: str
+    rate_hz: float
+    voltage_limit: float
+    sample_timeout: float
+    adapt: bool
+    reference_mode: str
+    reference_gradient: float
+    aftc_gains: AftcGains
+    pid_gains: PidGains
+    fuzzy_gains: FuzzyGains
+    model: NominalModel
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> 'ControllerConfig':
+        """From a full or partial parameter dict (missing names take the defaults).
+
+        Raises:
+            ParameterError: a bad name or value, or a nominal model / actuator model
+                the controller cannot be built with.
+        """
+        v = checked(CONTROLLER_PARAMS, with_preset(values))
+
+        def group(prefix: str, obj: Any) -> Any:
+            return replace(obj, **{f.name: v[f'{prefix}.{f.name}'] for f in fields(obj)
+                                   if f'{prefix}.{f.name}' in v})
+
+        model = replace(group('model', _MODEL), actuator_num=v['actuator_model.num'],
+                        actuator_den=v['actuator_model.den'])
+        cfg = cls(v['controller'], v['rate_hz'], v['voltage_limit'], v['sample_timeout'],
+                  v['adapt'], v['reference.mode'], v['reference.gradient'],
+                  group('aftc', PRESETS['default']), group('pid', PID_PRESETS['retuned']),
+                  group('fuzzy', FuzzyGains()), model)
+        cfg.build()  # an actuator model that cannot be realized fails here, not live
+        return cfg
+
+    def build(self):
+        """A fresh core controller (see controllers.make_controller).
+
+        Raises:
+            ParameterError: the core refuses the configuration (the message says why).
+        """
+        try:
+            return make_controller(self.controller, voltage_limit=self.voltage_limit,
+                                   rate_hz=self.rate_hz, aftc_gains=self.aftc_gains,
+                                   model=self.model, adapt=self.adapt,
+                                   pid_gains=self.pid_gains, fuzzy_gains=self.fuzzy_gains)
+        except (ValueError, ZeroDivisionError, ArithmeticError) as exc:
+            raise ParameterError(f'controller cannot be built: {exc}') from exc
+
+    def keeps_state_of(self, old: 'ControllerConfig') -> bool:
+        """Whether a controller built for ``old`` can take this config's gains and limits
+        in place, keeping its state (λ̂, actuator-model state, PID integral)."""
+        return (self.controller == old.controller and self.rate_hz == old.rate_hz
+                and self.model == old.model
+                and self.aftc_gains.observer_bandwidth == old.aftc_gains.observer_bandwidth)
+
+
+def retune(controller: Any, old: ControllerConfig, new: ControllerConfig) -> Any:
+    """``controller`` (built for ``old``) moved to ``new``.
+
+    Gains, voltage limit and ``adapt`` are swapped in place when
+    :meth:`ControllerConfig.keeps_state_of` holds, so λ̂ and the actuator-model state
+    carry over (a changed λ0 moves only the leakage target); otherwise a fresh
+    controller is built (λ̂ = λ0, models at rest).
+    """
+    if not new.keeps_state_of(old):
+        return new.build()
+    controller.voltage_limit = new.voltage_limit
+    if new.controller == 'aftc':
+        controller.gains = new.aftc_gains
+        controller.adapt = new.adapt
+    elif new.controller == 'pid':
+        controller.gains = new.pid_gains
+    elif new.controller == 'fuzzy':
+        controller.gains = new.fuzzy_gains
+    return controller
+
+
+def ros_yaml(node_name: str, table: Mapping[str, ParamSpec]) -> str:
+    """The table's defaults as a ``--params-file`` YAML document (dotted names nested)."""
+    root: dict[str, Any] = {}
+    for name, spec in table.items():
+        d = root
+        *parents, leaf = name.split('.')
+        for p in parents:
+            d = d.setdefault(p, {})
+        d[leaf] = list(spec.default) if spec.kind is tuple else spec.default
+    return yaml.safe_dump({node_name: {'ros__parameters': root}}, sort_keys=False,
+                          allow_unicode=True)
+
+
+def flatten_ros_yaml(text: str, node_name: str) -> dict[str, Any]:
+    """The parameters of ``node_name`` in a ``--params-file`` YAML text, dotted names."""
+    doc = yaml.safe_load(text)[node_name]['ros__parameters']
+    out: dict[str, Any] = {}
+
+    def walk(prefix: str, d: Mapping[str, Any]) -> None:
+        for k, val in d.items():
+            name = f'{prefix}{k}'
+            if isinstance(val, dict):
+                walk(name + '.', val)
+            else:
+                out[name] = tuple(val) if isinstance(val, list) else val
+    walk('', doc)
+    return out
+
+
+def main() -> None:
+    """Write config/aftc_controller.yaml and config/els_simulator.yaml from the tables."""
+    from ptss_sim.parameters import SIMULATOR_PARAMS  # the simulator table imports this module
+    config = Path(__file__).resolve().parent.parent / 'config'
+    (config / 'aftc_controller.yaml').write_text(ros_yaml('aftc_controller', CONTROLLER_PARAMS))
+    (config / 'els_simulator.yaml').write_text(ros_yaml('els_simulator', SIMULATOR_PARAMS))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,24 @@
+"""Spinning nodes with the EventsExecutor in a ``spin_once`` loop.
+
+``EventsExecutor.spin()`` does not work in the rclpy 7.1.6 wheels (its timers never
+fire); ``spin_once`` does, and the EventsExecutor is the only executor here that
+holds a 2 kHz loop (docs in /work/shared/notes/ros-environment.md).
+"""
+from __future__ import annotations
+
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+
+def spin(node: Node) -> None:
+    """Spin ``node`` until the context shuts down or Ctrl-C."""
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while rclpy.ok(context=node.context):
+            executor.spin_once(timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        executor.remove_node(node)
