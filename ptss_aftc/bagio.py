@@ -31,21 +31,27 @@ therefore opens with any rosbag2 reader and holds everything written up to about
 0.6 s before the kill (measured: 0.04-0.5 s); the unfinished segment is left in
 ``.recording/``, ignored by readers and reported by :func:`read_bag` as a warning.
 A 10 s test gives about 20 files, which rosbag2 readers treat as a split bag. No
-``fsync``: the data survives a killed process, not a power cut. On Ctrl-C, SIGTERM or any exception inside ``with BagRecorder(...)``
-the open segment is closed normally, so the bag is complete (rosbags' own ``Writer``
-aborts on an exception and leaves no ``metadata.yaml``). Under rclpy both SIGINT and
-SIGTERM surface as ``ExternalShutdownException`` from ``spin_once``, so a recorder
-spinning inside the ``with`` block closes cleanly; a plain Python process must turn
-SIGTERM into an exception itself (its default action ends the process at once,
-which then loses only the open segment).
+``fsync``: the data survives a killed process, not a power cut.
+
+On any exception inside ``with BagRecorder(...)``, KeyboardInterrupt from Ctrl-C
+included, the queued messages are stored and the open segment is closed normally, so
+the bag is complete (rosbags' own ``Writer`` aborts on an exception and leaves no
+``metadata.yaml``). Under rclpy both SIGINT and SIGTERM surface as
+``ExternalShutdownException`` from ``spin_once`` (measured with rclpy 7.1.6), so a
+recorder spinning inside the ``with`` block closes cleanly on either; a plain Python
+process must turn SIGTERM into an exception itself (by default SIGTERM ends it at
+once, which then loses only the open segment).
 
 Reading: :func:`read_bag` opens our bags and bags recorded in the lab with
 ``ros2 bag record`` (mcap or sqlite3) through ``rosbags.highlevel.AnyReader`` and
 returns per-topic numpy arrays. Topics are matched by the interface's relative names
 (``els/joint_states`` matches ``/els/joint_states`` or ``/<ns>/els/joint_states``).
-Messages are decoded tolerating up to 8 trailing bytes: rclpy and Fast DDS pad a
-message that ends in an empty float64 sequence (a JointState with empty effort) past
-the size rosbags' strict decoder accepts. Every bad input raises :class:`BagError`
+Messages are decoded tolerating up to 8 trailing bytes: ``rclpy.serialization.
+serialize_message`` pads a message that ends in an empty float64 sequence (a
+JointState with empty effort) with 4 bytes of garbage past the size rosbags' strict
+decoder accepts, so bytes from a tool that serialized with rclpy would not read.
+(The wire bytes of a ``raw=True`` subscription, which ``ros2 bag record`` stores, were
+the exact size in the same measurement: 64 bytes against serialize_message's 68.) Every bad input raises :class:`BagError`
 with a one-line message.
 """
 from __future__ import annotations
@@ -79,8 +85,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import ReaderError, StoragePlugin, Writer, WriterError
 from rosbags.serde import SerdeError
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.base import TypesysError
+from rosbags.typesys import Stores, TypesysError, get_typestore
 from rosbags.typesys.store import Typestore
 import yaml
 
@@ -133,11 +138,11 @@ def jazzy_typestore() -> Typestore:
 
 # --- messages -----------------------------------------------------------------
 
-def _header(stamp_ns: int, frame_id: str = '') -> object:
+def _header(stamp_ns: int) -> object:
     types = jazzy_typestore().types
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     return types['std_msgs/msg/Header'](
-        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id=frame_id)
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id='')
 
 
 def float64_msg(value: float) -> object:
@@ -517,7 +522,7 @@ class BagRecorder:
             'compression_mode': '',
             'files': self._files,
             'custom_data': self._custom_data,
-            'ros_distro': 'jazzy',
+            'ros_distro': 'rosbags',
         }}
         tmp = self.path / 'metadata.yaml.tmp'
         tmp.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf8')
@@ -609,8 +614,8 @@ def read_bag(path: str | os.PathLike[str], required: Iterable[str] = ()) -> BagD
             matched, other = _match_topics(path, reader.connections)
             missing = [n for n in required if n not in matched]
             if missing:
-                raise BagError(f'{path}: missing topic(s) {", ".join(missing)} '
-                               f'(has: {", ".join(sorted({c.topic for c in reader.connections}))})')
+                present = ', '.join(sorted({c.topic for c in reader.connections}))
+                raise BagError(f'{path}: missing topic(s) {", ".join(missing)} (has: {present})')
             rows = _collect(path, reader, matched)
     except (AnyReaderError, ReaderError, SerdeError, TypesysError, sqlite3.Error, OSError,
             KeyError, ValueError, struct.error, EOFError) as exc:
@@ -647,9 +652,8 @@ def _inspect_directory(path: Path) -> tuple[dict[str, Any], list[str]]:
         raise BagError(f'{meta_path}: unreadable metadata ({_one_line(exc)})') from None
     warnings = []
     if unfinished.exists():
-        warnings.append(f'{unfinished}: an unfinished last segment (at most '
-                        f'~{SEGMENT_DURATION} s of data) was ignored; the recording did not '
-                        'close cleanly')
+        warnings.append(f'{unfinished}: the recording did not close cleanly; its unfinished '
+                        f'last segment (~{SEGMENT_DURATION} s by default) was ignored')
     return custom, warnings
 
 

@@ -29,7 +29,8 @@ from ptss_aftc.bagio import BagData, BagError, TopicSeries, read_bag
 from ptss_aftc.metrics import MetricsError, TrackingMetrics, extra_torque_removed, tracking_metrics
 
 REQUIRED_TOPICS = ('els/joint_states', 'load/torque_reference')
-ADAPTIVE_LABELS = ('lambda1_hat', 'lambda2_hat')
+ADAPTIVE_LABELS = {'lambda1_hat': r'$\hat{\lambda}_1$', 'lambda2_hat': r'$\hat{\lambda}_2$'}
+"""aftc/internal labels plotted as the adaptive estimates, with their axis labels."""
 _MIN_REFERENCE_AMPLITUDE = 1e-6  # N·m; below it xd has no tone to compare Tl with
 
 
@@ -233,6 +234,8 @@ def _final_window(a: BagAnalysis) -> np.ndarray:
 
 
 def _figure(rows: int):
+    # Imported here: matplotlib is slow to import and only the plots need it. An Agg
+    # canvas on a bare Figure leaves pyplot's global backend alone.
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -290,8 +293,8 @@ def write_plots(analysis: BagAnalysis, out_dir: str | os.PathLike[str]) -> list[
         fig, axes = _figure(len(labels))
         for ax, label in zip(axes, labels):
             ax.plot(a.t, a.internals[label], color='tab:purple')
-            ax.set(xlabel='t (s)', ylabel=label.replace('_hat', ' (estimate)'),
-                   title=f'{title}: adaptive estimate {label}')
+            ax.set(xlabel='t (s)', ylabel=ADAPTIVE_LABELS[label],
+                   title=f'{title}: adaptive estimate {ADAPTIVE_LABELS[label]} ({label})')
             ax.grid(True, alpha=0.3)
         written.append(_save(fig, out, 'adaptive.png'))
     return written
@@ -395,7 +398,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     out = Path(args.out) if args.out else Path(f'{str(args.bag).rstrip("/")}_report')
     try:
-        if out.exists() and not args.force:
+        if out.exists() and not args.force:  # before the analysis, to fail fast
             raise ReportError(f'{out} exists already; use --force to overwrite')
         analysis = analyze_bag(args.bag, period=args.period, frequency=args.frequency,
                                open_loop=args.open_loop)

@@ -139,7 +139,8 @@ def test_bag_describes_itself_in_topic_and_custom_data(tmp_path):
     info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['custom_data']['ptss_aftc.package_version'] == __version__
     assert yaml.safe_load(info['custom_data']['ptss_aftc.scenario']) == scenario
-    qos = next(t['topic_metadata']['offered_qos_profiles'] for t in info['topics_with_message_count']
+    qos = next(t['topic_metadata']['offered_qos_profiles']
+               for t in info['topics_with_message_count']
                if t['topic_metadata']['name'] == '/loading_test/metadata')
     assert qos[0]['durability'] == 'transient_local'
 
