@@ -27,8 +27,10 @@ under ``<bag>/.recording/``; once its first message is :data:`SEGMENT_DURATION` 
 covered too) the segment is closed, its storage file moved to
 ``<bag>/<bag>_<k>.mcap`` (or ``.db3``) and ``metadata.yaml`` rewritten atomically
 (temporary file + ``os.replace``) to list every closed file. After a SIGKILL the bag
-therefore opens with any rosbag2 reader and holds everything written up to about
-0.6 s before the kill (measured: 0.04-0.5 s); the unfinished segment is left in
+therefore opens with any rosbag2 reader and holds everything written up to at most
+about 0.6 s before the kill (the last message kept was 0.04 and 0.09 s old in two
+trial kills); closing a segment took 20-45 ms of the storage thread. The unfinished
+segment is left in
 ``.recording/``, ignored by readers and reported by :func:`read_bag` as a warning.
 A 10 s test gives about 20 files, which rosbag2 readers treat as a split bag. No
 ``fsync``: the data survives a killed process, not a power cut.
