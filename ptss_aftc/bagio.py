@@ -30,10 +30,10 @@ covered too) the segment is closed, its storage file moved to
 therefore opens with any rosbag2 reader and holds everything written up to at most
 about 0.6 s before the kill (the last message kept was 0.04 and 0.09 s old in two
 trial kills); closing a segment took 20-45 ms of the storage thread. The unfinished
-segment is left in
-``.recording/``, ignored by readers and reported by :func:`read_bag` as a warning.
-A 10 s test gives about 20 files, which rosbag2 readers treat as a split bag. No
-``fsync``: the data survives a killed process, not a power cut.
+segment is left in ``.recording/``, ignored by readers and reported by
+:func:`read_bag` as a warning. A 10 s test gives about 20 files, which rosbag2
+readers treat as a split bag. No ``fsync``: the data survives a killed process, not
+a power cut.
 
 On any exception inside ``with BagRecorder(...)``, KeyboardInterrupt from Ctrl-C
 included, the queued messages are stored and the open segment is closed normally, so
