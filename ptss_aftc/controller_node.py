@@ -114,6 +114,11 @@ class ControllerNode(Node):
         """The configuration the loop runs with (a pending update counts from its tick)."""
         return self._config
 
+    @property
+    def core(self):
+        """The core controller the loop runs (controllers.make_controller's object)."""
+        return self._controller
+
     # Inputs -------------------------------------------------------------------------------
 
     def _on_joint_states(self, msg: JointState) -> None:

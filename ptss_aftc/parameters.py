@@ -23,6 +23,7 @@ import yaml
 from .aftc import PRESETS, AftcGains, NominalModel
 from .baselines import PID_PRESETS, FuzzyGains, PidGains
 from .controllers import CONTROLLERS, make_controller
+from .lti import LtiError, TransferFunction
 from .scenarios import K_TG
 
 Value = bool | int | float | str | tuple[float, ...]
@@ -310,7 +311,15 @@ class ControllerConfig:
                   v['adapt'], v['reference.mode'], v['reference.gradient'],
                   group('aftc', PRESETS['default']), group('pid', PID_PRESETS['retuned']),
                   group('fuzzy', FuzzyGains()), model)
-        cfg.build()  # an actuator model that cannot be realized fails here, not live
+        try:
+            tf = TransferFunction.from_coefficients(model.actuator_num, model.actuator_den)
+        except LtiError as exc:
+            raise ParameterError(f'parameters actuator_model.num/den rejected: {exc}') from exc
+        if not tf.is_stable():
+            raise ParameterError(
+                f'parameter actuator_model.den = {list(model.actuator_den)} rejected: the '
+                f'model must be stable (it runs open loop in the controller), poles {tf.poles()}')
+        cfg.build()  # anything else the core refuses fails here, not live
         return cfg
 
     def build(self):

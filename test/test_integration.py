@@ -1,0 +1,248 @@
+"""The nodes on real DDS, launch-free: one process in lockstep, and two processes in
+real time.
+
+Every test here runs on a test-unique ROS_DOMAIN_ID with localhost-only discovery.
+
+Why the ROS run and the batch loop must agree to one torque LSB: the graph runs the
+same core objects (controller from ControllerConfig, plant from plant_from_values)
+on the same inputs in the same order; the messages carry float64 exactly. The only
+difference is the scenario time each side feeds the signal generators: the driver
+computes it from integer clock nanoseconds, the loop as k·T, which can differ by
+float rounding (~1e-16 relative). That can flip at most the 16-bit torque
+quantization (2·300/2^16 = 0.0092 N·m) of one sample, never more.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+import os
+from pathlib import Path
+import random
+import subprocess
+import sys
+import time
+
+os.environ['ROS_DOMAIN_ID'] = str(random.randint(100, 199))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+
+from ptss_aftc.control_input import ControlInput  # noqa: E402
+from ptss_aftc.graph import LockstepGraph, run_lockstep  # noqa: E402
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE, SUBSCRIBER_QOS  # noqa: E402
+from ptss_aftc.metrics import tracking_metrics  # noqa: E402
+from ptss_aftc.parameters import ControllerConfig  # noqa: E402
+from ptss_aftc.scenario_driver import ScenarioDriver  # noqa: E402
+from ptss_aftc.scenarios import K_TG, Sine, get_scenario  # noqa: E402
+from ptss_sim.parameters import plant_from_values  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m, the simulated sensor's quantization
+T = 1.0 / 2000.0
+
+
+def batch_loop(scenario, controller_params, sim_params, n):
+    """The lockstep graph's sample order as a plain loop: tick k at s = kT reads the
+    sample at s with xd(s), θd(s) (zero at k = 0, before the driver's first set-point,
+    which is one period ahead); the plant then holds u_k and θd(s + T) for T."""
+    plant = plant_from_values({'fixed_shaft': scenario.fixed_shaft, **sim_params})
+    controller = ControllerConfig.from_values(controller_params).build()
+    m = plant.measurement
+    e1, u = np.zeros(n), np.zeros(n)
+    for k in range(n):
+        s = k * T
+        theta_d = float(scenario.theta_d(s)) if k else 0.0
+        xd = float(scenario.xd(s)) if k else 0.0
+        u[k] = controller.step(ControlInput(m.torque, m.theta_m, m.omega_m, theta_d, xd), T)
+        e1[k] = m.torque - xd
+        m = plant.step(u[k], float(scenario.theta_d(s + T)), T)
+    return e1, u
+
+
+def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb():
+    scenario = get_scenario('extra_torque').with_duration(2.0)
+    sim = {'plant.torque_noise_std': 0.2, 'seed': 7}
+    run = run_lockstep(scenario, {}, sim)
+    e1, u = batch_loop(scenario, {}, sim, len(run.t))
+    assert run.timeouts == 0 and run.stale_ticks == 0
+    assert len(run.t) == 4000 and len(run.sample_t) == 4000
+    assert np.max(np.abs(run.internals['e1'] - e1)) <= TORQUE_LSB
+    ref = tracking_metrics(run.t, e1, scenario.period)
+    assert abs(run.metrics.eF - ref.eF) <= TORQUE_LSB
+    assert abs(run.metrics.eM - ref.eM) <= TORQUE_LSB
+    # The samples on els/joint_states are the ones the controller acted on.
+    assert np.array_equal(run.torque, run.internals['x1'])
+    print(f'lockstep: {run.sim_per_wall:.2f} sim-s per wall-s; eF ROS {run.metrics.eF:.4f} '
+          f'batch {ref.eF:.4f} N·m')
+
+
+def test_lockstep_gradient_mode_tracks_ktg_times_theta_d():
+    # The driver publishes xd = 0; the controller must build xd = K_TG·θd itself.
+    scenario = replace(get_scenario('gradient'), gradient=None).with_duration(1.5)
+    run = run_lockstep(scenario, {'reference.mode': 'gradient', 'reference.gradient': K_TG})
+    expected = K_TG * scenario.theta_d(run.t[1:])
+    assert np.allclose(run.internals['xd'][1:], expected, rtol=0.0, atol=1e-9)
+    amplitude = K_TG * 0.2
+    # Issue 2's bound for gradient loading: eF <= 15 % of the 20 N·m amplitude.
+    assert run.metrics.eF <= 0.15 * amplitude
+
+
+def _set(graph, client, params):
+    future = client.set_parameters(params)
+    assert graph.spin_until(future.done, 5.0)
+    return future.result().results
+
+
+def _get(graph, client, names):
+    future = client.get_parameters(names)
+    assert graph.spin_until(future.done, 5.0)
+    return [v for v in future.result().values]
+
+
+def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reason():
+    scenario = get_scenario('extra_torque').with_duration(1.0)
+    with LockstepGraph(scenario) as graph:
+        tuner = graph.add_node(Node('tuner', context=graph.context))
+        client = AsyncParameterClient(tuner, 'aftc_controller')
+        assert client.wait_for_services(5.0)
+        graph.start()
+        graph.run(400)
+        lam_before = graph.controller.core.internals()['lambda1_hat']
+
+        # A gains-only change is swapped in at the next tick and keeps λ̂.
+        (r,) = _set(graph, client, [Parameter('aftc.k1', value=0.12)])
+        assert r.successful
+        graph.run(1)
+        assert graph.controller.config.aftc_gains.k1 == 0.12
+        assert abs(graph.controller.core.internals()['lambda1_hat'] - lam_before) < 0.01
+
+        # Selecting a preset loads its values.
+        (r,) = _set(graph, client, [Parameter('aftc.preset', value='paper')])
+        assert r.successful
+        (k1,) = _get(graph, client, ['aftc.k1'])
+        assert k1.double_value == 1.1
+        _set(graph, client, [Parameter('aftc.preset', value='default')])
+
+        refused = {
+            'aftc.gamma1': 0.0,                    # divides: must be > 0
+            'aftc.k1': -1.0,                       # out of the descriptor's range
+            'actuator_model.den': [1.0, -1.0],     # unstable model
+            'controller': 'bang_bang',
+            'rate_hz': 1000.0,                     # read-only
+        }
+        for name, value in refused.items():
+            (r,) = _set(graph, client, [Parameter(name, value=value)])
+            assert not r.successful, name
+            assert name in r.reason or 'read-only' in r.reason.lower() or 'read only' in r.reason.lower(), r.reason
+        (r,) = _set(graph, client, [Parameter('aftc.gamma1', value=0.0)])
+        assert '0.0' in r.reason and '(0' in r.reason
+
+        # Switching the law takes effect at the next tick: open loop gives 0 V.
+        (r,) = _set(graph, client, [Parameter('controller', value='open_loop')])
+        assert r.successful
+        graph.run(200)
+        assert np.all(np.asarray(graph.recorder.internals[-199:])[:, -1] == 0.0)
+        assert graph.simulator.timeouts == 0
+
+
+def test_params_file_loads_at_startup_and_bad_value_is_reported(tmp_path):
+    from ptss_aftc.controller_node import ControllerNode
+    from ptss_aftc.parameters import ParameterError
+    from rclpy.context import Context
+    from rclpy.exceptions import ParameterException
+    from ptss_sim.simulator_node import SimulatorNode
+
+    good = tmp_path / 'c.yaml'
+    good.write_text((ROOT / 'config' / 'aftc_controller.yaml').read_text()
+                    .replace('k1: ', 'k1: 0.2 #', 1))
+    for path, k1 in ((ROOT / 'config' / 'aftc_controller.yaml', None), (good, 0.2)):
+        ctx = Context()
+        rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(path), '--params-file',
+                                      str(ROOT / 'config' / 'els_simulator.yaml')])
+        try:
+            node = ControllerNode(context=ctx)
+            sim = SimulatorNode(context=ctx)
+            expected = ControllerConfig.from_values({}).aftc_gains.k1 if k1 is None else k1
+            assert node.config.aftc_gains.k1 == expected
+            assert sim.plant.p.Ks == 1964.7
+            node.destroy_node()
+            sim.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+    for args in (['-p', 'aftc.gamma2:=0.0'], ['-p', 'voltage_limit:=-1.0']):
+        ctx = Context()
+        rclpy.init(context=ctx, args=['--ros-args', *args])
+        try:
+            with pytest.raises((ParameterError, ParameterException)):
+                ControllerNode(context=ctx)
+        finally:
+            rclpy.try_shutdown(context=ctx)
+
+
+def _clean_env():
+    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR')
+    env = {k: os.environ[k] for k in keep if k in os.environ}
+    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
+    return env
+
+
+def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
+    """Controller and simulator as separate processes (as the entry points run them),
+    a driver and a listener here: static loading xd = 20 sin(2π t) N·m on the fixed
+    shaft for a few seconds of wall time."""
+    env = _clean_env()
+    cmds = [
+        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
+         str(ROOT / 'config' / 'aftc_controller.yaml')],
+        [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args', '--params-file',
+         str(ROOT / 'config' / 'els_simulator.yaml'), '-p', 'fixed_shaft:=true'],
+    ]
+    procs = [subprocess.Popen(c, env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True) for c in cmds]
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        scenario = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
+        driver = ScenarioDriver(scenario, context=ctx)
+        listener = Node('listener', context=ctx)
+        samples, volts = [], []
+        listener.create_subscription(
+            JointState, ELS_JOINT_STATES,
+            lambda m: samples.append((driver.get_clock().now().nanoseconds, m.effort[0])),
+            SUBSCRIBER_QOS)
+        listener.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
+                                     SUBSCRIBER_QOS)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(driver)
+        executor.add_node(listener)
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and (driver.start_ns is None or driver.scenario_time < 3.0):
+            executor.spin_once(timeout_sec=0.01)
+            assert all(p.poll() is None for p in procs), 'a node died'
+        assert driver.scenario_time >= 3.0, 'graph did not run'
+        t = (np.array([s[0] for s in samples]) - driver.start_ns) * 1e-9
+        torque = np.array([s[1] for s in samples])
+        assert len(volts) > 1000 and all(math.isfinite(v) for v in volts)
+        final = t > 1.5
+        err = torque[final] - scenario.xd(t[final])
+        # Receive-time stamping adds up to a few ms of lag (20·2π·0.005 ≈ 0.6 N·m);
+        # tracking means the error stays well under the 20 N·m amplitude.
+        assert np.sqrt(np.mean(err ** 2)) < 0.1 * 20.0
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
