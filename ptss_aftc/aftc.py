@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 import math
 
 from .control_input import ControlInput, check_step, clamp
-from .fuzzy import norm_sq_1d, scale
+from .fuzzy import norm_sq_1d, norm_sq_1d_with_derivative, scale
 from .lti import DiscreteLti, LtiObserver, TransferFunction
 
 GA_NUM: tuple[float, ...] = (7328.0,)
@@ -227,7 +227,7 @@ class AftcController:
         e1 = x1 - xd                                           # Eq. (25)
         mu2 = m.Ks / m.g1_min * omega_a_hat                    # Eq. (28)
         z1 = scale(x1, g.span_x1)
-        n1, dn1_dz = norm_sq_1d(z1)                            # ||ξ1||², Eq. (8)
+        n1, dn1_dz = norm_sq_1d_with_derivative(z1)                            # ||ξ1||², Eq. (8)
         xi1 = math.sqrt(n1)
         dz1_dx1 = 3.0 / g.span_x1 if abs(z1) < 3.0 else 0.0
         axd = abs(xd) / g.torque_scale
@@ -265,7 +265,7 @@ class AftcController:
         n2 = 1.0
         for v, span in ((e1, g.span_e1), (x2, g.span_x2), (dmu_dx1, g.span_dmu),
                         (xd, g.span_xd), (w2, g.span_w2)):
-            n2 *= norm_sq_1d(scale(v, span))[0]                   # ||ξ2||², product formula
+            n2 *= norm_sq_1d(scale(v, span))                   # ||ξ2||², product formula
         xi2 = math.sqrt(n2)
         q2 = ((math.sqrt(1.0 + dmu_dx1 ** 2 + (xd / g.torque_scale) ** 2) + abs(mu)) * xi2
               + g.phi2 + 1.0 + abs(w2) / g.w2_scale)               # Eq. (54)

@@ -32,6 +32,14 @@ class ControlInput:
 
 def check_step(inp: ControlInput, dt: float) -> None:
     """Raise ControllerInputError unless dt > 0 and every field is finite."""
+    try:
+        total = inp.torque + inp.theta_m + inp.omega_m + inp.theta_d + inp.xd + dt
+        if inp.xd_dot is not None:
+            total += inp.xd_dot
+        if dt > 0.0 and math.isfinite(total):
+            return  # fast path: a sum is finite only if every term is
+    except TypeError:
+        pass
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
         raise ControllerInputError(f'time step dt must be a finite number > 0 s, got {dt!r}')
     for name in ('torque', 'theta_m', 'omega_m', 'theta_d', 'xd'):

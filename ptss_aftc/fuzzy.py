@@ -33,26 +33,50 @@ def scale(value: float, span: float) -> float:
     return UNIVERSE if z > UNIVERSE else (-UNIVERSE if z < -UNIVERSE else z)
 
 
-def norm_sq_1d(z: float) -> tuple[float, float]:
-    """(Σμ²/(Σμ)², its derivative d/dz) for one input: the factor of the product formula."""
+_C = _INV_2H2
+_Q = math.exp(-_C)  # μ_k / μ_{k-1} = r · q^(2k-1) for unit-spaced centres
+
+
+def _chain(z: float) -> list[float]:
+    """The seven μ_k(z) from two exponentials: with d = z - b_0, μ_k = μ_0 · r^k · q^(k²),
+    r = exp(2 c d), q = exp(-c), c = 1/(2h²) (the centres are unit-spaced)."""
+    d = z - CENTERS[0]
+    m = math.exp(-_C * d * d)
+    step = math.exp(2.0 * _C * d) * _Q
+    out = [m]
+    for _ in range(6):
+        m *= step
+        step *= _Q * _Q
+        out.append(m)
+    return out
+
+
+def norm_sq_1d(z: float) -> float:
+    """Σμ²/(Σμ)² for one input: the factor of the product formula."""
+    mus = _chain(z)
+    s1 = sum(mus)
+    return sum([m * m for m in mus]) / (s1 * s1)
+
+
+def norm_sq_1d_with_derivative(z: float) -> tuple[float, float]:
+    """(Σμ²/(Σμ)², its derivative d/dz), with dμ_k/dz = -(z - b_k)/h² · μ_k."""
+    mus = _chain(z)
     s1 = s2 = d1 = d2 = 0.0
-    for b in CENTERS:
-        m = math.exp(-(z - b) * (z - b) * _INV_2H2)
-        dm = -(z - b) * 2.0 * _INV_2H2 * m
+    for b, m in zip(CENTERS, mus):
+        dm = -(z - b) * 2.0 * _C * m
         s1 += m
         s2 += m * m
         d1 += dm
         d2 += 2.0 * m * dm
     inv = 1.0 / s1
-    n = s2 * inv * inv
-    return n, (d2 * s1 - 2.0 * s2 * d1) * inv * inv * inv
+    return s2 * inv * inv, (d2 * s1 - 2.0 * s2 * d1) * inv * inv * inv
 
 
 def xi_norm_sq(zs) -> float:
     """||ξ(z)||² of the full 7^n rule grid by the product formula."""
     out = 1.0
     for z in zs:
-        out *= norm_sq_1d(z)[0]
+        out *= norm_sq_1d(z)
     return out
 
 

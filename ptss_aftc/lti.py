@@ -157,22 +157,46 @@ class DiscreteLti:
             ca = ca @ self._a
             rows.append((ca.copy(), cu))
         self._rows = rows
-        self.x = np.zeros(n)
+        # The per-sample recursion runs on plain floats: for n <= 5, Python arithmetic
+        # is several times faster than numpy's per-call overhead.
+        self._ad_rows = [list(map(float, r)) for r in self._ad]
+        self._bd_list = list(map(float, self._bd))
+        self._out_rows = [(list(map(float, ca)), float(cu)) for ca, cu in rows]
+        self.x: list[float] = [0.0] * n
 
     def reset(self, u0: float = 0.0) -> None:
         """Start at rest, or in the steady state for a constant input u0."""
-        self.x = np.zeros(self.tf.order)
+        self.x = [0.0] * self.tf.order
         if u0 != 0.0:
-            self.x = -np.linalg.solve(self._a, self._b) * float(u0)
+            self.x = list(map(float, -np.linalg.solve(self._a, self._b) * float(u0)))
 
     def outputs(self, u: float) -> tuple[float, float, float]:
         """(y, y', y'') at the current state for the input u."""
-        return tuple(float(ca @ self.x + cu * u) for ca, cu in self._rows)
+        x = self.x
+        y, yd, ydd = (sum([c * xi for c, xi in zip(ca, x)]) + cu * u for ca, cu in self._out_rows)
+        return y, yd, ydd
 
     def step(self, u: float) -> tuple[float, float, float]:
         """Hold u for dt, advance, and return (y, y', y'') at the new instant."""
-        self.x = self._ad @ self.x + self._bd * float(u)
+        x = self.x
+        u = float(u)
+        self.x = [sum([a * xi for a, xi in zip(row, x)]) + b * u
+                  for row, b in zip(self._ad_rows, self._bd_list)]
         return self.outputs(u)
+
+    def held_output_maps(self, taus) -> list[tuple[list[float], float]]:
+        """For each τ in ``taus`` (0 <= τ <= dt), (C Φ(τ), C Γ(τ) + D): the output τ
+        after the current instant is C Φ(τ) x + (C Γ(τ) + D) u for the input u held."""
+        n = self.tf.order
+        maps = []
+        for tau in taus:
+            m = np.zeros((n + 1, n + 1))
+            m[:n, :n] = self._a * tau
+            m[:n, n] = self._b * tau
+            em = expm(m)
+            maps.append((list(map(float, self._c @ em[:n, :n])),
+                         float(self._c @ em[:n, n]) + self._d))
+        return maps
 
     def freqresp(self, omega) -> np.ndarray:
         """Frequency response of the sampled system from u[k] to the y that step(u[k])
@@ -210,14 +234,20 @@ class LtiObserver(DiscreteLti):
         e_n = np.zeros(n)
         e_n[-1] = 1.0
         self._gain = p_ad @ np.linalg.solve(obs, e_n)
+        self._gain_list = list(map(float, self._gain))
+        self._c_gain = float(self._c @ self._gain)
+        self._ca_gain = float(self._c @ self._a @ self._gain)
         self.bandwidth = float(bandwidth)
 
     def correct_and_step(self, u: float, y_meas: float) -> tuple[float, float, float]:
         """Inject the output error at the current instant, advance holding u, and
         return (y, y', y'') of the corrected model at the new instant."""
-        innovation = float(y_meas) - float(self._c @ self.x)
-        self.x = self._ad @ self.x + self._bd * float(u) + self._gain * innovation
+        innovation = float(y_meas) - self.outputs(0.0)[0]
+        u = float(u)
+        x = self.x
+        self.x = [sum([a * xi for a, xi in zip(row, x)]) + b * u + g * innovation
+                  for row, b, g in zip(self._ad_rows, self._bd_list, self._gain_list)]
         y, yd, ydd = self.outputs(u)
         # The injection moves the state too: its rate (gain·innovation/dt) adds to y'.
-        rate = self._gain * (innovation / self.dt)
-        return y, yd + float(self._c @ rate), ydd + float(self._c @ self._a @ rate)
+        rate = innovation / self.dt
+        return y, yd + self._c_gain * rate, ydd + self._ca_gain * rate

@@ -23,6 +23,7 @@ class Actuator:
         if not self.tf.is_stable():
             raise ValueError(f'actuator model {num}/{den} is unstable: poles {self.tf.poles()}')
         self._sys: DiscreteLti | None = None
+        self._maps: list[tuple[list[float], float]] = []
         self.theta_a = 0.0
         self.omega_a = 0.0
 
@@ -39,15 +40,28 @@ class Actuator:
             self._sys.reset()
         self.theta_a = self.omega_a = 0.0
 
-    def step(self, theta_d: float, dt: float) -> tuple[float, float]:
-        """Advance dt holding θd (rad); return (θa, ωa) in rad, rad/s."""
-        if self.fixed_shaft:
-            return 0.0, 0.0
-        if self._sys is None or abs(self._sys.dt - dt) > 1e-12 * dt:
+    def _system(self, dt: float, points: int) -> DiscreteLti:
+        if self._sys is None or abs(self._sys.dt - dt) > 1e-12 * dt or len(self._maps) != points:
             x = None if self._sys is None else self._sys.x
             self._sys = DiscreteLti(self.tf, dt)
             if x is not None:
                 self._sys.x = x
-        y, yd, _ = self._sys.step(theta_d)
+            self._maps = self._sys.held_output_maps(
+                [dt * j / (points - 1) for j in range(points)] if points > 1 else [])
+        return self._sys
+
+    def step(self, theta_d: float, dt: float) -> tuple[float, float]:
+        """Advance dt holding θd (rad); return (θa, ωa) in rad, rad/s."""
+        return self.advance(theta_d, dt, 0)[1:]
+
+    def advance(self, theta_d: float, dt: float, points: int) -> tuple[list[float], float, float]:
+        """Advance dt holding θd; return θa at ``points`` instants evenly spaced over
+        [t, t + dt] (exact, for an integrator's stages), and (θa, ωa) at t + dt."""
+        if self.fixed_shaft:
+            return [0.0] * points, 0.0, 0.0
+        sys = self._system(dt, points)
+        x, u = sys.x, float(theta_d)
+        path = [sum([c * xi for c, xi in zip(row, x)]) + g * u for row, g in self._maps]
+        y, yd, _ = sys.step(u)
         self.theta_a, self.omega_a = y, yd
-        return y, yd
+        return path, y, yd

@@ -1,9 +1,9 @@
 """Closed-loop runs without ROS: any controller × scenario, and the paper's tables.
 
 The loop is the one the ROS graph runs (simulator_node + controller_node in lockstep):
-at sample k the controller reads the measurement taken at t_k, its voltage is held
-over [t_k, t_k+1) (or, with ``delay_samples`` = d, over [t_k+d, t_k+d+1)), and the
-plant advances one control period. ``paper_batch --paper`` (``make paper-batch``)
+at sample k the controller reads the measurement taken at t_k and the command θd(t_k),
+its voltage is held over [t_k, t_k+1) (or, with ``delay_samples`` = d, over
+[t_k+d, t_k+d+1)), and the plant advances one control period holding both. ``paper_batch --paper`` (``make paper-batch``)
 prints Table 2 beside the paper's numbers, the static and gradient experiments, the
 adaptation ablation and the robustness checks.
 """
@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from ptss_aftc.aftc import PRESETS
 from ptss_aftc.control_input import INTERNAL_LABELS, ControlInput
 from ptss_aftc.controllers import CONTROLLERS, make_controller
 from ptss_aftc.metrics import TrackingMetrics, extra_torque_removed, tracking_metrics
@@ -102,7 +103,7 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
         for key, value in controller.internals().items():
             if key in internals:
                 internals[key][k] = value
-        meas = plant.step(u, scenario.theta_d, dt)
+        meas = plant.step(u, float(theta_d[k]), dt)
     return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t, xd,
                      out['torque'], out['torque_true'], out['voltage'], theta_d, out['theta_a'],
                      internals)
@@ -173,11 +174,14 @@ def paper_tables(duration: float | None = None, progress=None) -> str:
         lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
 
     lines += ['', '### Ablation: AFTC default preset, adaptation on vs frozen (eF, N·m)', '',
-              '| experiment | adaptive (λ̂1, λ̂2, T̂c) | frozen at λ10, λ20, T̂c = 0 |', '|---|---|---|']
+              '| experiment | adaptive (λ̂1, λ̂2, T̂c) | λ̂1, λ̂2 adaptive, no friction estimate (D7 off) '
+              '| all frozen at λ10, λ20, T̂c = 0 |', '|---|---|---|---|']
+    no_d7 = replace(PRESETS['default'], friction_rate=0.0)
     for sc in ('extra_torque', 'static_1hz', 'static_6hz', 'gradient'):
         on = go(f'ablation {sc}', 'aftc', sc).metrics.eF
+        lam_only = go(f'ablation {sc} without D7', 'aftc', sc, aftc_gains=no_d7).metrics.eF
         off = go(f'ablation {sc} frozen', 'aftc', sc, adapt=False).metrics.eF
-        lines.append(f'| {sc} | {_fmt(on)} | {_fmt(off)} |')
+        lines.append(f'| {sc} | {_fmt(on)} | {_fmt(lam_only)} | {_fmt(off)} |')
 
     lines += ['', '### Robustness of the default AFTC in the extra-torque experiment', '',
               '| condition | eF (N·m) | removed | eF of the noise-free torque |', '|---|---|---|---|']

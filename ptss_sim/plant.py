@@ -22,8 +22,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Callable
-
 import numpy as np
 
 from .actuator import Actuator
@@ -125,16 +123,18 @@ class ElsPlant:
         return Measurement(self.t, reading, enc, omega, self.actuator.theta_a,
                            self.actuator.omega_a, tl, self.omega_m)
 
-    def step(self, volts: float, theta_d: float | Callable[[float], float], dt: float) -> Measurement:
-        """Hold ``volts`` (clipped to ±voltage_limit) for dt seconds while the actuator
-        follows θd (a value held over dt, or a function of time evaluated at each
-        sub-step's midpoint); return the measurement at the end.
+    def step(self, volts: float, theta_d: float, dt: float) -> Measurement:
+        """Hold ``volts`` (clipped to ±voltage_limit) and the actuator command θd (rad)
+        for dt seconds, as the DA card and a sampled command do; return the
+        measurement at the end.
 
         Raises:
-            PlantError: non-finite voltage or dt <= 0.
+            PlantError: non-finite voltage or command, or dt <= 0.
         """
         if not math.isfinite(volts):
             raise PlantError(f'voltage must be finite, got {volts!r}')
+        if not math.isfinite(theta_d):
+            raise PlantError(f'actuator command must be finite, got {theta_d!r}')
         if not (math.isfinite(dt) and dt > 0.0):
             raise PlantError(f'time step dt must be a finite number > 0 s, got {dt!r}')
         p = self.p
@@ -142,24 +142,30 @@ class ElsPlant:
         n = max(1, int(math.ceil(dt / p.substep - 1e-9)))
         h = dt / n
         tm = p.Km * u + p.disturbance
-        ks, jm, bm, fr = p.Ks, p.Jm, p.Bm, p.friction
-        act = self.actuator
+        ks, jm, bm = p.Ks, p.Jm, p.Bm
+        tc, dts, ws, eps = (p.friction.Tc, p.friction.Ts - p.friction.Tc,
+                            p.friction.omega_s, p.friction.epsilon)
+        exp, tanh = math.exp, math.tanh
+        # θa at every RK4 stage instant (sub-step ends and midpoints), exact.
+        path, _, _ = self.actuator.advance(theta_d, dt, 2 * n + 1)
         th, om = self.theta_m, self.omega_m
 
         def accel(theta_m: float, omega_m: float, theta_a: float) -> float:
-            return (tm - bm * omega_m - ks * (theta_m - theta_a) - fr.torque(omega_m)) / jm
+            w = omega_m / ws
+            friction = (tc + dts * exp(-w * w)) * tanh(omega_m / eps)
+            return (tm - bm * omega_m - ks * (theta_m - theta_a) - friction) / jm
 
+        half = 0.5 * h
         for i in range(n):
-            t0 = self.t + i * h
-            a0, w0 = act.theta_a, act.omega_a
-            cmd = theta_d(t0 + 0.5 * h) if callable(theta_d) else theta_d
-            a1, w1 = act.step(cmd, h)
-            am = 0.5 * (a0 + a1) + h * (w0 - w1) / 8.0  # cubic Hermite at the midpoint
-            k1t, k1w = om, accel(th, om, a0)
-            k2t, k2w = om + 0.5 * h * k1w, accel(th + 0.5 * h * k1t, om + 0.5 * h * k1w, am)
-            k3t, k3w = om + 0.5 * h * k2w, accel(th + 0.5 * h * k2t, om + 0.5 * h * k2w, am)
-            k4t, k4w = om + h * k3w, accel(th + h * k3t, om + h * k3w, a1)
-            th += h * (k1t + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0
+            a0, am, a1 = path[2 * i], path[2 * i + 1], path[2 * i + 2]
+            k1w = accel(th, om, a0)
+            k2t = om + half * k1w
+            k2w = accel(th + half * om, k2t, am)
+            k3t = om + half * k2w
+            k3w = accel(th + half * k2t, k3t, am)
+            k4t = om + h * k3w
+            k4w = accel(th + h * k3t, k4t, a1)
+            th += h * (om + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0
             om += h * (k1w + 2.0 * k2w + 2.0 * k3w + k4w) / 6.0
         self.theta_m, self.omega_m = th, om
         self.t += dt

@@ -46,9 +46,10 @@ def test_product_formula_equals_brute_force_grid(n):
 
 def test_norm_derivative_matches_finite_difference():
     for z in np.linspace(-2.9, 2.9, 23):
-        _, d = fuzzy.norm_sq_1d(z)
+        n, d = fuzzy.norm_sq_1d_with_derivative(z)
+        assert n == pytest.approx(fuzzy.norm_sq_1d(z), rel=1e-12)
         h = 1e-6
-        fd = (fuzzy.norm_sq_1d(z + h)[0] - fuzzy.norm_sq_1d(z - h)[0]) / (2 * h)
+        fd = (fuzzy.norm_sq_1d(z + h) - fuzzy.norm_sq_1d(z - h)) / (2 * h)
         assert d == pytest.approx(fd, rel=1e-5, abs=1e-8)
 
 
@@ -61,3 +62,9 @@ def test_scale_maps_span_onto_universe_and_clips():
 def test_width_gives_half_membership_halfway():
     assert math.exp(-0.25 / (2 * fuzzy.H ** 2)) == pytest.approx(0.5)
     assert fuzzy.H == pytest.approx(0.4247, abs=1e-4)
+
+
+def test_recursive_memberships_equal_direct_gaussians():
+    for z in np.linspace(-3.0, 3.0, 61):
+        direct = [math.exp(-(z - b) ** 2 / (2 * fuzzy.H ** 2)) for b in fuzzy.CENTERS]
+        assert fuzzy._chain(z) == pytest.approx(direct, rel=1e-12, abs=1e-300)

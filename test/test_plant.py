@@ -22,7 +22,7 @@ def test_open_loop_extra_torque_within_10_percent_of_paper():
     tl = np.empty(n)
     for k in range(n):
         tl[k] = plant.measurement.torque
-        plant.step(0.0, sc.theta_d, DT)
+        plant.step(0.0, float(sc.theta_d(k * DT)), DT)
     ef = tracking_metrics(t, tl, sc.period).eF
     assert ef == pytest.approx(12.461, rel=0.10)
 
