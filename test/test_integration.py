@@ -42,7 +42,10 @@ from ptss_aftc.metrics import tracking_metrics  # noqa: E402
 from ptss_aftc.parameters import ControllerConfig  # noqa: E402
 from ptss_aftc.scenario_driver import ScenarioDriver  # noqa: E402
 from ptss_aftc.scenarios import K_TG, Sine, get_scenario  # noqa: E402
+from ptss_aftc.controllers import make_controller  # noqa: E402
+from ptss_sim.batch import simulate  # noqa: E402
 from ptss_sim.parameters import plant_from_values  # noqa: E402
+from ptss_sim.plant import PlantParams  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m, the simulated sensor's quantization
@@ -80,8 +83,16 @@ def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb():
     assert abs(run.metrics.eM - ref.eM) <= TORQUE_LSB
     # The samples on els/joint_states are the ones the controller acted on.
     assert np.array_equal(run.torque, run.internals['x1'])
-    print(f'lockstep: {run.sim_per_wall:.2f} sim-s per wall-s; eF ROS {run.metrics.eF:.4f} '
-          f'batch {ref.eF:.4f} N·m')
+    # The core's batch runner feeds θd to the plant as a function of time (sub-step
+    # midpoints) where the graph holds θd(s + T): a half-sample shift of the command.
+    # Open loop that moves θa by at most |G|·A·ω·T/2 ≈ 7e-4 rad, Ks·7e-4 ≈ 1.4 N·m;
+    # the loop leaves at most 15 % of actuator-induced torque (test_batch's 85 %
+    # removal), so the eF differ by <= 0.21 N·m.
+    core = simulate(make_controller('aftc'), scenario, seed=7,
+                    plant_params=PlantParams(torque_noise_std=0.2), analytic_xd_dot=False)
+    assert abs(run.metrics.eF - core.metrics.eF) <= 0.25
+    print(f'lockstep: {run.sim_per_wall:.2f} sim-s per wall-s; eF ROS {run.metrics.eF:.4f}, '
+          f'batch loop {ref.eF:.4f}, core batch {core.metrics.eF:.4f} N·m')
 
 
 def test_lockstep_gradient_mode_tracks_ktg_times_theta_d():
