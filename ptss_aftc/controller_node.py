@@ -144,12 +144,13 @@ class ControllerNode(Node):
             self._controller = retune(self._controller, self._config, self._pending)
             self._config, self._pending = self._pending, None
         cfg = self._config
+        now_ns = self.get_clock().now().nanoseconds
         self.ticks += 1
+        if self._window_start_ns is None:  # the loop-rate window opens at the first tick
+            self._window_start_ns, self._window = now_ns, (1, 0, 0, 0, 0)
         sample = self._sample
         u = 0.0
-        age = math.inf
-        if sample is not None:
-            age = (self.get_clock().now().nanoseconds - sample[0]) * 1e-9
+        age = math.inf if sample is None else (now_ns - sample[0]) * 1e-9
         if abs(age) > cfg.sample_timeout:
             self.stale_ticks += 1
         else:
@@ -177,7 +178,7 @@ class ControllerNode(Node):
         counts = (self.ticks, self.stale_ticks, self.rejected_ticks, self.saturated_ticks,
                   self.bad_messages)
         d = [c - w for c, w in zip(counts, self._window)]
-        span = (now_ns - self._window_start_ns) * 1e-9 if self._window_start_ns else 0.0
+        span = (now_ns - self._window_start_ns) * 1e-9 if self._window_start_ns is not None else 0.0
         self._window, self._window_start_ns = counts, now_ns
         if d[1] or d[2] or d[4]:
             self.get_logger().warning(

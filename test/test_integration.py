@@ -32,6 +32,7 @@ from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
@@ -122,10 +123,17 @@ def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reas
     scenario = get_scenario('extra_torque').with_duration(1.0)
     with LockstepGraph(scenario) as graph:
         tuner = graph.add_node(Node('tuner', context=graph.context))
+        diagnostics = []
+        tuner.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
         client = AsyncParameterClient(tuner, 'aftc_controller')
         assert client.wait_for_services(5.0)
         graph.start()
-        graph.run(400)
+        graph.run(1100)
+        # /diagnostics at 2 Hz of node (here simulated) time, loop rate in that time.
+        assert graph.spin_until(lambda: diagnostics, 2.0)
+        values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+        assert abs(float(values['loop_rate_hz']) - 2000.0) <= 2.0
+        assert values['stale_ticks'] == '0' and 'lambda1_hat' in values
         lam_before = graph.controller.core.internals()['lambda1_hat']
 
         # A gains-only change is swapped in at the next tick and keeps λ̂.
