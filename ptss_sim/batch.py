@@ -1,9 +1,8 @@
 """Closed-loop runs without ROS: any controller × scenario, and the paper's tables.
 
-The loop is the one the ROS graph runs (simulator_node + controller_node in lockstep):
-at sample k the controller reads the measurement taken at t_k and the command θd(t_k),
-its voltage is held over [t_k, t_k+1) (or, with ``delay_samples`` = d, over
-[t_k+d, t_k+d+1)), and the plant advances one control period holding both. ``paper_batch --paper`` (``make paper-batch``)
+The loop is the one the ROS graph runs (simulator_node + controller_node in lockstep),
+with the same sample timing (see ``simulate``), so the two give the same numbers;
+``delay_samples`` = d holds each voltage over [t_k+d, t_k+d+1) instead. ``paper_batch --paper`` (``make paper-batch``)
 prints Table 2 beside the paper's numbers, the static and gradient experiments, the
 adaptation ablation and the robustness checks.
 """
@@ -68,8 +67,14 @@ def actuator_for(scenario: Scenario) -> Actuator:
 
 def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = PlantParams(),
              actuator: Actuator | None = None, seed: int | None = 0, rate_hz: float = 2000.0,
-             delay_samples: int = 0, analytic_xd_dot: bool = True) -> RunResult:
+             delay_samples: int = 0, analytic_xd_dot: bool = False) -> RunResult:
     """Run ``controller`` (any object with ``step(ControlInput, dt)``) on the plant.
+
+    Sample timing is the lockstep ROS graph's (ptss_aftc/graph.py), so the two give
+    the same numbers: tick k at s_k = k·T reads the sample taken at s_k with xd(s_k)
+    and θd(s_k) (both 0 at k = 0, before the first set-point arrives); the plant then
+    holds the tick's voltage and θd(s_k + T) over [s_k, s_k + T]. xd' is the
+    controller's own filtered derivative, as on a topic, unless ``analytic_xd_dot``.
 
     Raises:
         ValueError: delay_samples < 0 or rate_hz <= 0.
@@ -83,10 +88,11 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
     plant = ElsPlant(plant_params, actuator if actuator is not None else actuator_for(scenario),
                      seed=seed)
     controller.reset()
-    t = np.arange(n) * dt
+    t = np.arange(n + 1) * dt
     theta_d = np.asarray(scenario.theta_d(t), dtype=float)
     xd = np.asarray(scenario.xd(t), dtype=float)
     xd_dot = np.asarray(scenario.xd_dot(t), dtype=float)
+    theta_d[0] = xd[0] = xd_dot[0] = 0.0
     out = {k: np.zeros(n) for k in ('torque', 'torque_true', 'voltage', 'theta_a')}
     internals = {k: np.zeros(n) for k in INTERNAL_LABELS}
     queue: deque[float] = deque([0.0] * delay_samples)
@@ -103,10 +109,10 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
         for key, value in controller.internals().items():
             if key in internals:
                 internals[key][k] = value
-        meas = plant.step(u, float(theta_d[k]), dt)
-    return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t, xd,
-                     out['torque'], out['torque_true'], out['voltage'], theta_d, out['theta_a'],
-                     internals)
+        meas = plant.step(u, float(theta_d[k + 1]), dt)
+    return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
+                     xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
+                     out['theta_a'], internals)
 
 
 def run(controller: str, scenario: str, *, noise: float = 0.0, delay_samples: int = 0,
