@@ -23,6 +23,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'aftc_controller = ptss_aftc.controller_node:main',
+            'els_simulator = ptss_sim.simulator_node:main',
+            'bag_report = ptss_aftc.report:main',
             'paper_batch = ptss_sim.batch:main',
         ],
     },
