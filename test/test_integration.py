@@ -231,31 +231,41 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     rclpy.init(context=ctx)
     try:
         scenario = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
-        driver = ScenarioDriver(scenario, context=ctx)
         listener = Node('listener', context=ctx)
         samples, volts = [], []
         listener.create_subscription(
             JointState, ELS_JOINT_STATES,
-            lambda m: samples.append((driver.get_clock().now().nanoseconds, m.effort[0])),
+            lambda m: samples.append((listener.get_clock().now().nanoseconds, m.effort[0])),
             SUBSCRIBER_QOS)
         listener.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
                                      SUBSCRIBER_QOS)
         executor = EventsExecutor(context=ctx)
-        executor.add_node(driver)
         executor.add_node(listener)
-        deadline = time.monotonic() + 20.0
-        while time.monotonic() < deadline and (driver.start_ns is None or driver.scenario_time < 3.0):
-            executor.spin_once(timeout_sec=0.01)
-            assert all(p.poll() is None for p in procs), 'a node died'
-        assert driver.scenario_time >= 3.0, 'graph did not run'
+
+        def spin_until(done, timeout):
+            deadline = time.monotonic() + timeout
+            while not done() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+                assert all(p.poll() is None for p in procs), 'a node died'
+            return done()
+
+        # Start-up of two Python processes takes seconds on a loaded machine.
+        assert spin_until(lambda: samples and volts, 30.0), 'nodes did not come up'
+        driver = ScenarioDriver(scenario, context=ctx)
+        executor.add_node(driver)
+        assert spin_until(lambda: driver.start_ns is not None and driver.scenario_time >= 3.0, 20.0)
+        samples = [s for s in samples if s[0] >= driver.start_ns]
         t = (np.array([s[0] for s in samples]) - driver.start_ns) * 1e-9
         torque = np.array([s[1] for s in samples])
         assert len(volts) > 1000 and all(math.isfinite(v) for v in volts)
         final = t > 1.5
+        assert np.count_nonzero(final) > 100, (len(samples), t[:1], t[-1:])
         err = torque[final] - scenario.xd(t[final])
         # Receive-time stamping adds up to a few ms of lag (20·2π·0.005 ≈ 0.6 N·m);
         # tracking means the error stays well under the 20 N·m amplitude.
-        assert np.sqrt(np.mean(err ** 2)) < 0.1 * 20.0
+        rms = np.sqrt(np.mean(err ** 2))
+        print(f'two processes: {len(samples) / t[-1]:.0f} samples/s heard, RMS error {rms:.3f} N·m')
+        assert rms < 0.1 * 20.0
     finally:
         rclpy.try_shutdown(context=ctx)
         for p in procs:
