@@ -84,14 +84,11 @@ def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb():
     assert abs(run.metrics.eM - ref.eM) <= TORQUE_LSB
     # The samples on els/joint_states are the ones the controller acted on.
     assert np.array_equal(run.torque, run.internals['x1'])
-    # The core's batch runner feeds θd to the plant as a function of time (sub-step
-    # midpoints) where the graph holds θd(s + T): a half-sample shift of the command.
-    # Open loop that moves θa by at most |G|·A·ω·T/2 ≈ 7e-4 rad, Ks·7e-4 ≈ 1.4 N·m;
-    # the loop leaves at most 15 % of actuator-induced torque (test_batch's 85 %
-    # removal), so the eF differ by <= 0.21 N·m.
+    # The core's batch runner models the same sample timing (ptss_sim.batch.simulate).
     core = simulate(make_controller('aftc'), scenario, seed=7,
-                    plant_params=PlantParams(torque_noise_std=0.2), analytic_xd_dot=False)
-    assert abs(run.metrics.eF - core.metrics.eF) <= 0.25
+                    plant_params=PlantParams(torque_noise_std=0.2))
+    assert np.max(np.abs(core.error - run.internals['e1'])) <= TORQUE_LSB
+    assert abs(run.metrics.eF - core.metrics.eF) <= TORQUE_LSB
     print(f'lockstep: {run.sim_per_wall:.2f} sim-s per wall-s; eF ROS {run.metrics.eF:.4f}, '
           f'batch loop {ref.eF:.4f}, core batch {core.metrics.eF:.4f} N·m')
 
