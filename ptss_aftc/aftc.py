@@ -144,6 +144,9 @@ class AftcController:
         self.adapt = adapt
         self.xd_dot_cutoff_hz = xd_dot_cutoff_hz
         self._tf = TransferFunction.from_coefficients(model.actuator_num, model.actuator_den)
+        if not self._tf.is_stable():
+            raise ValueError(f'actuator model {model.actuator_num}/{model.actuator_den} is '
+                             f'unstable (poles {self._tf.poles()}): ω̂a would diverge')
         self._estimator = self._make_estimator(1.0 / rate_hz)
         self.state = AftcState(gains.lambda10, gains.lambda20)
         self.reset()

@@ -87,3 +87,9 @@ def test_aftc_velocity_synchronization_drives_the_motor_with_the_actuator():
         u = c.step(ControlInput(0.0, 0.0, 0.0, 0.001 * k, 0.0, 0.0), 5e-4)
     assert c.internals()['omega_a_hat'] > 0.0
     assert u > 0.0
+
+
+def test_aftc_refuses_an_unstable_actuator_model():
+    from ptss_aftc.aftc import NominalModel
+    with pytest.raises(ValueError, match='unstable'):
+        AftcController(model=NominalModel(actuator_num=(1.0,), actuator_den=(1.0, -5.0)))
