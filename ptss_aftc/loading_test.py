@@ -1,0 +1,421 @@
+"""``loading_test``: play a scenario into the ELS loop, record the interface, print eM/eF.
+
+The test publishes θd on actuator/command and xd on load/torque_reference through a
+:class:`~ptss_aftc.scenario_driver.ScenarioDriver`, records every interface topic
+(``bagio.TOPIC_TYPES``) into a rosbag2 bag while it runs and, at the end, prints the
+tracking metrics of the finished bag (``report.analyze_bag``). It works against
+
+- the simulator in lockstep (``--mode lockstep``: the simulator owns /clock, this
+  process follows it with ``use_sim_time``, scenario time starts at its first tick);
+- the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock).
+
+Recording: :class:`BagTap` holds one ``raw=True`` subscription per topic and hands the
+CDR bytes from the wire to a :class:`~ptss_aftc.bagio.BagRecorder`, stamped with the
+receive time on the system wall clock (ns since the epoch, like ``ros2 bag record``
+without ``--use-sim-time``): receive order is what the report's zero-order hold of
+xd, u and the internals against each sample relies on, and sim time would stamp
+messages of one lockstep step alike. The bag also stores the scenario, the controller
+node's parameters (fetched from it with a parameter client) and the package version.
+
+Ctrl-C and SIGTERM stop the test: the driver is destroyed first (nothing more is
+published), the bag is closed cleanly, the exit status is 128 + the signal number.
+SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bagio).
+
+:func:`record_lockstep` is the same test in one process: a
+:class:`~ptss_aftc.graph.LockstepGraph` (controller, simulator, driver) plus a
+:class:`BagTap`, used by ``ptss_demo``.
+"""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from .bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
+                    TOPIC_TYPES, BagError, BagRecorder)
+from .graph import GraphError, GraphRun, LockstepGraph
+from .interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK,
+                        ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from .metrics import MetricsError
+from .report import BagAnalysis, ReportError, analyze_bag
+from .scenario_driver import ScenarioDriver
+from .scenarios import SCENARIOS, Scenario, ScenarioError, get_scenario, load_csv_scenario
+
+RECORDED_TOPICS: dict[str, str] = {k: v for k, v in TOPIC_TYPES.items() if k != METADATA_TOPIC}
+"""The topics a loading test records (interface name → type); the bag adds its own
+/loading_test/metadata."""
+
+_MESSAGE_CLASSES = {JOINT_STATE: JointState, FLOAT64: Float64,
+                    FLOAT64_MULTI_ARRAY: Float64MultiArray, DIAGNOSTIC_ARRAY: DiagnosticArray}
+# Reliable, so a reliable publisher never drops for us; deep, so a burst of a 2 kHz
+# topic waiting for the executor (0.5 s worth) is kept.
+RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+DRAIN_QUIET = 0.05
+"""Wall time (s) without a new message after which a finished test stops recording."""
+
+
+class LoadingTestError(RuntimeError):
+    """The loading test cannot run as asked; the message is one line."""
+
+
+class BagTap(Node):
+    """Raw subscriptions of :data:`RECORDED_TOPICS` feeding a BagRecorder.
+
+    Messages arriving while no bag is attached are counted in :attr:`ignored` only.
+    ``counts`` holds the messages written per interface name. ``**kwargs`` go to
+    rclpy's Node.
+    """
+
+    def __init__(self, name: str = 'loading_test', **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.bag: BagRecorder | None = None
+        self.names = {topic: self.resolve_topic_name(topic) for topic in RECORDED_TOPICS}
+        self.counts = dict.fromkeys(RECORDED_TOPICS, 0)
+        self.ignored = 0
+        self.last_message = time.monotonic()
+        self._subs = {
+            topic: self.create_subscription(_MESSAGE_CLASSES[msgtype], topic,
+                                            self._callback(topic), RECORDER_QOS, raw=True)
+            for topic, msgtype in RECORDED_TOPICS.items()}
+
+    def _callback(self, topic: str) -> Callable[[bytes], None]:
+        name = self.names[topic]
+
+        def on_message(data: bytes) -> None:
+            self.last_message = time.monotonic()
+            if self.bag is None:
+                self.ignored += 1
+                return
+            self.bag.write_raw(name, time.time_ns(), data)
+            self.counts[topic] += 1
+        return on_message
+
+    def attach(self, bag: BagRecorder) -> None:
+        """Declare every topic in ``bag`` and record into it from now on.
+
+        Raises:
+            BagError: the bag is not open.
+        """
+        for topic, msgtype in RECORDED_TOPICS.items():
+            bag.add_topic(self.names[topic], msgtype)
+        self.bag = bag
+
+    def detach(self) -> None:
+        """Stop recording (the bag stays open for its owner to close)."""
+        self.bag = None
+
+    def unmatched(self, topics: Sequence[str]) -> list[str]:
+        """Those of ``topics`` (interface names) that no publisher serves yet."""
+        return [t for t in topics if self._subs[t].get_publisher_count() == 0]
+
+
+def _json_value(value: Any) -> Any:
+    """A parameter value as finite JSON data (arrays → lists, ±inf/NaN → strings)."""
+    if isinstance(value, (str, bool, int)) or value is None:
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    if isinstance(value, bytes):
+        return list(value)
+    return [_json_value(v) for v in value]
+
+
+def fetch_parameters(node: Node, spin_until: Callable[[Callable[[], bool], float], bool],
+                     target: str, timeout: float) -> dict[str, Any]:
+    """Every parameter of node ``target`` (name → value), through a parameter client
+    on ``node``; ``spin_until(done, timeout_s)`` spins the executor ``node`` is on.
+
+    Raises:
+        LoadingTestError: the node's parameter services do not answer within ``timeout`` s.
+    """
+    client = AsyncParameterClient(node, target)
+    if not client.wait_for_services(timeout_sec=timeout):
+        raise LoadingTestError(f'controller node {target!r} not found (no parameter '
+                               f'services within {timeout:g} s); start it or pass '
+                               '--controller-node')
+    listed = client.list_parameters()
+    if not spin_until(listed.done, timeout) or listed.result() is None:
+        raise LoadingTestError(f'controller node {target!r} did not list its parameters')
+    names = sorted(listed.result().result.names)
+    got = client.get_parameters(names)
+    if not spin_until(got.done, timeout) or got.result() is None:
+        raise LoadingTestError(f'controller node {target!r} did not return its parameters')
+    return {n: _json_value(parameter_value_to_python(v))
+            for n, v in zip(names, got.result().values)}
+
+
+# --- in one process, lockstep (the demo) -------------------------------------------------
+
+@dataclass(frozen=True)
+class LockstepRecording:
+    """A loading test through the lockstep graph: what the graph's own recorder got
+    (``run``, the ticks of the scenario), the bag and its analysis, and per interface
+    topic the messages the nodes published (from their counters) and the bag holds."""
+
+    run: GraphRun
+    bag: Path
+    analysis: BagAnalysis
+    published: Mapping[str, int]
+    recorded: Mapping[str, int]
+    parameters: Mapping[str, Any]
+
+
+def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
+                    controller_params: Mapping[str, Any] | None = None,
+                    sim_params: Mapping[str, Any] | None = None, *, storage: str = 'mcap',
+                    domain_id: int | None = None, open_loop: str | os.PathLike[str] | None = None,
+                    timeout: float = 10.0) -> LockstepRecording:
+    """Run ``scenario`` through controller + simulator + driver in one process in
+    lockstep and record it into the new bag ``bag``.
+
+    The run is exactly the scenario's n = duration·rate ticks: the driver is stopped
+    after its (n − 1)-th tick, which published the set-points of the last tick, so the
+    simulator then waits (for its ``lockstep_timeout``) and the bag holds samples
+    0 … n − 1, n voltages and internals and n − 1 set-points, as many as were
+    published. ``open_loop`` is the bag of the open-loop run of the same test, for the
+    analysis' extra torque removed. Parameters as :func:`ptss_aftc.graph.run_lockstep`.
+
+    Raises:
+        ValueError: bad parameters. GraphError: the graph did not connect, stalled or
+            the recorder missed messages. BagError: the bag exists or cannot be
+            written. LoadingTestError: the controller's parameters could not be fetched.
+    """
+    with LockstepGraph(scenario, controller_params, sim_params, domain_id=domain_id) as graph:
+        tap = graph.add_node(BagTap(context=graph.context))
+        parameters = fetch_parameters(tap, graph.spin_until, graph.controller.get_name(),
+                                      timeout)
+        if not graph.spin_until(lambda: not tap.unmatched(list(RECORDED_TOPICS)), timeout):
+            raise GraphError(f'recorder not connected after {timeout} s: '
+                             f'{tap.unmatched(list(RECORDED_TOPICS))}')
+        n = int(round(scenario.duration / graph.period))
+        driver, sim, ctl = graph.driver, graph.simulator, graph.controller
+        with BagRecorder(bag, storage=storage, scenario=scenario, parameters=parameters) as rec:
+            tap.attach(rec)
+            graph.start(timeout)
+            # One executor callback per spin_once: the check runs right after the driver's
+            # tick n - 2, and its next tick needs a /clock that needs this tick's command.
+            limit = 10.0 + 0.005 * n
+            if not graph.spin_until(lambda: driver.ticks >= n - 1, limit):
+                raise GraphError(f'lockstep run stalled: driver at tick {driver.ticks} of '
+                                 f'{n - 1} after {limit:.1f} s')
+            for timer in driver.timers:
+                timer.cancel()
+            graph.run(n - len(graph.recorder.internals))
+            published = {ELS_JOINT_STATES: sim.steps + 1, ACTUATOR_JOINT_STATES: sim.steps + 1,
+                         MOTOR_VOLTAGE: ctl.ticks, AFTC_INTERNAL: ctl.ticks,
+                         ACTUATOR_COMMAND: driver.ticks, TORQUE_REFERENCE: driver.ticks}
+            got_all = graph.spin_until(
+                lambda: all(tap.counts[t] >= k for t, k in published.items()), 0.5)
+            graph.spin_until(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 0.5)
+            tap.detach()
+            if not got_all:
+                raise GraphError('the recorder missed messages: ' + ', '.join(
+                    f'{t} {tap.counts[t]} of {k}' for t, k in published.items()
+                    if tap.counts[t] < k))
+        run = graph.result(n)
+    analysis = analyze_bag(bag, open_loop=open_loop)
+    return LockstepRecording(run, Path(bag), analysis, published, dict(tap.counts), parameters)
+
+
+# --- the executable -----------------------------------------------------------------------
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage block
+        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog='loading_test', description='Play a loading-test scenario into the ELS '
+                'loop (simulator or rig), record the interface topics into a rosbag2 bag and '
+                'print eM, eF and RMS of the torque error.')
+    p.add_argument('scenario', nargs='?', metavar='SCENARIO',
+                   help=f'built-in scenario: {", ".join(sorted(SCENARIOS))}')
+    p.add_argument('--csv', metavar='FILE', help='scenario from a CSV with columns t, theta_d, '
+                   'xd (s, rad, N·m), instead of SCENARIO')
+    p.add_argument('--period', type=float, metavar='S', help='period t_p of eF (s); required '
+                   'with --csv, default for a built-in scenario: its own')
+    p.add_argument('--duration', type=float, metavar='S', help='test duration (s, at least two '
+                   'periods); default: the scenario\'s')
+    p.add_argument('--bag', metavar='PATH', help='new bag directory (default: '
+                   'loading_test_<scenario>_<date-time>)')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime',
+                   help='lockstep: follow the simulator\'s /clock (use_sim_time); realtime: '
+                   'wall clock, for the real-time simulator or a rig (default)')
+    p.add_argument('--controller-node', default='aftc_controller', metavar='NAME',
+                   help='node whose parameters are stored in the bag (default: %(default)s)')
+    p.add_argument('--wait', type=float, default=10.0, metavar='S',
+                   help='wall time to wait for the controller, the sensors and /clock '
+                   '(default: %(default)s s)')
+    return p
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario the arguments ask for.
+
+    Raises:
+        ScenarioError: neither or both of SCENARIO and --csv, unknown name, bad file,
+            period or duration.
+    """
+    if (args.scenario is None) == (args.csv is None):
+        raise ScenarioError('give exactly one of SCENARIO or --csv FILE')
+    if args.period is not None and not (math.isfinite(args.period) and args.period > 0.0):
+        raise ScenarioError(f'--period must be a finite number > 0 s, got {args.period!r}')
+    if args.csv is not None:
+        if args.period is None:
+            raise ScenarioError('--csv needs --period S (the t_p of eF)')
+        if not Path(args.csv).is_file():
+            raise ScenarioError(f'no CSV file {args.csv}')
+        scenario = load_csv_scenario(args.csv, args.period)
+    else:
+        scenario = get_scenario(args.scenario)
+        if args.period is not None:
+            scenario = replace(scenario, period=args.period)
+    if args.duration is not None:
+        scenario = scenario.with_duration(args.duration)
+    return scenario
+
+
+class _Stop:
+    """Turns SIGINT and SIGTERM into a flag the spin loop checks."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signum = signum
+
+
+def _spin_until(executor: EventsExecutor, stop: _Stop, done: Callable[[], bool],
+                timeout: float) -> bool:
+    """Spin until ``done()`` (True), ``timeout`` s or a stop signal (False)."""
+    deadline = time.monotonic() + timeout
+    while not done():
+        if stop.signum is not None or time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.02)
+    return True
+
+
+def _print_metrics(analysis: BagAnalysis, rec: BagRecorder) -> None:
+    m = analysis.metrics
+    print(f'loading_test: {analysis.scenario_name}: eM = {m.eM:.3f} N·m, eF = {m.eF:.3f} N·m '
+          f'(last two periods of {analysis.period:g} s), RMS = {m.rms:.3f} N·m over '
+          f'{m.samples} samples; bag {rec.path} ({rec.message_count} messages)', flush=True)
+
+
+def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
+         stop: _Stop) -> int:
+    lockstep = args.mode == 'lockstep'
+    context = Context()
+    rclpy.init(args=ros_args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    executor = EventsExecutor(context=context)
+    sim_time = [Parameter('use_sim_time', value=True)] if lockstep else []
+    tap = BagTap(context=context, parameter_overrides=sim_time)
+    executor.add_node(tap)
+    driver: ScenarioDriver | None = None
+    try:
+        def spin(done: Callable[[], bool], timeout: float) -> bool:
+            return _spin_until(executor, stop, done, timeout)
+
+        parameters = fetch_parameters(tap, spin, args.controller_node, args.wait)
+        if stop.signum is None and not spin(lambda: not tap.unmatched([ELS_JOINT_STATES]),
+                                            args.wait):
+            if stop.signum is None:
+                raise LoadingTestError(f'no publisher on {tap.names[ELS_JOINT_STATES]} within '
+                                       f'{args.wait:g} s: is the simulator or the rig running?')
+        rate = float(parameters.get('rate_hz', 2000.0))
+        with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
+                         parameters=parameters) as rec:
+            tap.attach(rec)
+            driver = ScenarioDriver(scenario, rate, context=context,
+                                    parameter_overrides=sim_time)
+            executor.add_node(driver)
+            print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
+                  f'{args.mode}) into {bag_path}', flush=True)
+            if lockstep and not spin(lambda: driver.start_ns is not None, args.wait):
+                if stop.signum is None:
+                    raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
+                                           'simulator running with lockstep: true?')
+            spin(lambda: driver.done, scenario.duration * 100.0 + args.wait)
+            executor.remove_node(driver)
+            driver.destroy_node()
+            driver = None
+            spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
+            tap.detach()
+        if stop.signum is not None:
+            print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
+                  f'closed with {rec.message_count} messages', file=sys.stderr)
+            return 128 + stop.signum
+        _print_metrics(analyze_bag(bag_path), rec)
+        return 0
+    finally:
+        if driver is not None:
+            driver.destroy_node()
+        tap.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``loading_test`` command. Exit status: 0 done, 1 the test failed (no
+    controller, no sensors, no /clock, a bag or metric error), 2 bad arguments,
+    128 + N stopped by signal N (SIGINT, SIGTERM)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser().parse_args(remove_ros_args(['loading_test', *argv])[1:])
+    if not (math.isfinite(args.wait) and args.wait > 0.0):
+        print(f'loading_test: error: --wait must be a finite number > 0 s, got {args.wait!r}',
+              file=sys.stderr)
+        return 2
+    try:
+        scenario = _scenario(args)
+    except ScenarioError as exc:
+        print(f'loading_test: error: {exc}', file=sys.stderr)
+        return 2
+    bag_path = Path(args.bag or f'loading_test_{Path(scenario.name).name.replace(":", "_")}_'
+                    f'{time.strftime("%Y%m%d_%H%M%S")}')
+    if bag_path.exists():
+        print(f'loading_test: error: {bag_path} exists already; not overwriting',
+              file=sys.stderr)
+        return 2
+    stop = _Stop()
+    try:
+        return _run(args, scenario, bag_path, ['loading_test', *argv], stop)
+    except (LoadingTestError, BagError, ReportError, MetricsError) as exc:
+        if stop.signum is not None:  # a wait cut short by the signal
+            print(f'loading_test: stopped by {signal.Signals(stop.signum).name} before '
+                  'recording', file=sys.stderr)
+            return 128 + stop.signum
+        print(f'loading_test: error: {exc}', file=sys.stderr)
+        return 1
+    except ExternalShutdownException:
+        print('loading_test: error: the ROS context was shut down', file=sys.stderr)
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
