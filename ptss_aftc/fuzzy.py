@@ -35,6 +35,7 @@ def scale(value: float, span: float) -> float:
 
 _C = _INV_2H2
 _Q = math.exp(-_C)  # μ_k / μ_{k-1} = r · q^(2k-1) for unit-spaced centres
+_Q2 = _Q * _Q
 
 
 def _chain(z: float) -> list[float]:
@@ -46,16 +47,28 @@ def _chain(z: float) -> list[float]:
     out = [m]
     for _ in range(6):
         m *= step
-        step *= _Q * _Q
+        step *= _Q2
         out.append(m)
     return out
 
 
 def norm_sq_1d(z: float) -> float:
-    """Σμ²/(Σμ)² for one input: the factor of the product formula."""
-    mus = _chain(z)
-    s1 = sum(mus)
-    return sum([m * m for m in mus]) / (s1 * s1)
+    """Σμ²/(Σμ)² for one input: the factor of the product formula.
+
+    The recursion of :func:`_chain`, summed as it goes instead of building the list
+    (the AFTC calls this five times a tick); the sums run in the same order, so the
+    result is bit-identical to summing ``_chain(z)``.
+    """
+    d = z - CENTERS[0]
+    m = math.exp(-_C * d * d)
+    step = math.exp(2.0 * _C * d) * _Q
+    s1, s2 = m, m * m
+    for _ in range(6):
+        m *= step
+        step *= _Q2
+        s1 += m
+        s2 += m * m
+    return s2 / (s1 * s1)
 
 
 def norm_sq_1d_with_derivative(z: float) -> tuple[float, float]:

@@ -68,3 +68,10 @@ def test_recursive_memberships_equal_direct_gaussians():
     for z in np.linspace(-3.0, 3.0, 61):
         direct = [math.exp(-(z - b) ** 2 / (2 * fuzzy.H ** 2)) for b in fuzzy.CENTERS]
         assert fuzzy._chain(z) == pytest.approx(direct, rel=1e-12, abs=1e-300)
+
+
+def test_norm_factor_equals_direct_gaussian_sums_across_the_universe():
+    for z in np.linspace(-3.0, 3.0, 121):
+        mu = [math.exp(-(z - b) ** 2 / (2 * fuzzy.H ** 2)) for b in fuzzy.CENTERS]
+        assert fuzzy.norm_sq_1d(z) == pytest.approx(
+            sum(m * m for m in mu) / sum(mu) ** 2, rel=1e-12)
