@@ -14,6 +14,7 @@ Pure numpy; no ROS.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from operator import mul
 
 import numpy as np
 
@@ -158,7 +159,8 @@ class DiscreteLti:
             rows.append((ca.copy(), cu))
         self._rows = rows
         # The per-sample recursion runs on plain floats: for n <= 5, Python arithmetic
-        # is several times faster than numpy's per-call overhead.
+        # is several times faster than numpy's per-call overhead. Dot products are
+        # sum(map(mul, row, x)): left to right, as sum([...]) would, without the list.
         self._ad_rows = [list(map(float, r)) for r in self._ad]
         self._bd_list = list(map(float, self._bd))
         self._out_rows = [(list(map(float, ca)), float(cu)) for ca, cu in rows]
@@ -173,15 +175,15 @@ class DiscreteLti:
     def outputs(self, u: float) -> tuple[float, float, float]:
         """(y, y', y'') at the current state for the input u."""
         x = self.x
-        y, yd, ydd = (sum([c * xi for c, xi in zip(ca, x)]) + cu * u for ca, cu in self._out_rows)
-        return y, yd, ydd
+        (c0, u0), (c1, u1), (c2, u2) = self._out_rows
+        return (sum(map(mul, c0, x)) + u0 * u, sum(map(mul, c1, x)) + u1 * u,
+                sum(map(mul, c2, x)) + u2 * u)
 
     def step(self, u: float) -> tuple[float, float, float]:
         """Hold u for dt, advance, and return (y, y', y'') at the new instant."""
         x = self.x
         u = float(u)
-        self.x = [sum([a * xi for a, xi in zip(row, x)]) + b * u
-                  for row, b in zip(self._ad_rows, self._bd_list)]
+        self.x = [sum(map(mul, row, x)) + b * u for row, b in zip(self._ad_rows, self._bd_list)]
         return self.outputs(u)
 
     def held_output_maps(self, taus) -> list[tuple[list[float], float]]:
@@ -242,10 +244,10 @@ class LtiObserver(DiscreteLti):
     def correct_and_step(self, u: float, y_meas: float) -> tuple[float, float, float]:
         """Inject the output error at the current instant, advance holding u, and
         return (y, y', y'') of the corrected model at the new instant."""
-        innovation = float(y_meas) - self.outputs(0.0)[0]
-        u = float(u)
         x = self.x
-        self.x = [sum([a * xi for a, xi in zip(row, x)]) + b * u + g * innovation
+        innovation = float(y_meas) - sum(map(mul, self._out_rows[0][0], x))  # y = C x (D = 0)
+        u = float(u)
+        self.x = [sum(map(mul, row, x)) + b * u + g * innovation
                   for row, b, g in zip(self._ad_rows, self._bd_list, self._gain_list)]
         y, yd, ydd = self.outputs(u)
         # The injection moves the state too: its rate (gain·innovation/dt) adds to y'.

@@ -8,6 +8,8 @@ static loading tests. Plain numpy; no ROS.
 """
 from __future__ import annotations
 
+from operator import mul
+
 from ptss_aftc.lti import DiscreteLti, TransferFunction
 
 G5_NUM: tuple[float, ...] = (3.4e9, 2.0e13, 2.8e16)
@@ -61,7 +63,7 @@ class Actuator:
             return [0.0] * points, 0.0, 0.0
         sys = self._system(dt, points)
         x, u = sys.x, float(theta_d)
-        path = [sum([c * xi for c, xi in zip(row, x)]) + g * u for row, g in self._maps]
+        path = [sum(map(mul, row, x)) + g * u for row, g in self._maps]
         y, yd, _ = sys.step(u)
         self.theta_a, self.omega_a = y, yd
         return path, y, yd
