@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all venv test demo paper-batch bench colcon-check clean
+.PHONY: all venv test demo paper-batch calibrate bench acceptance colcon-check clean
 
 all: test
 
@@ -12,18 +12,24 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 
 $(STAMP): $(PY) requirements.txt setup.py
-	$(PY) -m pip install -q --upgrade "pip<26"
 	$(PY) -m pip install -q -r requirements.txt
 	$(PY) -m pip install -q -e . --no-deps
 	touch $(STAMP)
 
 venv: $(STAMP)
 
+## The tests: unit, batch acceptance, ROS integration, faults, bags, packaging (colcon).
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
+## The paper's tables from the ROS-free batch runner (results/paper-batch.md).
 paper-batch: $(STAMP)
-	$(PY) -m ptss_sim.batch --paper
+	@mkdir -p results
+	$(PY) -m ptss_sim.batch --paper --output results/paper-batch.md
+
+## Friction calibration against Table 2's open-loop row.
+calibrate: $(STAMP)
+	$(PY) -m ptss_sim.calibrate
 
 clean:
 	rm -rf build install log results .pytest_cache
