@@ -142,7 +142,7 @@ class DiscreteLti:
         self._a = a * self.w0  # true-time dynamics of the scaled state
         self._b = b * self.w0
         self._c = c
-        self._d = feed
+        self._d = float(feed)  # a Python float: an np.float64 would make every sample numpy
         m = np.zeros((n + 1, n + 1))
         m[:n, :n] = self._a * self.dt
         m[:n, n] = self._b * self.dt

@@ -93,3 +93,15 @@ def test_observer_follows_the_measured_output_of_a_mismatched_system():
             err_obs.append(abs(w_obs - w_true))
     # The velocity error of the corrected model is a fraction of the open-loop model's.
     assert max(err_obs) < 0.5 * max(err_open)
+
+
+def test_samples_and_held_output_maps_are_python_floats():
+    # A numpy scalar leaking into the per-sample recursion makes every downstream
+    # operation numpy-scalar arithmetic (the plant's RK4 ran ~3x slower that way).
+    sys = DiscreteLti(TransferFunction.from_coefficients([3.4e9, 2.0e13, 2.8e16],
+                                                         [1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16]),
+                      5e-4)
+    values = list(sys.step(0.1)) + sys.x
+    for row, feed in sys.held_output_maps([0.0, 2.5e-4, 5e-4]):
+        values += row + [feed]
+    assert all(type(v) is float for v in values)
