@@ -181,6 +181,13 @@ class LockstepRecording:
     published: Mapping[str, int]
     recorded: Mapping[str, int]
     parameters: Mapping[str, Any]
+    wall_time: float
+    """Wall time of the run from the clock's start to the last message recorded (s)."""
+
+    @property
+    def sim_per_wall(self) -> float:
+        """Simulated seconds per wall-clock second while running."""
+        return self.run.t.size * self.run.t[1] / self.wall_time if self.run.t.size > 1 else 0.0
 
 
 def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
@@ -215,6 +222,7 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
         with BagRecorder(bag, storage=storage, scenario=scenario, parameters=parameters) as rec:
             tap.attach(rec)
             graph.start(timeout)
+            t0 = time.monotonic()
             # One executor callback per spin_once: the check runs right after the driver's
             # tick n - 2, and its next tick needs a /clock that needs this tick's command.
             limit = 10.0 + 0.005 * n
@@ -231,13 +239,15 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
                 lambda: all(tap.counts[t] >= k for t, k in published.items()), 0.5)
             graph.spin_until(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 0.5)
             tap.detach()
-            if not got_all:
-                raise GraphError('the recorder missed messages: ' + ', '.join(
+            wall = time.monotonic() - t0
+            if not got_all or any(tap.counts[t] != k for t, k in published.items()):
+                raise GraphError('the bag does not hold what was published: ' + ', '.join(
                     f'{t} {tap.counts[t]} of {k}' for t, k in published.items()
-                    if tap.counts[t] < k))
+                    if tap.counts[t] != k))
         run = graph.result(n)
     analysis = analyze_bag(bag, open_loop=open_loop)
-    return LockstepRecording(run, Path(bag), analysis, published, dict(tap.counts), parameters)
+    return LockstepRecording(run, Path(bag), analysis, published, dict(tap.counts), parameters,
+                             wall)
 
 
 # --- the executable -----------------------------------------------------------------------

@@ -1,0 +1,303 @@
+"""``ptss_demo`` (``make demo``): the paper's experiments through the ROS graph, a report.
+
+Every run is a loading test in one process, in lockstep
+(:func:`ptss_aftc.loading_test.record_lockstep`: controller node, simulator node,
+scenario driver and bag recorder on one executor), recorded into its own rosbag2 bag
+``<out>/bags/<scenario>_<controller>``. The runs: Table 2's extra-torque experiment for
+open loop, PID (retuned), fuzzy, AFTC (default preset) and AFTC (paper preset); the
+static 1 Hz and 6 Hz and the gradient experiments for PID, fuzzy and AFTC. The
+numbers in ``<out>/report.md`` are the bags' (``report.analyze_bag``), each beside
+the batch runner's (``ptss_sim.batch.run``, no ROS, same core code, same scenario and
+duration) and, for Table 2, the paper's. Figures (``report.write_plots``) go to
+``<out>/figures/<scenario>_<controller>/``.
+
+The graph runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``: nodes in one process still
+connect, and nothing reaches or leaves other processes on the host, whatever their
+ROS_DOMAIN_ID.
+"""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass
+import math
+import os
+from pathlib import Path
+import shutil
+import sys
+import time
+from typing import Any
+
+from rclpy.executors import ExternalShutdownException
+
+from ptss_aftc import __version__
+from ptss_aftc.bagio import BagError
+from ptss_aftc.graph import GraphError
+from ptss_aftc.loading_test import LoadingTestError, LockstepRecording, record_lockstep
+from ptss_aftc.metrics import MetricsError, TrackingMetrics, extra_torque_removed
+from ptss_aftc.report import ReportError, write_plots
+from ptss_aftc.scenarios import Scenario, ScenarioError, get_scenario
+from ptss_sim.batch import PAPER_TABLE2, run as batch_run
+
+
+@dataclass(frozen=True)
+class Controller:
+    """A controller as the demo runs it: ROS parameters of the controller node and the
+    same controller's keyword arguments for the batch runner."""
+
+    key: str
+    label: str
+    name: str
+    ros_params: dict[str, Any]
+    batch_kw: dict[str, Any]
+
+
+CONTROLLERS: dict[str, Controller] = {c.key: c for c in (
+    Controller('open_loop', 'open loop', 'open_loop', {'controller': 'open_loop'}, {}),
+    Controller('pid', 'PID (retuned)', 'pid', {'controller': 'pid'}, {}),
+    Controller('fuzzy', 'fuzzy', 'fuzzy', {'controller': 'fuzzy'}, {}),
+    Controller('aftc', 'AFTC (default preset)', 'aftc', {'controller': 'aftc'}, {}),
+    Controller('aftc_paper', 'AFTC (paper preset)', 'aftc',
+               {'controller': 'aftc', 'aftc.preset': 'paper'}, {'aftc_gains': 'paper'}),
+)}
+TABLE2 = ('open_loop', 'pid', 'fuzzy', 'aftc', 'aftc_paper')
+LOADING = ('static_1hz', 'static_6hz', 'gradient')
+LOADING_CONTROLLERS = ('pid', 'fuzzy', 'aftc')
+AMPLITUDE = {'static_1hz': 80.0, 'static_6hz': 40.0, 'gradient': 20.0}
+"""Torque amplitude of each loading experiment (N·m), for eF as a percentage."""
+DEFAULT_DURATION = 5.0
+"""Length of every run (s). The scenarios' own 10 s would take about 5 min here (the
+recorded graph runs at 0.65-1 simulated s per wall s on this 2-core machine)."""
+PAPER_KEY = {'open_loop': 'open_loop', 'fuzzy': 'fuzzy', 'aftc': 'aftc'}
+
+
+def plan() -> list[tuple[str, str]]:
+    """(scenario, controller key) of every run, open loop first (the others' overlay)."""
+    return ([('extra_torque', c) for c in TABLE2]
+            + [(s, c) for s in LOADING for c in LOADING_CONTROLLERS])
+
+
+@dataclass(frozen=True)
+class DemoRun:
+    """One run: the ROS recording, the batch runner's metrics and timings (s)."""
+
+    scenario: Scenario
+    controller: Controller
+    recording: LockstepRecording
+    batch: TrackingMetrics
+    wall_ros: float
+    wall_batch: float
+    plots: tuple[Path, ...]
+
+    @property
+    def key(self) -> str:
+        return f'{self.scenario.name}_{self.controller.key}'
+
+    @property
+    def metrics(self) -> TrackingMetrics:
+        """The bag's metrics (report.analyze_bag)."""
+        return self.recording.analysis.metrics
+
+
+def run_one(scenario: Scenario, controller: Controller, out: Path, *,
+            open_loop: Path | None = None) -> DemoRun:
+    """Record one run through the ROS graph, analyse and plot it, and run the batch
+    runner on the same scenario, controller and duration.
+
+    Raises:
+        GraphError, BagError, LoadingTestError, ReportError, MetricsError: as
+            record_lockstep and the report.
+    """
+    key = f'{scenario.name}_{controller.key}'
+    t0 = time.perf_counter()
+    rec = record_lockstep(scenario, out / 'bags' / key, controller.ros_params,
+                          open_loop=open_loop)
+    wall_ros = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    batch = batch_run(controller.name, scenario.name, duration=scenario.duration,
+                      **controller.batch_kw).metrics
+    wall_batch = time.perf_counter() - t0
+    fig_dir = out / 'figures' / key
+    fig_dir.mkdir(parents=True)
+    plots = tuple(write_plots(rec.analysis, fig_dir))
+    return DemoRun(scenario, controller, rec, batch, wall_ros, wall_batch, plots)
+
+
+# --- the report ---------------------------------------------------------------------------
+
+def _f(x: float) -> str:
+    return f'{x:.3f}' if math.isfinite(x) and abs(x) < 1e4 else 'diverged'
+
+
+def _saturated(r: DemoRun) -> bool:
+    v = r.recording.analysis.voltage
+    return v is not None and float((abs(v) >= 0.999 * 10.0).mean()) > 0.5
+
+
+def _rel(out: Path, p: Path) -> str:
+    return p.relative_to(out).as_posix()
+
+
+def report_markdown(runs: Sequence[DemoRun], out: Path, wall: float) -> str:
+    """The demo's report.md (figures and bags linked relative to ``out``)."""
+    by = {(r.scenario.name, r.controller.key): r for r in runs}
+    durations = sorted({r.scenario.duration for r in runs})
+    lines = [
+        '# The paper\'s experiments through the ROS graph', '',
+        f'Generated by `make demo` (`ptss_demo`), package version {__version__}, in '
+        f'{wall:.0f} s wall time. Each run is a loading test in one process: the controller '
+        'node, the simulator node and the loading test (scenario driver and rosbag2 '
+        'recorder) on one executor, in lockstep at 2 kHz (the simulator owns /clock), one '
+        f'bag per run under `bags/`. Run length: {", ".join(f"{d:g}" for d in durations)} s '
+        '(simulated); the duration is part of the scenario, and the batch runner ran the '
+        'same. Nominal plant, seed 0.', '',
+        'Numbers: eM = max |e1| over the run, eF = max |e1| over the last two periods of the '
+        'command (the paper\'s Table 2 definitions), e1 = Tl − xd in N·m, computed from each '
+        'bag by `report.analyze_bag`. "batch" is `ptss_sim.batch.run` on the same scenario, '
+        'controller and duration, without ROS.', '',
+        '## Table 2: extra torque, θd = 0.1 sin(8πt) rad, xd = 0 (N·m)', '',
+        '| controller | eM | eF | removed (eF) | batch eM | batch eF | paper eM | paper eF '
+        '| paper removed |', '|---|---|---|---|---|---|---|---|---|']
+    e_open = by[('extra_torque', 'open_loop')].metrics.eF
+    p_open = PAPER_TABLE2['open_loop'][1]
+    for key in TABLE2:
+        r = by[('extra_torque', key)]
+        m = r.metrics
+        removed = ('—' if key == 'open_loop'
+                   else f'{extra_torque_removed(e_open, m.eF):.1f} %'
+                   + (' (saturated)' if _saturated(r) else ''))
+        if key in PAPER_KEY:
+            pm, pf = PAPER_TABLE2[PAPER_KEY[key]]
+            paper = (f'{pm:.3f} | {pf:.3f} | '
+                     + ('—' if key == 'open_loop' else f'{100 * (1 - pf / p_open):.0f} %'))
+        else:
+            paper = '— | — | —'
+        lines.append(f'| {r.controller.label} | {_f(m.eM)} | {_f(m.eF)} | {removed} | '
+                     f'{_f(r.batch.eM)} | {_f(r.batch.eF)} | {paper} |')
+    lines += ['', 'The paper compares open loop, fuzzy and AFTC; PID (retuned) and the AFTC '
+              'with the paper\'s printed gains are added for honesty (docs/deviations.md: the '
+              'printed law saturates the ±10 V card).', '',
+              '## Static and gradient loading: eM / eF in N·m (eF as % of the amplitude)', '',
+              '| controller | static 80 N·m, 1 Hz | static 40 N·m, 6 Hz | gradient 100 N·m/rad, '
+              '2 Hz (20 N·m) |', '|---|---|---|---|']
+    for key in LOADING_CONTROLLERS:
+        cells = []
+        for sc in LOADING:
+            m = by[(sc, key)].metrics
+            cells.append(f'{_f(m.eM)} / {_f(m.eF)} ({100 * m.eF / AMPLITUDE[sc]:.1f} %)')
+        lines.append(f'| {CONTROLLERS[key].label} | ' + ' | '.join(cells) + ' |')
+    lines += ['', '## Figures', '',
+              'Table 2, AFTC: tracking error with the open-loop error behind it.', '',
+              f'![extra torque, AFTC error]({_rel(out, _plot(by, "extra_torque", "aftc", "error"))})',
+              '', 'Static loading at 6 Hz, AFTC: reference and measured torque.', '',
+              f'![static 6 Hz, AFTC torque]({_rel(out, _plot(by, "static_6hz", "aftc", "torque"))})',
+              '', 'Gradient loading, AFTC: adaptive estimates.', '',
+              f'![gradient, AFTC adaptive]({_rel(out, _plot(by, "gradient", "aftc", "adaptive"))})',
+              '', '## Every run', '',
+              '| run | bag | messages | eF (bag) | eF (batch) | figures | ROS wall (s) '
+              '| sim-s per wall-s (graph) |', '|---|---|---|---|---|---|---|---|']
+    for r in runs:
+        rec = r.recording
+        figs = ', '.join(f'[{p.stem}]({_rel(out, p)})' for p in r.plots)
+        lines.append(f'| {r.scenario.name} / {r.controller.label} | [`{_rel(out, rec.bag)}`]'
+                     f'({_rel(out, rec.bag)}) | {sum(rec.recorded.values())} | '
+                     f'{_f(r.metrics.eF)} | {_f(r.batch.eF)} | {figs} | {r.wall_ros:.1f} | '
+                     f'{rec.sim_per_wall:.2f} |')
+    d_em = max(abs(r.metrics.eM - r.batch.eM) for r in runs)
+    d_ef = max(abs(r.metrics.eF - r.batch.eF) for r in runs)
+    lines += ['', f'ROS graph against the batch runner, over all {len(runs)} runs: largest '
+              f'|ΔeM| = {d_em:.2g} N·m, |ΔeF| = {d_ef:.2g} N·m. Every bag holds as many '
+              'messages per topic as the nodes published (lockstep, no loss).']
+    return '\n'.join(lines) + '\n'
+
+
+def _plot(by: dict[tuple[str, str], DemoRun], scenario: str, key: str, stem: str) -> Path:
+    return next(p for p in by[(scenario, key)].plots if p.stem == stem)
+
+
+# --- command line -------------------------------------------------------------------------
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage block
+        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog='ptss_demo', description='Run the paper\'s experiments through the ROS '
+                'graph (lockstep, one process), one bag per run, and write report.md.')
+    p.add_argument('--out', default='results', metavar='DIR',
+                   help='output directory (default: %(default)s)')
+    p.add_argument('--duration', type=float, default=DEFAULT_DURATION, metavar='S',
+                   help='length of every run, ROS and batch alike (s, more than 2 s: two '
+                   'periods of the 1 Hz test; the scenarios\' own is 10 s); default: '
+                   '%(default)s')
+    p.add_argument('--force', action='store_true', help='replace report.md, bags/ and '
+                   'figures/ of an existing output directory (nothing else in it is touched)')
+    return p
+
+
+def _prepare(out: Path, force: bool) -> None:
+    """Make ``out`` ready for a fresh demo.
+
+    Raises:
+        ReportError: it exists without ``force``, or cannot be cleared or created.
+    """
+    ours = [out / 'report.md', out / 'bags', out / 'figures']
+    if out.exists() and not force:
+        raise ReportError(f'{out} exists already; pass --force to replace its report.md, '
+                          'bags/ and figures/')
+    try:
+        for path in ours:
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ReportError(f'cannot prepare {out}: {exc.strerror or exc}') from None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``ptss_demo`` command: 0 done, 1 a run failed, 2 bad arguments."""
+    args = _parser().parse_args(argv)
+    out = Path(args.out)
+    try:
+        scenarios = {name: get_scenario(name) for name in ('extra_torque', *LOADING)}
+        if not (math.isfinite(args.duration) and args.duration > 2.0):
+            raise ScenarioError(f'--duration must be a number > 2 s, got {args.duration!r}')
+        scenarios = {k: s.with_duration(args.duration) for k, s in scenarios.items()}
+        _prepare(out, args.force)
+    except (ScenarioError, ReportError) as exc:
+        print(f'ptss_demo: error: {exc}', file=sys.stderr)
+        return 2
+    # Before rclpy creates a participant: the graph lives inside this process only.
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    runs: list[DemoRun] = []
+    todo = plan()
+    t_start = time.perf_counter()
+    try:
+        for i, (sc_name, key) in enumerate(todo, 1):
+            scenario, controller = scenarios[sc_name], CONTROLLERS[key]
+            print(f'[{i:2d}/{len(todo)}] {sc_name:12s} {controller.label:22s} '
+                  f'{scenario.duration:g} s ...', end='', flush=True)
+            ol = out / 'bags' / 'extra_torque_open_loop' if sc_name == 'extra_torque' else None
+            r = run_one(scenario, controller, out, open_loop=ol if key != 'open_loop' else None)
+            runs.append(r)
+            print(f' eM {_f(r.metrics.eM)}, eF {_f(r.metrics.eF)} N·m (batch {_f(r.batch.eF)}); '
+                  f'ROS {r.wall_ros:.1f} s (graph {r.recording.sim_per_wall:.2f} sim-s/s), '
+                  f'batch {r.wall_batch:.1f} s', flush=True)
+    except (GraphError, BagError, LoadingTestError, ReportError, MetricsError, ValueError) as exc:
+        print(f'\nptss_demo: error: {exc}', file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        print('\nptss_demo: interrupted', file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - t_start
+    report = out / 'report.md'
+    report.write_text(report_markdown(runs, out, wall), encoding='utf8')
+    print(f'ptss_demo: {len(runs)} runs in {wall:.0f} s; wrote {report}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
