@@ -310,12 +310,23 @@ def _scenario(args: argparse.Namespace) -> Scenario:
 
 
 class _Stop:
-    """Turns SIGINT and SIGTERM into a flag the spin loop checks."""
+    """Within ``with``: SIGINT and SIGTERM set :attr:`signum`, which the spin loop checks;
+    the previous handlers come back on exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self) -> None:
         self.signum: int | None = None
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._handle)
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Stop:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
 
     def _handle(self, signum: int, frame: object) -> None:
         self.signum = signum
@@ -332,11 +343,12 @@ def _spin_until(executor: EventsExecutor, stop: _Stop, done: Callable[[], bool],
     return True
 
 
-def _print_metrics(analysis: BagAnalysis, rec: BagRecorder) -> None:
+def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int) -> None:
     m = analysis.metrics
     print(f'loading_test: {analysis.scenario_name}: eM = {m.eM:.3f} N·m, eF = {m.eF:.3f} N·m '
           f'(last two periods of {analysis.period:g} s), RMS = {m.rms:.3f} N·m over '
-          f'{m.samples} samples; bag {rec.path} ({rec.message_count} messages)', flush=True)
+          f'{m.samples} samples; {ticks} set-points published; bag {rec.path} '
+          f'({rec.message_count} messages)', flush=True)
 
 
 def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
@@ -375,14 +387,14 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             spin(lambda: driver.done, scenario.duration * 100.0 + args.wait)
             executor.remove_node(driver)
             driver.destroy_node()
-            driver = None
+            ticks, driver = driver.ticks, None
             spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
             tap.detach()
         if stop.signum is not None:
             print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
                   f'closed with {rec.message_count} messages', file=sys.stderr)
             return 128 + stop.signum
-        _print_metrics(analyze_bag(bag_path), rec)
+        _print_metrics(analyze_bag(bag_path), rec, ticks)
         return 0
     finally:
         if driver is not None:
@@ -412,19 +424,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'loading_test: error: {bag_path} exists already; not overwriting',
               file=sys.stderr)
         return 2
-    stop = _Stop()
-    try:
-        return _run(args, scenario, bag_path, ['loading_test', *argv], stop)
-    except (LoadingTestError, BagError, ReportError, MetricsError) as exc:
-        if stop.signum is not None:  # a wait cut short by the signal
-            print(f'loading_test: stopped by {signal.Signals(stop.signum).name} before '
-                  'recording', file=sys.stderr)
-            return 128 + stop.signum
-        print(f'loading_test: error: {exc}', file=sys.stderr)
-        return 1
-    except ExternalShutdownException:
-        print('loading_test: error: the ROS context was shut down', file=sys.stderr)
-        return 1
+    with _Stop() as stop:
+        try:
+            return _run(args, scenario, bag_path, ['loading_test', *argv], stop)
+        except (LoadingTestError, BagError, ReportError, MetricsError) as exc:
+            if stop.signum is not None:  # a wait cut short by the signal
+                print(f'loading_test: stopped by {signal.Signals(stop.signum).name} before '
+                      'recording', file=sys.stderr)
+                return 128 + stop.signum
+            print(f'loading_test: error: {exc}', file=sys.stderr)
+            return 1
+        except ExternalShutdownException:
+            print('loading_test: error: the ROS context was shut down', file=sys.stderr)
+            return 1
 
 
 if __name__ == '__main__':
