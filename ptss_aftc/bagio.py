@@ -435,8 +435,8 @@ class BagRecorder:
                         self._connect(item[1])
                 elif item[0] is _MESSAGE:
                     self._store(topics, *item[1:])
-                if (self._segment_messages and time.monotonic() - self._segment_started
-                        >= self.segment_duration):
+                if (self._segment is not None and self._segment_messages
+                        and time.monotonic() - self._segment_started >= self.segment_duration):
                     self._finish_segment()
             except _STORAGE_ERRORS as exc:
                 self._failure = exc
