@@ -19,8 +19,8 @@ against stamps: ``loading_test`` stamps receive times with the wall clock, also 
 lockstep, where the header stamps are sim time.
 
 Response estimate: ``tones`` (multi-sine: the tones are found in the command's
-spectrum over whole periods of the scenario's period, the first period skipped for
-settling), ``welch`` (chirp: H1, 4 s segments), or ``auto`` (tones when the period is
+spectrum over whole periods of the scenario's period, about the first period skipped
+for settling), ``welch`` (chirp: H1, 4 s segments), or ``auto`` (tones when the period is
 known and the command's power lies on its harmonics, else Welch). No rclpy.
 """
 from __future__ import annotations
@@ -211,20 +211,23 @@ def read_io(path: str | os.PathLike[str], input_topic: str = 'actuator/command',
     return IoRecord(t, u, y, dt_ns * 1e-9, float(period) if period else None, tuple(notes))
 
 
-def find_tones(t: np.ndarray, u: np.ndarray, period: float) -> tuple[np.ndarray, float]:
+def find_tones(t: np.ndarray, u: np.ndarray, period: float) -> tuple[np.ndarray, float, float]:
     """Tones of a periodic command: (ω of the harmonics of 1/period carrying >= 1 % of
-    the largest amplitude (rad/s), share of the AC power on all harmonics).
+    the largest amplitude (rad/s), share of the AC power on all harmonics, settling
+    time s).
 
-    Uses the whole periods after the first (skipped as settling).
+    The record's last whole periods are analysed; what precedes them, at least 0.99
+    of a period (so a record one sample short of two periods still gives one), is left
+    for settling.
 
     Raises:
-        CliError: fewer than two periods recorded, or no harmonic found.
+        CliError: fewer than about two periods recorded, or a constant command.
     """
     dt = float(t[1] - t[0])
     per = int(round(period / dt))
-    blocks = (t.size - per) // per if per > 0 else 0
+    blocks = int(math.floor((t.size - per) / per + 0.01)) if per > 0 else 0
     if per < 4 or blocks < 1:
-        raise CliError(f'the record ({t[-1] + dt:.3g} s) holds fewer than two periods of '
+        raise CliError(f'the record ({t.size * dt:.4g} s) holds fewer than two periods of '
                        f'{period:g} s; tones need one to settle and one to analyse')
     block = u[t.size - blocks * per:]
     spectrum = np.abs(np.fft.rfft(block - block.mean()))
@@ -234,7 +237,7 @@ def find_tones(t: np.ndarray, u: np.ndarray, period: float) -> tuple[np.ndarray,
         raise CliError('the command is constant: nothing excites the actuator')
     share = float(np.sum(harmonics ** 2)) / total
     k = np.flatnonzero(harmonics >= TONE_LEVEL * harmonics.max()) + 1
-    return 2.0 * np.pi * k / (per * dt), share
+    return 2.0 * np.pi * k / (per * dt), share, (t.size - blocks * per) * dt
 
 
 def estimate_response(rec: IoRecord, method: str = 'auto', period: float | None = None
@@ -253,12 +256,12 @@ def estimate_response(rec: IoRecord, method: str = 'auto', period: float | None 
         raise CliError(f'period must be a finite number > 0 s, got {period!r}')
     try:
         if method in ('auto', 'tones') and period is not None:
-            tones, share = find_tones(rec.t, rec.u, period)
+            tones, share, settle = find_tones(rec.t, rec.u, period)
             if method == 'tones' or share >= TONE_POWER_SHARE:
-                fr = tone_response(rec.t, rec.u, rec.y, tones, settle_time=period)
+                fr = tone_response(rec.t, rec.u, rec.y, tones, settle_time=settle)
                 how = (f'tones: {tones.size} harmonics of {1.0 / period:g} Hz, '
                        f'{tones[0]:.4g}-{tones[-1]:.4g} rad/s ({100 * share:.1f} % of the '
-                       f'command power), first {period:g} s skipped')
+                       f'command power), first {settle:.4g} s skipped')
                 return fr.without_hold(rec.dt), how
         elif method == 'tones':
             raise CliError('method tones needs the excitation period: the bag stores no '

@@ -1,0 +1,144 @@
+"""Tests of the bandwidth_test command.
+
+The known-system test writes a bag whose torque is a known linear system's response to
+the stepped-sine reference (exact continuous response, computed independently of the
+analysis) and checks the analytic amplitude ratio and phase lag per frequency. The
+closed-loop tests run the controllers in the batch loop and through the ROS graph.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import random
+
+os.environ['ROS_DOMAIN_ID'] = str(random.randint(100, 199))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from ptss_aftc.bandwidth import bandwidth_report, stepped_sine_scenario  # noqa: E402
+from ptss_aftc.bandwidth_cli import main, response_from_bag  # noqa: E402
+from ptss_aftc.lti import DiscreteLti, TransferFunction  # noqa: E402
+from ptss_sim.batch import RunResult  # noqa: E402
+from ptss_sim.run_bag import write_run_bag  # noqa: E402
+
+T = 1.0 / 2000.0
+WN, ZETA = 2.0 * np.pi * 40.0, 0.5  # known loop: wn²/(s² + 2ζ wn s + wn²), lag 90° at 40 Hz
+LOOP = TransferFunction.from_coefficients([WN ** 2], [1.0, 2.0 * ZETA * WN, WN ** 2])
+FREQS = ['2', '10', '20', '40', '60', '80']
+ARGS = ['--amplitude', '40', '--frequencies', *FREQS, '--periods', '5']
+
+
+def continuous_response(tf, signal, t, sub=10):
+    """y(t_k) of tf at rest driven by the continuous signal: ZOH sub-steps of T/sub with
+    the input taken at each sub-step's midpoint (the hold's lag cancels; the residual
+    amplitude error (w h / 2)² / 6 is below 3e-5 at 80 Hz)."""
+    h = T / sub
+    sim = DiscreteLti(tf, h)
+    y = np.empty(t.size)
+    mid = signal.value(t[0] + h * (np.arange(t.size * sub) + 0.5))
+    for k in range(t.size):
+        y[k] = sim.outputs(0.0)[0]
+        for j in range(sub):
+            sim.step(float(mid[k * sub + j]))
+    return y
+
+
+@pytest.fixture(scope='module')
+def known_bag(tmp_path_factory):
+    scenario = stepped_sine_scenario(40.0, [float(f) for f in FREQS], periods=5)
+    t = np.arange(int(round(scenario.duration / T))) * T
+    xd = scenario.xd(t)
+    xd[0] = 0.0  # no set-point before the first tick, as in the loop
+    tl = continuous_response(LOOP, scenario.reference, t)
+    zeros = np.zeros_like(t)
+    path = tmp_path_factory.mktemp('known') / 'bag'
+    write_run_bag(RunResult(scenario, 'known', t, xd, tl, tl, zeros, zeros, zeros), path)
+    return path, scenario
+
+
+def test_known_linear_system_reproduces_analytic_amplitude_and_phase(known_bag, tmp_path):
+    path, scenario = known_bag
+    report = bandwidth_report(response_from_bag(path, scenario))
+    g = LOOP.freqresp(report.omega)
+    np.testing.assert_allclose(report.amplitude_ratio, np.abs(g), rtol=0.01)
+    np.testing.assert_allclose(report.phase_lag_deg, -np.degrees(np.unwrap(np.angle(g))),
+                               atol=1.0)
+    # The lag is 90° exactly at wn, a test frequency.
+    assert report.minus_90deg == pytest.approx(WN, rel=0.01)
+    out = tmp_path / 'r'
+    assert main(['--from-bag', str(path), *ARGS, '--out', str(out)]) == 0
+    assert '| 40 | 251.3 |' in (out / 'report.md').read_text()
+    assert (out / 'bode.png').stat().st_size > 10_000
+
+
+def test_batch_run_and_its_bag_give_the_same_report(tmp_path, capsys):
+    args = ['--controller', 'pid', '--frequencies', '5', '30', '--periods', '3']
+    assert main([*args, '--out', str(tmp_path / 'run'), '--bag', str(tmp_path / 'bag')]) == 0
+    assert main(['--from-bag', str(tmp_path / 'bag'), *args[2:],
+                 '--out', str(tmp_path / 'again')]) == 0
+    table = [(tmp_path / d / 'report.md').read_text().split('| f (Hz)')[1] for d in ('run', 'again')]
+    assert table[0] == table[1]
+
+
+def test_lockstep_graph_run_matches_the_batch_loop(tmp_path):
+    # The graph and the batch loop agree to one torque LSB per sample (test_integration).
+    args = ['--controller', 'aftc', '--frequencies', '10', '40', '--periods', '3']
+    assert main([*args, '--mode', 'lockstep', '--out', str(tmp_path / 'ros')]) == 0
+    assert (tmp_path / 'ros' / 'bag' / 'metadata.yaml').exists()
+    assert main([*args, '--out', str(tmp_path / 'batch')]) == 0
+
+    def rows(d):
+        text = (tmp_path / d / 'report.md').read_text()
+        return [line.split('|')[3:6] for line in text.splitlines() if line.startswith('| 10 ')
+                or line.startswith('| 40 ')]
+    ros, batch = rows('ros'), rows('batch')
+    assert len(ros) == 2
+    for r, b in zip(ros, batch):
+        assert float(r[0]) == pytest.approx(float(b[0]), abs=2e-4)  # amplitude ratio
+        assert float(r[2]) == pytest.approx(float(b[2]), abs=0.05)  # phase lag, deg
+
+
+# --- bad input ----------------------------------------------------------------------
+
+def error_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'Traceback' not in err
+    return err
+
+
+def test_bag_of_another_scenario_is_refused(known_bag, tmp_path, capsys):
+    path, _ = known_bag
+    assert main(['--from-bag', str(path), '--amplitude', '40', '--frequencies', '2', '10',
+                 '--periods', '5', '--out', str(tmp_path / 'x')]) == 1
+    assert 'pass the --amplitude, --frequencies' in error_line(capsys)
+    assert not (tmp_path / 'x').exists()
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--amplitude', '-1'], 'amplitude must be a finite number > 0'),
+    (['--frequencies', '5', '5'], 'frequencies must be distinct'),
+    (['--periods', '0'], 'periods must be an integer >= 1'),
+    (['--from-bag', '/nonexistent/bag'], 'no bag at /nonexistent/bag'),
+    (['--from-bag', '/nonexistent/bag', '--bag', 'b'], 'cannot be used with --from-bag'),
+])
+def test_bad_options_are_one_line_errors(args, message, tmp_path, capsys):
+    assert main([*args, '--out', str(tmp_path / 'o')]) == 1
+    assert message in error_line(capsys)
+
+
+def test_existing_output_is_refused_without_force(tmp_path, capsys):
+    out = tmp_path / 'o'
+    out.mkdir()
+    assert main(['--frequencies', '20', '--periods', '2', '--out', str(out)]) == 1
+    assert 'exists already; use --force' in error_line(capsys)
+    assert main(['--frequencies', '20', '--periods', '2', '--out', str(out), '--force']) == 0
+    assert Path(out / 'report.md').exists()
+
+
+def test_unknown_controller_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(['--controller', 'lqr'])
+    assert exc.value.code == 2
+    assert 'invalid choice' in error_line(capsys)
