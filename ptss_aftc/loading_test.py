@@ -385,11 +385,13 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                     raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
                                            'simulator running with lockstep: true?')
             spin(lambda: driver.done, scenario.duration * 100.0 + args.wait)
-            executor.remove_node(driver)
-            driver.destroy_node()
-            ticks, driver = driver.ticks, None
+            # Stop publishing; the node lives on until the end, as a tick already queued
+            # in the executor may still run (and is counted and recorded).
+            for timer in driver.timers:
+                timer.cancel()
             spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
             tap.detach()
+            ticks = driver.ticks
         if stop.signum is not None:
             print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
                   f'closed with {rec.message_count} messages', file=sys.stderr)
