@@ -3,7 +3,11 @@ aftc_controller:
     controller: aftc
     rate_hz: 2000.0
     voltage_limit: 10.0
-    sample_timeout: 0.01
+    autostart: true
+    sensor_timeout: 0.005
+    command_timeout: 0.1
+    reference_timeout: 0.1
+    torque_limit: 250.0
     adapt: true
     reference:
       mode: topic

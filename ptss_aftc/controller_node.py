@@ -1,30 +1,54 @@
-"""``aftc_controller``: the torque controller as a thin ROS node over the core.
+"""``aftc_controller``: the torque controller as a managed (lifecycle) ROS node over the core.
 
-Each timer tick (``rate_hz``, on the node clock, so ``use_sim_time`` works) takes the
-newest els/joint_states sample, θd from actuator/command and xd from
-load/torque_reference (or reference.gradient · θd), calls ``controller.step`` and
-publishes els/motor_voltage (V) and aftc/internal. A sample older than
-``sample_timeout`` by its header stamp, none at all, or one the core refuses (NaN)
-gives 0 V and is counted; counts are logged and published on /diagnostics from a
-2 Hz timer, never from the tick. Parameter updates are checked as a whole set and
-swapped in at the start of the next tick (parameters.retune). See docs/interface.md.
+Each tick of a timer at ``rate_hz`` (node clock, so ``use_sim_time`` works; only while
+active) takes the newest valid els/joint_states sample, θd from actuator/command and
+xd from load/torque_reference (or reference.gradient · θd), calls ``controller.step``
+and publishes els/motor_voltage (V, always finite and within ±voltage_limit) and
+aftc/internal. The node never acts on input it cannot trust (docs/safety.md):
+
+* every message is validated on arrival (finite, arrays present and of the length of
+  ``name``, the ``load_motor`` joint, stamps not going backwards nor ahead of the node
+  clock by more than ``sensor_timeout``, references within ``torque_limit``); a bad one
+  is counted by reason and dropped;
+* trips latch the output at 0 V until ``~/reset`` (std_srvs/Trigger), which refuses
+  while the cause persists and resets the controller state: no valid sample newer
+  than ``sensor_timeout`` (by header stamp against the node clock), |Tl| above
+  ``torque_limit``, actuator/command older than ``command_timeout`` once received, and
+  any exception, non-finite output or non-finite internal of the core;
+* a stale load/torque_reference (older than ``reference_timeout``) is replaced by
+  xd = 0 (unload) without a trip; before any sample arrives the output is 0 V (waiting).
+
+Lifecycle: unconfigured → (configure: publishers, subscriptions, /diagnostics) →
+inactive (publishes nothing on els/motor_voltage) → (activate: controller reset, tick
+timer) → active. Deactivate and shutdown from active publish 0 V once first.
+``autostart`` (default true) configures and activates at start-up. ``main`` turns
+Ctrl-C and SIGTERM into the shutdown transition, so 0 V goes out before the exit.
+
+Nothing is logged from the tick: counts and trips are logged (only when they change)
+and published on /diagnostics from a 2 Hz timer of the node clock. Parameter updates
+are checked as a whole set and swapped in at the start of the next tick
+(parameters.retune). See docs/interface.md and docs/safety.md.
 """
 from __future__ import annotations
 
 import math
+import signal
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.node import Node
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
 
 from .aftc import PRESETS
-from .control_input import ControlInput, ControllerInputError
+from .control_input import ControlInput
 from .controllers import INTERNAL_LABELS
 from .interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, ELS_JOINT_STATES, LOAD_MOTOR_JOINT,
                         MOTOR_VOLTAGE, PUBLISHER_QOS, SUBSCRIBER_QOS, TORQUE_REFERENCE)
@@ -34,10 +58,21 @@ from .ros_params import declare_table
 from .spinning import spin
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
+LOOP_RATE_WARN = 0.95     # /diagnostics warns below this fraction of rate_hz
+
+# Why an input message was dropped, by topic (counted, reported on /diagnostics).
+REJECT_REASONS: tuple[str, ...] = (
+    'joint_states.wrong_joint', 'joint_states.array_length', 'joint_states.non_finite',
+    'joint_states.stamp_backwards', 'joint_states.stamp_future',
+    'command.non_finite', 'reference.non_finite', 'reference.out_of_range')
+# What latches the output at 0 V until ~/reset.
+TRIP_CAUSES: tuple[str, ...] = ('sensor_timeout', 'torque_limit', 'command_timeout',
+                                'controller_fault')
 
 
-class ControllerNode(Node):
-    """The controller node; ``**kwargs`` go to rclpy's Node (e.g. parameter_overrides).
+class ControllerNode(LifecycleNode):
+    """The controller node; ``**kwargs`` go to rclpy's LifecycleNode (e.g.
+    parameter_overrides, context).
 
     Raises (at construction):
         rclpy.exceptions.ParameterException, ParameterError: a bad startup parameter.
@@ -55,34 +90,134 @@ class ControllerNode(Node):
         self._pending: ControllerConfig | None = None
         self.add_pre_set_parameters_callback(self._load_preset)
         self.add_on_set_parameters_callback(self._check_update)
-
         self._dt = 1.0 / self._config.rate_hz
-        self._sample: tuple[int, float, float, float] | None = None  # stamp ns, Tl, θm, ωm
+
+        # Inputs: the newest valid sample (stamp ns, Tl, θm, ωm), θd, xd, arrival times.
+        self._sample: tuple[int, float, float, float] | None = None
+        self._last_stamp_ns: int | None = None
         self._theta_d = 0.0
         self._xd = 0.0
         self._command_ns: int | None = None
         self._reference_ns: int | None = None
+        # Counters (cumulative); the 2 Hz timer reports their changes.
         self.ticks = 0
+        self.waiting_ticks = 0
         self.stale_ticks = 0
-        self.rejected_ticks = 0
+        self.tripped_ticks = 0
         self.saturated_ticks = 0
-        self.bad_messages = 0
+        self.reference_stale_ticks = 0
+        self.core_errors = 0
+        self.trips = 0
+        self.rejected: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)
         self.max_sample_age = 0.0
-        self._window = (0, 0, 0, 0, 0)
+        self.trip: tuple[str, str] | None = None  # (cause in TRIP_CAUSES, detail)
+        self._window: tuple[int, ...] = ()
         self._window_start_ns: int | None = None
+        self._last_tick_ns: int | None = None
 
-        self._voltage_pub = self.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-        self._internal_pub = self.create_publisher(Float64MultiArray, AFTC_INTERNAL, PUBLISHER_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
-        self.create_subscription(JointState, ELS_JOINT_STATES, self._on_joint_states, SUBSCRIBER_QOS)
-        self.create_subscription(Float64, ACTUATOR_COMMAND, self._on_command, SUBSCRIBER_QOS)
-        self.create_subscription(Float64, TORQUE_REFERENCE, self._on_reference, SUBSCRIBER_QOS)
+        self._voltage_pub = self._internal_pub = self._diag_pub = None
+        self._input_subs: list = []
+        self._tick_timer = self._report_timer = None
         self._voltage = Float64()
         self._internal = Float64MultiArray()
         self._internal.layout.dim = [MultiArrayDimension(
             label=','.join(INTERNAL_LABELS), size=len(INTERNAL_LABELS), stride=len(INTERNAL_LABELS))]
-        self.create_timer(self._dt, self._tick)
-        self.create_timer(DIAGNOSTICS_PERIOD, self._report)
+        self._internal.data = [0.0] * len(INTERNAL_LABELS)
+        self._reported_trips = 0
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        # An invalid transition requested through ~/change_state raises RCLError inside
+        # the executor (and stops it): answer it with success = false instead.
+        self._service_change_state.callback = self._guarded(self._service_change_state.callback)
+        if self.get_parameter('autostart').value:
+            for trigger in (self.trigger_configure, self.trigger_activate):
+                if trigger() != TransitionCallbackReturn.SUCCESS:
+                    raise RuntimeError(f'aftc_controller: autostart {trigger.__name__} failed')
+
+    def _guarded(self, callback):
+        def change_state(request, response):
+            try:
+                return callback(request, response)
+            except _rclpy.RCLError as exc:
+                self.get_logger().warning(
+                    f'refused lifecycle transition id={request.transition.id} '
+                    f'label={request.transition.label!r} in state {self.lifecycle_state}: {exc}')
+                response.success = False
+                return response
+        return change_state
+
+    @property
+    def lifecycle_state(self) -> str:
+        """'unconfigured', 'inactive', 'active', 'finalized' (or a transition state)."""
+        return self._state_machine.current_state[1]
+
+    # Lifecycle ----------------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Create the publishers, subscriptions and the /diagnostics timer."""
+        self._voltage_pub = self.create_lifecycle_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+        self._internal_pub = self.create_lifecycle_publisher(
+            Float64MultiArray, AFTC_INTERNAL, PUBLISHER_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
+        self._input_subs = [
+            self.create_subscription(JointState, ELS_JOINT_STATES, self._on_joint_states,
+                                     SUBSCRIBER_QOS),
+            self.create_subscription(Float64, ACTUATOR_COMMAND, self._on_command, SUBSCRIBER_QOS),
+            self.create_subscription(Float64, TORQUE_REFERENCE, self._on_reference,
+                                     SUBSCRIBER_QOS)]
+        self._report_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._report)
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start from rest: controller reset, no trip, fresh inputs required; start the loop."""
+        self._restart()
+        self._sample = self._last_stamp_ns = self._command_ns = self._reference_ns = None
+        self._xd = 0.0
+        self._window_start_ns = self._last_tick_ns = None
+        self._tick_timer = self.create_timer(self._dt, self._tick)
+        return super().on_activate(state)  # enables the lifecycle publishers
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """0 V once (the rig holds the last voltage), then stop the loop."""
+        self._stop_loop()
+        return super().on_deactivate(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From active: 0 V once, then stop (from inactive 0 V went out at deactivate)."""
+        if state.label == 'active':
+            self._stop_loop()
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition callback raised: 0 V if the loop ran, stop it, back to unconfigured."""
+        if self._voltage_pub is not None:
+            self._stop_loop()
+        self._destroy_entities()
+        return super().on_error(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy what configure created."""
+        self._destroy_entities()
+        return super().on_cleanup(state)
+
+    def _stop_loop(self) -> None:
+        self._voltage.data = 0.0
+        self._voltage_pub.publish(self._voltage)
+        if self._tick_timer is not None:
+            self.destroy_timer(self._tick_timer)
+            self._tick_timer = None
+
+    def _destroy_entities(self) -> None:
+        for pub in (self._voltage_pub, self._internal_pub):
+            if pub is not None:
+                self.destroy_lifecycle_publisher(pub)
+        if self._diag_pub is not None:
+            self.destroy_publisher(self._diag_pub)
+        for sub in self._input_subs:
+            self.destroy_subscription(sub)
+        if self._report_timer is not None:
+            self.destroy_timer(self._report_timer)
+        self._voltage_pub = self._internal_pub = self._diag_pub = self._report_timer = None
+        self._input_subs = []
 
     # Parameters ---------------------------------------------------------------------------
 
@@ -119,27 +254,67 @@ class ControllerNode(Node):
         """The core controller the loop runs (controllers.make_controller's object)."""
         return self._controller
 
-    # Inputs -------------------------------------------------------------------------------
+    # Inputs: validated on arrival; a bad message is counted and dropped -------------------
 
     def _on_joint_states(self, msg: JointState) -> None:
-        try:
-            i = msg.name.index(LOAD_MOTOR_JOINT) if msg.name else 0
-            self._sample = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                            msg.effort[i], msg.position[i], msg.velocity[i])
-        except (ValueError, IndexError):
-            self.bad_messages += 1
+        names = msg.name
+        if LOAD_MOTOR_JOINT not in names:
+            self.rejected['joint_states.wrong_joint'] += 1
+            return
+        n = len(names)
+        if len(msg.position) != n or len(msg.velocity) != n or len(msg.effort) != n:
+            self.rejected['joint_states.array_length'] += 1
+            return
+        i = names.index(LOAD_MOTOR_JOINT)
+        tl, theta, omega = msg.effort[i], msg.position[i], msg.velocity[i]
+        if not (math.isfinite(tl) and math.isfinite(theta) and math.isfinite(omega)):
+            self.rejected['joint_states.non_finite'] += 1
+            return
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self._last_stamp_ns is not None and stamp < self._last_stamp_ns:
+            self.rejected['joint_states.stamp_backwards'] += 1
+            return
+        if (stamp - self.get_clock().now().nanoseconds) * 1e-9 > self._config.sensor_timeout:
+            # Ahead of the node clock: accepting it would make every true sample after it
+            # "go backwards" until the clock caught up.
+            self.rejected['joint_states.stamp_future'] += 1
+            return
+        self._last_stamp_ns = stamp
+        self._sample = (stamp, tl, theta, omega)
 
     def _on_command(self, msg: Float64) -> None:
+        if not math.isfinite(msg.data):
+            self.rejected['command.non_finite'] += 1
+            return
         self._theta_d = msg.data
         self._command_ns = self.get_clock().now().nanoseconds
 
     def _on_reference(self, msg: Float64) -> None:
+        if not math.isfinite(msg.data):
+            self.rejected['reference.non_finite'] += 1
+            return
+        if abs(msg.data) > self._config.torque_limit:
+            self.rejected['reference.out_of_range'] += 1
+            return
         self._xd = msg.data
         self._reference_ns = self.get_clock().now().nanoseconds
 
     # Loop ---------------------------------------------------------------------------------
 
     def _tick(self) -> None:
+        try:
+            u = self._control()
+        except Exception as exc:  # noqa: BLE001 - the loop must outlive any core failure
+            self.core_errors += 1
+            self._trip('controller_fault', f'{type(exc).__name__}: {exc}')
+            u = 0.0
+            self._internal.data[-1] = u
+        self._voltage.data = u
+        self._voltage_pub.publish(self._voltage)
+        self._internal_pub.publish(self._internal)
+
+    def _control(self) -> float:
+        """This tick's voltage (V); fills the aftc/internal message."""
         if self._pending is not None:
             self._controller = retune(self._controller, self._config, self._pending)
             self._config, self._pending = self._pending, None
@@ -147,64 +322,196 @@ class ControllerNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         self.ticks += 1
         if self._window_start_ns is None:  # the loop-rate window opens at the first tick
-            self._window_start_ns, self._window = now_ns, (1, 0, 0, 0, 0)
+            self._window_start_ns, self._window = now_ns, self._counts()
+        # The loop itself was held up (the executor, the machine): the samples that came
+        # meanwhile may still be queued behind this tick. This tick gives 0 V on a stale
+        # sample but does not trip; the next one does if the sample is still stale.
+        stalled = self._last_tick_ns is not None and (
+            now_ns - self._last_tick_ns) * 1e-9 > 0.5 * cfg.sensor_timeout
+        self._last_tick_ns = now_ns
+        u, internals = self._checked_step(cfg, now_ns, stalled)
+        if internals is None:  # not stepped: the core's last internals, with this u
+            internals = self._internals()
+            internals[-1] = u
+        self._internal.data = internals
+        return u
+
+    def _checked_step(self, cfg: ControllerConfig, now_ns: int,
+                      stalled: bool) -> tuple[float, list[float] | None]:
+        """The core's voltage and internals (in INTERNAL_LABELS order) when every input
+        can be trusted; else 0 V and None (and a trip when the cause is a fault)."""
+        if self.trip is not None:
+            self.tripped_ticks += 1
+            return 0.0, None
         sample = self._sample
-        u = 0.0
-        age = math.inf if sample is None else (now_ns - sample[0]) * 1e-9
-        if abs(age) > cfg.sample_timeout:
+        if sample is None:
+            self.waiting_ticks += 1
+            return 0.0, None
+        age = (now_ns - sample[0]) * 1e-9
+        if age > cfg.sensor_timeout:
             self.stale_ticks += 1
+            if stalled:
+                return 0.0, None
+            self._trip('sensor_timeout', f'newest valid els/joint_states sample {age:.6f} s old '
+                       f'> sensor_timeout {cfg.sensor_timeout:g} s')
+            return 0.0, None
+        self.max_sample_age = max(self.max_sample_age, age)
+        if abs(sample[1]) > cfg.torque_limit:
+            self._trip('torque_limit', f'|Tl| = {abs(sample[1]):.3f} N·m > torque_limit '
+                       f'{cfg.torque_limit:g} N·m')
+            return 0.0, None
+        if (self._command_ns is not None
+                and (now_ns - self._command_ns) * 1e-9 > cfg.command_timeout):
+            self._trip('command_timeout', f'actuator/command {(now_ns - self._command_ns) * 1e-9:.6f}'
+                       f' s old > command_timeout {cfg.command_timeout:g} s')
+            return 0.0, None
+        theta_d = self._theta_d
+        if cfg.reference_mode == 'gradient':
+            xd = cfg.reference_gradient * theta_d
+        elif (self._reference_ns is not None
+              and (now_ns - self._reference_ns) * 1e-9 > cfg.reference_timeout):
+            self.reference_stale_ticks += 1
+            xd = 0.0
         else:
-            self.max_sample_age = max(self.max_sample_age, age)
-            theta_d = self._theta_d
-            xd = cfg.reference_gradient * theta_d if cfg.reference_mode == 'gradient' else self._xd
-            try:
-                u = self._controller.step(
-                    ControlInput(sample[1], sample[2], sample[3], theta_d, xd), self._dt)
-            except ControllerInputError:
-                self.rejected_ticks += 1
-                u = 0.0
-            if abs(u) >= cfg.voltage_limit:
-                self.saturated_ticks += 1
-        self._voltage.data = u
-        self._voltage_pub.publish(self._voltage)
-        internals = self._controller.internals()
-        self._internal.data = [float(internals[k]) for k in INTERNAL_LABELS]
-        self._internal_pub.publish(self._internal)
+            xd = self._xd
+        u = self._controller.step(ControlInput(sample[1], sample[2], sample[3], theta_d, xd),
+                                  self._dt)
+        internals = self._internals()
+        if not (-cfg.voltage_limit <= u <= cfg.voltage_limit) or not math.isfinite(sum(internals)):
+            self.core_errors += 1
+            self._trip('controller_fault', f'core output u = {u!r} V or an internal not finite '
+                       f'or beyond ±voltage_limit')
+            return 0.0, None
+        if abs(u) >= cfg.voltage_limit:
+            self.saturated_ticks += 1
+        return u, internals
+
+    def _internals(self) -> list[float]:
+        values = self._controller.internals()
+        return [float(values[k]) for k in INTERNAL_LABELS]
+
+    def _trip(self, cause: str, detail: str) -> None:
+        """Latch 0 V with ``cause`` (the first cause is kept until ~/reset)."""
+        if self.trip is None:
+            self.trip = (cause, detail)
+            self.trips += 1
+
+    # Reset service ------------------------------------------------------------------------
+
+    def _persisting_causes(self) -> list[str]:
+        """What would trip again at once; an empty list means a reset may go ahead."""
+        cfg, now_ns = self._config, self.get_clock().now().nanoseconds
+        causes = []
+        sample = self._sample
+        if sample is None or (now_ns - sample[0]) * 1e-9 > cfg.sensor_timeout:
+            causes.append(f'sensor_timeout: no valid els/joint_states sample newer than '
+                          f'{cfg.sensor_timeout:g} s')
+        elif abs(sample[1]) > cfg.torque_limit:
+            causes.append(f'torque_limit: |Tl| = {abs(sample[1]):.3f} N·m > {cfg.torque_limit:g} N·m')
+        if (self._command_ns is not None
+                and (now_ns - self._command_ns) * 1e-9 > cfg.command_timeout):
+            if self.count_publishers(ACTUATOR_COMMAND) > 0:
+                causes.append(f'command_timeout: actuator/command has a publisher but nothing '
+                              f'newer than {cfg.command_timeout:g} s')
+        return causes
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """~/reset: clear a trip and reset the controller state, unless the cause persists."""
+        if self.lifecycle_state != 'active':
+            response.success = False
+            response.message = f'refused: node is {self.lifecycle_state}, not active'
+            return response
+        causes = self._persisting_causes()
+        if causes:
+            response.success = False
+            response.message = 'refused, cause persists: ' + '; '.join(causes)
+        else:
+            was = self.trip
+            self._restart()
+            response.success = True
+            response.message = ('reset; was tripped by ' + ': '.join(was) if was
+                                else 'reset (was not tripped)')
+        self.get_logger().info(f'~/reset: {response.message}')
+        return response
+
+    def _restart(self) -> None:
+        """Controller state back to rest, trip cleared; a command watchdog whose source
+        is gone (stale, no publisher) is disarmed until the next command."""
+        self._controller.reset()
+        self.trip = None
+        if (self._command_ns is not None and (self.get_clock().now().nanoseconds
+                                              - self._command_ns) * 1e-9 > self._config.command_timeout):
+            self._command_ns = None
 
     # Slow timer: log and /diagnostics -----------------------------------------------------
 
+    def _counts(self) -> tuple[int, ...]:
+        return (self.ticks, self.stale_ticks, self.saturated_ticks, self.reference_stale_ticks,
+                self.core_errors, self.trips, *self.rejected.values())
+
     def _report(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        counts = (self.ticks, self.stale_ticks, self.rejected_ticks, self.saturated_ticks,
-                  self.bad_messages)
-        d = [c - w for c, w in zip(counts, self._window)]
-        span = (now_ns - self._window_start_ns) * 1e-9 if self._window_start_ns is not None else 0.0
-        self._window, self._window_start_ns = counts, now_ns
-        if d[1] or d[2] or d[4]:
-            self.get_logger().warning(
-                f'last {span:.2f} s: {d[1]} ticks without a fresh sample (0 V), {d[2]} '
-                f'samples refused by the controller (0 V), {d[4]} malformed joint_states')
-        sample_age = ((now_ns - self._sample[0]) * 1e-9 if self._sample else math.inf)
-        level, state = DiagnosticStatus.OK, 'running'
-        if self._sample is None:
-            level, state = DiagnosticStatus.WARN, 'waiting for els/joint_states'
-        elif d[1] or d[2]:
-            level, state = DiagnosticStatus.WARN, 'stale or refused samples'
+        counts = self._counts()
+        active = self._tick_timer is not None
+        span = 0.0
+        if active and self._window_start_ns is not None:
+            span = (now_ns - self._window_start_ns) * 1e-9
+        d = [c - w for c, w in zip(counts, self._window)] if self._window else [0] * len(counts)
+        self._window, self._window_start_ns = counts, (now_ns if active else None)
+        rejected_now = {k: v for k, v in zip(REJECT_REASONS, d[6:]) if v}
+        rate = d[0] / span if span > 0.0 else math.nan
+        cfg = self._config
+
+        problems = []
+        if rejected_now:
+            problems.append('rejected inputs ' + ', '.join(f'{k} {v}' for k, v in rejected_now.items()))
+        if d[2]:
+            problems.append(f'saturated {d[2]} of {d[0]} ticks')
+        if d[3]:
+            problems.append(f'load/torque_reference stale: xd = 0 for {d[3]} ticks')
+        if rate < LOOP_RATE_WARN * cfg.rate_hz:
+            problems.append(f'loop rate {rate:.1f} Hz < {LOOP_RATE_WARN:g} · rate_hz')
+        if not active:
+            level, message = DiagnosticStatus.OK, f'{self.lifecycle_state}: not publishing'
+        elif self.trip is not None:
+            level = DiagnosticStatus.ERROR
+            message = f'TRIPPED at 0 V by {self.trip[0]}: {self.trip[1]}; call ~/reset'
+        elif self._sample is None:
+            level, message = DiagnosticStatus.WARN, 'waiting for els/joint_states (0 V)'
+        elif problems:
+            level, message = DiagnosticStatus.WARN, 'running'
+        else:
+            level, message = DiagnosticStatus.OK, 'running'
+        if problems:
+            message += '; ' + '; '.join(problems)
+        if rejected_now or d[3] or self.trips != self._reported_trips:
+            self.get_logger().warning(f'last {span:.2f} s: {message}')
+        self._reported_trips = self.trips
+
+        sample_age = (now_ns - self._sample[0]) * 1e-9 if self._sample else math.inf
         internals = self._controller.internals()
         values = {
-            'controller': self._config.controller,
-            'loop_rate_hz': f'{d[0] / span:.1f}' if span > 0.0 else 'n/a',
+            'state': self.lifecycle_state,
+            'controller': cfg.controller,
+            'trip_cause': self.trip[0] if self.trip else 'none',
+            'trip_detail': self.trip[1] if self.trip else '',
+            'trips': str(self.trips),
+            'loop_rate_hz': f'{rate:.1f}' if span > 0.0 else 'n/a',
             'joint_states_age_s': f'{sample_age:.6f}',
+            'max_joint_states_age_s': f'{self.max_sample_age:.6f}',
             'command_age_s': self._age(self._command_ns, now_ns),
             'reference_age_s': self._age(self._reference_ns, now_ns),
-            'ticks': str(self.ticks), 'stale_ticks': str(self.stale_ticks),
-            'refused_samples': str(self.rejected_ticks),
+            'ticks': str(self.ticks), 'waiting_ticks': str(self.waiting_ticks),
+            'stale_ticks': str(self.stale_ticks), 'tripped_ticks': str(self.tripped_ticks),
             'saturated_ticks': str(self.saturated_ticks),
+            'reference_stale_ticks': str(self.reference_stale_ticks),
+            'core_errors': str(self.core_errors),
+            **{f'rejected.{k}': str(v) for k, v in self.rejected.items()},
             'lambda1_hat': f'{internals["lambda1_hat"]:.6g}',
             'lambda2_hat': f'{internals["lambda2_hat"]:.6g}',
         }
         status = DiagnosticStatus(level=level, name=f'{self.get_name()}: torque loop',
-                                  hardware_id='els', message=state,
+                                  hardware_id='els', message=message,
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -216,8 +523,15 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of ``aftc_controller``; exit code 1 on a bad startup parameter."""
-    rclpy.init(args=args)
+    """Entry point of ``aftc_controller``; exit code 1 on a bad startup parameter.
+
+    SIGINT and SIGTERM stop the spin loop; the node then takes the shutdown transition
+    (0 V once, if active) before the context shuts down.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
     try:
         node = ControllerNode()
     except (ParameterException, ParameterError) as exc:
@@ -225,8 +539,10 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 1
     try:
-        spin(node)
+        spin(node, until=lambda: bool(stop))
     finally:
+        if node.lifecycle_state in ('unconfigured', 'inactive', 'active'):
+            node.trigger_shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

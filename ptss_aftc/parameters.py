@@ -209,8 +209,20 @@ CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
               'and the timer are built for it', low=10.0, high=20000.0, read_only=True),
     ParamSpec('voltage_limit', 10.0, 'V', 'output voltage clamp', low=0.0, low_open=True,
               high=100.0),
-    ParamSpec('sample_timeout', 0.01, 's', 'oldest els/joint_states sample (by header stamp, '
-              'against the node clock) acted on; older: 0 V is published', **POSITIVE, high=10.0),
+    ParamSpec('autostart', True, '', 'configure and activate the lifecycle node at start-up '
+              '(false: wait in unconfigured for lifecycle transitions)', read_only=True),
+    ParamSpec('sensor_timeout', 0.005, 's', 'watchdog: trip (latched 0 V) when the newest valid '
+              'els/joint_states sample is older than this, by header stamp against the node '
+              'clock; at least 2 control periods', **POSITIVE, high=1.0),
+    ParamSpec('command_timeout', 0.1, 's', 'watchdog: trip when actuator/command, once received, '
+              'is older than this (the actuator model cannot follow the actuator)', **POSITIVE,
+              high=10.0),
+    ParamSpec('reference_timeout', 0.1, 's', 'reference.mode topic: once received, a '
+              'load/torque_reference older than this is replaced by xd = 0 (unload), no trip',
+              **POSITIVE, high=10.0),
+    ParamSpec('torque_limit', 250.0, 'N·m', 'trip (latched 0 V) when |Tl| of a sample exceeds '
+              'this; references beyond it are refused; below the 300 N·m sensor range',
+              **POSITIVE, high=300.0),
     ParamSpec('adapt', True, '', 'AFTC adaptive laws on (false: λ̂ frozen at λ0)'),
     ParamSpec('reference.mode', 'topic', '', 'torque reference: topic = load/torque_reference, '
               'gradient = reference.gradient · θd from actuator/command',
@@ -282,7 +294,10 @@ class ControllerConfig:
     controller: str
     rate_hz: float
     voltage_limit: float
-    sample_timeout: float
+    sensor_timeout: float
+    command_timeout: float
+    reference_timeout: float
+    torque_limit: float
     adapt: bool
     reference_mode: str
     reference_gradient: float
@@ -307,8 +322,13 @@ class ControllerConfig:
 
         model = replace(group('model', _MODEL), actuator_num=v['actuator_model.num'],
                         actuator_den=v['actuator_model.den'])
-        cfg = cls(v['controller'], v['rate_hz'], v['voltage_limit'], v['sample_timeout'],
-                  v['adapt'], v['reference.mode'], v['reference.gradient'],
+        if v['sensor_timeout'] < 2.0 / v['rate_hz']:
+            raise ParameterError(
+                f"parameter sensor_timeout = {v['sensor_timeout']!r} rejected: allowed at least "
+                f"2 control periods, {2.0 / v['rate_hz']:g} s at rate_hz {v['rate_hz']:g}")
+        cfg = cls(v['controller'], v['rate_hz'], v['voltage_limit'], v['sensor_timeout'],
+                  v['command_timeout'], v['reference_timeout'], v['torque_limit'], v['adapt'],
+                  v['reference.mode'], v['reference.gradient'],
                   group('aftc', PRESETS['default']), group('pid', PID_PRESETS['retuned']),
                   group('fuzzy', FuzzyGains()), model)
         try:

@@ -6,17 +6,20 @@ holds a 2 kHz loop (docs in /work/shared/notes/ros-environment.md).
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 
-def spin(node: Node) -> None:
-    """Spin ``node`` until the context shuts down or Ctrl-C."""
+def spin(node: Node, until: Callable[[], bool] | None = None) -> None:
+    """Spin ``node`` until the context shuts down, Ctrl-C, or ``until()`` is true
+    (checked at least every 0.1 s)."""
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while rclpy.ok(context=node.context):
+        while rclpy.ok(context=node.context) and not (until is not None and until()):
             executor.spin_once(timeout_sec=0.1)
     except KeyboardInterrupt:
         pass

@@ -217,8 +217,10 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     shaft for a few seconds of wall time."""
     env = _clean_env()
     cmds = [
+        # The default sensor_timeout (10 periods) is for the rig; on a shared 2-core test
+        # machine sample ages of 6 ms were measured, and this test is about tracking.
         [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
-         str(ROOT / 'config' / 'aftc_controller.yaml')],
+         str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'sensor_timeout:=0.05'],
         [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'els_simulator.yaml'), '-p', 'fixed_shaft:=true'],
     ]
