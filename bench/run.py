@@ -1,0 +1,180 @@
+"""``make bench``: how much of the paper's 500 µs sample period the Python stack uses.
+
+Prints one Markdown table, each figure beside its target, and writes it to
+results/bench.md with the machine it ran on:
+
+1. core ``step`` cost per controller (µs per call, and share of the period);
+2. batch closed loop (no ROS), 10 s extra-torque experiment, default plant sub-step;
+3. ROS lockstep closed loop (both nodes + driver on one executor): sim s per wall s;
+4. real time at 2 kHz, in one process and in two processes over DDS: rate, period,
+   late periods, sample-to-voltage latency, CPU per process (bench/realtime.py);
+5. ratios of figures measured in the same run, and the executor comparison behind
+   the choice of the EventsExecutor.
+
+Medians and p99 are over every call (1), every run (2, 3; with 5 runs the p99 is
+close to the worst run) or every period and tick (4). Usage:
+``python -m bench.run [--quick] [--output results/bench.md]``.
+"""
+from __future__ import annotations
+
+import argparse
+from datetime import datetime, timezone
+import os
+from pathlib import Path
+import platform
+import random
+import sys
+import time
+
+from .offline import PERIOD, STEP_CONTROLLERS, batch_runs, lockstep_runs, step_costs
+from .realtime import EXECUTORS, RealtimeResult, run_realtime
+
+ROOT = Path(__file__).resolve().parent.parent
+PERIOD_US = PERIOD * 1e6
+
+
+def machine() -> str:
+    """One line: CPU model, cores, OS, Python, rclpy, load average."""
+    model = 'unknown CPU'
+    try:
+        with open('/proc/cpuinfo', encoding='ascii', errors='replace') as fh:
+            model = next(line.split(':', 1)[1].strip() for line in fh
+                         if line.startswith('model name'))
+    except (OSError, StopIteration):
+        pass
+    try:
+        from importlib.metadata import version
+        rclpy_version = version('ros-jazzy-rclpy')
+    except Exception:  # the package name differs between wheel builds
+        rclpy_version = 'unknown'
+    load = ' / '.join(f'{x:.2f}' for x in os.getloadavg())
+    return (f'{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, '
+            f'Python {platform.python_version()} ({platform.python_implementation()}), '
+            f'rclpy wheels {rclpy_version}; load average (1/5/15 min) {load}')
+
+
+def _us(x: float) -> str:
+    return f'{x:.1f} µs' if x < 1000 else f'{x / 1000:.2f} ms'
+
+
+def _ok(good: bool) -> str:
+    return 'met' if good else '**not met**'
+
+
+def _rt_rows(r: RealtimeResult, label: str) -> list[str]:
+    lat = r.latency
+    lat_cell = (f'{_us(lat.median)} | {_us(lat.p99)}' if lat else 'n/a | n/a')
+    cpu = ', '.join(f'{c * 100:.0f} %' for c in r.cpu)
+    per_tick = r.cpu[0] / r.rate_hz * 1e6
+    who = 'controller, simulator' if len(r.cpu) > 1 else 'both nodes'
+    return [
+        f'| 4 | {label}: controller rate | {r.rate_hz:.1f} Hz | — | ≥ 1995 Hz | '
+        f'{_ok(r.rate_hz >= 1995.0)} |',
+        f'| 4 | {label}: period (n = {r.period.n}, {r.lost_messages} unseen) | '
+        f'{_us(r.period.median)} | '
+        f'{_us(r.period.p99)} (max {_us(r.period.max)}) | p99 ≤ 650 µs | '
+        f'{_ok(r.period.p99 <= 650.0)} |',
+        f'| 4 | {label}: periods > 1.5 T | {r.late_share * 100:.2f} % | — | < 0.5 % | '
+        f'{_ok(r.late_share < 0.005)} |',
+        f'| 4 | {label}: latency sample → voltage ({r.latency_kept * 100:.0f} % of ticks '
+        f'matched) | {lat_cell} | — | — |',
+        f'| 4 | {label}: CPU per process ({who}) | {cpu} of a core | — | — | '
+        f'{"controller" if len(r.cpu) > 1 else "the"} process: {_us(per_tick)} CPU per tick '
+        f'= {per_tick / PERIOD_US * 100:.0f} % of T |',
+    ]
+
+
+def bench(quick: bool) -> str:
+    """Run every benchmark and return the Markdown report."""
+    repeats = 2 if quick else 5
+    rt_seconds = 3.0 if quick else 30.0
+    exec_seconds = 3.0 if quick else 5.0
+    started = datetime.now(timezone.utc)
+    t0 = time.monotonic()
+    header = machine()
+
+    def say(what: str) -> None:
+        print(f'  [{time.monotonic() - t0:5.0f} s] {what}', file=sys.stderr, flush=True)
+
+    say('core step costs')
+    steps = step_costs(repeats)
+    say('batch closed loop')
+    batch = batch_runs(repeats)
+    say('ROS lockstep closed loop')
+    lock = lockstep_runs(repeats)
+    rt = {}
+    for mode in ('one_process', 'two_processes'):
+        say(f'real time, {mode}, {rt_seconds:.0f} s')
+        rt[mode] = run_realtime(mode, rt_seconds)
+    execs = {}
+    for ex in EXECUTORS:
+        say(f'executor comparison: {ex}, one process, {exec_seconds:.0f} s')
+        try:
+            execs[ex] = run_realtime('one_process', exec_seconds, ex)
+        except RuntimeError as exc:
+            execs[ex] = str(exc).splitlines()[0]
+
+    lines = [f'## Benchmark: Python stack vs the 2 kHz loop (T = {PERIOD_US:.0f} µs)', '',
+             f'Run {started:%Y-%m-%d %H:%M} UTC on {header}.'
+             + (' **Quick mode** (short runs): not for the record.' if quick else ''), '',
+             '| # | figure | median | p99 | target | verdict / ratio |',
+             '|---|---|---|---|---|---|']
+    for label, _, _ in STEP_CONTROLLERS:
+        s = steps[label]
+        target = 'median ≤ 15 µs' if label.startswith('AFTC, default') else '—'
+        verdict = _ok(s.median <= 15.0) if target != '—' else ''
+        lines.append(f'| 1 | step cost, {label} (n = {s.n}) | {_us(s.median)} = '
+                     f'{s.median / PERIOD_US * 100:.1f} % of T | {_us(s.p99)} = '
+                     f'{s.p99 / PERIOD_US * 100:.1f} % of T | {target} | {verdict} |')
+    speed = [batch.sim_seconds / w for w in (batch.wall.median, batch.wall.p99)]
+    lines.append(f'| 2 | batch, {batch.sim_seconds:.0f} s extra torque (eF {batch.eF:.3f} N·m): '
+                 f'wall time | {batch.wall.median:.2f} s = {speed[0]:.1f}× real time | '
+                 f'{batch.wall.p99:.2f} s = {speed[1]:.1f}× | ≥ 10× real time | '
+                 f'{_ok(speed[0] >= 10.0)} |')
+    batch_rate = batch.sim_seconds / batch.wall.median
+    lock_rate = [1.0 / c for c in (lock.wall_per_sim.median, lock.wall_per_sim.p99)]
+    lines.append(f'| 3 | ROS lockstep, {lock.sim_seconds:.0f} s extra torque (eF ROS '
+                 f'{lock.eF_ros:.3f}, batch {lock.eF_batch:.3f} N·m): sim s per wall s | '
+                 f'{lock_rate[0]:.2f} | {lock_rate[1]:.2f} (slowest) | ≥ 2 | '
+                 f'{_ok(lock_rate[0] >= 2.0)}; ROS lockstep = batch / '
+                 f'{batch_rate / lock_rate[0]:.1f} |')
+    lines += _rt_rows(rt['one_process'], f'real time, one process ({rt_seconds:.0f} s)')
+    lines += _rt_rows(rt['two_processes'], f'real time, two processes ({rt_seconds:.0f} s)')
+    aftc = steps[STEP_CONTROLLERS[0][0]]
+    lines.append(f'| 5 | AFTC step / period | {aftc.median / PERIOD_US * 100:.1f} % | '
+                 f'{aftc.p99 / PERIOD_US * 100:.1f} % | — | core law uses '
+                 f'{aftc.median / PERIOD_US * 100:.1f} % of T |')
+    lines += ['', f'### Executor, both nodes in one process, {exec_seconds:.0f} s each', '',
+              '| executor | rate | period p50 | period p99 | periods > 1.5 T | CPU |',
+              '|---|---|---|---|---|---|']
+    for ex, r in execs.items():
+        if isinstance(r, str):
+            lines.append(f'| {ex} | failed: {r} | | | | |')
+        else:
+            lines.append(f'| {ex} | {r.rate_hz:.0f} Hz | {_us(r.period.median)} | '
+                         f'{_us(r.period.p99)} | {r.late_share * 100:.2f} % | '
+                         f'{r.cpu[0] * 100:.0f} % |')
+    lines += ['', f'Load average at the end: {" / ".join(f"{x:.2f}" for x in os.getloadavg())}; '
+              f'total {time.monotonic() - t0:.0f} s.']
+    return '\n'.join(lines) + '\n'
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='python -m bench.run',
+                                     description=__doc__.split('\n')[0])
+    parser.add_argument('--quick', action='store_true', help='short runs, for development')
+    parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'bench.md')
+    args = parser.parse_args(argv)
+    # A private DDS domain on loopback: nothing leaves the host or meets other tests.
+    os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 230))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    text = bench(args.quick)
+    print(text)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(text, encoding='utf-8')
+    print(f'(written to {args.output})', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
