@@ -128,16 +128,14 @@ def run_lockstep(controller: str, scenario: Scenario, bag: Path) -> FrequencyRes
     return response_from_bag(bag, scenario)
 
 
-def write_outputs(report: BandwidthReport, out: Path, title: str, header: str,
-                  force: bool) -> Path:
+def write_outputs(report: BandwidthReport, out: Path, title: str, header: str) -> Path:
     """report.md (``header`` then the report's Markdown, the plot linked) and bode.png
-    into ``out``; returns the Markdown file.
+    into ``out`` (created if needed; the lockstep bag may be inside); returns the
+    Markdown file.
 
     Raises:
-        CliError: ``out`` exists without ``force``, or cannot be written.
+        CliError: ``out`` cannot be written.
     """
-    if out.exists() and not force:
-        raise CliError(f'{out} exists already; use --force to overwrite')
     try:
         out.mkdir(parents=True, exist_ok=True)
         write_bandwidth_plot(str(out / 'bode.png'), report, title=title)
@@ -221,7 +219,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BandwidthError as exc:
             raise CliError(str(exc)) from None
         header = f'# bandwidth_test: {source}\n\n{scenario.description}.\n'
-        md = write_outputs(report, out, title, header, args.force)
+        md = write_outputs(report, out, title, header)
     except CliError as exc:
         print(f'{prog}: error: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1

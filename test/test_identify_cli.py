@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import random
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(100, 199))
+os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 232))  # others' tests use 100-199
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import numpy as np  # noqa: E402
@@ -46,10 +46,11 @@ def fitted(yaml_path):
 
 @pytest.fixture(scope='module')
 def graph_bag(tmp_path_factory):
-    """4 s of the multi-sine scenario through the ROS graph, actuator G2."""
+    """4.5 s of the multi-sine scenario (period 2 s) through the ROS graph, actuator G2
+    (record_lockstep's own report needs more than two periods)."""
     from ptss_aftc.loading_test import record_lockstep
     path = tmp_path_factory.mktemp('graph') / 'multisine'
-    record_lockstep(get_scenario('multisine').with_duration(4.0), path,
+    record_lockstep(get_scenario('multisine').with_duration(4.5), path,
                     {'controller': 'open_loop'},
                     {'actuator.num': G2_NUM, 'actuator.den': G2_DEN})
     return path
@@ -77,7 +78,7 @@ def test_graph_bag_and_batch_bag_give_the_same_record(graph_bag, tmp_path):
     # The batch loop has the graph's timing and run_bag its message order: the aligned
     # (u, y) records agree to float rounding of the scenario time.
     batch = read_io(batch_bag(tmp_path / 'b', G2_NUM, G2_DEN,
-                              get_scenario('multisine').with_duration(4.0)))
+                              get_scenario('multisine').with_duration(4.5)))
     graph = read_io(graph_bag)
     assert graph.t.size == batch.t.size
     np.testing.assert_allclose(graph.u, batch.u, atol=1e-12)
