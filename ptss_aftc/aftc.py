@@ -245,7 +245,10 @@ class AftcController:
             mu1 += xd_dot / m.Ks                               # D4
         mu = mu1 + mu2
         e2 = x2 - mu                                           # Eq. (26)
-        drive1 = psi1 * (e1 / g.e1_scale) ** 2
+        # Products, not ** 2: a float power raises OverflowError where a product gives inf
+        # (then u is not finite and the step returns 0 V).
+        en1 = e1 / g.e1_scale
+        drive1 = psi1 * (en1 * en1)
         lam1_dot = g.Gamma1 * (drive1 - g.sigma1 * (lam1 - g.lambda10))  # Eq. (37)
 
         # Partial derivatives of μ (for w2 and the inputs of ξ2); zero where K1 is capped.
@@ -270,7 +273,8 @@ class AftcController:
                         (xd, g.span_xd), (w2, g.span_w2)):
             n2 *= norm_sq_1d(scale(v, span))                   # ||ξ2||², product formula
         xi2 = math.sqrt(n2)
-        q2 = ((math.sqrt(1.0 + dmu_dx1 ** 2 + (xd / g.torque_scale) ** 2) + abs(mu)) * xi2
+        xdn = xd / g.torque_scale
+        q2 = ((math.sqrt(1.0 + dmu_dx1 * dmu_dx1 + xdn * xdn) + abs(mu)) * xi2
               + g.phi2 + 1.0 + abs(w2) / g.w2_scale)               # Eq. (54)
         psi2 = n2 / (4.0 * g.gamma2 ** 2) + q2 * q2 / (4.0 * g.rho2 ** 2)
         K2 = min(g.k2 + lam2 * psi2, g.K2_max)
@@ -281,7 +285,8 @@ class AftcController:
             # part of μ, μ2 + xd'/Ks_hat, whose rate is μ2' + xd''/Ks_hat.
             mu_ff_dot = mu2_dot + self._xd_ddot(xd_dot, dt) / m.Ks
             u += (m.Jm * mu_ff_dot + m.Bm * x2) / m.Km
-        drive2 = psi2 * (e2 / g.e2_scale) ** 2
+        en2 = e2 / g.e2_scale
+        drive2 = psi2 * (en2 * en2)
         if g.friction_rate > 0.0:
             # D7: Coulomb part of Tf in f2 (21), estimated: T̂c' = -Γf e2 tanh(μ/ε_f).
             sgn_mu = math.tanh(mu / g.friction_smoothing)
