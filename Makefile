@@ -22,6 +22,10 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
+## The main job: the paper's experiments through the ROS graph (lockstep) → results/report.md
+demo: $(STAMP)
+	$(PY) -m ptss_aftc.demo --out results --force
+
 ## The paper's tables from the ROS-free batch runner (results/paper-batch.md).
 paper-batch: $(STAMP)
 	@mkdir -p results

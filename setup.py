@@ -27,6 +27,8 @@ setup(
             'els_simulator = ptss_sim.simulator_node:main',
             'bag_report = ptss_aftc.report:main',
             'paper_batch = ptss_sim.batch:main',
+            'loading_test = ptss_aftc.loading_test:main',
+            'ptss_demo = ptss_aftc.demo:main',
         ],
     },
 )
