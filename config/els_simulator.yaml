@@ -3,6 +3,7 @@ els_simulator:
     rate_hz: 2000.0
     lockstep: false
     lockstep_timeout: 1.0
+    voltage_timeout: 0.01
     seed: 0
     fixed_shaft: false
     actuator:

@@ -32,7 +32,6 @@ are checked as a whole set and swapped in at the start of the next tick
 from __future__ import annotations
 
 import math
-import signal
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -55,7 +54,7 @@ from .interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, ELS_JOINT_STATES, LOAD_
 from .parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, preset_values,
                          retune)
 from .ros_params import declare_table
-from .spinning import spin
+from .spinning import spin, stop_on_signals
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
 LOOP_RATE_WARN = 0.95     # /diagnostics warns below this fraction of rate_hz
@@ -529,9 +528,7 @@ def main(args: list[str] | None = None) -> int:
     (0 V once, if active) before the context shuts down.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: stop.append(signum))
+    stopped = stop_on_signals()
     try:
         node = ControllerNode()
     except (ParameterException, ParameterError) as exc:
@@ -539,7 +536,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 1
     try:
-        spin(node, until=lambda: bool(stop))
+        spin(node, until=stopped)
     finally:
         if node.lifecycle_state in ('unconfigured', 'inactive', 'active'):
             node.trigger_shutdown()

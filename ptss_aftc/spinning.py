@@ -6,6 +6,7 @@ holds a 2 kHz loop (docs in /work/shared/notes/ros-environment.md).
 """
 from __future__ import annotations
 
+import signal
 from typing import Callable
 
 import rclpy
@@ -25,3 +26,14 @@ def spin(node: Node, until: Callable[[], bool] | None = None) -> None:
         pass
     finally:
         executor.remove_node(node)
+
+
+def stop_on_signals() -> Callable[[], bool]:
+    """Install SIGINT and SIGTERM handlers that only record the signal; returns a
+    predicate for :func:`spin`'s ``until``. For ``rclpy.init(signal_handler_options=
+    SignalHandlerOptions.NO)``: the context stays valid after the signal, so the node
+    can still publish (0 V) while it shuts down."""
+    received: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: received.append(signum))
+    return lambda: bool(received)

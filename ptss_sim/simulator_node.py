@@ -1,7 +1,9 @@
 """``els_simulator``: the ELS plant and its actuator (ptss_sim.plant.ElsPlant) as a ROS node.
 
 Subscribes els/motor_voltage (held, zero-order, until the next one; NaN or inf is
-taken as 0 V and counted) and actuator/command (θd, held). Publishes
+taken as 0 V, and so is an absent voltage: none for ``voltage_timeout`` in real time,
+none in a lockstep step that timed out; both counted and logged) and actuator/command
+(θd, held; a non-finite one is ignored). Publishes
 els/joint_states (the rig's sensors) and actuator/joint_states (ground truth) each
 sample, stamped with the sample's time.
 
@@ -14,7 +16,7 @@ a node reads before any /clock, or no timer fires). For each k it publishes the
 sample stamped τk, then /clock = τk, then waits for one els/motor_voltage and, if a
 node publishes actuator/command, one command; then advances the plant by T with
 that voltage and command. After ``lockstep_timeout`` s of wall time it advances
-anyway (counted, logged). Clock steps equal the controller period, as they must.
+anyway (counted, logged), at 0 V if no voltage came in that step. Clock steps equal the controller period, as they must.
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ from builtin_interfaces.msg import Time
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -35,7 +38,7 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOIN
                                  PUBLISHER_QOS, SUBSCRIBER_QOS)
 from ptss_aftc.parameters import ParameterError
 from ptss_aftc.ros_params import declare_table
-from ptss_aftc.spinning import spin
+from ptss_aftc.spinning import spin, stop_on_signals
 from ptss_sim.plant import Measurement
 
 from .parameters import SIMULATOR_PARAMS, plant_from_values
@@ -62,14 +65,17 @@ class SimulatorNode(Node):
         self.plant = plant_from_values(v)
         self.lockstep: bool = v['lockstep']
         self._timeout = v['lockstep_timeout']
+        self._voltage_timeout_ns = int(v['voltage_timeout'] * 1e9)
+        self._voltage_ns = 0  # node-clock time of the newest voltage
         self._dt = 1.0 / v['rate_hz']
         self.period_ns = int(self._dt * 1e9)  # as rclpy rounds a timer period
         self._u = 0.0
         self._theta_d = 0.0
         self.steps = 0
         self.nan_voltages = 0
+        self.absent_voltages = 0  # periods advanced at 0 V for want of a voltage
         self.timeouts = 0
-        self._reported = (0, 0)
+        self._reported = (0, 0, 0)
         self.running = False
         self._voltage_fresh = self._command_fresh = False
         self._wait_for_command = False
@@ -103,6 +109,7 @@ class SimulatorNode(Node):
             self.nan_voltages += 1
             u = 0.0
         self._u = u
+        self._voltage_ns = self.get_clock().now().nanoseconds
         if self.running:
             self._voltage_fresh = True
             self._try_advance()
@@ -117,6 +124,9 @@ class SimulatorNode(Node):
     # Real time ----------------------------------------------------------------------------
 
     def _tick_real_time(self) -> None:
+        if self.get_clock().now().nanoseconds - self._voltage_ns > self._voltage_timeout_ns:
+            self._u = 0.0
+            self.absent_voltages += 1
         m = self.plant.step(self._u, self._theta_d, self._dt)
         self.steps += 1
         self._publish(m, self.get_clock().now().nanoseconds)
@@ -136,6 +146,9 @@ class SimulatorNode(Node):
                 self.start()
         elif time.monotonic() - self._waiting_since > self._timeout:
             self.timeouts += 1
+            if not self._voltage_fresh:
+                self._u = 0.0
+                self.absent_voltages += 1
             self._advance()
 
     def _try_advance(self) -> None:
@@ -169,18 +182,21 @@ class SimulatorNode(Node):
         self._act_pub.publish(act)
 
     def _report(self) -> None:
-        counts = (self.nan_voltages, self.timeouts)
+        counts = (self.nan_voltages, self.absent_voltages, self.timeouts)
         if counts != self._reported:
+            d = [c - r for c, r in zip(counts, self._reported)]
             self.get_logger().warning(
-                f'{counts[0] - self._reported[0]} non-finite voltages taken as 0 V, '
-                f'{counts[1] - self._reported[1]} lockstep timeouts (no command within '
-                f'{self._timeout} s) in the last {REPORT_PERIOD} s; totals {counts}')
+                f'in the last {REPORT_PERIOD} s: {d[0]} non-finite voltages taken as 0 V, '
+                f'{d[1]} periods at 0 V for want of a voltage, {d[2]} lockstep timeouts (no '
+                f'voltage or command within {self._timeout} s); totals {counts}')
             self._reported = counts
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of ``els_simulator``; exit code 1 on a bad startup parameter."""
-    rclpy.init(args=args)
+    """Entry point of ``els_simulator``; exit code 1 on a bad startup parameter; SIGINT
+    and SIGTERM end it cleanly."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stopped = stop_on_signals()
     try:
         node = SimulatorNode()
     except (ParameterException, ParameterError) as exc:
@@ -188,7 +204,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 1
     try:
-        spin(node)
+        spin(node, until=stopped)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
