@@ -31,7 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import math
 
-from .control_input import ControlInput, check_step, clamp
+from .control_input import INTERNAL_LABELS, ControlInput, FilteredRate, check_step, clamp
 from .fuzzy import norm_sq_1d, norm_sq_1d_with_derivative, scale
 from .lti import DiscreteLti, LtiObserver, TransferFunction
 
@@ -121,10 +121,6 @@ class AftcState:
     lambda2_hat: float
     internals: dict[str, float] = field(default_factory=dict)
     saturated_steps: int = 0
-    xd_prev: float | None = None
-    xd_dot_filtered: float = 0.0
-    xd_dot_prev: float | None = None
-    xd_ddot_filtered: float = 0.0
     Tc_hat: float = 0.0
 
 
@@ -142,7 +138,8 @@ class AftcController:
         self.model = model
         self.voltage_limit = float(voltage_limit)
         self.adapt = adapt
-        self.xd_dot_cutoff_hz = xd_dot_cutoff_hz
+        self._xd_rate = FilteredRate(xd_dot_cutoff_hz)
+        self._xd_dot_rate = FilteredRate(xd_dot_cutoff_hz)
         self._tf = TransferFunction.from_coefficients(model.actuator_num, model.actuator_den)
         if not self._tf.is_stable():
             raise ValueError(f'actuator model {model.actuator_num}/{model.actuator_den} is '
@@ -155,9 +152,10 @@ class AftcController:
         """Back to rest: λ̂i = λi0, actuator model at rest, internals zeroed."""
         g = self.gains
         self._estimator.reset()
+        self._xd_rate.reset()
+        self._xd_dot_rate.reset()
         self.state = AftcState(g.lambda10, g.lambda20)
-        self.state.internals = {k: 0.0 for k in (
-            'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat', 'u')}
+        self.state.internals = {k: 0.0 for k in INTERNAL_LABELS}
         self.state.internals.update(lambda1_hat=g.lambda10, lambda2_hat=g.lambda20)
 
     def internals(self) -> dict[str, float]:
@@ -184,24 +182,10 @@ class AftcController:
 
     def _xd_dot(self, inp: ControlInput, dt: float) -> float:
         """xd' (decision 6): analytic if given, else a first-order filtered difference."""
-        st = self.state
         if inp.xd_dot is not None:
-            st.xd_prev = inp.xd
+            self._xd_rate.hold(inp.xd)
             return inp.xd_dot
-        if st.xd_prev is not None:
-            a = 1.0 - math.exp(-2.0 * math.pi * self.xd_dot_cutoff_hz * dt)
-            st.xd_dot_filtered += a * ((inp.xd - st.xd_prev) / dt - st.xd_dot_filtered)
-        st.xd_prev = inp.xd
-        return st.xd_dot_filtered
-
-    def _xd_ddot(self, xd_dot: float, dt: float) -> float:
-        """xd'' by the same first-order filtered difference, of xd'."""
-        st = self.state
-        if st.xd_dot_prev is not None:
-            a = 1.0 - math.exp(-2.0 * math.pi * self.xd_dot_cutoff_hz * dt)
-            st.xd_ddot_filtered += a * ((xd_dot - st.xd_dot_prev) / dt - st.xd_ddot_filtered)
-        st.xd_dot_prev = xd_dot
-        return st.xd_ddot_filtered
+        return self._xd_rate.update(inp.xd, dt)
 
     @staticmethod
     def _leaky_update(lam: float, gain: float, drive: float, sigma: float, lam0: float,
@@ -283,7 +267,7 @@ class AftcController:
         if g.feedforward:
             # D4: drive the motor's identified inertia and damping along the feed-forward
             # part of μ, μ2 + xd'/Ks_hat, whose rate is μ2' + xd''/Ks_hat.
-            mu_ff_dot = mu2_dot + self._xd_ddot(xd_dot, dt) / m.Ks
+            mu_ff_dot = mu2_dot + self._xd_dot_rate.update(xd_dot, dt) / m.Ks
             u += (m.Jm * mu_ff_dot + m.Bm * x2) / m.Km
         en2 = e2 / g.e2_scale
         drive2 = psi2 * (en2 * en2)

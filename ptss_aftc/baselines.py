@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from .control_input import ControlInput, check_step, clamp
+from .control_input import ControlInput, FilteredRate, check_step, clamp
 from .fuzzy import CENTERS, memberships, scale
 
 
@@ -75,8 +75,7 @@ class PidController:
 
     def reset(self) -> None:
         self._integral = 0.0
-        self._e_prev: float | None = None
-        self._de = 0.0
+        self._rate = FilteredRate(self.gains.derivative_cutoff_hz)
         self._internals = _internals(ControlInput(0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
 
     def internals(self) -> dict[str, float]:
@@ -86,11 +85,8 @@ class PidController:
         check_step(inp, dt)
         g = self.gains
         e = inp.xd - inp.torque
-        if self._e_prev is not None and g.kd > 0.0:
-            a = 1.0 - math.exp(-2.0 * math.pi * g.derivative_cutoff_hz * dt)
-            self._de += a * ((e - self._e_prev) / dt - self._de)
-        self._e_prev = e
-        u = g.kp * e + g.ki * self._integral + g.kd * self._de
+        self._rate.cutoff_hz = g.derivative_cutoff_hz
+        u = g.kp * e + g.ki * self._integral + g.kd * self._rate.update(e, dt)
         u_out = clamp(u, self.voltage_limit)
         if u == u_out or (u > u_out) != (e > 0.0):
             self._integral += e * dt
@@ -137,8 +133,7 @@ class FuzzyController:
         self.reset()
 
     def reset(self) -> None:
-        self._e_prev: float | None = None
-        self._de = 0.0
+        self._rate = FilteredRate(self.gains.derivative_cutoff_hz)
         self._internals = _internals(ControlInput(0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
 
     def internals(self) -> dict[str, float]:
@@ -148,12 +143,9 @@ class FuzzyController:
         check_step(inp, dt)
         g = self.gains
         e = inp.xd - inp.torque
-        if self._e_prev is not None:
-            a = 1.0 - math.exp(-2.0 * math.pi * g.derivative_cutoff_hz * dt)
-            self._de += a * ((e - self._e_prev) / dt - self._de)
-        self._e_prev = e
+        self._rate.cutoff_hz = g.derivative_cutoff_hz
         me = memberships(scale(e, g.e_span))
-        md = memberships(scale(self._de, g.de_span))
+        md = memberships(scale(self._rate.update(e, dt), g.de_span))
         num = den = 0.0
         for i, a in enumerate(me):
             row = self._TABLE[i]

@@ -52,3 +52,28 @@ def check_step(inp: ControlInput, dt: float) -> None:
 
 def clamp(value: float, limit: float) -> float:
     return limit if value > limit else (-limit if value < -limit else value)
+
+
+class FilteredRate:
+    """Rate of a sampled signal: the backward difference through a first-order
+    low-pass, y += a·((x - x_prev)/dt - y), a = 1 - exp(-2π·cutoff_hz·dt); 0 until a
+    second sample. ``hold(x)`` records a sample without filtering (when the rate is
+    known analytically)."""
+
+    def __init__(self, cutoff_hz: float):
+        self.cutoff_hz = cutoff_hz
+        self.reset()
+
+    def reset(self) -> None:
+        self.prev: float | None = None
+        self.value = 0.0
+
+    def hold(self, x: float) -> None:
+        self.prev = x
+
+    def update(self, x: float, dt: float) -> float:
+        if self.prev is not None:
+            a = 1.0 - math.exp(-2.0 * math.pi * self.cutoff_hz * dt)
+            self.value += a * ((x - self.prev) / dt - self.value)
+        self.prev = x
+        return self.value
