@@ -28,7 +28,10 @@ What is measured, and from where (the nodes are not instrumented):
   stamped in the 5 ms before the tick, whose torque equals the tick's x1 (from
   aftc/internal); ticks whose x1 matches no or several samples are left out (the
   share kept is reported);
-* CPU per process: utime + stime from /proc/<pid>/stat over the window.
+* CPU per process: utime + stime from /proc/<pid>/stat over the window;
+* whether the ticks ran the law: the controller's /diagnostics counters (ticks,
+  tripped, waiting, stale) at the first and last report of the window. A tripped
+  controller publishes 0 V without computing, so its timing flatters the stack.
 """
 from __future__ import annotations
 
@@ -53,6 +56,7 @@ CONTROLLER_YAML = ROOT / 'config' / 'aftc_controller.yaml'
 SIMULATOR_YAML = ROOT / 'config' / 'els_simulator.yaml'
 LATE_FACTOR = 1.5       # a period longer than 1.5 T counts as late
 MATCH_WINDOW_NS = 5_000_000
+RATE_WINDOW_NS = 1_000_000_000
 EXECUTORS: tuple[str, ...] = ('events', 'single_threaded', 'multi_threaded')
 SCENARIO = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
 
@@ -96,60 +100,155 @@ class RealtimeResult:
     executor: str
     seconds: float
     rate_hz: float
+    rate_p1_hz: float | None  # 1st percentile of the rates of 1 s windows: the slow tail
     period: Stats
     late_share: float
     latency: Stats | None
     latency_kept: float
     cpu: tuple[float, ...]
     lost_messages: int
+    law_share: float | None   # ticks that ran the control law (not tripped/waiting/stale)
+    trip_cause: str           # the controller's trip_cause at the end ('none': no trip)
+
+
+@dataclass(frozen=True)
+class LoopTiming:
+    """What the records of one run say: rate (Hz), periods and latencies (µs), the
+    share of ticks whose sample was identified, and messages the observer never saw."""
+
+    rate_hz: float
+    window_rates_hz: np.ndarray
+    periods_us: np.ndarray
+    latencies_us: np.ndarray
+    matched_share: float
+    lost: int
+
+
+def loop_timing(tick_ns, tick_seq, tick_x1, sample_ns, sample_torque) -> LoopTiming:
+    """Controller timing from the ticks' publication times (ns) and sequence numbers,
+    the torque x1 each tick used, and the samples' stamps (ns) and torques.
+
+    Periods are taken only between consecutive sequence numbers; the rate also per
+    RATE_WINDOW_NS window of publication time (full windows only). A tick's sample is
+    the one stamped at most MATCH_WINDOW_NS before it whose torque equals x1; ticks
+    with no such sample, or with several, get no latency.
+    """
+    tick_ns = np.asarray(tick_ns, dtype=np.int64)
+    tick_seq = np.asarray(tick_seq, dtype=np.int64)
+    gaps = np.diff(tick_seq)
+    periods = np.diff(tick_ns)[gaps == 1] * 1e-3
+    rate = (tick_seq[-1] - tick_seq[0]) / ((tick_ns[-1] - tick_ns[0]) * 1e-9)
+    edges = np.searchsorted(tick_ns, np.arange(tick_ns[0], tick_ns[-1], RATE_WINDOW_NS))
+    window_rates = [(tick_seq[b] - tick_seq[a]) / ((tick_ns[b] - tick_ns[a]) * 1e-9)
+                    for a, b in zip(edges[:-1], edges[1:])]
+    order = np.argsort(sample_ns)
+    stamp = np.asarray(sample_ns, dtype=np.int64)[order]
+    torque = np.asarray(sample_torque, dtype=float)[order]
+    lo = np.searchsorted(stamp, tick_ns - MATCH_WINDOW_NS)
+    hi = np.searchsorted(stamp, tick_ns, side='right')
+    latencies = []
+    for t, x, a, b in zip(tick_ns, tick_x1, lo, hi):
+        hits = np.flatnonzero(torque[a:b] == x)
+        if hits.size == 1:
+            latencies.append((t - stamp[a + hits[0]]) * 1e-3)
+    return LoopTiming(float(rate), np.asarray(window_rates), periods, np.asarray(latencies),
+                      len(latencies) / len(tick_ns), int(np.sum(gaps - 1)))
+
+
+def _controller_counts(raw: bytes) -> dict[str, str]:
+    """The key-value pairs of the controller's status in a /diagnostics message."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    msg = deserialize_message(raw, DiagnosticArray)
+    for status in msg.status:
+        if status.name.startswith('aftc_controller'):
+            return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
+def _law_share(first: dict[str, str], last: dict[str, str]) -> float | None:
+    """Share of the ticks between two /diagnostics reports that ran the control law."""
+    def delta(key: str) -> int:
+        return int(last.get(key, 0)) - int(first.get(key, 0))
+    ticks = delta('ticks')
+    if ticks <= 0:
+        return None
+    skipped = delta('tripped_ticks') + delta('waiting_ticks') + delta('stale_ticks')
+    return 1.0 - skipped / ticks
 
 
 def _analyse(mode: str, executor: str, seconds: float, internals: list, samples: list,
-             cpu: tuple[float, ...]) -> RealtimeResult:
+             diagnostics: list, cpu: tuple[float, ...]) -> RealtimeResult:
+    """Deserialize the recorded messages and summarize them (:func:`loop_timing`)."""
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from ptss_aftc.controllers import INTERNAL_LABELS
 
+    if not internals or not samples:
+        raise RuntimeError(f'{mode}: nothing recorded ({len(internals)} ticks, '
+                           f'{len(samples)} samples)')
     ix1 = INTERNAL_LABELS.index('x1')
-    src = np.array([s for s, _, _ in internals], dtype=np.int64)
-    seq = np.array([q for _, q, _ in internals], dtype=np.int64)
-    x1 = np.array([deserialize_message(b, Float64MultiArray).data[ix1] for _, _, b in internals])
-    consecutive = np.diff(seq) == 1
-    periods = np.diff(src)[consecutive] * 1e-3
-    rate = (seq[-1] - seq[0]) / ((src[-1] - src[0]) * 1e-9)
-
+    x1 = [deserialize_message(b, Float64MultiArray).data[ix1] for _, _, b in internals]
     msgs = [deserialize_message(b, JointState) for _, _, b in samples]
-    stamp = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in msgs],
-                     dtype=np.int64)
-    torque = np.array([m.effort[0] for m in msgs])
-    order = np.argsort(stamp)
-    stamp, torque = stamp[order], torque[order]
-    lo = np.searchsorted(stamp, src - MATCH_WINDOW_NS)
-    hi = np.searchsorted(stamp, src, side='right')
-    latencies = []
-    for t, x, a, b in zip(src, x1, lo, hi):
-        hits = np.flatnonzero(torque[a:b] == x)
-        if hits.size == 1:
-            latencies.append((t - stamp[a + hits[0]]) * 1e-3)
+    timing = loop_timing(
+        [s for s, _, _ in internals], [q for _, q, _ in internals], x1,
+        [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in msgs],
+        [m.effort[0] for m in msgs])
+    periods = timing.periods_us
+    reports = [_controller_counts(b) for _, _, b in diagnostics]
+    reports = [r for r in reports if r]
+    law = _law_share(reports[0], reports[-1]) if len(reports) > 1 else None
     return RealtimeResult(
-        mode, executor, seconds, float(rate), Stats.of(periods),
+        mode, executor, seconds, timing.rate_hz,
+        float(np.percentile(timing.window_rates_hz, 1)) if timing.window_rates_hz.size else None,
+        Stats.of(periods),
         float(np.mean(periods > LATE_FACTOR * PERIOD * 1e6)),
-        Stats.of(latencies) if latencies else None, len(latencies) / len(src), cpu,
-        int(np.sum(np.diff(seq) - 1)))
+        Stats.of(timing.latencies_us) if timing.latencies_us.size else None,
+        timing.matched_share, cpu, timing.lost, law,
+        reports[-1].get('trip_cause', 'unknown') if reports else 'unknown')
 
 
-def _poll(subscriptions, stores, heard: dict, record: bool) -> None:
-    """Take every queued message of each subscription (raw bytes and DDS MessageInfo)."""
-    for sub, store in zip(subscriptions, stores):
+def _poll(subscriptions, stores, heard: dict, record) -> None:
+    """Take every queued message of each subscription (raw bytes and DDS MessageInfo),
+    keeping them in the matching store where the matching ``record`` flag is set."""
+    for sub, store, keep in zip(subscriptions, stores, record):
         with sub.handle:
             while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
                 raw, info = taken
                 heard[sub.topic_name] += 1
-                if record:
+                if keep:
                     store.append((info['source_timestamp'],
                                   info['publication_sequence_number'], raw))
+
+
+def _reset_if_tripped(node, reports: list, timeout: float = 5.0) -> bool:
+    """Call the controller's ~/reset if its newest /diagnostics report in ``reports``
+    shows a trip (start-up of the processes can stall a sample past sensor_timeout);
+    whether it did. The reply is awaited on a private executor."""
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    counts = [c for c in (_controller_counts(b) for _, _, b in reports[-3:]) if c]
+    if not counts or counts[-1].get('trip_cause', 'none') == 'none':
+        return False
+    client = node.create_client(Trigger, '/aftc_controller/reset')
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise RuntimeError('controller tripped and /aftc_controller/reset not available')
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+        if not (future.done() and future.result().success):
+            raise RuntimeError(f'controller tripped ({counts[-1].get("trip_detail")}) and '
+                               f'reset refused: {future.result() if future.done() else "timeout"}')
+    finally:
+        executor.remove_node(node)
+        node.destroy_client(client)
+    return True
 
 
 def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
@@ -169,6 +268,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
     import rclpy
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -183,19 +283,22 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
     rclpy.init(context=ctx)
     internals: list = []
     samples: list = []
+    diagnostics: list = []
     try:
         observer = Node('bench_observer', context=ctx)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         subs = [observer.create_subscription(Float64MultiArray, AFTC_INTERNAL, lambda _m: None,
                                              qos, raw=True),
                 observer.create_subscription(JointState, ELS_JOINT_STATES, lambda _m: None,
+                                             qos, raw=True),
+                observer.create_subscription(DiagnosticArray, '/diagnostics', lambda _m: None,
                                              qos, raw=True)]
         heard = {s.topic_name: 0 for s in subs}
 
         def observe(duration: float, record: bool, done=lambda: False) -> bool:
             deadline = time.monotonic() + duration
             while time.monotonic() < deadline and not done():
-                _poll(subs, (internals, samples), heard, record)
+                _poll(subs, (internals, samples, diagnostics), heard, (record, record, True))
                 for p, log in zip(procs, logs):
                     if p.poll() is not None:
                         log.seek(0)
@@ -204,9 +307,13 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
                 time.sleep(0.001)
             return done()
 
-        if not observe(startup_timeout, False, lambda: min(heard.values()) > 100):
+        if not observe(startup_timeout, False,
+                       lambda: min(heard[s.topic_name] for s in subs[:2]) > 100):
             raise RuntimeError(f'{mode}: loop not heard within {startup_timeout} s: {heard}')
         observe(warmup, False)
+        if _reset_if_tripped(observer, diagnostics):
+            observe(warmup, False)
+        del diagnostics[:]
         cpu0 = [cpu_seconds(p.pid) for p in procs]
         t0 = time.monotonic()
         observe(seconds, True)
@@ -225,7 +332,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
                 p.wait()
         for log in logs:
             log.close()
-    return _analyse(mode, executor, seconds, internals, samples, cpu[:-1])
+    return _analyse(mode, executor, seconds, internals, samples, diagnostics, cpu[:-1])
 
 
 def drive() -> int:

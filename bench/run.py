@@ -67,9 +67,14 @@ def _rt_rows(r: RealtimeResult, label: str) -> list[str]:
     cpu = ', '.join(f'{c * 100:.0f} %' for c in r.cpu)
     per_tick = r.cpu[0] / r.rate_hz * 1e6
     who = 'controller, simulator' if len(r.cpu) > 1 else 'both nodes'
+    slow = '—' if r.rate_p1_hz is None else f'{r.rate_p1_hz:.1f} Hz'
+    law = ('law ran in ? of the ticks' if r.law_share is None
+           else f'law ran in {r.law_share * 100:.1f} % of the ticks')
+    if r.trip_cause != 'none':
+        law = f'**controller tripped ({r.trip_cause})**: {law}'
     return [
-        f'| 4 | {label}: controller rate | {r.rate_hz:.1f} Hz | — | ≥ 1995 Hz | '
-        f'{_ok(r.rate_hz >= 1995.0)} |',
+        f'| 4 | {label}: controller rate (whole run; p1 of 1 s windows) | {r.rate_hz:.1f} Hz | '
+        f'{slow} | ≥ 1995 Hz | {_ok(r.rate_hz >= 1995.0)} |',
         f'| 4 | {label}: period (n = {r.period.n}, {r.lost_messages} unseen) | '
         f'{_us(r.period.median)} | '
         f'{_us(r.period.p99)} (max {_us(r.period.max)}) | p99 ≤ 650 µs | '
@@ -77,7 +82,7 @@ def _rt_rows(r: RealtimeResult, label: str) -> list[str]:
         f'| 4 | {label}: periods > 1.5 T | {r.late_share * 100:.2f} % | — | < 0.5 % | '
         f'{_ok(r.late_share < 0.005)} |',
         f'| 4 | {label}: latency sample → voltage ({r.latency_kept * 100:.0f} % of ticks '
-        f'matched) | {lat_cell} | — | — |',
+        f'matched) | {lat_cell} | — | {law} |',
         f'| 4 | {label}: CPU per process ({who}) | {cpu} of a core | — | — | '
         f'{"controller" if len(r.cpu) > 1 else "the"} process: {_us(per_tick)} CPU per tick '
         f'= {per_tick / PERIOD_US * 100:.0f} % of T |',

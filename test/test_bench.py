@@ -1,0 +1,64 @@
+"""The benchmark's loop-timing analysis (bench/realtime.py) on records of known timing.
+
+No wall clock is involved: the records are synthetic, so every expected figure
+follows from how they were made.
+"""
+import numpy as np
+import pytest
+
+from bench.realtime import loop_timing
+
+T_NS = 500_000
+
+
+def _records(n=200, tick_offset_ns=180_000, jitter_ns=0):
+    """Samples every T with a torque that rises by one unit per sample; ticks every T,
+    ``tick_offset_ns`` after each sample, each using that sample's torque."""
+    sample_ns = np.arange(n) * T_NS
+    torque = np.arange(n, dtype=float)
+    tick_ns = sample_ns + tick_offset_ns + jitter_ns
+    return tick_ns, np.arange(1, n + 1), torque.copy(), sample_ns, torque
+
+
+def test_periods_rate_and_latency_of_a_regular_loop():
+    timing = loop_timing(*_records())
+    assert timing.rate_hz == pytest.approx(2000.0)
+    assert np.all(timing.periods_us == 500.0)
+    assert np.all(timing.latencies_us == 180.0)
+    assert timing.matched_share == 1.0 and timing.lost == 0
+
+
+def test_a_late_tick_shows_as_one_long_and_one_short_period():
+    tick_ns, seq, x1, sample_ns, torque = _records()
+    tick_ns[100] += 400_000
+    timing = loop_timing(tick_ns, seq, x1, sample_ns, torque)
+    assert sorted(timing.periods_us)[-1] == 900.0 and sorted(timing.periods_us)[0] == 100.0
+    assert timing.latencies_us.max() == 580.0
+
+
+def test_lost_messages_give_no_period_and_are_counted():
+    tick_ns, seq, x1, sample_ns, torque = _records()
+    keep = np.ones(len(seq), bool)
+    keep[[50, 51, 120]] = False
+    timing = loop_timing(tick_ns[keep], seq[keep], x1[keep], sample_ns, torque)
+    assert timing.lost == 3
+    assert np.all(timing.periods_us == 500.0) and timing.periods_us.size == len(seq) - 1 - 5
+    assert timing.rate_hz == pytest.approx(2000.0)
+
+
+def test_ticks_whose_torque_matches_several_samples_get_no_latency():
+    tick_ns, seq, x1, sample_ns, torque = _records()
+    torque[60] = x1[60] = torque[61]
+    timing = loop_timing(tick_ns, seq, x1, sample_ns, torque)
+    # Tick 60 sees only sample 60 yet; tick 61 sees samples 60 and 61, equal: dropped.
+    assert timing.matched_share == pytest.approx((len(seq) - 1) / len(seq))
+    assert np.all(timing.latencies_us == 180.0)
+
+
+def test_a_stall_lowers_the_slowest_one_second_window():
+    tick_ns, seq, x1, sample_ns, torque = _records(n=8000)
+    tick_ns[3000:] += 100_000_000   # one 100 ms stall in the second second
+    timing = loop_timing(tick_ns, seq, x1, sample_ns + np.where(seq > 3000, 100_000_000, 0),
+                         torque)
+    assert timing.window_rates_hz.min() < 0.95 * 2000.0
+    assert np.median(timing.window_rates_hz) == pytest.approx(2000.0, rel=1e-3)
