@@ -72,15 +72,22 @@ def norm_sq_1d(z: float) -> float:
 
 
 def norm_sq_1d_with_derivative(z: float) -> tuple[float, float]:
-    """(Σμ²/(Σμ)², its derivative d/dz), with dμ_k/dz = -(z - b_k)/h² · μ_k."""
-    mus = _chain(z)
+    """(Σμ²/(Σμ)², its derivative d/dz), with dμ_k/dz = -(z - b_k)/h² · μ_k.
+
+    The memberships come from the recursion of :func:`_chain`, advanced in the loop.
+    """
+    d = z - CENTERS[0]
+    m = math.exp(-_C * d * d)
+    step = math.exp(2.0 * _C * d) * _Q
     s1 = s2 = d1 = d2 = 0.0
-    for b, m in zip(CENTERS, mus):
+    for b in CENTERS:
         dm = -(z - b) * 2.0 * _C * m
         s1 += m
         s2 += m * m
         d1 += dm
         d2 += 2.0 * m * dm
+        m *= step
+        step *= _Q2
     inv = 1.0 / s1
     return s2 * inv * inv, (d2 * s1 - 2.0 * s2 * d1) * inv * inv * inv
 
