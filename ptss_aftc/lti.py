@@ -216,8 +216,9 @@ class LtiObserver(DiscreteLti):
     """The model of ``DiscreteLti`` corrected by a measurement of its output.
 
     x̂[k+1] = Ad x̂[k] + Bd u[k] + L (y_meas[k] - C x̂[k]), with L placed by Ackermann's
-    formula so that Ad - L C has all its eigenvalues at exp(-bandwidth·dt): model error
-    and offsets decay at ``bandwidth`` (rad/s) instead of being kept.
+    formula: each continuous pole p of the model with |p| < ``bandwidth`` (rad/s) is
+    moved to p·bandwidth/|p|, faster poles stay, and Ad - L C gets the images
+    exp(p·dt). Model error and offsets then decay at least at ``bandwidth``.
     """
 
     def __init__(self, tf: TransferFunction, dt: float, bandwidth: float):
@@ -230,8 +231,11 @@ class LtiObserver(DiscreteLti):
         obs = np.vstack([self._c @ np.linalg.matrix_power(self._ad, k) for k in range(n)])
         if np.linalg.cond(obs) > 1e12:
             raise LtiError('model is not observable from its output')
-        pole = np.exp(-bandwidth * self.dt)
-        coeffs = np.poly(np.full(n, pole))
+        # Each model pole slower than the bandwidth is moved out radially to it; faster
+        # ones are kept (slowing them would make the estimate worse than the model's).
+        cont = np.array([p if abs(p) >= bandwidth else p * (bandwidth / abs(p)) if p != 0
+                         else -bandwidth for p in tf.poles()])
+        coeffs = np.real(np.poly(np.exp(cont * self.dt)))
         p_ad = sum(c * np.linalg.matrix_power(self._ad, n - i) for i, c in enumerate(coeffs))
         e_n = np.zeros(n)
         e_n[-1] = 1.0
