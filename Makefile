@@ -31,6 +31,10 @@ paper-batch: $(STAMP)
 	@mkdir -p results
 	$(PY) -m ptss_sim.batch --paper --output results/paper-batch.md
 
+## Lab acceptance study on the simulator: identify G5, model orders vs extra torque, bandwidths.
+acceptance: $(STAMP)
+	$(PY) -m ptss_aftc.acceptance --out results
+
 ## Friction calibration against Table 2's open-loop row.
 calibrate: $(STAMP)
 	$(PY) -m ptss_sim.calibrate

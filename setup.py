@@ -29,6 +29,9 @@ setup(
             'paper_batch = ptss_sim.batch:main',
             'loading_test = ptss_aftc.loading_test:main',
             'ptss_demo = ptss_aftc.demo:main',
+            'identify_actuator = ptss_aftc.identify_cli:main',
+            'bandwidth_test = ptss_aftc.bandwidth_cli:main',
+            'lab_acceptance = ptss_aftc.acceptance:main',
         ],
     },
 )

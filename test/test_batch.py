@@ -50,3 +50,13 @@ def test_bad_run_arguments_are_rejected():
         run('aftc', 'no_such_scenario')
     with pytest.raises(ValueError):
         run('aftc', 'extra_torque', delay_samples=-1)
+
+
+def test_default_aftc_with_a_higher_order_actuator_model_stays_stable(open_loop_ef):
+    # The observer (D6) must not slow a model's fast poles: with the 5th-order model
+    # itself as the identified actuator (poles down to -45688 rad/s) the loop must
+    # work at least as well as with Ga.
+    from ptss_aftc.aftc import NominalModel
+    from ptss_sim.actuator import G5_DEN, G5_NUM
+    r = run('aftc', 'extra_torque', model=NominalModel(actuator_num=G5_NUM, actuator_den=G5_DEN))
+    assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
