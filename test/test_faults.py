@@ -1,0 +1,561 @@
+"""Fault tests of the controller node (and the simulator's voltage input), launch-free.
+
+Most tests run the controller on a /clock owned by the test (:class:`Rig`), which
+also plays the rig driver: each step publishes a sample (good or bad) stamped with
+the step's time, then the /clock, then waits for the controller's voltage. Node time
+is therefore exact, and latencies are asserted in control periods, not wall time.
+Every test runs on a test-unique ROS_DOMAIN_ID with localhost-only discovery; every
+wait is bounded.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+
+os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 229))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+from builtin_interfaces.msg import Time  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from ptss_aftc.controller_node import ControllerNode  # noqa: E402
+from ptss_aftc.graph import LockstepGraph  # noqa: E402
+from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, CLOCK_QOS, ELS_JOINT_STATES,  # noqa: E402
+                                 MOTOR_VOLTAGE, PUBLISHER_QOS, TORQUE_REFERENCE)
+from ptss_aftc.scenarios import get_scenario  # noqa: E402
+from ptss_sim.simulator_node import SimulatorNode  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+T_NS = 500_000  # 2 kHz
+T = T_NS * 1e-9
+LIMIT = 10.0  # V, the default voltage_limit
+SENSOR_TIMEOUT = 0.005  # s, the default
+_RIGS = itertools.count()
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _sample(ns: int, torque: float = 10.0, name=('load_motor',), position=(0.0,),
+            velocity=(0.0,), effort=None) -> JointState:
+    msg = JointState(name=list(name), position=list(position), velocity=list(velocity),
+                     effort=[torque] if effort is None else list(effort))
+    msg.header.stamp = _stamp(ns)
+    return msg
+
+
+class Rig:
+    """The controller on a test-owned /clock; this node publishes what a rig driver would.
+
+    ``params`` are controller parameters; the controller runs on ``use_sim_time``. Each
+    rig has its own namespace, so endpoints of an earlier test's (closed) participants
+    that discovery still lists do not count here.
+    """
+
+    def __init__(self, params: dict | None = None) -> None:
+        self.namespace = f'/rig{next(_RIGS)}'
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        over = [Parameter(k, value=v) for k, v in (params or {}).items()]
+        self.ctl = ControllerNode(context=self.context, namespace=self.namespace,
+                                  parameter_overrides=over + [Parameter('use_sim_time', value=True)])
+        self.node = Node('rig', context=self.context, namespace=self.namespace)
+        n = self.node
+        self.joint_pub = n.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
+        self.command_pub = n.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
+        self.reference_pub = n.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
+        self.clock_pub = n.create_publisher(Clock, CLOCK, CLOCK_QOS)
+        self.volts: list[float] = []
+        self.diagnostics: list[DiagnosticStatus] = []
+        n.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: self.volts.append(m.data),
+                              PUBLISHER_QOS)
+        n.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: self.diagnostics.extend(m.status), PUBLISHER_QOS)
+        self.reset_client = n.create_client(Trigger, 'aftc_controller/reset')
+        self.lifecycle_client = n.create_client(ChangeState, 'aftc_controller/change_state')
+        for node in (self.ctl, self.node):
+            self.executor.add_node(node)
+        self.k = 0
+        assert self.spin_until(lambda: self.clock_pub.get_subscription_count() >= 1
+                               and self.reset_client.service_is_ready()
+                               and self.lifecycle_client.service_is_ready(), 10.0)
+        if self.ctl.lifecycle_state == 'active':
+            self.wait_inputs_matched()
+
+    def wait_inputs_matched(self) -> None:
+        """Until the controller's subscriptions (made at configure) match this rig."""
+        assert self.spin_until(lambda: self.joint_pub.get_subscription_count() >= 1
+                               and self.command_pub.get_subscription_count() >= 1
+                               and self.reference_pub.get_subscription_count() >= 1, 10.0)
+
+    @property
+    def now_ns(self) -> int:
+        return self.k * T_NS
+
+    def spin_until(self, done, timeout: float = 5.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.005)
+        return True
+
+    def wait_voltage_matched(self) -> None:
+        assert self.spin_until(lambda: self.node.count_publishers(MOTOR_VOLTAGE) >= 1, 5.0)
+
+    def step(self, torque: float | None = 10.0, *, bad=(), command: float | None = None,
+             reference: float | None = None, voltage: bool = True) -> float | None:
+        """One control period: the sample stamped with the new clock time (None: no
+        sample), then ``bad`` (pairs of publisher and message, each to be rejected),
+        then the /clock; returns the voltage of the tick (None if ``voltage`` is false)."""
+        self.k += 1
+        ctl = self.ctl
+        if command is not None:
+            self.command_pub.publish(Float64(data=command))
+            assert self.spin_until(lambda: ctl._theta_d == command)
+        if reference is not None:
+            self.reference_pub.publish(Float64(data=reference))
+            assert self.spin_until(lambda: ctl._xd == reference)
+        if torque is not None:
+            self.joint_pub.publish(_sample(self.now_ns, torque))
+            assert self.spin_until(lambda: ctl._sample is not None
+                                   and ctl._sample[0] == self.now_ns)
+        rejected = sum(ctl.rejected.values()) + len(bad)
+        for pub, msg in bad:
+            pub.publish(msg)
+        assert self.spin_until(lambda: sum(ctl.rejected.values()) == rejected)
+        n = len(self.volts)
+        self.clock_pub.publish(Clock(clock=_stamp(self.now_ns)))
+        if not voltage:
+            self.spin_until(lambda: False, 0.02)
+            return None
+        assert self.spin_until(lambda: len(self.volts) > n), f'no voltage at step {self.k}'
+        return self.volts[-1]
+
+    def reset(self) -> Trigger.Response:
+        future = self.reset_client.call_async(Trigger.Request())
+        assert self.spin_until(future.done)
+        return future.result()
+
+    def transition(self, transition_id: int) -> bool:
+        future = self.lifecycle_client.call_async(
+            ChangeState.Request(transition=Transition(id=transition_id)))
+        assert self.spin_until(future.done)
+        return future.result().success
+
+    def close(self) -> None:
+        for node in list(self.executor.get_nodes()):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def rig():
+    r = Rig()
+    yield r
+    r.close()
+
+
+def _ok(u: float | None) -> bool:
+    return u is not None and math.isfinite(u) and abs(u) <= LIMIT
+
+
+# Bad messages: (reason counted, topic, message maker(now_ns)).
+BAD = {
+    'nan_torque': ('joint_states.non_finite', 'joint', lambda ns: _sample(ns, math.nan)),
+    'inf_position': ('joint_states.non_finite', 'joint', lambda ns: _sample(ns, position=[math.inf])),
+    'neg_inf_velocity': ('joint_states.non_finite', 'joint',
+                         lambda ns: _sample(ns, velocity=[-math.inf])),
+    'missing_effort': ('joint_states.array_length', 'joint', lambda ns: _sample(ns, effort=[])),
+    'long_position': ('joint_states.array_length', 'joint',
+                      lambda ns: _sample(ns, 99.0, position=[0.0, 0.0])),
+    'wrong_joint': ('joint_states.wrong_joint', 'joint',
+                    lambda ns: _sample(ns, 99.0, name=['actuator'])),
+    'no_name': ('joint_states.wrong_joint', 'joint', lambda ns: _sample(ns, 99.0, name=[])),
+    'stamp_backwards': ('joint_states.stamp_backwards', 'joint',
+                        lambda ns: _sample(ns - 2 * T_NS, 99.0)),
+    'stamp_future': ('joint_states.stamp_future', 'joint',
+                     lambda ns: _sample(ns + 1_000_000_000, 99.0)),
+    'nan_command': ('command.non_finite', 'command', lambda ns: Float64(data=math.nan)),
+    'inf_reference': ('reference.non_finite', 'reference', lambda ns: Float64(data=math.inf)),
+    'huge_reference': ('reference.out_of_range', 'reference', lambda ns: Float64(data=1e4)),
+}
+
+
+def _bad(rig: Rig, kind: str):
+    reason, topic, make = BAD[kind]
+    pub = {'joint': rig.joint_pub, 'command': rig.command_pub,
+           'reference': rig.reference_pub}[topic]
+    return reason, (pub, make(rig.now_ns + T_NS))
+
+
+@pytest.mark.parametrize('kind', sorted(BAD))
+def test_bad_message_is_rejected_counted_and_never_reaches_the_law(rig, kind):
+    for _ in range(5):
+        assert _ok(rig.step(10.0, command=0.01, reference=20.0))
+    reason, bad = _bad(rig, kind)
+    u = rig.step(10.0, bad=[bad])  # the bad message comes after the good sample
+    assert _ok(u)
+    assert rig.ctl.rejected[reason] == 1
+    assert sum(rig.ctl.rejected.values()) == 1
+    internals = rig.ctl.core.internals()
+    assert internals['x1'] == 10.0 and internals['xd'] == 20.0  # the law saw the good input
+    assert rig.ctl._theta_d == 0.01
+    assert rig.ctl.trip is None
+    assert all(_ok(rig.step(10.0)) for _ in range(3))
+
+
+def test_diagnostics_name_each_rejection_reason_and_say_warn(rig):
+    rig.step(10.0, reference=20.0)  # the report window opens at the first tick
+    for kind in sorted(BAD):
+        rig.step(10.0, bad=[_bad(rig, kind)[1]], reference=20.0)
+    while not rig.diagnostics and rig.k < 1100:  # 2 Hz of node time: 1000 steps
+        rig.step(10.0, reference=20.0)
+    status = rig.diagnostics[0]
+    values = {kv.key: kv.value for kv in status.values}
+    assert status.level == DiagnosticStatus.WARN, status.message
+    for reason, _, _ in BAD.values():
+        assert reason in status.message
+        expected = sum(1 for r, _, _ in BAD.values() if r == reason)
+        assert values[f'rejected.{reason}'] == str(expected)
+    assert values['trip_cause'] == 'none'
+
+
+def test_sensor_silence_gives_0_V_within_timeout_plus_one_period_then_latches(rig):
+    for _ in range(50):
+        assert _ok(rig.step(10.0, reference=20.0))
+    assert rig.volts[-1] != 0.0
+    last = rig.now_ns
+    silent = []
+    while rig.ctl.trip is None and rig.k < 200:
+        silent.append((rig.now_ns + T_NS - last, rig.step(None, reference=20.0)))
+    latency = silent[-1][0] * 1e-9
+    assert rig.ctl.trip[0] == 'sensor_timeout'
+    assert latency <= SENSOR_TIMEOUT + T + 1e-12
+    assert silent[-1][1] == 0.0 and all(_ok(u) for _, u in silent)
+    print(f'sensor silence: 0 V and trip {latency * 1e3:.2f} ms after the last sample '
+          f'(sensor_timeout {SENSOR_TIMEOUT * 1e3:g} ms + one period {T * 1e3:g} ms)')
+    refused = rig.reset()
+    assert not refused.success and 'sensor_timeout' in refused.message
+    # Samples come back: still latched at 0 V until ~/reset.
+    assert all(rig.step(10.0, reference=20.0) == 0.0 for _ in range(20))
+    lam = rig.ctl.core.internals()['lambda1_hat']
+    ok = rig.reset()
+    assert ok.success and 'sensor_timeout' in ok.message
+    assert rig.ctl.core.internals()['lambda1_hat'] == rig.ctl.config.aftc_gains.lambda10 != lam
+    assert all(_ok(rig.step(10.0, reference=20.0)) for _ in range(5))
+    assert rig.volts[-1] != 0.0
+
+
+def test_torque_above_limit_trips_and_latches_until_reset(rig):
+    for _ in range(10):
+        rig.step(10.0, reference=20.0)
+    assert rig.step(260.0, reference=20.0) == 0.0
+    assert rig.ctl.trip[0] == 'torque_limit'
+    assert not rig.reset().success  # the newest sample is still above the limit
+    assert all(rig.step(10.0, reference=20.0) == 0.0 for _ in range(20))  # latched
+    assert rig.reset().success
+    assert rig.step(10.0, reference=20.0) != 0.0
+
+
+def test_torque_driven_beyond_the_limit_by_the_simulator_trips_and_latches():
+    # A 1000 N·m disturbance torque (simulator parameter) on the fixed shaft: more than
+    # the motor can counter at 10 V (377 N·m), so |Tl| runs past torque_limit.
+    scenario = get_scenario('static_1hz')
+    with LockstepGraph(scenario, {}, {'plant.disturbance': 1000.0}) as graph:
+        graph.start()
+        graph.run(200)
+        ctl = graph.controller
+        assert ctl.trip is not None and ctl.trip[0] == 'torque_limit', ctl.trip
+        u = np.asarray(graph.recorder.internals)[:, -1]
+        trip_tick = ctl.ticks - ctl.tripped_ticks - 1
+        assert np.all(np.abs(u) <= LIMIT) and np.any(u[:trip_tick] != 0.0)
+        assert np.all(u[trip_tick:] == 0.0)  # latched at 0 V from the trip on
+        client = graph.add_node(Node('resetter', context=graph.context)).create_client(
+            Trigger, '/aftc_controller/reset')
+        assert graph.spin_until(client.service_is_ready, 5.0)
+        future = client.call_async(Trigger.Request())
+        assert graph.spin_until(future.done, 5.0)
+        assert not future.result().success and 'torque_limit' in future.result().message
+
+
+def test_stale_reference_unloads_and_stale_command_trips():
+    r = Rig({'reference_timeout': 0.01, 'command_timeout': 0.01})
+    try:
+        for _ in range(10):
+            r.step(10.0, command=0.01, reference=20.0)
+        # Reference stops: after 10 ms xd = 0 (unload), no trip; it resumes when it returns.
+        for _ in range(25):
+            assert _ok(r.step(10.0, command=0.01))
+        assert r.ctl.core.internals()['xd'] == 0.0 and r.ctl.trip is None
+        # Arrival is timed by the node clock at reception, the previous step's clock
+        # (the sample of a step comes before its /clock): stale from step 10 + 20 on.
+        assert r.ctl.reference_stale_ticks == 25 - 19
+        r.step(10.0, command=0.01, reference=20.0)
+        assert r.ctl.core.internals()['xd'] == 20.0
+        # Command stops while its publisher is still there: trip, and reset refuses.
+        steps = 0
+        while r.ctl.trip is None and steps < 40:
+            r.step(10.0, reference=20.0)
+            steps += 1
+        assert r.ctl.trip[0] == 'command_timeout' and r.volts[-1] == 0.0
+        age = (r.now_ns - r.ctl._command_ns) * 1e-9
+        assert age - T <= 0.01 < age  # the first tick with the command older than 10 ms
+        refused = r.reset()
+        assert not refused.success and 'command_timeout' in refused.message
+        # The command source is gone: the actuator is no longer expected to move.
+        r.node.destroy_publisher(r.command_pub)
+        assert r.spin_until(lambda: r.ctl.count_publishers(ACTUATOR_COMMAND) == 0, 5.0)
+        assert r.reset().success
+        assert r.step(10.0, reference=20.0) != 0.0 and r.ctl.trip is None
+    finally:
+        r.close()
+
+
+@pytest.mark.parametrize('fault', ['raises', 'nan', 'beyond_limit'])
+def test_core_failure_trips_to_0_V_without_escaping_the_executor(rig, fault):
+    for _ in range(5):
+        rig.step(10.0, reference=20.0)
+    core = rig.ctl.core
+    step = core.step
+
+    def broken(inp, dt):
+        if fault == 'raises':
+            raise ZeroDivisionError('injected')
+        return math.nan if fault == 'nan' else 50.0
+
+    core.step = broken
+    assert rig.step(10.0, reference=20.0) == 0.0  # spin_once raised nothing
+    assert rig.ctl.trip[0] == 'controller_fault' and rig.ctl.core_errors == 1
+    assert all(rig.step(10.0, reference=20.0) == 0.0 for _ in range(5))
+    core.step = step
+    assert rig.reset().success
+    assert _ok(rig.step(10.0, reference=20.0)) and rig.volts[-1] != 0.0
+
+
+def test_burst_of_parameter_updates_applies_whole_sets_and_refuses_bad_ones(rig):
+    core = rig.ctl.core
+    step = core.step
+    seen = []
+
+    def spy(inp, dt):
+        seen.append((core.gains.k1, core.gains.k2))
+        return step(inp, dt)
+
+    core.step = spy
+    client = AsyncParameterClient(rig.node, f'{rig.namespace}/aftc_controller')
+    assert client.wait_for_services(5.0)
+    requests = []
+    for i in range(24):
+        k1 = 0.05 + 0.003 * i
+        good = [Parameter('aftc.k1', value=k1), Parameter('aftc.k2', value=5.0 * k1)]
+        bad = {0: [Parameter('aftc.k1', value=k1), Parameter('aftc.k2', value=-1.0)],
+               1: [Parameter('aftc.k1', value=k1), Parameter('aftc.gamma1', value=0.0)],
+               2: [Parameter('sensor_timeout', value=1e-4)],
+               3: [Parameter('actuator_model.den', value=[1.0, -1.0])]}.get(i % 6)
+        params = good if bad is None else bad
+        requests.append((bad is None, params, client.set_parameters_atomically(params)))
+        rig.step(10.0, reference=20.0)  # ticks run between the requests
+    assert rig.spin_until(lambda: all(f.done() for _, _, f in requests), 10.0)
+    for _ in range(3):
+        rig.step(10.0, reference=20.0)
+    for valid, params, future in requests:
+        result = future.result().result
+        assert result.successful == valid, (params, result.reason)
+        if not valid:
+            assert any(p.name in result.reason for p in params), result.reason
+    assert len(seen) >= 24 and all(k2 == 5.0 * k1 for k1, k2 in seen), seen
+    last_good = [p for valid, p, _ in requests if valid][-1]
+    assert core.gains.k1 == last_good[0].value and rig.ctl.trip is None
+
+
+def test_lifecycle_autostart_false_inactive_silent_deactivate_and_shutdown_send_0_V():
+    r = Rig({'autostart': False})
+    try:
+        assert r.ctl.lifecycle_state == 'unconfigured'
+        assert r.step(None, voltage=False) is None and r.volts == []
+        assert not r.reset().success
+        assert r.transition(Transition.TRANSITION_CONFIGURE)
+        assert r.ctl.lifecycle_state == 'inactive'
+        r.wait_inputs_matched()
+        r.wait_voltage_matched()
+        for _ in range(5):
+            r.step(10.0, voltage=False)
+        assert r.volts == []  # inactive: publishes nothing
+        # An invalid transition is refused, and the executor keeps running.
+        assert not r.transition(Transition.TRANSITION_DEACTIVATE)
+        assert not r.transition(99)
+        assert r.transition(Transition.TRANSITION_ACTIVATE)
+        assert r.step(10.0, reference=20.0) != 0.0
+        assert r.transition(Transition.TRANSITION_DEACTIVATE)
+        assert r.spin_until(lambda: r.volts[-1] == 0.0, 2.0)
+        n = len(r.volts)
+        for _ in range(5):
+            r.step(10.0, voltage=False)
+        assert len(r.volts) == n
+        assert r.transition(Transition.TRANSITION_ACTIVATE)
+        r.step(10.0, reference=20.0)
+        assert r.step(10.0, reference=20.0) != 0.0
+        assert r.transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
+        assert r.spin_until(lambda: r.volts[-1] == 0.0, 2.0)
+        assert r.ctl.lifecycle_state == 'finalized'
+    finally:
+        r.close()
+
+
+def test_simulator_destroyed_mid_run_trips_and_reset_brings_back_tracking():
+    """The real simulator node on the test's /clock (real-time mode on simulated time):
+    destroyed mid-run, then a new one; xd = 20 N·m on the fixed shaft."""
+    sim_params = [Parameter('use_sim_time', value=True), Parameter('fixed_shaft', value=True)]
+
+    def simulator(ctx):
+        return SimulatorNode(context=ctx, namespace=r.namespace, parameter_overrides=sim_params)
+
+    r = Rig()
+    try:
+        sim = simulator(r.context)
+        r.executor.add_node(sim)
+        r.wait_voltage_matched()
+        for _ in range(600):
+            u = r.step(None, reference=20.0)
+            assert _ok(u)
+        assert abs(r.ctl.core.internals()['e1']) < 1.0
+        r.executor.remove_node(sim)
+        sim.destroy_node()
+        while r.ctl.trip is None and r.k < 800:
+            r.step(None, reference=20.0)
+        latency = (r.now_ns - r.ctl._sample[0]) * 1e-9  # from the simulator's last sample
+        assert r.ctl.trip[0] == 'sensor_timeout' and r.volts[-1] == 0.0
+        assert latency <= SENSOR_TIMEOUT + T + 1e-12
+        print(f'simulator destroyed: 0 V and trip {latency * 1e3:.2f} ms after its last sample')
+        while not any(s.level == DiagnosticStatus.ERROR for s in r.diagnostics) and r.k < 2000:
+            r.step(None, reference=20.0)
+        error = next(s for s in r.diagnostics if s.level == DiagnosticStatus.ERROR)
+        assert 'sensor_timeout' in error.message
+        assert not r.reset().success
+
+        sim = simulator(r.context)
+        r.executor.add_node(sim)
+        assert r.spin_until(lambda: sim.count_subscribers(MOTOR_VOLTAGE) >= 0
+                            and r.node.count_subscribers(CLOCK) >= 2, 5.0)
+        for _ in range(20):
+            assert r.step(None, reference=20.0) == 0.0  # samples again, still latched
+        assert r.reset().success
+        e1 = []
+        for _ in range(600):
+            assert _ok(r.step(None, reference=20.0))
+            e1.append(r.ctl.core.internals()['e1'])
+        assert np.max(np.abs(e1[-100:])) < 1.0  # tracking 20 N·m again
+    finally:
+        r.close()
+
+
+def _clean_env() -> dict[str, str]:
+    env = {k: os.environ[k] for k in ('PATH', 'HOME', 'LANG', 'TMPDIR') if k in os.environ}
+    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
+    return env
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args',
+         '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = Node('signal_probe', context=ctx)
+        volts: list[float] = []
+        node.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
+                                 PUBLISHER_QOS)
+        joint = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
+        reference = node.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
+
+        def feed():  # Tl = 0 against xd = 50 N·m: the controller drives a voltage
+            joint.publish(_sample(node.get_clock().now().nanoseconds, 0.0))
+            reference.publish(Float64(data=50.0))
+
+        node.create_timer(0.002, feed)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(node)
+
+        def spin_until(done, timeout):
+            deadline = time.monotonic() + timeout
+            while not done() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+            return done()
+
+        assert spin_until(lambda: volts and volts[-1] != 0.0, 30.0), proc.poll()
+        proc.send_signal(sig)
+        assert spin_until(lambda: proc.poll() is not None, 10.0)
+        spin_until(lambda: False, 0.3)
+        out = proc.stdout.read()
+        assert proc.returncode == 0 and 'Traceback' not in out, out
+        assert volts[-1] == 0.0
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_simulator_takes_nan_and_absent_voltage_as_0_V():
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        sim = SimulatorNode(autostart=False, context=ctx, namespace='/nan_voltage', parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('lockstep_timeout', value=0.5),
+            Parameter('fixed_shaft', value=True)])
+        node = Node('voltage_source', context=ctx, namespace='/nan_voltage')
+        pub = node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(sim)
+        executor.add_node(node)
+
+        def spin_until(done, timeout=5.0):
+            deadline = time.monotonic() + timeout
+            while not done() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.005)
+            return done()
+
+        assert spin_until(lambda: pub.get_subscription_count() >= 1)
+        sim.start()
+        pub.publish(Float64(data=math.nan))
+        assert spin_until(lambda: sim.steps == 1)
+        assert sim.nan_voltages == 1 and sim.plant.theta_m == 0.0  # held at 0 V: at rest
+        pub.publish(Float64(data=5.0))
+        assert spin_until(lambda: sim.steps == 2)
+        assert sim.plant.theta_m != 0.0
+        # No voltage in the next step: after lockstep_timeout it advances at 0 V.
+        assert spin_until(lambda: sim.steps == 3)
+        assert sim.timeouts == 1 and sim.absent_voltages == 1 and sim._u == 0.0
+        m = sim.plant.measurement
+        assert all(math.isfinite(v) for v in (m.torque, m.theta_m, m.omega_m))
+    finally:
+        rclpy.try_shutdown(context=ctx)
