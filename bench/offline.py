@@ -5,9 +5,9 @@
   so every controller sees realistic, identical inputs.
 * :func:`batch_runs`: wall time of ``ptss_sim.batch.simulate`` for the 10 s
   extra-torque experiment with the default plant (RK4 sub-step 50 µs).
-* :func:`lockstep_runs`: the ROS graph in lockstep (controller, simulator, driver and
-  recorder on one EventsExecutor, ``ptss_aftc.graph.LockstepGraph``), simulated
-  seconds per wall second of spinning.
+* :func:`lockstep_runs`: the ROS graph in lockstep (controller, simulator and driver
+  on one EventsExecutor, ``ptss_aftc.graph.LockstepGraph``), simulated seconds per
+  wall second of spinning, without and with the graph's recorder.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from ptss_aftc.control_input import ControlInput
 from ptss_aftc.controllers import make_controller
-from ptss_aftc.scenarios import get_scenario
+from ptss_aftc.scenarios import Scenario, get_scenario
 from ptss_sim.batch import simulate
 
 PERIOD = 1.0 / 2000.0  # s, the paper's sample period
@@ -128,26 +128,49 @@ def batch_runs(repeats: int = 5, duration: float | None = None) -> BatchResult:
 
 @dataclass(frozen=True)
 class LockstepResult:
-    """Wall seconds of spinning per simulated second, over the runs (the p99 is the
-    slow tail); eF of the ROS run and of the batch loop over the same duration (they
-    should agree to a torque LSB)."""
+    """Wall seconds of spinning per simulated second, over the runs (the p99 is the slow
+    tail): ``bare`` for the closed loop alone (controller, simulator, driver), ``recorded``
+    for ``run_lockstep`` as tests and tools use it (plus the recorder of every message).
+    eF of the recorded ROS run and of the batch loop over the same duration (they should
+    agree to a torque LSB)."""
 
-    wall_per_sim: Stats
+    bare: Stats
+    recorded: Stats
     sim_seconds: float
     eF_ros: float
     eF_batch: float
 
 
+def _bare_lockstep(scenario: Scenario) -> float:
+    """Wall s per simulated s of the lockstep loop with the graph's recorder taken off
+    the executor (its subscriptions stay, so publishers still serve it)."""
+    from ptss_aftc.graph import GraphError, LockstepGraph  # rclpy only when this runs
+
+    with LockstepGraph(scenario) as graph:
+        graph.start()
+        graph.executor.remove_node(graph.recorder)
+        sim = graph.simulator
+        target = sim.steps + int(round(scenario.duration / graph.period))
+        t0 = time.monotonic()
+        done = graph.spin_until(lambda: sim.steps >= target, 10.0 + 0.005 * target)
+        wall = time.monotonic() - t0
+        graph.executor.add_node(graph.recorder)  # close() removes every node it made
+        if not done:
+            raise GraphError(f'bare lockstep run stalled at step {sim.steps} of {target}')
+    return wall / scenario.duration
+
+
 def lockstep_runs(repeats: int = 5, duration: float = 2.0) -> LockstepResult:
     """``repeats`` lockstep runs of the default AFTC, extra-torque experiment, ``duration``
-    simulated seconds each (graph set-up not counted)."""
+    simulated seconds each, bare and recorded (graph set-up not counted)."""
     from ptss_aftc.graph import run_lockstep  # rclpy only when this benchmark runs
 
     scenario = get_scenario('extra_torque').with_duration(duration)
-    costs, eF = [], float('nan')
+    bare, recorded, eF = [], [], float('nan')
     for _ in range(repeats):
+        bare.append(_bare_lockstep(scenario))
         run = run_lockstep(scenario)
-        costs.append(1.0 / run.sim_per_wall)
+        recorded.append(1.0 / run.sim_per_wall)
         eF = run.metrics.eF
     batch = simulate(make_controller('aftc'), scenario)
-    return LockstepResult(Stats.of(costs), duration, eF, batch.metrics.eF)
+    return LockstepResult(Stats.of(bare), Stats.of(recorded), duration, eF, batch.metrics.eF)

@@ -137,12 +137,15 @@ def bench(quick: bool) -> str:
                  f'{batch.wall.p99:.2f} s = {speed[1]:.1f}× | ≥ 10× real time | '
                  f'{_ok(speed[0] >= 10.0)} |')
     batch_rate = batch.sim_seconds / batch.wall.median
-    lock_rate = [1.0 / c for c in (lock.wall_per_sim.median, lock.wall_per_sim.p99)]
-    lines.append(f'| 3 | ROS lockstep, {lock.sim_seconds:.0f} s extra torque (eF ROS '
-                 f'{lock.eF_ros:.3f}, batch {lock.eF_batch:.3f} N·m): sim s per wall s | '
-                 f'{lock_rate[0]:.2f} | {lock_rate[1]:.2f} (slowest) | ≥ 2 | '
-                 f'{_ok(lock_rate[0] >= 2.0)}; ROS lockstep = batch / '
-                 f'{batch_rate / lock_rate[0]:.1f} |')
+    for kind, st in (('closed loop: controller, simulator, driver', lock.bare),
+                     ('run_lockstep, also recording every message', lock.recorded)):
+        rate = [1.0 / c for c in (st.median, st.p99)]
+        lines.append(f'| 3 | ROS lockstep, {kind}; {lock.sim_seconds:.0f} s extra torque: '
+                     f'sim s per wall s | {rate[0]:.2f} | {rate[1]:.2f} (slowest) | ≥ 2 | '
+                     f'{_ok(rate[0] >= 2.0)}; = batch / {batch_rate / rate[0]:.1f} |')
+    lines.append(f'| 3 | ROS lockstep vs batch, eF over the same {lock.sim_seconds:.0f} s | '
+                 f'ROS {lock.eF_ros:.4f} N·m | batch {lock.eF_batch:.4f} N·m | equal | '
+                 f'{_ok(abs(lock.eF_ros - lock.eF_batch) <= 0.0092)} (to a torque LSB) |')
     lines += _rt_rows(rt['one_process'], f'real time, one process ({rt_seconds:.0f} s)')
     lines += _rt_rows(rt['two_processes'], f'real time, two processes ({rt_seconds:.0f} s)')
     aftc = steps[STEP_CONTROLLERS[0][0]]
