@@ -127,6 +127,8 @@ class ControllerNode(LifecycleNode):
         # An invalid transition requested through ~/change_state raises RCLError inside
         # the executor (and stops it): answer it with success = false instead.
         self._service_change_state.callback = self._guarded(self._service_change_state.callback)
+        # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
+        self.get_logger().info(f'{self._config.controller} at {self._config.rate_hz:g} Hz')
         if self.get_parameter('autostart').value:
             for trigger in (self.trigger_configure, self.trigger_activate):
                 if trigger() != TransitionCallbackReturn.SUCCESS:

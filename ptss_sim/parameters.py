@@ -59,7 +59,7 @@ SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
               'before advancing anyway (counted and logged)', **POSITIVE, high=3600.0),
     ParamSpec('voltage_timeout', 0.01, 's', 'real time: a voltage older than this (no '
               'els/motor_voltage since) is taken as 0 V, counted and logged', **POSITIVE,
-              high=10.0),
+              high=10.0, read_only=True),
     ParamSpec('seed', 0, '', 'seed of the sensor noise', low=0, high=2 ** 31 - 1,
               read_only=True),
     ParamSpec('fixed_shaft', False, '', 'actuator held at θa = 0 (static loading tests)',

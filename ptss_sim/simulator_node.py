@@ -66,14 +66,14 @@ class SimulatorNode(Node):
         self.lockstep: bool = v['lockstep']
         self._timeout = v['lockstep_timeout']
         self._voltage_timeout_ns = int(v['voltage_timeout'] * 1e9)
-        self._voltage_ns = 0  # node-clock time of the newest voltage
+        self._voltage_ns: int | None = None  # node-clock time of the newest voltage
         self._dt = 1.0 / v['rate_hz']
         self.period_ns = int(self._dt * 1e9)  # as rclpy rounds a timer period
         self._u = 0.0
         self._theta_d = 0.0
         self.steps = 0
         self.nan_voltages = 0
-        self.absent_voltages = 0  # periods advanced at 0 V for want of a voltage
+        self.absent_voltages = 0  # held voltages dropped to 0 V for want of a newer one
         self.timeouts = 0
         self._reported = (0, 0, 0)
         self.running = False
@@ -95,6 +95,9 @@ class SimulatorNode(Node):
         else:
             self.create_timer(self._dt, self._tick_real_time)
         self.create_timer(REPORT_PERIOD, self._report)
+        # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
+        self.get_logger().info(f'{"lockstep" if self.lockstep else "real time"} at '
+                               f'{v["rate_hz"]:g} Hz')
 
     @property
     def clock_ns(self) -> int:
@@ -124,7 +127,8 @@ class SimulatorNode(Node):
     # Real time ----------------------------------------------------------------------------
 
     def _tick_real_time(self) -> None:
-        if self.get_clock().now().nanoseconds - self._voltage_ns > self._voltage_timeout_ns:
+        if self._u != 0.0 and (self.get_clock().now().nanoseconds - self._voltage_ns
+                               > self._voltage_timeout_ns):
             self._u = 0.0
             self.absent_voltages += 1
         m = self.plant.step(self._u, self._theta_d, self._dt)
@@ -146,7 +150,7 @@ class SimulatorNode(Node):
                 self.start()
         elif time.monotonic() - self._waiting_since > self._timeout:
             self.timeouts += 1
-            if not self._voltage_fresh:
+            if not self._voltage_fresh and self._u != 0.0:
                 self._u = 0.0
                 self.absent_voltages += 1
             self._advance()
@@ -187,8 +191,8 @@ class SimulatorNode(Node):
             d = [c - r for c, r in zip(counts, self._reported)]
             self.get_logger().warning(
                 f'in the last {REPORT_PERIOD} s: {d[0]} non-finite voltages taken as 0 V, '
-                f'{d[1]} periods at 0 V for want of a voltage, {d[2]} lockstep timeouts (no '
-                f'voltage or command within {self._timeout} s); totals {counts}')
+                f'{d[1]} held voltages dropped to 0 V for want of a newer one, {d[2]} lockstep '
+                f'timeouts (no voltage or command within {self._timeout} s); totals {counts}')
             self._reported = counts
 
 
