@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, replace
+import math
 import os
 from pathlib import Path
 import signal
@@ -109,6 +110,7 @@ class RealtimeResult:
     lost_messages: int
     law_share: float | None   # ticks that ran the control law (not tripped/waiting/stale)
     trip_cause: str           # the controller's trip_cause at the end ('none': no trip)
+    cpu_harness: tuple[float, float] = (math.nan, math.nan)  # driver, observer (cores)
 
 
 @dataclass(frozen=True)
@@ -258,9 +260,9 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
 
     The observer polls its subscriptions (reliable, depth 1000) every millisecond
     instead of spinning an executor: it needs the DDS MessageInfo, which the
-    EventsExecutor of these wheels cannot pass, and a polling loop costs the machine a
-    few per cent of a core where a SingleThreadedExecutor at 4 kHz of messages
-    would take half of one from the processes being measured.
+    EventsExecutor of these wheels cannot pass, and a polling loop costs about a tenth
+    of a core (reported as the observer's CPU) where a SingleThreadedExecutor at 4 kHz
+    of messages fell behind and took far more from the processes being measured.
 
     Raises:
         RuntimeError: a child died, or the loop did not come up in ``startup_timeout`` s.
@@ -314,11 +316,12 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
         if _reset_if_tripped(observer, diagnostics):
             observe(warmup, False)
         del diagnostics[:]
-        cpu0 = [cpu_seconds(p.pid) for p in procs]
+        pids = [p.pid for p in procs] + [os.getpid()]
+        cpu0 = [cpu_seconds(pid) for pid in pids]
         t0 = time.monotonic()
         observe(seconds, True)
         wall = time.monotonic() - t0
-        cpu = tuple((cpu_seconds(p.pid) - c) / wall for p, c in zip(procs, cpu0))
+        cpu = tuple((cpu_seconds(pid) - c) / wall for pid, c in zip(pids, cpu0))
     finally:
         rclpy.try_shutdown(context=ctx)
         for p in procs:
@@ -332,7 +335,8 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
                 p.wait()
         for log in logs:
             log.close()
-    return _analyse(mode, executor, seconds, internals, samples, diagnostics, cpu[:-1])
+    result = _analyse(mode, executor, seconds, internals, samples, diagnostics, cpu[:-2])
+    return replace(result, cpu_harness=(cpu[-2], cpu[-1]))
 
 
 def drive() -> int:

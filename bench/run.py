@@ -85,7 +85,8 @@ def _rt_rows(r: RealtimeResult, label: str) -> list[str]:
         f'matched) | {lat_cell} | — | {law} |',
         f'| 4 | {label}: CPU per process ({who}) | {cpu} of a core | — | — | '
         f'{"controller" if len(r.cpu) > 1 else "the"} process: {_us(per_tick)} CPU per tick '
-        f'= {per_tick / PERIOD_US * 100:.0f} % of T |',
+        f'= {per_tick / PERIOD_US * 100:.0f} % of T; harness: driver '
+        f'{r.cpu_harness[0] * 100:.0f} %, observer {r.cpu_harness[1] * 100:.0f} % |',
     ]
 
 
