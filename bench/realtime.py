@@ -226,10 +226,12 @@ def _poll(subscriptions, stores, heard: dict, record) -> None:
                                   info['publication_sequence_number'], raw))
 
 
-def _reset_if_tripped(node, reports: list, timeout: float = 5.0) -> bool:
+def _reset_if_tripped(node, reports: list, attempts: int = 10, timeout: float = 5.0) -> bool:
     """Call the controller's ~/reset if its newest /diagnostics report in ``reports``
     shows a trip (start-up of the processes can stall a sample past sensor_timeout);
-    whether it did. The reply is awaited on a private executor."""
+    whether a reset went through. The controller refuses while a sample is late, so
+    up to ``attempts`` calls 0.2 s apart; a trip that stays is reported, not raised.
+    Replies are awaited on a private executor."""
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
@@ -241,16 +243,17 @@ def _reset_if_tripped(node, reports: list, timeout: float = 5.0) -> bool:
     executor.add_node(node)
     try:
         if not client.wait_for_service(timeout_sec=timeout):
-            raise RuntimeError('controller tripped and /aftc_controller/reset not available')
-        future = client.call_async(Trigger.Request())
-        executor.spin_until_future_complete(future, timeout_sec=timeout)
-        if not (future.done() and future.result().success):
-            raise RuntimeError(f'controller tripped ({counts[-1].get("trip_detail")}) and '
-                               f'reset refused: {future.result() if future.done() else "timeout"}')
+            return False
+        for _ in range(attempts):
+            future = client.call_async(Trigger.Request())
+            executor.spin_until_future_complete(future, timeout_sec=timeout)
+            if future.done() and future.result().success:
+                return True
+            time.sleep(0.2)
+        return False
     finally:
         executor.remove_node(node)
         node.destroy_client(client)
-    return True
 
 
 def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',

@@ -61,7 +61,9 @@ def _ok(good: bool) -> str:
     return 'met' if good else '**not met**'
 
 
-def _rt_rows(r: RealtimeResult, label: str) -> list[str]:
+def _rt_rows(r: RealtimeResult | str, label: str) -> list[str]:
+    if isinstance(r, str):
+        return [f'| 4 | {label} | failed: {r} | | ≥ 1995 Hz | **not measured** |']
     lat = r.latency
     lat_cell = (f'{_us(lat.median)} | {_us(lat.p99)}' if lat else 'n/a | n/a')
     cpu = ', '.join(f'{c * 100:.0f} %' for c in r.cpu)
@@ -111,7 +113,10 @@ def bench(quick: bool) -> str:
     rt = {}
     for mode in ('one_process', 'two_processes'):
         say(f'real time, {mode}, {rt_seconds:.0f} s')
-        rt[mode] = run_realtime(mode, rt_seconds)
+        try:
+            rt[mode] = run_realtime(mode, rt_seconds)
+        except RuntimeError as exc:
+            rt[mode] = str(exc).splitlines()[0]
     execs = {}
     for ex in EXECUTORS:
         say(f'executor comparison: {ex}, one process, {exec_seconds:.0f} s')
