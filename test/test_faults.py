@@ -4,8 +4,9 @@ Most tests run the controller on a /clock owned by the test (:class:`Rig`), whic
 also plays the rig driver: each step publishes a sample (good or bad) stamped with
 the step's time, then the /clock, then waits for the controller's voltage. Node time
 is therefore exact, and latencies are asserted in control periods, not wall time.
-Every test runs on a test-unique ROS_DOMAIN_ID with localhost-only discovery; every
-wait is bounded.
+Every test runs on this module's own ROS domain (DOMAIN_ID, passed explicitly, so
+the participants made here do not load the discovery of another module's processes)
+with localhost-only discovery; every wait is bounded.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import subprocess
 import sys
 import time
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 229))
+DOMAIN_ID = random.randint(200, 229)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 from builtin_interfaces.msg import Time  # noqa: E402
@@ -77,11 +78,12 @@ class Rig:
     def __init__(self, params: dict | None = None) -> None:
         self.namespace = f'/rig{next(_RIGS)}'
         self.context = Context()
-        rclpy.init(context=self.context)
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
         self.executor = EventsExecutor(context=self.context)
         over = [Parameter(k, value=v) for k, v in (params or {}).items()]
+        over.append(Parameter('use_sim_time', value=True))
         self.ctl = ControllerNode(context=self.context, namespace=self.namespace,
-                                  parameter_overrides=over + [Parameter('use_sim_time', value=True)])
+                                  parameter_overrides=over)
         self.node = Node('rig', context=self.context, namespace=self.namespace)
         n = self.node
         self.joint_pub = n.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
@@ -167,10 +169,18 @@ class Rig:
         return future.result().success
 
     def close(self) -> None:
-        for node in list(self.executor.get_nodes()):
-            self.executor.remove_node(node)
-            node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        _close(self.context, self.executor)
+
+
+def _close(context: Context, executor: EventsExecutor) -> None:
+    """Destroy the executor's nodes and the executor itself (its timer thread would keep
+    firing a wall-clock timer of a node left behind, loading the machine for the tests
+    that follow), then shut the context down."""
+    for node in list(executor.get_nodes()):
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown(context=context)
 
 
 @pytest.fixture
@@ -187,7 +197,8 @@ def _ok(u: float | None) -> bool:
 # Bad messages: (reason counted, topic, message maker(now_ns)).
 BAD = {
     'nan_torque': ('joint_states.non_finite', 'joint', lambda ns: _sample(ns, math.nan)),
-    'inf_position': ('joint_states.non_finite', 'joint', lambda ns: _sample(ns, position=[math.inf])),
+    'inf_position': ('joint_states.non_finite', 'joint',
+                     lambda ns: _sample(ns, position=[math.inf])),
     'neg_inf_velocity': ('joint_states.non_finite', 'joint',
                          lambda ns: _sample(ns, velocity=[-math.inf])),
     'missing_effort': ('joint_states.array_length', 'joint', lambda ns: _sample(ns, effort=[])),
@@ -286,7 +297,8 @@ def test_torque_driven_beyond_the_limit_by_the_simulator_trips_and_latches():
     # A 1000 N·m disturbance torque (simulator parameter) on the fixed shaft: more than
     # the motor can counter at 10 V (377 N·m), so |Tl| runs past torque_limit.
     scenario = get_scenario('static_1hz')
-    with LockstepGraph(scenario, {}, {'plant.disturbance': 1000.0}) as graph:
+    with LockstepGraph(scenario, {}, {'plant.disturbance': 1000.0},
+                       domain_id=DOMAIN_ID) as graph:
         graph.start()
         graph.run(200)
         ctl = graph.controller
@@ -476,7 +488,7 @@ def test_simulator_destroyed_mid_run_trips_and_reset_brings_back_tracking():
 
 def _clean_env() -> dict[str, str]:
     env = {k: os.environ[k] for k in ('PATH', 'HOME', 'LANG', 'TMPDIR') if k in os.environ}
-    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+    env.update(ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
     return env
 
@@ -488,7 +500,8 @@ def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
          '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True)
     ctx = Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    executor = EventsExecutor(context=ctx)
     try:
         node = Node('signal_probe', context=ctx)
         volts: list[float] = []
@@ -502,7 +515,6 @@ def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
             reference.publish(Float64(data=50.0))
 
         node.create_timer(0.002, feed)
-        executor = EventsExecutor(context=ctx)
         executor.add_node(node)
 
         def spin_until(done, timeout):
@@ -519,7 +531,7 @@ def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
         assert proc.returncode == 0 and 'Traceback' not in out, out
         assert volts[-1] == 0.0
     finally:
-        rclpy.try_shutdown(context=ctx)
+        _close(ctx, executor)
         if proc.poll() is None:
             proc.kill()
             proc.wait()
@@ -527,14 +539,15 @@ def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
 
 def test_simulator_takes_nan_and_absent_voltage_as_0_V():
     ctx = Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    executor = EventsExecutor(context=ctx)
     try:
-        sim = SimulatorNode(autostart=False, context=ctx, namespace='/nan_voltage', parameter_overrides=[
-            Parameter('lockstep', value=True), Parameter('lockstep_timeout', value=0.5),
-            Parameter('fixed_shaft', value=True)])
+        params = [Parameter('lockstep', value=True), Parameter('lockstep_timeout', value=0.5),
+                  Parameter('fixed_shaft', value=True)]
+        sim = SimulatorNode(autostart=False, context=ctx, namespace='/nan_voltage',
+                            parameter_overrides=params)
         node = Node('voltage_source', context=ctx, namespace='/nan_voltage')
         pub = node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-        executor = EventsExecutor(context=ctx)
         executor.add_node(sim)
         executor.add_node(node)
 
@@ -558,4 +571,4 @@ def test_simulator_takes_nan_and_absent_voltage_as_0_V():
         m = sim.plant.measurement
         assert all(math.isfinite(v) for v in (m.torque, m.theta_m, m.omega_m))
     finally:
-        rclpy.try_shutdown(context=ctx)
+        _close(ctx, executor)
