@@ -120,7 +120,8 @@ class ControllerNode(LifecycleNode):
         self._voltage = Float64()
         self._internal = Float64MultiArray()
         self._internal.layout.dim = [MultiArrayDimension(
-            label=','.join(INTERNAL_LABELS), size=len(INTERNAL_LABELS), stride=len(INTERNAL_LABELS))]
+            label=','.join(INTERNAL_LABELS), size=len(INTERNAL_LABELS),
+            stride=len(INTERNAL_LABELS))]
         self._internal.data = [0.0] * len(INTERNAL_LABELS)
         self._reported_trips = 0
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -363,8 +364,9 @@ class ControllerNode(LifecycleNode):
             return 0.0, None
         if (self._command_ns is not None
                 and (now_ns - self._command_ns) * 1e-9 > cfg.command_timeout):
-            self._trip('command_timeout', f'actuator/command {(now_ns - self._command_ns) * 1e-9:.6f}'
-                       f' s old > command_timeout {cfg.command_timeout:g} s')
+            age = (now_ns - self._command_ns) * 1e-9
+            self._trip('command_timeout', f'actuator/command {age:.6f} s old > command_timeout '
+                       f'{cfg.command_timeout:g} s')
             return 0.0, None
         theta_d = self._theta_d
         if cfg.reference_mode == 'gradient':
@@ -408,7 +410,8 @@ class ControllerNode(LifecycleNode):
             causes.append(f'sensor_timeout: no valid els/joint_states sample newer than '
                           f'{cfg.sensor_timeout:g} s')
         elif abs(sample[1]) > cfg.torque_limit:
-            causes.append(f'torque_limit: |Tl| = {abs(sample[1]):.3f} N·m > {cfg.torque_limit:g} N·m')
+            causes.append(f'torque_limit: |Tl| = {abs(sample[1]):.3f} N·m > '
+                          f'{cfg.torque_limit:g} N·m')
         if (self._command_ns is not None
                 and (now_ns - self._command_ns) * 1e-9 > cfg.command_timeout):
             if self.count_publishers(ACTUATOR_COMMAND) > 0:
@@ -440,8 +443,9 @@ class ControllerNode(LifecycleNode):
         is gone (stale, no publisher) is disarmed until the next command."""
         self._controller.reset()
         self.trip = None
-        if (self._command_ns is not None and (self.get_clock().now().nanoseconds
-                                              - self._command_ns) * 1e-9 > self._config.command_timeout):
+        now_ns = self.get_clock().now().nanoseconds
+        if (self._command_ns is not None
+                and (now_ns - self._command_ns) * 1e-9 > self._config.command_timeout):
             self._command_ns = None
 
     # Slow timer: log and /diagnostics -----------------------------------------------------
@@ -465,7 +469,8 @@ class ControllerNode(LifecycleNode):
 
         problems = []
         if rejected_now:
-            problems.append('rejected inputs ' + ', '.join(f'{k} {v}' for k, v in rejected_now.items()))
+            problems.append('rejected inputs '
+                            + ', '.join(f'{k} {v}' for k, v in rejected_now.items()))
         if d[2]:
             problems.append(f'saturated {d[2]} of {d[0]} ticks')
         if d[3]:

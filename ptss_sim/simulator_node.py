@@ -16,7 +16,8 @@ a node reads before any /clock, or no timer fires). For each k it publishes the
 sample stamped τk, then /clock = τk, then waits for one els/motor_voltage and, if a
 node publishes actuator/command, one command; then advances the plant by T with
 that voltage and command. After ``lockstep_timeout`` s of wall time it advances
-anyway (counted, logged), at 0 V if no voltage came in that step. Clock steps equal the controller period, as they must.
+anyway (counted, logged), at 0 V if no voltage came in that step. Clock steps equal
+the controller period, as they must.
 """
 from __future__ import annotations
 
