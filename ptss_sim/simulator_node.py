@@ -149,7 +149,11 @@ class SimulatorNode(Node):
             if (self._autostart and self._clock_pub.get_subscription_count() > 0
                     and self.count_publishers(MOTOR_VOLTAGE) > 0):
                 self.start()
-        elif time.monotonic() - self._waiting_since > self._timeout:
+            return
+        # A scenario player may come (or go) after the start: from then on each step
+        # waits for its command too, so a separate loading_test stays in lockstep.
+        self._wait_for_command = self.count_publishers(ACTUATOR_COMMAND) > 0
+        if time.monotonic() - self._waiting_since > self._timeout:
             self.timeouts += 1
             if not self._voltage_fresh and self._u != 0.0:
                 self._u = 0.0
