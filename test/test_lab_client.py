@@ -1,0 +1,58 @@
+"""A second program written against only the README's interface drives the nodes.
+
+The controller and the simulator run as separate processes, the simulator in
+lockstep (it owns /clock) and the controller on simulated time, as a lab would run
+them; `examples/lab_client.py` (which imports nothing of ptss_aftc) plays the
+extra-torque command, changes a gain through the parameter service, has a bad one
+refused, and reads aftc/internal.
+"""
+import json
+import os
+from pathlib import Path
+import random
+import subprocess
+import sys
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _env():
+    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR')
+    env = {k: os.environ[k] for k in keep if k in os.environ}
+    env.update(ROS_DOMAIN_ID=str(random.randint(150, 199)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
+    return env
+
+
+def test_readme_interface_client_drives_controller_and_simulator():
+    env = _env()
+    nodes = [
+        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
+         str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'use_sim_time:=true'],
+        [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args', '--params-file',
+         str(ROOT / 'config' / 'els_simulator.yaml'), '-p', 'lockstep:=true'],
+    ]
+    procs = [subprocess.Popen(c, env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for c in nodes]
+    try:
+        out = subprocess.run(
+            [sys.executable, str(ROOT / 'examples' / 'lab_client.py'), '--duration', '1.0',
+             '--ros-args', '-p', 'use_sim_time:=true'],
+            env=env, cwd=ROOT, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stdout + out.stderr
+        result = json.loads(out.stdout.strip().splitlines()[-1])
+        print(result)
+        assert result['k2_set'] is True and result['k2_read'] == 0.4
+        assert 'aftc.k2' in result['k2_refused_reason']
+        assert result['samples'] > 1000                     # 1 s of 2 kHz samples
+        assert result['lambda1_hat'] is not None and result['lambda1_hat'] > 0.0
+        # Extra torque: open loop would leave an RMS of about 7 N·m (batch runner).
+        assert result['rms_torque_error'] < 2.0
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
