@@ -85,22 +85,23 @@ def _timer_overhead_ns(n: int = 20000) -> float:
 
 def step_costs(repeats: int = 5, trace_seconds: float = 1.0) -> dict[str, Stats]:
     """Per-call cost of ``step`` (µs) for each controller of STEP_CONTROLLERS: ``repeats``
-    passes over the trace from reset, every call timed, the timer's own cost removed."""
+    passes over the trace from reset, every call timed, the timer's own cost removed.
+    The controllers take turns pass by pass, so a busy spell of a shared machine falls
+    on all of them alike."""
     trace = input_trace(trace_seconds)
     overhead = _timer_overhead_ns()
     clock = time.perf_counter_ns
-    out = {}
-    for label, name, kw in STEP_CONTROLLERS:
-        controller = make_controller(name, **kw)
-        costs = []
-        for _ in range(repeats):
+    controllers = {label: make_controller(name, **kw) for label, name, kw in STEP_CONTROLLERS}
+    costs: dict[str, list[int]] = {label: [] for label in controllers}
+    for _ in range(repeats):
+        for label, controller in controllers.items():
             controller.reset()
+            out = costs[label]
             for inp in trace:
                 t0 = clock()
                 controller.step(inp, PERIOD)
-                costs.append(clock() - t0)
-        out[label] = Stats.of((np.asarray(costs) - overhead) * 1e-3)
-    return out
+                out.append(clock() - t0)
+    return {label: Stats.of((np.asarray(c) - overhead) * 1e-3) for label, c in costs.items()}
 
 
 @dataclass(frozen=True)
