@@ -60,6 +60,11 @@ MATCH_WINDOW_NS = 5_000_000
 RATE_WINDOW_NS = 1_000_000_000
 EXECUTORS: tuple[str, ...] = ('events', 'single_threaded', 'multi_threaded')
 SCENARIO = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
+# The shipped sensor_timeout (5 ms, ten periods) latches a trip at the first stall of a
+# shared machine, and a tripped controller no longer runs the law: the rest of the run
+# would time a loop that does not compute. The benchmark relaxes it so stalls are
+# measured, not fatal; trips are still detected and reported.
+TIMEOUT_ARGS: tuple[str, ...] = ('-p', 'sensor_timeout:=0.05')
 
 
 def clean_env() -> dict[str, str]:
@@ -83,7 +88,7 @@ def cpu_seconds(pid: int) -> float:
 def commands(mode: str, executor: str = 'events') -> list[list[str]]:
     """The child command lines of a configuration."""
     sim_args = ['--ros-args', '--params-file', str(SIMULATOR_YAML), '-p', 'fixed_shaft:=true']
-    ctl_args = ['--ros-args', '--params-file', str(CONTROLLER_YAML)]
+    ctl_args = ['--ros-args', '--params-file', str(CONTROLLER_YAML), *TIMEOUT_ARGS]
     if mode == 'two_processes':
         return [[sys.executable, '-m', 'ptss_aftc.controller_node', *ctl_args],
                 [sys.executable, '-m', 'ptss_sim.simulator_node', *sim_args]]
@@ -366,8 +371,8 @@ def drive() -> int:
 
 
 def host(executor: str, args: list[str] | None = None) -> int:
-    """Both nodes, configured from config/*.yaml (shaft fixed), on one ``executor``
-    in a ``spin_once`` loop until SIGINT."""
+    """Both nodes, configured from config/*.yaml (shaft fixed, TIMEOUT_ARGS), on one
+    ``executor`` in a ``spin_once`` loop until SIGINT."""
     import rclpy
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
@@ -377,7 +382,7 @@ def host(executor: str, args: list[str] | None = None) -> int:
     from ptss_sim.simulator_node import SimulatorNode
 
     rclpy.init(args=['--ros-args', '--params-file', str(CONTROLLER_YAML),
-                     '--params-file', str(SIMULATOR_YAML), *(args or [])])
+                     '--params-file', str(SIMULATOR_YAML), *TIMEOUT_ARGS, *(args or [])])
     kinds = {'events': EventsExecutor, 'single_threaded': SingleThreadedExecutor,
              'multi_threaded': MultiThreadedExecutor}
     ex = kinds[executor]()
