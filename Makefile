@@ -35,6 +35,10 @@ paper-batch: $(STAMP)
 acceptance: $(STAMP)
 	$(PY) -m ptss_aftc.acceptance --out results
 
+## Benchmarks: step costs, batch and lockstep speed, real-time loop timing → results/bench.md
+bench: $(STAMP)
+	$(PY) -m bench.run
+
 ## Friction calibration against Table 2's open-loop row.
 calibrate: $(STAMP)
 	$(PY) -m ptss_sim.calibrate
