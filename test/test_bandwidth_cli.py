@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-import random
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 232))  # others' tests use 100-199
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import numpy as np  # noqa: E402

@@ -14,9 +14,7 @@ sample, a relative 1/(2n).
 from __future__ import annotations
 
 import os
-import random
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(100, 199))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'  # in-process graph only
 
 from mcap.reader import make_reader  # noqa: E402

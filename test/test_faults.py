@@ -4,7 +4,7 @@ Most tests run the controller on a /clock owned by the test (:class:`Rig`), whic
 also plays the rig driver: each step publishes a sample (good or bad) stamped with
 the step's time, then the /clock, then waits for the controller's voltage. Node time
 is therefore exact, and latencies are asserted in control periods, not wall time.
-Every test runs on this module's own ROS domain (DOMAIN_ID, passed explicitly, so
+Every test runs on this module's own ROS domain (set by conftest.py, passed explicitly, so
 the participants made here do not load the discovery of another module's processes)
 with localhost-only discovery; every wait is bounded.
 """
@@ -14,13 +14,11 @@ import itertools
 import math
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
 import time
 
-DOMAIN_ID = random.randint(200, 229)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 from builtin_interfaces.msg import Time  # noqa: E402
@@ -78,7 +76,7 @@ class Rig:
     def __init__(self, params: dict | None = None) -> None:
         self.namespace = f'/rig{next(_RIGS)}'
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        rclpy.init(context=self.context, domain_id=int(os.environ['ROS_DOMAIN_ID']))
         self.executor = EventsExecutor(context=self.context)
         over = [Parameter(k, value=v) for k, v in (params or {}).items()]
         over.append(Parameter('use_sim_time', value=True))
@@ -298,7 +296,7 @@ def test_torque_driven_beyond_the_limit_by_the_simulator_trips_and_latches():
     # the motor can counter at 10 V (377 N·m), so |Tl| runs past torque_limit.
     scenario = get_scenario('static_1hz')
     with LockstepGraph(scenario, {}, {'plant.disturbance': 1000.0},
-                       domain_id=DOMAIN_ID) as graph:
+                       domain_id=int(os.environ['ROS_DOMAIN_ID'])) as graph:
         graph.start()
         graph.run(200)
         ctl = graph.controller
@@ -488,7 +486,7 @@ def test_simulator_destroyed_mid_run_trips_and_reset_brings_back_tracking():
 
 def _clean_env() -> dict[str, str]:
     env = {k: os.environ[k] for k in ('PATH', 'HOME', 'LANG', 'TMPDIR') if k in os.environ}
-    env.update(ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
     return env
 
@@ -500,7 +498,7 @@ def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
          '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True)
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
     executor = EventsExecutor(context=ctx)
     try:
         node = Node('signal_probe', context=ctx)
@@ -539,7 +537,7 @@ def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
 
 def test_simulator_takes_nan_and_absent_voltage_as_0_V():
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
     executor = EventsExecutor(context=ctx)
     try:
         params = [Parameter('lockstep', value=True), Parameter('lockstep_timeout', value=0.5),

@@ -9,9 +9,7 @@ limited only by aliasing (|G| < 1e-4 above 1 kHz), far inside the 2 % asked for.
 from __future__ import annotations
 
 import os
-import random
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 232))  # others' tests use 100-199
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import numpy as np  # noqa: E402

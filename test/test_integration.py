@@ -17,12 +17,10 @@ from dataclasses import replace
 import math
 import os
 from pathlib import Path
-import random
 import subprocess
 import sys
 import time
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(100, 199))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import numpy as np  # noqa: E402

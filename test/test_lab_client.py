@@ -9,7 +9,6 @@ refused, and reads aftc/internal.
 import json
 import os
 from pathlib import Path
-import random
 import subprocess
 import sys
 
@@ -19,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 def _env():
     keep = ('PATH', 'HOME', 'LANG', 'TMPDIR')
     env = {k: os.environ[k] for k in keep if k in os.environ}
-    env.update(ROS_DOMAIN_ID=str(random.randint(150, 199)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
     return env
 

@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
 import time
 
-os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 230))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 import pytest  # noqa: E402
@@ -23,6 +21,8 @@ import pytest  # noqa: E402
 from ptss_aftc import __version__  # noqa: E402
 from ptss_aftc.bagio import read_bag  # noqa: E402
 from ptss_aftc.loading_test import RECORDED_TOPICS, main  # noqa: E402
+
+from ros_domains import next_domain  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
@@ -144,7 +144,7 @@ def test_sigkill_leaves_a_bag_that_opens_with_all_but_the_last_second(realtime_l
 
 
 def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_path):
-    domain = str((int(os.environ['ROS_DOMAIN_ID']) - 200 + 1) % 31 + 200)
+    domain = str(next_domain())
     procs = _start_loop(domain, lockstep=True)
     try:
         bag_path = tmp_path / 'ls'

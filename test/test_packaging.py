@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-import random
 import shutil
 import signal
 import subprocess
@@ -70,7 +69,7 @@ def test_colcon_build_installs_an_aftc_controller_that_starts_with_the_params_fi
     assert params.exists(), 'config/*.yaml not installed'
 
     env = {'PATH': '/usr/bin:/bin', 'HOME': str(tmp_path),
-           'ROS_DOMAIN_ID': str(random.randint(100, 199)),
+           'ROS_DOMAIN_ID': os.environ['ROS_DOMAIN_ID'],
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'PYTHONUNBUFFERED': '1'}
     cmd = (f'source {tmp_path}/install/setup.bash && exec {script} --ros-args '
            f'--params-file {params} -p aftc.k1:=0.11')
