@@ -110,7 +110,13 @@ DEFAULT_GAINS = replace(
     torque_scale=300.0, rate_scale=3000.0, w2_scale=500.0, e1_scale=1.0, e2_scale=0.1,
     feedforward=True, observer_bandwidth=300.0, friction_rate=20.0)
 
-PRESETS: dict[str, AftcGains] = {'default': DEFAULT_GAINS, 'paper': PAPER_GAINS}
+# For a loop whose sample-to-voltage latency is not bounded by a real-time OS (e.g. two
+# CPython processes over DDS): lower loop-gain bounds, stable in batch with up to six
+# samples (3 ms) of delay, where the default preset is stable up to two.
+LATENCY_TOLERANT_GAINS = replace(DEFAULT_GAINS, k1=0.06, k2=0.3, K1_max=0.1, K2_max=0.3)
+
+PRESETS: dict[str, AftcGains] = {'default': DEFAULT_GAINS, 'paper': PAPER_GAINS,
+                                 'latency_tolerant': LATENCY_TOLERANT_GAINS}
 
 
 @dataclass

@@ -60,3 +60,13 @@ def test_default_aftc_with_a_higher_order_actuator_model_stays_stable(open_loop_
     from ptss_sim.actuator import G5_DEN, G5_NUM
     r = run('aftc', 'extra_torque', model=NominalModel(actuator_num=G5_NUM, actuator_den=G5_DEN))
     assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
+
+
+@pytest.mark.parametrize('preset, delay, stable', [('default', 2, True), ('default', 4, False),
+                                                    ('latency_tolerant', 6, True)])
+def test_delay_margin_of_the_presets(open_loop_ef, preset, delay, stable):
+    # The default preset is built for a 2 kHz real-time loop (at most a sample or two
+    # of latency); latency_tolerant for a stack with milliseconds of jitter.
+    r = run('aftc', 'extra_torque', delay_samples=delay, duration=4.0, aftc_gains=preset)
+    removed = extra_torque_removed(open_loop_ef, r.metrics.eF)
+    assert (removed >= 85.0) == stable, removed

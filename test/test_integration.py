@@ -33,6 +33,7 @@ from rclpy.node import Node  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 
 from ptss_aftc.control_input import ControlInput  # noqa: E402
 from ptss_aftc.graph import LockstepGraph, run_lockstep  # noqa: E402
@@ -212,13 +213,21 @@ def _clean_env():
 def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     """Controller and simulator as separate processes (as the entry points run them),
     a driver and a listener here: static loading xd = 20 sin(2π t) N·m on the fixed
-    shaft for a few seconds of wall time."""
+    shaft, measured over windows of 1.5 s of wall time.
+
+    Real time on this shared 2-core machine is not a real-time OS: the simulator's loop
+    was measured to stall for 0.33 s in about one run in four (its own sample stamps
+    show the gap), and sample-to-voltage latency over DDS reaches 1.7 ms (p99, make
+    bench), beyond the two samples the default preset tolerates (test_batch.py). So the
+    controller runs the latency_tolerant preset with the rig's 50 ms-class sensor
+    timeout; a stall then trips it to 0 V, as designed (test_faults.py). Such a trip
+    must be reported and cleared by ~/reset, and a window without one must track.
+    """
     env = _clean_env()
     cmds = [
-        # The default sensor_timeout (10 periods) is for the rig; on a shared 2-core test
-        # machine sample ages of 6 ms were measured, and this test is about tracking.
         [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
-         str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'sensor_timeout:=0.05'],
+         str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'sensor_timeout:=0.05',
+         '-p', 'aftc.preset:=latency_tolerant'],
         [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'els_simulator.yaml'), '-p', 'fixed_shaft:=true'],
     ]
@@ -236,6 +245,7 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
             SUBSCRIBER_QOS)
         listener.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
                                      SUBSCRIBER_QOS)
+        reset = listener.create_client(Trigger, 'aftc_controller/reset')
         executor = EventsExecutor(context=ctx)
         executor.add_node(listener)
 
@@ -247,22 +257,36 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
             return done()
 
         # Start-up of two Python processes takes seconds on a loaded machine.
-        assert spin_until(lambda: samples and volts, 30.0), 'nodes did not come up'
+        assert spin_until(lambda: samples and volts and reset.service_is_ready(), 30.0), \
+            'nodes did not come up'
         driver = ScenarioDriver(scenario, context=ctx)
         executor.add_node(driver)
-        assert spin_until(lambda: driver.start_ns is not None and driver.scenario_time >= 3.0, 20.0)
-        samples = [s for s in samples if s[0] >= driver.start_ns]
-        t = (np.array([s[0] for s in samples]) - driver.start_ns) * 1e-9
-        torque = np.array([s[1] for s in samples])
-        assert len(volts) > 1000 and all(math.isfinite(v) for v in volts)
-        final = t > 1.5
-        assert np.count_nonzero(final) > 100, (len(samples), t[:1], t[-1:])
-        err = torque[final] - scenario.xd(t[final])
-        # Receive-time stamping adds up to a few ms of lag (20·2π·0.005 ≈ 0.6 N·m);
-        # tracking means the error stays well under the 20 N·m amplitude.
-        rms = np.sqrt(np.mean(err ** 2))
-        print(f'two processes: {len(samples) / t[-1]:.0f} samples/s heard, RMS error {rms:.3f} N·m')
-        assert rms < 0.1 * 20.0
+        assert spin_until(lambda: driver.start_ns is not None, 10.0)
+        windows = []
+        for _ in range(4):
+            t0 = listener.get_clock().now().nanoseconds
+            assert spin_until(lambda: listener.get_clock().now().nanoseconds - t0 > 2.5e9, 10.0)
+            # Settle 1 s (a reset restarts the law from λ̂ = λ0), then judge 1.5 s.
+            heard = [x for x in samples if x[0] >= t0 + 1_000_000_000]
+            t = (np.array([x[0] for x in heard]) - driver.start_ns) * 1e-9
+            err = np.array([x[1] for x in heard]) - scenario.xd(t)
+            # Receive-time stamping adds up to a few ms of lag (20·2π·0.005 ≈ 0.6 N·m).
+            rms = float(np.sqrt(np.mean(err ** 2))) if len(heard) > 100 else math.inf
+            future = reset.call_async(Trigger.Request())
+            assert spin_until(future.done, 5.0)
+            answer = future.result()
+            assert answer.success, answer.message
+            tripped = 'was tripped' in answer.message
+            if tripped:  # a stall: the only trip this loop may see
+                assert 'sensor_timeout' in answer.message, answer.message
+            windows.append((len(heard), round(rms, 3), tripped))
+            if not tripped:
+                break
+        print(f'two processes: windows (samples heard, RMS error N·m, tripped): {windows}')
+        assert volts and all(math.isfinite(v) and abs(v) <= 10.0 for v in volts)
+        n, rms, tripped = windows[-1]
+        assert not tripped, f'every window tripped: {windows}'
+        assert n > 1000 and rms < 0.1 * 20.0, windows
     finally:
         rclpy.try_shutdown(context=ctx)
         for p in procs:
