@@ -4,7 +4,7 @@ Each tick of a timer at ``rate_hz`` (node clock, so ``use_sim_time`` works; only
 active) takes the newest valid els/joint_states sample, θd from actuator/command and
 xd from load/torque_reference (or reference.gradient · θd), calls ``controller.step``
 and publishes els/motor_voltage (V, always finite and within ±voltage_limit) and
-aftc/internal. The node never acts on input it cannot trust (docs/safety.md):
+aftc/internal. The node never acts on input it cannot trust (README.md, "Safety under faults and bad input"):
 
 * every message is validated on arrival (finite, arrays present and of the length of
   ``name``, the ``load_motor`` joint, stamps not going backwards nor ahead of the node
@@ -27,7 +27,7 @@ Ctrl-C and SIGTERM into the shutdown transition, so 0 V goes out before the exit
 Nothing is logged from the tick: counts and trips are logged (only when they change)
 and published on /diagnostics from a 2 Hz timer of the node clock. Parameter updates
 are checked as a whole set and swapped in at the start of the next tick
-(parameters.retune). See docs/interface.md and docs/safety.md.
+(parameters.retune). See docs/interface.md and README.md, "Safety under faults and bad input".
 """
 from __future__ import annotations
 
