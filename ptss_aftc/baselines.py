@@ -17,6 +17,32 @@ def _internals(inp: ControlInput, u: float) -> dict[str, float]:
             'omega_a_hat': 0.0, 'lambda1_hat': 0.0, 'lambda2_hat': 0.0, 'u': u}
 
 
+_REST = ControlInput(0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class _ErrorFeedback:
+    """What PID and fuzzy share: gains, voltage limit, the filtered error rate, internals."""
+
+    def __init__(self, gains, voltage_limit: float):
+        self.gains = gains
+        self.voltage_limit = voltage_limit
+        self.reset()
+
+    def reset(self) -> None:
+        self._rate = FilteredRate(self.gains.derivative_cutoff_hz)
+        self._internals = _internals(_REST, 0.0)
+
+    def internals(self) -> dict[str, float]:
+        return dict(self._internals)
+
+    def _error_and_rate(self, inp: ControlInput, dt: float) -> tuple[float, float]:
+        """e = xd - Tl (N·m) and its filtered rate (N·m/s), after checking the input."""
+        check_step(inp, dt)
+        e = inp.xd - inp.torque
+        self._rate.cutoff_hz = self.gains.derivative_cutoff_hz
+        return e, self._rate.update(e, dt)
+
+
 class OpenLoop:
     """u = 0: the motor is driven only by the actuator (Table 2's open-loop row)."""
 
@@ -24,10 +50,10 @@ class OpenLoop:
 
     def __init__(self, voltage_limit: float = 10.0):
         self.voltage_limit = voltage_limit
-        self._internals = _internals(ControlInput(0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
+        self._internals = _internals(_REST, 0.0)
 
     def reset(self) -> None:
-        self._internals = _internals(ControlInput(0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
+        self._internals = _internals(_REST, 0.0)
 
     def internals(self) -> dict[str, float]:
         return dict(self._internals)
@@ -57,7 +83,7 @@ PID_PRESETS: dict[str, PidGains] = {
 }
 
 
-class PidController:
+class PidController(_ErrorFeedback):
     """Parallel PID on the torque error, derivative on the filtered error, output limit
     with anti-windup by conditional integration (the integrator holds while the output
     saturates in the direction of the error)."""
@@ -69,24 +95,16 @@ class PidController:
             v = getattr(gains, key)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f'PID gain {key} must be finite and >= 0, got {v!r}')
-        self.gains = gains
-        self.voltage_limit = voltage_limit
-        self.reset()
+        super().__init__(gains, voltage_limit)
 
     def reset(self) -> None:
+        super().reset()
         self._integral = 0.0
-        self._rate = FilteredRate(self.gains.derivative_cutoff_hz)
-        self._internals = _internals(ControlInput(0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
-
-    def internals(self) -> dict[str, float]:
-        return dict(self._internals)
 
     def step(self, inp: ControlInput, dt: float) -> float:
-        check_step(inp, dt)
+        e, de = self._error_and_rate(inp, dt)
         g = self.gains
-        e = inp.xd - inp.torque
-        self._rate.cutoff_hz = g.derivative_cutoff_hz
-        u = g.kp * e + g.ki * self._integral + g.kd * self._rate.update(e, dt)
+        u = g.kp * e + g.ki * self._integral + g.kd * de
         u_out = clamp(u, self.voltage_limit)
         if u == u_out or (u > u_out) != (e > 0.0):
             self._integral += e * dt
@@ -117,7 +135,7 @@ def rule_consequent(i: int, j: int) -> float:
     return max(-1.0, min(1.0, (CENTERS[i] + CENTERS[j]) / 3.0))
 
 
-class FuzzyController:
+class FuzzyController(_ErrorFeedback):
     """Fuzzy PD controller with the AFTC's membership functions, no adaptation.
 
     Zero-order T-S inference over the full 7×7 grid (product t-norm, centre-average
@@ -128,24 +146,13 @@ class FuzzyController:
     _TABLE = [[rule_consequent(i, j) for j in range(7)] for i in range(7)]
 
     def __init__(self, gains: FuzzyGains = FuzzyGains(), voltage_limit: float = 10.0):
-        self.gains = gains
-        self.voltage_limit = voltage_limit
-        self.reset()
-
-    def reset(self) -> None:
-        self._rate = FilteredRate(self.gains.derivative_cutoff_hz)
-        self._internals = _internals(ControlInput(0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
-
-    def internals(self) -> dict[str, float]:
-        return dict(self._internals)
+        super().__init__(gains, voltage_limit)
 
     def step(self, inp: ControlInput, dt: float) -> float:
-        check_step(inp, dt)
+        e, de = self._error_and_rate(inp, dt)
         g = self.gains
-        e = inp.xd - inp.torque
-        self._rate.cutoff_hz = g.derivative_cutoff_hz
         me = memberships(scale(e, g.e_span))
-        md = memberships(scale(self._rate.update(e, dt), g.de_span))
+        md = memberships(scale(de, g.de_span))
         num = den = 0.0
         for i, a in enumerate(me):
             row = self._TABLE[i]

@@ -46,6 +46,7 @@ from ptss_aftc.controllers import make_controller  # noqa: E402
 from ptss_sim.batch import simulate  # noqa: E402
 from ptss_sim.parameters import plant_from_values  # noqa: E402
 from ptss_sim.plant import PlantParams  # noqa: E402
+from node_procs import clean_env, stop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m, the simulated sensor's quantization
@@ -202,14 +203,6 @@ def test_params_file_loads_at_startup_and_bad_value_is_reported(tmp_path):
             rclpy.try_shutdown(context=ctx)
 
 
-def _clean_env():
-    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR')
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
-    return env
-
-
 def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     """Controller and simulator as separate processes (as the entry points run them),
     a driver and a listener here: static loading xd = 20 sin(2π t) N·m on the fixed
@@ -223,7 +216,7 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     timeout; a stall then trips it to 0 V, as designed (test_faults.py). Such a trip
     must be reported and cleared by ~/reset, and a window without one must track.
     """
-    env = _clean_env()
+    env = clean_env()
     cmds = [
         [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'sensor_timeout:=0.05',
@@ -289,10 +282,4 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
         assert n > 1000 and rms < 0.1 * 20.0, windows
     finally:
         rclpy.try_shutdown(context=ctx)
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(procs)

@@ -7,24 +7,14 @@ extra-torque command, changes a gain through the parameter service, has a bad on
 refused, and reads aftc/internal.
 """
 import json
-import os
-from pathlib import Path
 import subprocess
 import sys
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _env():
-    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR')
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
-    return env
+from node_procs import ROOT, clean_env, stop
 
 
 def test_readme_interface_client_drives_controller_and_simulator():
-    env = _env()
+    env = clean_env()
     nodes = [
         [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'use_sim_time:=true'],
@@ -48,10 +38,4 @@ def test_readme_interface_client_drives_controller_and_simulator():
         # Extra torque: open loop would leave an RMS of about 7 N·m (batch runner).
         assert result['rms_torque_error'] < 2.0
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(procs)

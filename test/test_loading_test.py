@@ -23,17 +23,10 @@ from ptss_aftc.bagio import read_bag  # noqa: E402
 from ptss_aftc.loading_test import RECORDED_TOPICS, main  # noqa: E402
 
 from ros_domains import next_domain  # noqa: E402
+from node_procs import clean_env, stop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
-
-
-def _env(domain: str) -> dict[str, str]:
-    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR')
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env.update(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
-    return env
 
 
 def _start_loop(domain: str, lockstep: bool) -> list[subprocess.Popen]:
@@ -42,19 +35,8 @@ def _start_loop(domain: str, lockstep: bool) -> list[subprocess.Popen]:
     cmds = [[sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', *sim_time],
             [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args',
              '-p', f'lockstep:={"true" if lockstep else "false"}']]
-    return [subprocess.Popen(c, env=_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
+    return [subprocess.Popen(c, env=clean_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL) for c in cmds]
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 @pytest.fixture(scope='module')
@@ -62,12 +44,12 @@ def realtime_loop():
     """Controller and simulator in real time on the module's domain (a stand-in rig)."""
     procs = _start_loop(os.environ['ROS_DOMAIN_ID'], lockstep=False)
     yield os.environ['ROS_DOMAIN_ID']
-    _stop(procs)
+    stop(procs)
 
 
 def _loading_test(domain: str, *args: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, '-m', 'ptss_aftc.loading_test', *args],
-                            env=_env(domain), cwd=ROOT, stdout=subprocess.PIPE,
+                            env=clean_env(domain), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
 
@@ -152,7 +134,7 @@ def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_pat
                              '--mode', 'lockstep', '--wait', '30')
         out, err = proc.communicate(timeout=60.0)
     finally:
-        _stop(procs)
+        stop(procs)
     assert proc.returncode == 0, err
     bag = read_bag(bag_path)
     js = bag.topic('els/joint_states')
