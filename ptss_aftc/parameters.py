@@ -414,12 +414,36 @@ def flatten_ros_yaml(text: str, node_name: str) -> dict[str, Any]:
     return out
 
 
-def main() -> None:
-    """Write config/aftc_controller.yaml and config/els_simulator.yaml from the tables."""
+def markdown_table(table: Mapping[str, ParamSpec]) -> str:
+    """The table as Markdown: name, default, unit, allowed values, read-only, description."""
+    def fmt(v: Value) -> str:
+        return ', '.join(f'{x:g}' for x in v) if isinstance(v, tuple) else (
+            str(v).lower() if isinstance(v, bool) else f'{v:g}' if isinstance(v, float) else str(v))
+    rows = ['| parameter | default | unit | allowed | read-only | description |',
+            '|---|---|---|---|---|---|']
+    for spec in table.values():
+        rows.append(f'| `{spec.name}` | {fmt(spec.default)} | {spec.unit} | {spec.allowed()} | '
+                    f'{"yes" if spec.read_only else ""} | {spec.description.replace("|", chr(92) + "|")} |')
+    return '\n'.join(rows) + '\n'
+
+
+def parameters_markdown() -> str:
+    """docs/parameters.md: both nodes' parameter tables."""
     from ptss_sim.parameters import SIMULATOR_PARAMS  # the simulator table imports this module
-    config = Path(__file__).resolve().parent.parent / 'config'
-    (config / 'aftc_controller.yaml').write_text(ros_yaml('aftc_controller', CONTROLLER_PARAMS))
-    (config / 'els_simulator.yaml').write_text(ros_yaml('els_simulator', SIMULATOR_PARAMS))
+    return ('# Parameters\n\nGenerated from the tables in code by `python -m ptss_aftc.parameters` '
+            '(which also writes `config/*.yaml`); a test holds all three equal.\n\n'
+            '## aftc_controller\n\n' + markdown_table(CONTROLLER_PARAMS) +
+            '\n## els_simulator\n\n' + markdown_table(SIMULATOR_PARAMS))
+
+
+def main() -> None:
+    """Write config/aftc_controller.yaml, config/els_simulator.yaml and
+    docs/parameters.md from the tables."""
+    from ptss_sim.parameters import SIMULATOR_PARAMS  # the simulator table imports this module
+    root = Path(__file__).resolve().parent.parent
+    (root / 'config' / 'aftc_controller.yaml').write_text(ros_yaml('aftc_controller', CONTROLLER_PARAMS))
+    (root / 'config' / 'els_simulator.yaml').write_text(ros_yaml('els_simulator', SIMULATOR_PARAMS))
+    (root / 'docs' / 'parameters.md').write_text(parameters_markdown())
 
 
 if __name__ == '__main__':

@@ -101,3 +101,10 @@ def test_parameter_tables_import_no_rclpy():
     code = ('import sys, ptss_aftc.parameters, ptss_sim.parameters; '
             'sys.exit(1 if "rclpy" in sys.modules else 0)')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
+
+
+def test_parameters_doc_equals_the_tables():
+    from pathlib import Path
+    from ptss_aftc.parameters import parameters_markdown
+    doc = Path(__file__).resolve().parent.parent / 'docs' / 'parameters.md'
+    assert doc.read_text() == parameters_markdown(), 'run python -m ptss_aftc.parameters'
