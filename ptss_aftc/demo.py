@@ -29,6 +29,7 @@ import time
 from typing import Any
 
 from rclpy.executors import ExternalShutdownException
+import rclpy.logging
 
 from ptss_aftc import __version__
 from ptss_aftc.bagio import BagError
@@ -272,6 +273,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # Before rclpy creates a participant: the graph lives inside this process only.
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    # The nodes' start-up lines would break the progress lines; warnings still show.
+    for name in ('els_simulator', 'aftc_controller', 'scenario_driver'):
+        rclpy.logging.set_logger_level(name, rclpy.logging.LoggingSeverity.WARN)
     runs: list[DemoRun] = []
     todo = plan()
     t_start = time.perf_counter()
