@@ -41,6 +41,7 @@ from ptss_aftc.identify_cli import CliError
 from ptss_aftc.metrics import MetricsError
 from ptss_aftc.report import ReportError, analyze_bag
 from ptss_aftc.scenarios import Scenario
+from ptss_aftc.cli import OneLineParser
 
 DEFAULT_AMPLITUDE = 40.0  # N·m, the paper's 6 Hz static test
 DEFAULT_FREQUENCIES: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0,
@@ -147,13 +148,8 @@ def write_outputs(report: BandwidthReport, out: Path, title: str, header: str) -
     return md
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage block
-        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog='bandwidth_test', description='Stepped-sine static-loading test of the '
+    p = OneLineParser(prog='bandwidth_test', description='Stepped-sine static-loading test of the '
                 'torque loop: amplitude ratio and phase lag of Tl against xd per frequency, '
                 'double-ten, -3 dB and -90° frequencies, Markdown table and Bode plot.')
     p.add_argument('--controller', choices=CONTROLLER_CHOICES, default='aftc')

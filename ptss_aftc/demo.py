@@ -38,6 +38,7 @@ from ptss_aftc.loading_test import LoadingTestError, LockstepRecording, record_l
 from ptss_aftc.metrics import MetricsError, TrackingMetrics, extra_torque_removed
 from ptss_aftc.report import ReportError, write_plots
 from ptss_aftc.scenarios import Scenario, ScenarioError, get_scenario
+from ptss_aftc.cli import OneLineParser
 from ptss_sim.batch import PAPER_TABLE2, run as batch_run
 
 
@@ -218,13 +219,8 @@ def _plot(by: dict[tuple[str, str], DemoRun], scenario: str, key: str, stem: str
 
 # --- command line -------------------------------------------------------------------------
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage block
-        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog='ptss_demo', description='Run the paper\'s experiments through the ROS '
+    p = OneLineParser(prog='ptss_demo', description='Run the paper\'s experiments through the ROS '
                 'graph (lockstep, one process), one bag per run, and write report.md.')
     p.add_argument('--out', default='results', metavar='DIR',
                    help='output directory (default: %(default)s)')

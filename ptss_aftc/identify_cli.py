@@ -46,6 +46,7 @@ from ptss_aftc.identification import (FitQuality, FrequencyResponse, Identificat
                                       format_polynomial, tone_response, welch_response,
                                       write_actuator_yaml, write_bode_plot)
 from ptss_aftc.lti import TransferFunction
+from ptss_aftc.cli import OneLineParser
 
 PAPER_GA = TransferFunction.from_coefficients(GA_NUM, GA_DEN)
 """The paper's identified actuator, Eq. (71): 7328 / (s² + 108 s + 7372)."""
@@ -301,13 +302,8 @@ def identify(rec: IoRecord, order: int = 2, num_order: int = 0,
     return fit, fr_band, how
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage block
-        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog='identify_actuator', description='Fit the actuator transfer function '
+    p = OneLineParser(prog='identify_actuator', description='Fit the actuator transfer function '
                 'θa/θd from a chirp or multi-sine loading-test bag; print it with its band '
                 "error and the paper's Ga on the same data; write the controller's "
                 'actuator_model YAML and a Bode plot.')

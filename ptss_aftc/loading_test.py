@@ -54,6 +54,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from .bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
                     TOPIC_TYPES, BagError, BagRecorder)
+from .cli import OneLineParser
 from .graph import GraphError, GraphRun, LockstepGraph
 from .interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK,
                         ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
@@ -252,13 +253,8 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
 
 # --- the executable -----------------------------------------------------------------------
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage block
-        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog='loading_test', description='Play a loading-test scenario into the ELS '
+    p = OneLineParser(prog='loading_test', description='Play a loading-test scenario into the ELS '
                 'loop (simulator or rig), record the interface topics into a rosbag2 bag and '
                 'print eM, eF and RMS of the torque error.')
     p.add_argument('scenario', nargs='?', metavar='SCENARIO',

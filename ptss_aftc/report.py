@@ -27,6 +27,7 @@ import numpy as np
 
 from ptss_aftc.bagio import BagData, BagError, TopicSeries, read_bag
 from ptss_aftc.metrics import MetricsError, TrackingMetrics, extra_torque_removed, tracking_metrics
+from ptss_aftc.cli import OneLineParser
 
 REQUIRED_TOPICS = ('els/joint_states', 'load/torque_reference')
 ADAPTIVE_LABELS = {'lambda1_hat': r'$\hat{\lambda}_1$', 'lambda2_hat': r'$\hat{\lambda}_2$'}
@@ -372,13 +373,8 @@ def write_report(analysis: BagAnalysis, out_dir: str | os.PathLike[str], *,
 
 # --- command line ---------------------------------------------------------------
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage block
-        self.exit(2, f'{self.prog}: error: {message} (see --help)\n')
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog='bag_report', description='Report of a loading-test bag: eM, eF, RMS, '
+    p = OneLineParser(prog='bag_report', description='Report of a loading-test bag: eM, eF, RMS, '
                 'extra torque removed, response at the test frequency, Markdown and PNG plots.')
     p.add_argument('bag', help='the rosbag2 bag (directory, or .mcap/.db3 file)')
     p.add_argument('--open-loop', metavar='BAG', help='open-loop run of the same test, for '
