@@ -63,8 +63,11 @@ SCENARIO = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
 # The shipped sensor_timeout (5 ms, ten periods) latches a trip at the first stall of a
 # shared machine, and a tripped controller no longer runs the law: the rest of the run
 # would time a loop that does not compute. The benchmark relaxes it so stalls are
-# measured, not fatal; trips are still detected and reported.
-TIMEOUT_ARGS: tuple[str, ...] = ('-p', 'sensor_timeout:=0.05')
+# measured, not fatal; trips are still detected and reported. The controller runs the
+# latency_tolerant preset, the one the README gives for loops without a real-time OS:
+# with the default preset the latency measured here exceeds its delay margin and the
+# run ends in a torque_limit trip (measured at 08:49, README).
+TIMEOUT_ARGS: tuple[str, ...] = ('-p', 'sensor_timeout:=0.05', '-p', 'aftc.preset:=latency_tolerant')
 
 
 def clean_env() -> dict[str, str]:
