@@ -353,21 +353,15 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
 def drive() -> int:
     """The set-points of :data:`SCENARIO` at 2 kHz (EventsExecutor) until SIGINT."""
     import rclpy
-    from rclpy.experimental import EventsExecutor
 
     from ptss_aftc.scenario_driver import ScenarioDriver
+    from ptss_aftc.spinning import spin
 
     rclpy.init()
-    ex = EventsExecutor()
     node = ScenarioDriver(SCENARIO)
-    ex.add_node(node)
     try:
-        while rclpy.ok():
-            ex.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
+        spin(node)
     finally:
-        ex.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
