@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 from collections import deque
 from dataclasses import dataclass, field, replace
+from typing import Callable
 import sys
 import time
 
@@ -67,7 +68,8 @@ def actuator_for(scenario: Scenario) -> Actuator:
 
 def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = PlantParams(),
              actuator: Actuator | None = None, seed: int | None = 0, rate_hz: float = 2000.0,
-             delay_samples: int = 0, analytic_xd_dot: bool = False) -> RunResult:
+             delay_samples: int = 0, analytic_xd_dot: bool = False,
+             schedule: Callable[[float], PlantParams] | None = None) -> RunResult:
     """Run ``controller`` (any object with ``step(ControlInput, dt)``) on the plant.
 
     Sample timing is the lockstep ROS graph's (ptss_aftc/graph.py), so the two give
@@ -75,6 +77,8 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
     and θd(s_k) (both 0 at k = 0, before the first set-point arrives); the plant then
     holds the tick's voltage and θd(s_k + T) over [s_k, s_k + T]. xd' is the
     controller's own filtered derivative, as on a topic, unless ``analytic_xd_dot``.
+    ``schedule(t)``, if given, gives the plant's parameters for the step starting at t
+    (a plant that changes during the run, e.g. a motor heating up).
 
     Raises:
         ValueError: delay_samples < 0 or rate_hz <= 0.
@@ -107,8 +111,11 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
         out['theta_a'][k] = meas.theta_a
         out['voltage'][k] = u
         for key, value in controller.internals().items():
-            if key in internals:
-                internals[key][k] = value
+            if key not in internals:
+                internals[key] = np.zeros(n)
+            internals[key][k] = value
+        if schedule is not None:
+            plant.p = schedule(float(t[k]))
         meas = plant.step(u, float(theta_d[k + 1]), dt)
     return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
                      xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
