@@ -14,8 +14,8 @@ aftc_controller:
       gradient: 100.0
     aftc:
       preset: default
-      k1: 0.1
-      k2: 0.5
+      k1: 0.05
+      k2: 0.15
       Gamma1: 0.2
       Gamma2: 0.6
       sigma1: 0.15
@@ -24,13 +24,17 @@ aftc_controller:
       gamma2: 0.5
       rho1: 10.0
       rho2: 8.5
-      lambda10: 0.05
-      lambda20: 0.2
+      lambda10: 0.4
+      lambda20: 8.0
       phi1: 0.0
       phi2: 0.0
-      K1_max: 0.35
-      K2_max: 0.7
+      bound_gains: true
+      loop_delay: 3
+      gain_margin_db: 6.0
+      phase_margin_deg: 30.0
       lambda_max: 10.0
+      dead_zone_e1: 0.6
+      dead_zone_e2: 0.02
       torque_scale: 300.0
       rate_scale: 3000.0
       w2_scale: 500.0
@@ -41,6 +45,14 @@ aftc_controller:
       friction_rate: 20.0
       friction_max: 10.0
       friction_smoothing: 0.05
+      adapt_rate_Jm: 0.003
+      adapt_rate_Bm: 4.0
+      adapt_rate_Km: 0.03
+      model_bound: 0.6
+      model_leakage: 0.02
+      velocity_sync: true
+      fuzzy_basis: true
+      reference_lead: true
       span_x1: 300.0
       span_e1: 30.0
       span_x2: 10.0

@@ -379,7 +379,9 @@ class AftcController:
             'xd': xd, 'x1': x1, 'e1': e1, 'e2': e2, 'mu': mu, 'omega_a_hat': omega_a_hat,
             'lambda1_hat': st.lambda1_hat, 'lambda2_hat': st.lambda2_hat, 'u': u_out,
             'K1': K1, 'K2': K2, 'psi1': psi1, 'psi2': psi2, 'Tc_hat': st.Tc_hat,
-            'Jm_hat': st.Jm_hat, 'Bm_hat': st.Bm_hat, 'kappa_hat': st.kappa_hat}
+            'Jm_hat': st.Jm_hat, 'Bm_hat': st.Bm_hat, 'kappa_hat': st.kappa_hat,
+            'q1': q1, 'q2': q2, 'w2': w2, 'dmu_dx1': dmu_dx1, 'dmu_dxd': dmu_dxd,
+            'dmu_dlam1': dmu_dlam1, 'xd_dot': xd_dot}
         return u_out
 
     def _adapt_model(self, e2: float, mu_ff_dot: float, mu_ff: float, x1: float,

@@ -145,9 +145,31 @@ AFTC_FIELDS: dict[str, tuple[str, dict, str]] = {
     'lambda20': ('', NON_NEGATIVE, 'initial value and leakage target λ20 of λ̂2'),
     'phi1': ('', NON_NEGATIVE, 'constant bound φ1 of Eq. (24)'),
     'phi2': ('', NON_NEGATIVE, 'constant bound φ2 of Eq. (24)'),
-    'K1_max': ('rad/(s·N·m)', NON_NEGATIVE, 'cap on the total torque-loop gain K1 (D2)'),
-    'K2_max': ('V/(rad/s)', NON_NEGATIVE, 'cap on the total velocity-loop gain K2 (D2)'),
+    'bound_gains': ('', {}, 'keep K1 = k1 + λ̂1ψ1 and K2 = k2 + λ̂2ψ2 in the box derived from '
+                    'the sampled-data margins at loop_delay (D2); false: unbounded (paper)'),
+    'loop_delay': ('samples', dict(low=0, high=20), 'sample-to-voltage delay the loop gains are '
+                   'designed for (D2) and the reference feed-forward leads by (D9); set it to '
+                   'the p99 latency of the loop (make bench)'),
+    'gain_margin_db': ('dB', dict(low=0.0, high=20.0), 'gain margin every corner of the '
+                       'loop-gain box keeps at loop_delay (D2)'),
+    'phase_margin_deg': ('deg', dict(low=0.0, high=80.0), 'phase margin every corner of the '
+                         'loop-gain box keeps at loop_delay (D2)'),
     'lambda_max': ('', NON_NEGATIVE, 'projection bound of λ̂1, λ̂2 (D5)'),
+    'dead_zone_e1': ('N·m', NON_NEGATIVE, '|e1| below this does not drive λ̂1 (D5; about 3σ '
+                     'of the torque-sensor noise)'),
+    'dead_zone_e2': ('rad/s', NON_NEGATIVE, '|e2| below this drives neither λ̂2 nor the '
+                     'adapted model (D5, D8)'),
+    'adapt_rate_Jm': ('', NON_NEGATIVE, 'adaptation rate of the motor inertia estimate Ĵm (D8)'),
+    'adapt_rate_Bm': ('', NON_NEGATIVE, 'adaptation rate of the motor damping estimate B̂m (D8)'),
+    'adapt_rate_Km': ('', NON_NEGATIVE, 'adaptation rate of κ̂, the scale of u2 = κ̂·x1/Km_hat '
+                      '(a torque-constant error) (D8)'),
+    'model_bound': ('', dict(low=0.0, high=0.95), 'Ĵm, B̂m, κ̂ projected onto nominal·[1 - b, '
+                    '1 + b] (D8)'),
+    'model_leakage': ('1/s', NON_NEGATIVE, 'leakage of Ĵm, B̂m, κ̂ back to nominal (D8)'),
+    'velocity_sync': ('', {}, 'velocity synchronization μ2, Eq. (28) (off: ablation only)'),
+    'fuzzy_basis': ('', {}, '||ξi||² of Eq. (8) computed (off: held at 1, ablation only)'),
+    'reference_lead': ('', {}, 'reference feed-forward predicted over the derivative filter '
+                       'lag and loop_delay samples (D9)'),
     'torque_scale': ('N·m', POSITIVE, 'torque normalization of the robust terms (D3)'),
     'rate_scale': ('N·m/s', POSITIVE, 'torque-rate normalization of q1 (D3)'),
     'w2_scale': ('rad/s²', POSITIVE, 'w2 normalization of q2 (D3)'),

@@ -18,7 +18,7 @@ def open_loop_ef():
     return run('open_loop', 'extra_torque').metrics.eF
 
 
-@pytest.mark.parametrize('delay, noise', [(0, 0.0), (1, 0.0), (0, 0.2), (1, 0.2)])
+@pytest.mark.parametrize('delay, noise', [(0, 0.0), (3, 0.0), (0, 0.2), (3, 0.2)])
 def test_default_aftc_removes_at_least_85_percent_of_extra_torque(open_loop_ef, delay, noise):
     r = run('aftc', 'extra_torque', delay_samples=delay, noise=noise)
     assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
@@ -31,10 +31,19 @@ def test_default_aftc_static_and_gradient_loading(scenario, amplitude, share):
     assert run('aftc', scenario).metrics.eF <= share * amplitude
 
 
-def test_adaptation_does_measurable_work(open_loop_ef):
-    adaptive = run('aftc', 'extra_torque').metrics.eF
-    frozen = run('aftc', 'extra_torque', adapt=False).metrics.eF
-    assert adaptive < 0.5 * frozen
+def test_adapted_model_and_friction_beat_their_best_nominal_constants_on_a_mismatched_plant():
+    # Friction twice the nominal: the adaptive estimates (T̂c, Ĵm, B̂m, κ̂; D7, D8) follow
+    # the plant, the same law frozen at the values it converges to on the nominal plant
+    # cannot (ptss_sim.studies adaptation: -65 %).
+    from ptss_sim.studies import NOMINAL, Condition, Job, run_job
+    from ptss_aftc.aftc import PRESETS
+    g = PRESETS['default']
+    nominal = run_job(Job(g, 'extra_torque', 15.0, NOMINAL, delay=3))['state']
+    plant = Condition('friction x2', friction=2.0)
+    adaptive = run_job(Job(g, 'extra_torque', 15.0, plant, delay=3))['eF']
+    frozen = run_job(Job(g, 'extra_torque', 15.0, plant, delay=3,
+                         frozen=tuple(sorted(nominal.items()))))['eF']
+    assert adaptive < 0.6 * frozen, (adaptive, frozen)
 
 
 def test_paper_preset_runs_to_the_end_with_bounded_voltage():
@@ -62,11 +71,16 @@ def test_default_aftc_with_a_higher_order_actuator_model_stays_stable(open_loop_
     assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
 
 
-@pytest.mark.parametrize('preset, delay, stable', [('default', 2, True), ('default', 4, False),
-                                                    ('latency_tolerant', 6, True)])
-def test_delay_margin_of_the_presets(open_loop_ef, preset, delay, stable):
-    # The default preset is built for a 2 kHz real-time loop (at most a sample or two
-    # of latency); latency_tolerant for a stack with milliseconds of jitter.
-    r = run('aftc', 'extra_torque', delay_samples=delay, duration=4.0, aftc_gains=preset)
-    removed = extra_torque_removed(open_loop_ef, r.metrics.eF)
-    assert (removed >= 85.0) == stable, removed
+@pytest.mark.parametrize('designed, actual', [(3, 3), (3, 4), (6, 6)])
+def test_default_aftc_stays_bounded_for_a_minute_with_delay_and_noise(open_loop_ef, designed,
+                                                                      actual):
+    # The delay the loop gains are designed for (loop_delay) and one sample more, with
+    # 0.2 N·m sensor noise, judged on the noise-free torque after 60 s: the earlier
+    # default drifted into a ±10 V limit cycle within 40 s at 2 samples.
+    from dataclasses import replace
+    from ptss_aftc.aftc import PRESETS
+    from ptss_sim.studies import Condition, Job, run_job
+    g = replace(PRESETS['default'], loop_delay=designed)
+    r = run_job(Job(g, 'extra_torque', 60.0, Condition('noise', noise=0.2), delay=actual))
+    assert r['bounded'] and r['saturated'] == 0.0
+    assert extra_torque_removed(open_loop_ef, r['eF']) >= 85.0, r['eF']

@@ -3,7 +3,9 @@ import math
 
 import pytest
 
-from ptss_aftc.aftc import PAPER_GAINS, AftcController
+from dataclasses import replace
+
+from ptss_aftc.aftc import DEFAULT_GAINS, PAPER_GAINS, AftcController
 from ptss_aftc.controllers import CONTROLLERS, ControlInput, ControllerInputError, make_controller
 
 GOOD = ControlInput(torque=1.0, theta_m=0.0, omega_m=0.0, theta_d=0.0, xd=0.0, xd_dot=0.0)
@@ -44,7 +46,8 @@ def test_paper_preset_holds_the_gains_of_section_5_1():
     g = PAPER_GAINS
     assert (g.k1, g.k2, g.Gamma1, g.Gamma2, g.sigma1, g.sigma2) == (1.1, 0.5, 0.2, 0.6, 0.15, 0.25)
     assert (g.gamma1, g.gamma2, g.rho1, g.rho2, g.lambda10, g.lambda20) == (0.5, 0.5, 10, 8.5, 0.4, 0.5)
-    assert math.isinf(g.K1_max) and math.isinf(g.K2_max) and not g.feedforward
+    assert not g.bound_gains and not g.feedforward and g.friction_rate == 0.0 and not g.reference_lead
+    assert g.adapt_rate_Jm == g.adapt_rate_Bm == g.adapt_rate_Km == 0.0
 
 
 def test_paper_gains_satisfy_theorem_2_conditions():
@@ -64,13 +67,37 @@ def test_aftc_adaptive_estimates_freeze_while_saturated():
 
 
 def test_aftc_adaptive_estimate_grows_with_error_and_reset_restores_it():
-    c = AftcController()
+    c = AftcController(PAPER_GAINS)
     lam0 = c.internals()['lambda1_hat']
     for _ in range(200):
         c.step(ControlInput(0.2, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
     assert c.internals()['lambda1_hat'] > lam0
     c.reset()
     assert c.internals()['lambda1_hat'] == lam0
+
+
+def _lambda1_after(gains, e1: float, steps: int = 200) -> float:
+    c = AftcController(gains)
+    for _ in range(steps):
+        c.step(ControlInput(e1, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+    return c.internals()['lambda1_hat']
+
+
+def test_default_lambda1_ignores_errors_inside_the_dead_zone_and_grows_outside_it():
+    # Below its bound (small λ10, the wide box of loop_delay 0), λ̂1 grows only with
+    # |e1| beyond dead_zone_e1 (the sensor-noise band).
+    g = replace(DEFAULT_GAINS, lambda10=0.05, loop_delay=0)
+    inside = 0.5 * g.dead_zone_e1
+    assert _lambda1_after(g, inside) <= g.lambda10
+    assert _lambda1_after(g, 3.0 * g.dead_zone_e1) > g.lambda10
+
+
+def test_default_lambda1_does_not_wind_up_while_its_loop_gain_is_on_the_bound():
+    # λ10 puts K1 on its delay-derived bound: a large error must not push λ̂1 further.
+    g = DEFAULT_GAINS
+    c = AftcController(g)
+    assert g.k1 + g.lambda10 * 0.8 > c.bounds.K1_max
+    assert _lambda1_after(g, 5.0) <= g.lambda10
 
 
 def test_aftc_voltage_opposes_a_torque_excess():

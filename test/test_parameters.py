@@ -74,7 +74,7 @@ def test_unstable_or_improper_actuator_model_is_refused():
 def test_preset_fills_gains_not_given_explicitly():
     cfg = ControllerConfig.from_values({'aftc.preset': 'paper', 'aftc.k2': 0.3})
     assert cfg.aftc_gains.k1 == PRESETS['paper'].k1 and cfg.aftc_gains.k2 == 0.3
-    assert preset_values('paper')['aftc.K1_max'] == PRESETS['paper'].K1_max
+    assert preset_values('paper')['aftc.bound_gains'] is PRESETS['paper'].bound_gains
     with pytest.raises(ParameterError, match='aftc.preset'):
         preset_values('fast')
 
