@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all venv test demo paper-batch calibrate bench acceptance colcon-check clean
+.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance colcon-check clean
 
 all: test
 
@@ -30,6 +30,11 @@ demo: $(STAMP)
 paper-batch: $(STAMP)
 	@mkdir -p results
 	$(PY) -m ptss_sim.batch --paper --output results/paper-batch.md
+
+## The paper preset at 2, 5, 10 and 20 kHz on the four experiments (results/paper-rates.md).
+paper-rates: $(STAMP)
+	@mkdir -p results
+	$(PY) -m ptss_sim.rates --output results/paper-rates.md
 
 ## Lab acceptance study on the simulator: identify G5, model orders vs extra torque, bandwidths.
 acceptance: $(STAMP)

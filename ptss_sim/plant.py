@@ -59,6 +59,11 @@ class PlantParams:
     encoder_counts: int = 2 ** 18       # counts per revolution (0: ideal)
     disturbance: float = 0.0            # N·m, Td
 
+    def substeps(self, dt: float) -> int:
+        """RK4 sub-steps per held interval of dt s: ceil(dt/substep), at least 1, so each
+        sub-step dt/n is at most ``substep``."""
+        return max(1, int(math.ceil(dt / self.substep - 1e-9)))
+
 
 @dataclass(frozen=True)
 class Measurement:
@@ -139,7 +144,7 @@ class ElsPlant:
             raise PlantError(f'time step dt must be a finite number > 0 s, got {dt!r}')
         p = self.p
         u = max(-p.voltage_limit, min(p.voltage_limit, volts))
-        n = max(1, int(math.ceil(dt / p.substep - 1e-9)))
+        n = p.substeps(dt)
         h = dt / n
         tm = p.Km * u + p.disturbance
         ks, jm, bm = p.Ks, p.Jm, p.Bm
