@@ -75,6 +75,8 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
     and θd(s_k) (both 0 at k = 0, before the first set-point arrives); the plant then
     holds the tick's voltage and θd(s_k + T) over [s_k, s_k + T]. xd' is the
     controller's own filtered derivative, as on a topic, unless ``analytic_xd_dot``.
+    ``internals`` holds every channel the controller's ``internals()`` reports, per
+    sample (INTERNAL_LABELS and, for the AFTC, also K1, K2, psi1, psi2, Tc_hat).
 
     Raises:
         ValueError: delay_samples < 0 or rate_hz <= 0.
@@ -107,8 +109,9 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
         out['theta_a'][k] = meas.theta_a
         out['voltage'][k] = u
         for key, value in controller.internals().items():
-            if key in internals:
-                internals[key][k] = value
+            if key not in internals:  # beyond INTERNAL_LABELS, e.g. the AFTC's K1, Tc_hat
+                internals[key] = np.zeros(n)
+            internals[key][k] = value
         meas = plant.step(u, float(theta_d[k + 1]), dt)
     return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
                      xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
@@ -205,7 +208,9 @@ def main(argv: list[str] | None = None) -> int:
         prog='paper_batch', description='Closed-loop runs of the ELS without ROS.')
     parser.add_argument('--paper', action='store_true', help="print the paper's tables")
     parser.add_argument('--controller', choices=CONTROLLERS, default='aftc')
-    parser.add_argument('--preset', default='default', help='AFTC preset (default | paper)')
+    parser.add_argument('--preset', default=None,
+                        help='AFTC preset (default | latency_tolerant | paper; default: default) '
+                        'or PID preset (retuned | paper; default: retuned)')
     parser.add_argument('--scenario', choices=sorted(SCENARIOS), default='extra_torque')
     parser.add_argument('--duration', type=float, default=None, help='s (default: the scenario\'s)')
     parser.add_argument('--delay', type=int, default=0, help='computation delay, samples')
@@ -217,12 +222,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.paper:
             text = paper_tables(args.duration, progress=lambda s: print(f'  running {s}', file=sys.stderr))
         else:
-            kw = {'aftc_gains': args.preset} if args.controller == 'aftc' else {}
+            kw = {}
+            if args.preset is not None:
+                if args.controller not in ('aftc', 'pid'):
+                    raise ValueError(f'--preset applies to aftc and pid, not {args.controller}')
+                kw = {f'{args.controller}_gains': args.preset}
             r = run(args.controller, args.scenario, noise=args.noise, delay_samples=args.delay,
                     duration=args.duration, **kw)
             m = r.metrics
-            text = (f'| controller | scenario | eM | eF | RMS |\n|---|---|---|---|---|\n'
-                    f'| {args.controller} | {args.scenario} | {_fmt(m.eM)} | {_fmt(m.eF)} | {_fmt(m.rms)} |\n')
+            label = args.controller + (f' ({args.preset})' if args.preset else '')
+            sat = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
+            text = (f'| controller | scenario | eM | eF | RMS | saturated |\n|---|---|---|---|---|---|\n'
+                    f'| {label} | {args.scenario} | {_fmt(m.eM)} | {_fmt(m.eF)} | {_fmt(m.rms)} '
+                    f'| {100 * sat:.1f} % |\n')
     except ValueError as exc:
         print(f'paper_batch: {exc}', file=sys.stderr)
         return 2

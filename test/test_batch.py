@@ -70,3 +70,25 @@ def test_delay_margin_of_the_presets(open_loop_ef, preset, delay, stable):
     r = run('aftc', 'extra_torque', delay_samples=delay, duration=4.0, aftc_gains=preset)
     removed = extra_torque_removed(open_loop_ef, r.metrics.eF)
     assert (removed >= 85.0) == stable, removed
+
+
+def test_run_records_every_internal_the_controller_reports():
+    from ptss_aftc.control_input import INTERNAL_LABELS
+    r = run('aftc', 'extra_torque', duration=0.6)
+    assert set(INTERNAL_LABELS) | {'K1', 'K2', 'psi1', 'psi2', 'Tc_hat'} <= set(r.internals)
+    tc = r.internals['Tc_hat']
+    # D7's estimate starts at 0 and is projected onto [0, friction_max = 10 N·m]; with the
+    # actuator moving, the motor slides against friction, so it must leave 0.
+    assert tc.shape == r.t.shape and np.all((tc >= 0.0) & (tc <= 10.0)) and tc[-1] > 0.0
+    assert set(run('pid', 'extra_torque', duration=0.6).internals) == set(INTERNAL_LABELS)
+
+
+def test_command_line_preset_selects_the_pid_gains(capsys):
+    from ptss_sim.batch import main
+    assert main(['--controller', 'pid', '--preset', 'paper', '--scenario', 'static_6hz',
+                 '--duration', '0.5']) == 0
+    out = capsys.readouterr().out
+    m = run('pid', 'static_6hz', duration=0.5, pid_gains='paper').metrics
+    assert f'| pid (paper) | static_6hz | {m.eM:.3f} | {m.eF:.3f} |' in out
+    assert main(['--controller', 'fuzzy', '--preset', 'paper']) == 2
+    assert '--preset applies to aftc and pid' in capsys.readouterr().err
