@@ -1,5 +1,7 @@
 """Loading-test report from a bag: eM, eF, RMS, extra torque removed, response at the
-test frequency, a Markdown summary and PNG plots like the paper's Figs. 4-9.
+test frequency, a Markdown summary and PNG plots like the paper's Figs. 4-9; the
+overlay of several controllers' errors on one axis (:func:`write_error_overlay`, Figs.
+4, 5, 7, 9) and the membership functions (:func:`write_membership_functions`, Fig. 3).
 
 The compute part (:func:`analyze_bag`, :func:`tone_response`) returns numbers; the
 writers (:func:`write_plots`, :func:`markdown_summary`, :func:`write_report`) turn an
@@ -299,6 +301,86 @@ def write_plots(analysis: BagAnalysis, out_dir: str | os.PathLike[str]) -> list[
             ax.grid(True, alpha=0.3)
         written.append(_save(fig, out, 'adaptive.png'))
     return written
+
+
+@dataclass(frozen=True)
+class ErrorTrace:
+    """One controller's torque error for an overlay: ``label`` (legend), ``t`` (s),
+    ``error`` e1 = Tl − xd (N·m), optional matplotlib ``color`` and ``style``."""
+
+    label: str
+    t: np.ndarray
+    error: np.ndarray
+    color: str | None = None
+    style: str = '-'
+
+    @classmethod
+    def from_analysis(cls, label: str, analysis: BagAnalysis, color: str | None = None
+                      ) -> ErrorTrace:
+        """The error of an analysed bag (:func:`analyze_bag`)."""
+        return cls(label, analysis.t, analysis.error, color)
+
+
+def error_overlay(traces: Sequence[ErrorTrace], title: str):
+    """A figure like the paper's Figs. 4, 5, 7 and 9: the torque errors of several
+    controllers over time on one axis, drawn in the given order (the first behind),
+    one line per trace, with a legend.
+
+    Raises:
+        ReportError: no traces, or a trace whose t and error differ in shape.
+    """
+    if not traces:
+        raise ReportError(f'{title}: no traces to overlay')
+    fig, (ax,) = _figure(1)
+    fig.set_size_inches(8.0, 3.6)
+    for tr in traces:
+        t, e = np.asarray(tr.t, dtype=float), np.asarray(tr.error, dtype=float)
+        if t.ndim != 1 or t.shape != e.shape:
+            raise ReportError(f'{title}: trace {tr.label!r} has t {t.shape} and error {e.shape}')
+        ax.plot(t, e, tr.style, color=tr.color, lw=0.8, label=tr.label)
+    ax.set(xlabel='t (s)', ylabel='e1 = Tl − xd (N·m)', title=title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='upper right', fontsize='small', framealpha=0.85)
+    return fig
+
+
+def write_error_overlay(traces: Sequence[ErrorTrace], path: str | os.PathLike[str],
+                        title: str) -> Path:
+    """:func:`error_overlay` saved as a PNG at ``path`` (its directory must exist).
+
+    Raises:
+        ReportError: as error_overlay.
+    """
+    path = Path(path)
+    error_overlay(traces, title).savefig(path, dpi=100)
+    return path
+
+
+def membership_figure():
+    """The paper's Fig. 3: the seven Gaussian membership functions NB … PB of
+    ``ptss_aftc.fuzzy`` (Eq. 12) over the universe [−3, 3]."""
+    from ptss_aftc import fuzzy
+
+    z = np.linspace(-fuzzy.UNIVERSE, fuzzy.UNIVERSE, 601)
+    mu = np.array([fuzzy.memberships(float(v)) for v in z])
+    fig, (ax,) = _figure(1)
+    fig.set_size_inches(8.0, 3.2)
+    for k, (label, b) in enumerate(zip(fuzzy.LABELS, fuzzy.CENTERS)):
+        ax.plot(z, mu[:, k], lw=1.2, label=label)
+        ax.annotate(label, (b, 1.0), textcoords='offset points', xytext=(0, 4),
+                    ha='center', fontsize='small')
+    ax.set(xlabel='z (scaled input, universe [−3, 3])', ylabel='membership μk(z)',
+           ylim=(0.0, 1.12), title=f'Membership functions, Eq. (12): μk(z) = exp(−(z − bk)²/(2h²)), '
+           f'bk = −3 … 3, h = {fuzzy.H:.4f}')
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def write_membership_functions(path: str | os.PathLike[str]) -> Path:
+    """:func:`membership_figure` saved as a PNG at ``path`` (its directory must exist)."""
+    path = Path(path)
+    membership_figure().savefig(path, dpi=100)
+    return path
 
 
 def _num(x: float | None, fmt: str = '.3f') -> str:

@@ -23,11 +23,16 @@ from ptss_aftc.bagio import (
 )
 from ptss_aftc.metrics import MetricsError
 from ptss_aftc.report import (
+    ErrorTrace,
     ReportError,
     analyze_bag,
+    error_overlay,
     main,
     markdown_summary,
+    membership_figure,
     tone_response,
+    write_error_overlay,
+    write_membership_functions,
     write_report,
 )
 from ptss_aftc.scenarios import get_scenario
@@ -367,3 +372,50 @@ def test_cli_usage_errors_exit_2_in_one_line(argv, capsys):
 def test_cli_non_positive_period_is_one_line(good_bag, tmp_path, capsys):
     assert main([str(good_bag), '--period', '-1', '--out', str(tmp_path / 'o')]) == 1
     assert 'period must be' in _one_error_line(capsys)
+
+
+# --- the paper's figures --------------------------------------------------------
+
+def test_error_overlay_draws_one_line_per_controller_from_bags(tmp_path):
+    ratios = {'open loop': (0.5, 30.0), 'PID': (0.9, 10.0), 'AFTC': (0.99, 1.0)}
+    traces = []
+    for i, (label, (ratio, lag)) in enumerate(ratios.items()):
+        write_sine_test(tmp_path / f'bag{i}', ratio=ratio, lag_deg=lag, extras=False)
+        traces.append(ErrorTrace.from_analysis(label, analyze_bag(tmp_path / f'bag{i}')))
+    fig = error_overlay(traces, 'Fig. 4: synthetic')
+    (ax,) = fig.axes
+    lines = ax.get_lines()
+    assert [ln.get_label() for ln in lines] == list(ratios)
+    for ln, tr in zip(lines, traces):
+        np.testing.assert_array_equal(ln.get_ydata(), tr.error)
+        # e1 = Tl − xd of a sinusoid: its peak is the amplitude A·|R e^{−jφ} − 1|.
+        assert np.max(np.abs(ln.get_ydata())) == pytest.approx(
+            error_amplitude(*ratios[tr.label]), rel=1e-3)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == list(ratios)
+    assert ax.get_title() == 'Fig. 4: synthetic' and 'N·m' in ax.get_ylabel()
+    png = write_error_overlay(traces, tmp_path / 'fig4.png', 'Fig. 4: synthetic')
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_error_overlay_refuses_no_traces_and_mismatched_arrays():
+    with pytest.raises(ReportError, match='no traces'):
+        error_overlay([], 'x')
+    with pytest.raises(ReportError, match="trace 'bad'"):
+        error_overlay([ErrorTrace('bad', np.arange(3.0), np.zeros(4))], 'x')
+
+
+def test_membership_figure_draws_the_seven_functions_of_the_fuzzy_module(tmp_path):
+    from ptss_aftc import fuzzy
+    (ax,) = membership_figure().axes
+    lines = ax.get_lines()
+    assert [ln.get_label() for ln in lines] == list(fuzzy.LABELS)
+    for ln, b in zip(lines, fuzzy.CENTERS):
+        z, mu = ln.get_xdata(), ln.get_ydata()
+        assert z[0] == -3.0 and z[-1] == 3.0
+        # Eq. (12) peaks at 1 on its centre; h = 0.4247 makes neighbours cross at 0.5.
+        assert mu[np.argmin(np.abs(z - b))] == pytest.approx(1.0)
+        for half in (b - 0.5, b + 0.5):
+            if -3.0 <= half <= 3.0:
+                assert mu[np.argmin(np.abs(z - half))] == pytest.approx(0.5, abs=1e-3)
+    png = write_membership_functions(tmp_path / 'fig3.png')
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
