@@ -9,7 +9,10 @@ static 1 Hz and 6 Hz and the gradient experiments for PID, fuzzy and AFTC. The
 numbers in ``<out>/report.md`` are the bags' (``report.analyze_bag``), each beside
 the batch runner's (``ptss_sim.batch.run``, no ROS, same core code, same scenario and
 duration) and, for Table 2, the paper's. Figures (``report.write_plots``) go to
-``<out>/figures/<scenario>_<controller>/``.
+``<out>/figures/<scenario>_<controller>/``; the paper's figures (``write_paper_figures``:
+Fig. 3, the membership functions; Figs. 4, 5, 7, 9, the controllers' errors overlaid
+from the bags; velocity synchronization on and off, from batch runs) to
+``<out>/figures/paper/``.
 
 The graph runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``: nodes in one process still
 connect, and nothing reaches or leaves other processes on the host, whatever their
@@ -31,15 +34,23 @@ from typing import Any
 from rclpy.executors import ExternalShutdownException
 import rclpy.logging
 
-from ptss_aftc import __version__
+from ptss_aftc import __version__, fuzzy
+from ptss_aftc.baselines import PID_PRESETS
 from ptss_aftc.bagio import BagError
 from ptss_aftc.graph import GraphError
 from ptss_aftc.loading_test import LoadingTestError, LockstepRecording, record_lockstep
 from ptss_aftc.metrics import MetricsError, TrackingMetrics, extra_torque_removed
-from ptss_aftc.report import ReportError, write_plots
+from ptss_aftc.report import (
+    ErrorTrace,
+    ReportError,
+    write_error_overlay,
+    write_membership_functions,
+    write_plots,
+)
 from ptss_aftc.scenarios import Scenario, ScenarioError, get_scenario
 from ptss_aftc.cli import OneLineParser
 from ptss_sim.batch import PAPER_TABLE2, run as batch_run
+from ptss_sim.velocity_sync import CASES as SYNC_CASES, velocity_sync_runs
 
 
 @dataclass(frozen=True)
@@ -71,6 +82,19 @@ DEFAULT_DURATION = 5.0
 """Length of every run (s). The scenarios' own 10 s would take about 5 min here (the
 recorded graph runs at 0.65-1 simulated s per wall s on this 2-core machine)."""
 PAPER_KEY = {'open_loop': 'open_loop', 'fuzzy': 'fuzzy', 'aftc': 'aftc'}
+PAPER_FIGURES: tuple[tuple[int, str, str], ...] = (
+    (4, 'static_1hz', 'static loading, 80 N·m at 1 Hz, shaft fixed'),
+    (5, 'static_6hz', 'static loading, 40 N·m at 6 Hz, shaft fixed'),
+    (7, 'extra_torque', 'extra-torque elimination, θd = 0.1 sin(8πt) rad, xd = 0'),
+    (9, 'gradient', 'gradient loading, xd = 100·θd, θd = 0.2 sin(4πt) rad'),
+)
+"""(paper's figure number, scenario, title) of the error overlays."""
+OVERLAY: tuple[tuple[str, str], ...] = (
+    ('open_loop', '0.6'), ('pid', 'tab:blue'), ('fuzzy', 'tab:orange'), ('aftc', 'tab:red'))
+"""Controllers of the overlays, in drawing order (the first behind), and their colours.
+The paper preset is left out: saturated, its ±50 N·m error would flatten the others."""
+SYNC_STYLE = {'on': ('tab:red', '-'), 'command_withheld': ('tab:purple', '--'),
+              'off': ('0.3', '-')}
 
 
 def plan() -> list[tuple[str, str]]:
@@ -140,7 +164,8 @@ def _rel(out: Path, p: Path) -> str:
     return p.relative_to(out).as_posix()
 
 
-def report_markdown(runs: Sequence[DemoRun], out: Path, wall: float) -> str:
+def report_markdown(runs: Sequence[DemoRun], out: Path, wall: float,
+                    paper_figures: PaperFigures | None = None) -> str:
     """The demo's report.md (figures and bags linked relative to ``out``)."""
     by = {(r.scenario.name, r.controller.key): r for r in runs}
     durations = sorted({r.scenario.duration for r in runs})
@@ -194,8 +219,10 @@ def report_markdown(runs: Sequence[DemoRun], out: Path, wall: float) -> str:
               '', 'Static loading at 6 Hz, AFTC: reference and measured torque.', '',
               f'![static 6 Hz, AFTC torque]({_rel(out, _plot(by, "static_6hz", "aftc", "torque"))})',
               '', 'Gradient loading, AFTC: adaptive estimates.', '',
-              f'![gradient, AFTC adaptive]({_rel(out, _plot(by, "gradient", "aftc", "adaptive"))})',
-              '', '## Every run', '',
+              f'![gradient, AFTC adaptive]({_rel(out, _plot(by, "gradient", "aftc", "adaptive"))})']
+    if paper_figures is not None:
+        lines += paper_figures_markdown(paper_figures, out)
+    lines += ['', '## Every run', '',
               '| run | bag | messages | eF (bag) | eF (batch) | figures | ROS wall (s) '
               '| sim-s per wall-s (graph) |', '|---|---|---|---|---|---|---|---|']
     for r in runs:
@@ -211,6 +238,99 @@ def report_markdown(runs: Sequence[DemoRun], out: Path, wall: float) -> str:
               f'|ΔeM| = {d_em:.2g} N·m, |ΔeF| = {d_ef:.2g} N·m. Every bag holds as many '
               'messages per topic as the nodes published (lockstep, no loss).']
     return '\n'.join(lines) + '\n'
+
+
+@dataclass(frozen=True)
+class PaperFigures:
+    """The paper-like figures of a demo: ``paths`` by key ('fig3', 'fig4', 'fig5', 'fig7',
+    'fig9', 'velocity_sync'; an overlay only when its scenario was run) and the
+    velocity-synchronization runs' metrics by case key."""
+
+    paths: dict[str, Path]
+    sync: dict[str, TrackingMetrics]
+    sync_duration: float | None
+
+
+def write_paper_figures(runs: Sequence[DemoRun], out: Path) -> PaperFigures:
+    """Figures like the paper's into ``out/figures/paper/``: Fig. 3 (membership
+    functions of ptss_aftc.fuzzy), and for each scenario of PAPER_FIGURES that was run,
+    the torque errors of the OVERLAY controllers that were run, read from their bags
+    (``recording.analysis``). With an extra-torque run, also velocity synchronization
+    on and off (three batch runs of ptss_sim.velocity_sync on the same scenario).
+
+    Raises:
+        ReportError: as report.write_error_overlay.
+        ValueError: as ptss_sim.batch.simulate.
+    """
+    fig_dir = out / 'figures' / 'paper'
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    by = {(r.scenario.name, r.controller.key): r for r in runs}
+    paths = {'fig3': write_membership_functions(fig_dir / 'fig3_membership_functions.png')}
+    for number, scenario, title in PAPER_FIGURES:
+        traces = []
+        for key, color in OVERLAY:
+            r = by.get((scenario, key))
+            if r is not None:
+                label = f'{r.controller.label}: eF {_f(r.metrics.eF)} N·m'
+                traces.append(ErrorTrace.from_analysis(label, r.recording.analysis, color))
+        if traces:
+            paths[f'fig{number}'] = write_error_overlay(
+                traces, fig_dir / f'fig{number}_{scenario}_errors.png',
+                f'Fig. {number}: {title}, torque errors')
+    sync: dict[str, TrackingMetrics] = {}
+    duration = None
+    et = next((r.scenario for r in runs if r.scenario.name == 'extra_torque'), None)
+    if et is not None:
+        results = velocity_sync_runs(et)
+        sync = {k: r.metrics for k, r in results.items()}
+        duration = et.duration
+        traces = [ErrorTrace(f'{c.label}: eF {_f(sync[c.key].eF)} N·m', results[c.key].t,
+                             results[c.key].error, *SYNC_STYLE[c.key]) for c in SYNC_CASES]
+        paths['velocity_sync'] = write_error_overlay(
+            traces, fig_dir / 'velocity_sync_extra_torque.png',
+            'Velocity synchronization (Eq. 28) on and off: AFTC, extra-torque test (batch)')
+    return PaperFigures(paths, sync, duration)
+
+
+def _pid(g) -> str:
+    return f'kP = {g.kp:g}, kI = {g.ki:g}, kD = {g.kd:g}'
+
+
+def paper_figures_markdown(figs: PaperFigures, out: Path) -> list[str]:
+    """The report's lines for the paper-like figures, with captions saying where each
+    figure's data came from; images linked relative to ``out``."""
+    p = figs.paths
+    lines = ['', '## Figures like the paper\'s', '',
+             'Fig. 3: the seven Gaussian membership functions NB … PB of Eq. (12), drawn from '
+             f'`ptss_aftc/fuzzy.py` (centres {fuzzy.CENTERS[0]:g} … {fuzzy.CENTERS[-1]:g}, '
+             f'h = {fuzzy.H:.4f}; neighbours cross at 0.5).', '',
+             f'![Fig. 3, membership functions]({_rel(out, p["fig3"])})']
+    captions = {
+        4: 'Fig. 4: static loading, 80 N·m at 1 Hz, shaft fixed.',
+        5: 'Fig. 5: static loading, 40 N·m at 6 Hz, shaft fixed.',
+        7: 'Fig. 7: extra-torque elimination (the paper compares open loop, fuzzy and AFTC).',
+        9: 'Fig. 9: gradient loading (the paper compares fuzzy and AFTC).'}
+    for number, scenario, _ in PAPER_FIGURES:
+        key = f'fig{number}'
+        if key in p:
+            lines += ['', f'{captions[number]} Torque error e1 = Tl − xd of each controller '
+                      f'run, read from its bag. PID is our retuned PID ({_pid(PID_PRESETS["retuned"])}), '
+                      f'not the paper\'s {_pid(PID_PRESETS["paper"])}; fuzzy is our rule table '
+                      '(docs/deviations.md, decision 9).', '',
+                      f'![Fig. {number}, {scenario}]({_rel(out, p[key])})']
+    if 'velocity_sync' in p:
+        m = figs.sync
+        lines += ['', f'Velocity synchronization on and off: the AFTC\'s error in the '
+                  f'extra-torque test, three batch runs ({figs.sync_duration:g} s, '
+                  '`ptss_sim.velocity_sync`). The AFTC has no switch for μ2, so "off" is '
+                  'made from outside the law: '
+                  + '; '.join(f'**{c.label}** (eF {_f(m[c.key].eF)} N·m): {c.how}'
+                              for c in SYNC_CASES)
+                  + '. Withholding θd alone does not switch μ2 off, because the D6 observer '
+                  'still estimates ω̂a from the measured angle; only with the observer off '
+                  'as well is ω̂a ≡ 0.', '',
+                  f'![velocity synchronization on and off]({_rel(out, p["velocity_sync"])})']
+    return lines
 
 
 def _plot(by: dict[tuple[str, str], DemoRun], scenario: str, key: str, stem: str) -> Path:
@@ -292,9 +412,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         print('\nptss_demo: interrupted', file=sys.stderr)
         return 130
+    try:
+        print('paper figures (overlays from the bags; velocity synchronization in batch) ...',
+              end='', flush=True)
+        figs = write_paper_figures(runs, out)
+        print(f' {len(figs.paths)} figures', flush=True)
+    except (ReportError, ValueError) as exc:
+        print(f'\nptss_demo: error: {exc}', file=sys.stderr)
+        return 1
     wall = time.perf_counter() - t_start
     report = out / 'report.md'
-    report.write_text(report_markdown(runs, out, wall), encoding='utf8')
+    report.write_text(report_markdown(runs, out, wall, figs), encoding='utf8')
     print(f'ptss_demo: {len(runs)} runs in {wall:.0f} s; wrote {report}')
     return 0
 

@@ -23,7 +23,14 @@ import pytest  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from ptss_aftc.bagio import jazzy_typestore  # noqa: E402
-from ptss_aftc.demo import CONTROLLERS, main, plan, run_one  # noqa: E402
+from ptss_aftc.demo import (  # noqa: E402
+    CONTROLLERS,
+    main,
+    paper_figures_markdown,
+    plan,
+    run_one,
+    write_paper_figures,
+)
 from ptss_aftc.scenarios import get_scenario  # noqa: E402
 from ptss_sim.batch import run as batch_run  # noqa: E402
 
@@ -117,3 +124,19 @@ def test_bad_input_gives_one_line_and_exit_2(tmp_path, capsys, args, message):
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
     assert (out / 'keep.txt').read_text() == 'mine'
+
+
+def test_paper_figures_are_written_from_the_runs_and_embedded(runs, tmp_path):
+    figs = write_paper_figures(list(runs.values()), tmp_path)
+    # Fig. 3 always; an overlay for each paper scenario that was run (extra torque:
+    # Fig. 7; static 6 Hz: Fig. 5); velocity synchronization with an extra-torque run.
+    assert set(figs.paths) == {'fig3', 'fig5', 'fig7', 'velocity_sync'}
+    for path in figs.paths.values():
+        assert path.parent == tmp_path / 'figures' / 'paper'
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert figs.sync_duration == runs['aftc'].scenario.duration
+    assert figs.sync['on'].eF < figs.sync['off'].eF
+    text = '\n'.join(paper_figures_markdown(figs, tmp_path))
+    for path in figs.paths.values():
+        assert f'({path.relative_to(tmp_path).as_posix()})' in text
+    assert 'observer_bandwidth = 0' in text and 'θd' in text
