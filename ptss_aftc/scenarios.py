@@ -176,13 +176,13 @@ K_TG = 100.0  # N·m/rad, the paper's gradient-loading coefficient
 def _builtin() -> dict[str, Scenario]:
     return {
         'static_1hz': Scenario(
-            'static_1hz', 'static loading, shaft fixed, xd = 80 sin(2π·1 t) N·m (Figs. 4-5)',
+            'static_1hz', 'static loading, shaft fixed, xd = 80 sin(2π·1 t) N·m (Fig. 4)',
             duration=10.0, period=1.0, reference=Sine(80.0, 1.0), fixed_shaft=True),
         'static_6hz': Scenario(
-            'static_6hz', 'static loading, shaft fixed, xd = 40 sin(2π·6 t) N·m (Figs. 6-7)',
+            'static_6hz', 'static loading, shaft fixed, xd = 40 sin(2π·6 t) N·m (Fig. 5)',
             duration=10.0, period=1.0 / 6.0, reference=Sine(40.0, 6.0), fixed_shaft=True),
         'extra_torque': Scenario(
-            'extra_torque', 'extra-torque elimination, θd = 0.1 sin(8π t) rad, xd = 0 (Table 2)',
+            'extra_torque', 'extra-torque elimination, θd = 0.1 sin(8π t) rad, xd = 0 (Fig. 7, Table 2)',
             duration=10.0, period=0.25, theta_d_signal=Sine(0.1, 4.0)),
         'gradient': Scenario(
             'gradient', 'gradient loading, θd = 0.2 sin(4π t) rad, xd = 100 θd N·m (Figs. 8-9)',
