@@ -314,8 +314,9 @@ def paper_figures_markdown(figs: PaperFigures, out: Path) -> list[str]:
         key = f'fig{number}'
         if key in p:
             lines += ['', f'{captions[number]} Torque error e1 = Tl − xd of each controller '
-                      f'run, read from its bag. PID is our retuned PID ({_pid(PID_PRESETS["retuned"])}), '
-                      f'not the paper\'s {_pid(PID_PRESETS["paper"])}; fuzzy is our rule table '
+                      'run, read from its bag. PID is our retuned PID '
+                      f'({_pid(PID_PRESETS["retuned"])}), not the paper\'s '
+                      f'{_pid(PID_PRESETS["paper"])}; fuzzy is our rule table '
                       '(docs/deviations.md, decision 9).', '',
                       f'![Fig. {number}, {scenario}]({_rel(out, p[key])})']
     if 'velocity_sync' in p:

@@ -370,8 +370,9 @@ def membership_figure():
         ax.annotate(label, (b, 1.0), textcoords='offset points', xytext=(0, 4),
                     ha='center', fontsize='small')
     ax.set(xlabel='z (scaled input, universe [−3, 3])', ylabel='membership μk(z)',
-           ylim=(0.0, 1.12), title=f'Membership functions, Eq. (12): μk(z) = exp(−(z − bk)²/(2h²)), '
-           f'bk = −3 … 3, h = {fuzzy.H:.4f}')
+           ylim=(0.0, 1.12),
+           title=f'Membership functions, Eq. (12): μk(z) = exp(−(z − bk)²/(2h²)), '
+           f'bk = {fuzzy.CENTERS[0]:g} … {fuzzy.CENTERS[-1]:g}, h = {fuzzy.H:.4f}')
     ax.grid(True, alpha=0.3)
     return fig
 

@@ -232,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
             m = r.metrics
             label = args.controller + (f' ({args.preset})' if args.preset else '')
             sat = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
-            text = (f'| controller | scenario | eM | eF | RMS | saturated |\n|---|---|---|---|---|---|\n'
+            text = ('| controller | scenario | eM | eF | RMS | saturated |\n'
+                    '|---|---|---|---|---|---|\n'
                     f'| {label} | {args.scenario} | {_fmt(m.eM)} | {_fmt(m.eF)} | {_fmt(m.rms)} '
                     f'| {100 * sat:.1f} % |\n')
     except ValueError as exc:

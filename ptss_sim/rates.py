@@ -129,13 +129,14 @@ def rates_table(runs: Sequence[RateRun], preset: str = 'paper') -> str:
     """Markdown: one row per experiment and rate."""
     durations = sorted({r.duration for r in runs})
     lines = [f'AFTC preset `{preset}`, nominal plant, no delay, no noise; run length '
-             f'{", ".join(f"{d:g}" for d in durations)} s; eM, eF in N·m (eF: last two periods); '
-             'saturated: share of samples with |u| ≥ 9.99 V; removed: 100·(1 − eF/eF_open loop), '
-             'open loop at the same rate.', '',
-             '| experiment | rate | T (µs) | RK4 sub-step (µs) × n | eM | eF | removed | saturated |',
-             '|---|---|---|---|---|---|---|---|']
+             f'{", ".join(f"{d:g}" for d in durations)} s; eM, eF in N·m (eF: last two '
+             'periods); saturated: share of samples with |u| ≥ 9.99 V; removed: 100·(1 − '
+             'eF/eF_open loop), open loop at the same rate.', '',
+             '| experiment | rate | T (µs) | RK4 sub-step (µs) × n | eM | eF | removed '
+             '| saturated |', '|---|---|---|---|---|---|---|---|']
     for r in runs:
-        removed = '—' if r.removed is None else f'{r.removed:.1f} % (open loop {r.open_loop_eF:.3f})'
+        removed = ('—' if r.removed is None
+                   else f'{r.removed:.1f} % (open loop {r.open_loop_eF:.3f})')
         lines.append(f'| {r.scenario} | {r.rate_hz / 1000:g} kHz | {1e6 / r.rate_hz:g} | '
                      f'{r.substep * 1e6:g} × {r.substeps} | {_num(r.metrics.eM)} | '
                      f'{_num(r.metrics.eF)} | {removed} | {100 * r.saturation:.1f} % |')

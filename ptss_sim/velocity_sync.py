@@ -56,7 +56,8 @@ class SyncCase:
 
 CASES: tuple[SyncCase, ...] = (
     SyncCase('on', 'μ2 on (default preset)',
-             'the default preset as it is: ω̂a from Ga(s) on θd, corrected by θm − Tl/Ks (D6)'),
+             'the default preset as it is: ω̂a from Ga(s) on θd, corrected by θm − Tl/Ks '
+             '(D6)'),
     SyncCase('command_withheld', 'θd withheld, D6 observer kept',
              'the default preset handed θd = 0: ω̂a from the D6 observer on the measured '
              'angle θm − Tl/Ks alone (μ2 still acts)'),

@@ -1,9 +1,9 @@
 """Tests of ptss_sim.velocity_sync: μ2 (Eq. 28) on and off without a switch in the law.
 
 Expected from the physics: in the extra-torque test (xd = 0) the extra torque is
-Ks·(θm − θa), the shaft twisted by the actuator moving away from the motor. μ2 = ω̂a makes the motor move with the actuator ahead
-of any torque error; without it only the torque loop, acting on the error it must
-first see, moves the motor, so more extra torque is left, but less than in open loop.
+Ks·(θm − θa), the shaft twisted by the actuator moving away from the motor. μ2 = ω̂a
+makes the motor move with the actuator ahead of any torque error; without it only the
+torque loop, acting on the error it must first see, moves the motor, so more extra torque is left, but less than in open loop.
 With θd withheld but the D6 observer kept, ω̂a still follows the measured angle
 θm − Tl/Ks, only later than a model driven by the command, so the result lies between.
 """
