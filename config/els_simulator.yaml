@@ -30,6 +30,7 @@ els_simulator:
       torque_bits: 16
       encoder_counts: 262144
       disturbance: 0.0
+      voltage_delay: 0
     friction:
       Tc: 3.3
       Ts: 4.6

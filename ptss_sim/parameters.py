@@ -69,6 +69,10 @@ SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
     ParamSpec('actuator.den', tuple(G5_DEN), '', 'true actuator θa/θd denominator, highest '
               'power of s first; must be stable', read_only=True),
     *_group('plant', PlantParams(), PLANT_FIELDS),
+    ParamSpec('plant.voltage_delay', 0, 'periods', 'sample-to-voltage latency of the loop '
+              'under test: the voltage received for step k is applied d periods later (FIFO '
+              'of d voltages, initially 0 V), as ptss_sim.batch.simulate(delay_samples=d)',
+              low=0, high=20, read_only=True),
     *_group('friction', FrictionParams(), FRICTION_FIELDS),
 ]}
 

@@ -3,7 +3,10 @@
 Subscribes els/motor_voltage (held, zero-order, until the next one; NaN or inf is
 taken as 0 V, and so is an absent voltage: none for ``voltage_timeout`` in real time,
 none in a lockstep step that timed out; both counted and logged) and actuator/command
-(θd, held; a non-finite one is ignored). Publishes
+(θd, held; a non-finite one is ignored). With ``plant.voltage_delay`` = d > 0 the
+voltage of step k is applied d periods later, through a FIFO of d voltages that
+starts at 0 V (a loop's sample-to-voltage latency, as ``ptss_sim.batch.simulate``'s
+``delay_samples``; in real time a period is one tick of the wall timer). Publishes
 els/joint_states (the rig's sensors) and actuator/joint_states (ground truth) each
 sample, stamped with the sample's time.
 
@@ -21,6 +24,7 @@ the controller period, as they must.
 """
 from __future__ import annotations
 
+from collections import deque
 import math
 import sys
 import time
@@ -71,6 +75,8 @@ class SimulatorNode(Node):
         self._dt = 1.0 / v['rate_hz']
         self.period_ns = int(self._dt * 1e9)  # as rclpy rounds a timer period
         self._u = 0.0
+        # Voltages received but not applied yet, oldest first (plant.voltage_delay).
+        self._delayed: deque[float] = deque([0.0] * v['plant.voltage_delay'])
         self._theta_d = 0.0
         self.steps = 0
         self.nan_voltages = 0
@@ -132,7 +138,7 @@ class SimulatorNode(Node):
                                > self._voltage_timeout_ns):
             self._u = 0.0
             self.absent_voltages += 1
-        m = self.plant.step(self._u, self._theta_d, self._dt)
+        m = self.plant.step(self._applied(), self._theta_d, self._dt)
         self.steps += 1
         self._publish(m, self.get_clock().now().nanoseconds)
 
@@ -165,7 +171,7 @@ class SimulatorNode(Node):
             self._advance()
 
     def _advance(self) -> None:
-        self.plant.step(self._u, self._theta_d, self._dt)
+        self.plant.step(self._applied(), self._theta_d, self._dt)
         self.steps += 1
         self._publish_step()
 
@@ -176,6 +182,14 @@ class SimulatorNode(Node):
         self._clock_msg.clock = _stamp(ns)
         self._clock_pub.publish(self._clock_msg)
         self._waiting_since = time.monotonic()
+
+    def _applied(self) -> float:
+        """The voltage the plant gets this step: the held one, or with a delay the
+        one received ``plant.voltage_delay`` steps ago."""
+        if not self._delayed:
+            return self._u
+        self._delayed.append(self._u)
+        return self._delayed.popleft()
 
     # Output -------------------------------------------------------------------------------
 

@@ -56,8 +56,10 @@ T = 1.0 / 2000.0
 def batch_loop(scenario, controller_params, sim_params, n):
     """The lockstep graph's sample order as a plain loop: tick k at s = kT reads the
     sample at s with xd(s), θd(s) (zero at k = 0, before the driver's first set-point,
-    which is one period ahead); the plant then holds u_k and θd(s + T) for T."""
+    which is one period ahead); the plant then holds u_(k-d) (0 V for k < d, d =
+    plant.voltage_delay) and θd(s + T) for T."""
     plant = plant_from_values({'fixed_shaft': scenario.fixed_shaft, **sim_params})
+    delay = sim_params.get('plant.voltage_delay', 0)
     controller = ControllerConfig.from_values(controller_params).build()
     m = plant.measurement
     e1, u = np.zeros(n), np.zeros(n)
@@ -67,13 +69,16 @@ def batch_loop(scenario, controller_params, sim_params, n):
         xd = float(scenario.xd(s)) if k else 0.0
         u[k] = controller.step(ControlInput(m.torque, m.theta_m, m.omega_m, theta_d, xd), T)
         e1[k] = m.torque - xd
-        m = plant.step(u[k], float(scenario.theta_d(s + T)), T)
+        m = plant.step(u[k - delay] if k >= delay else 0.0, float(scenario.theta_d(s + T)), T)
     return e1, u
 
 
-def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb():
+@pytest.mark.parametrize('delay', [0, 2])
+def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb(delay):
+    # delay: the simulator's plant.voltage_delay, the batch runner's delay_samples (the
+    # default preset is stable with two samples of delay: test_batch.py).
     scenario = get_scenario('extra_torque').with_duration(2.0)
-    sim = {'plant.torque_noise_std': 0.2, 'seed': 7}
+    sim = {'plant.torque_noise_std': 0.2, 'seed': 7, 'plant.voltage_delay': delay}
     run = run_lockstep(scenario, {}, sim)
     e1, u = batch_loop(scenario, {}, sim, len(run.t))
     assert run.timeouts == 0 and run.stale_ticks == 0
@@ -86,11 +91,15 @@ def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb():
     assert np.array_equal(run.torque, run.internals['x1'])
     # The core's batch runner models the same sample timing (ptss_sim.batch.simulate).
     core = simulate(make_controller('aftc'), scenario, seed=7,
-                    plant_params=PlantParams(torque_noise_std=0.2))
+                    plant_params=PlantParams(torque_noise_std=0.2), delay_samples=delay)
     assert np.max(np.abs(core.error - run.internals['e1'])) <= TORQUE_LSB
     assert abs(run.metrics.eF - core.metrics.eF) <= TORQUE_LSB
-    print(f'lockstep: {run.sim_per_wall:.2f} sim-s per wall-s; eF ROS {run.metrics.eF:.4f}, '
-          f'batch loop {ref.eF:.4f}, core batch {core.metrics.eF:.4f} N·m')
+    if delay:  # the delay reaches the plant: another loop than without it
+        undelayed = simulate(make_controller('aftc'), scenario, seed=7,
+                             plant_params=PlantParams(torque_noise_std=0.2))
+        assert np.max(np.abs(undelayed.error - run.internals['e1'])) > 10 * TORQUE_LSB
+    print(f'lockstep, voltage_delay {delay}: {run.sim_per_wall:.2f} sim-s per wall-s; eF ROS '
+          f'{run.metrics.eF:.4f}, batch loop {ref.eF:.4f}, core batch {core.metrics.eF:.4f} N·m')
 
 
 def test_lockstep_gradient_mode_tracks_ktg_times_theta_d():

@@ -11,8 +11,8 @@ import sys
 import pytest
 
 from ptss_aftc.aftc import PRESETS, AftcGains, NominalModel
-from ptss_aftc.parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, defaults,
-                                  flatten_ros_yaml, preset_values, retune)
+from ptss_aftc.parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, checked,
+                                  defaults, flatten_ros_yaml, preset_values, retune)
 from ptss_sim.parameters import SIMULATOR_PARAMS, plant_from_values
 from ptss_sim.plant import PlantParams
 
@@ -108,3 +108,11 @@ def test_parameters_doc_equals_the_tables():
     from ptss_aftc.parameters import parameters_markdown
     doc = Path(__file__).resolve().parent.parent / 'docs' / 'parameters.md'
     assert doc.read_text() == parameters_markdown(), 'run python -m ptss_aftc.parameters'
+
+
+@pytest.mark.parametrize('value', [-1, 21, 2.0, True])
+def test_simulator_voltage_delay_is_an_integer_in_0_to_20(value):
+    with pytest.raises(ParameterError, match='plant.voltage_delay'):
+        checked(SIMULATOR_PARAMS, {'plant.voltage_delay': value})
+    assert SIMULATOR_PARAMS['plant.voltage_delay'].read_only
+    assert checked(SIMULATOR_PARAMS, {'plant.voltage_delay': 20})['plant.voltage_delay'] == 20
