@@ -8,6 +8,11 @@ aftc_controller:
     command_timeout: 0.1
     reference_timeout: 0.1
     torque_limit: 250.0
+    loss_of_control:
+      saturation_time: 0.05
+      error_limit: 40.0
+      error_time: 0.05
+      gap_time: 0.01
     adapt: true
     reference:
       mode: topic

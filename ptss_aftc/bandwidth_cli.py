@@ -39,6 +39,7 @@ from ptss_aftc.bandwidth import (BandwidthError, BandwidthReport, SteppedSine,
 from ptss_aftc.identification import FrequencyResponse, IdentificationError
 from ptss_aftc.identify_cli import CliError
 from ptss_aftc.metrics import MetricsError
+from ptss_aftc.parameters import LOSS_OF_CONTROL_OFF
 from ptss_aftc.report import ReportError, analyze_bag
 from ptss_aftc.scenarios import Scenario
 from ptss_aftc.cli import OneLineParser
@@ -121,8 +122,11 @@ def run_lockstep(controller: str, scenario: Scenario, bag: Path) -> FrequencyRes
     from ptss_aftc.graph import GraphError
     from ptss_aftc.loading_test import LoadingTestError, record_lockstep
 
+    # A sweep drives the loop past its bandwidth on purpose (the AFTC at 40 N·m: |e1|
+    # above loss_of_control.error_limit from the 80 Hz step on, measured in batch),
+    # which the node's loss_of_control trip would stop at 0 V; the batch loop has none.
     try:
-        record_lockstep(scenario, bag, {'controller': controller})
+        record_lockstep(scenario, bag, {'controller': controller, **LOSS_OF_CONTROL_OFF})
     except (GraphError, BagError, LoadingTestError, ReportError, MetricsError,
             ValueError) as exc:
         raise CliError(str(exc)) from None

@@ -13,8 +13,10 @@ aftc/internal. The node never acts on input it cannot trust (README.md, "Safety 
 * trips latch the output at 0 V until ``~/reset`` (std_srvs/Trigger), which refuses
   while the cause persists and resets the controller state: no valid sample newer
   than ``sensor_timeout`` (by header stamp against the node clock), |Tl| above
-  ``torque_limit``, actuator/command older than ``command_timeout`` once received, and
-  any exception, non-finite output or non-finite internal of the core;
+  ``torque_limit``, actuator/command older than ``command_timeout`` once received,
+  any exception, non-finite output or non-finite internal of the core, and loss of
+  control (ptss_aftc.supervisor: |u| at the voltage limit or |e1| above
+  ``loss_of_control.error_limit`` for longer than its ``loss_of_control.*`` time);
 * a stale load/torque_reference (older than ``reference_timeout``) is replaced by
   xd = 0 (unload) without a trip; before any sample arrives the output is 0 V (waiting).
 
@@ -55,6 +57,7 @@ from .parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, pr
                          retune)
 from .ros_params import declare_table
 from .spinning import spin, stop_on_signals
+from .supervisor import LossOfControlMonitor
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
 LOOP_RATE_WARN = 0.95     # /diagnostics warns below this fraction of rate_hz
@@ -66,7 +69,7 @@ REJECT_REASONS: tuple[str, ...] = (
     'command.non_finite', 'reference.non_finite', 'reference.out_of_range')
 # What latches the output at 0 V until ~/reset.
 TRIP_CAUSES: tuple[str, ...] = ('sensor_timeout', 'torque_limit', 'command_timeout',
-                                'controller_fault')
+                                'controller_fault', 'loss_of_control')
 
 
 class ControllerNode(LifecycleNode):
@@ -86,6 +89,7 @@ class ControllerNode(LifecycleNode):
                         **declare_table(self, rest, preset_values(preset))}
         self._config = ControllerConfig.from_values(self._values)
         self._controller = self._config.build()
+        self._monitor = LossOfControlMonitor(self._config.loss_of_control)
         self._pending: ControllerConfig | None = None
         self.add_pre_set_parameters_callback(self._load_preset)
         self.add_on_set_parameters_callback(self._check_update)
@@ -320,6 +324,7 @@ class ControllerNode(LifecycleNode):
         if self._pending is not None:
             self._controller = retune(self._controller, self._config, self._pending)
             self._config, self._pending = self._pending, None
+            self._monitor.limits = self._config.loss_of_control
         cfg = self._config
         now_ns = self.get_clock().now().nanoseconds
         self.ticks += 1
@@ -385,6 +390,11 @@ class ControllerNode(LifecycleNode):
             self._trip('controller_fault', f'core output u = {u!r} V or an internal not finite '
                        f'or beyond ±voltage_limit')
             return 0.0, None
+        # Not among the causes a reset checks: after a reset the law starts from rest.
+        trip = self._monitor.step(u, sample[1] - xd, self._dt)
+        if trip is not None:
+            self._trip(*trip)
+            return 0.0, None
         if abs(u) >= cfg.voltage_limit:
             self.saturated_ticks += 1
         return u, internals
@@ -442,6 +452,7 @@ class ControllerNode(LifecycleNode):
         """Controller state back to rest, trip cleared; a command watchdog whose source
         is gone (stale, no publisher) is disarmed until the next command."""
         self._controller.reset()
+        self._monitor.reset()
         self.trip = None
         now_ns = self.get_clock().now().nanoseconds
         if (self._command_ns is not None

@@ -36,6 +36,7 @@ from ptss_aftc.bagio import BagError
 from ptss_aftc.graph import GraphError
 from ptss_aftc.loading_test import LoadingTestError, LockstepRecording, record_lockstep
 from ptss_aftc.metrics import MetricsError, TrackingMetrics, extra_torque_removed
+from ptss_aftc.parameters import LOSS_OF_CONTROL_OFF
 from ptss_aftc.report import ReportError, write_plots
 from ptss_aftc.scenarios import Scenario, ScenarioError, get_scenario
 from ptss_aftc.cli import OneLineParser
@@ -54,13 +55,17 @@ class Controller:
     batch_kw: dict[str, Any]
 
 
+# The paper preset's row shows what the printed law does, unsupervised, as the batch
+# runner computes it: with the node's loss_of_control trip on, the run would stop at
+# 0 V 50 ms in (README.md, "Safety under faults and bad input").
 CONTROLLERS: dict[str, Controller] = {c.key: c for c in (
     Controller('open_loop', 'open loop', 'open_loop', {'controller': 'open_loop'}, {}),
     Controller('pid', 'PID (retuned)', 'pid', {'controller': 'pid'}, {}),
     Controller('fuzzy', 'fuzzy', 'fuzzy', {'controller': 'fuzzy'}, {}),
     Controller('aftc', 'AFTC (default preset)', 'aftc', {'controller': 'aftc'}, {}),
     Controller('aftc_paper', 'AFTC (paper preset)', 'aftc',
-               {'controller': 'aftc', 'aftc.preset': 'paper'}, {'aftc_gains': 'paper'}),
+               {'controller': 'aftc', 'aftc.preset': 'paper', **LOSS_OF_CONTROL_OFF},
+               {'aftc_gains': 'paper'}),
 )}
 TABLE2 = ('open_loop', 'pid', 'fuzzy', 'aftc', 'aftc_paper')
 LOADING = ('static_1hz', 'static_6hz', 'gradient')
@@ -178,7 +183,8 @@ def report_markdown(runs: Sequence[DemoRun], out: Path, wall: float) -> str:
                      f'{_f(r.batch.eM)} | {_f(r.batch.eF)} | {paper} |')
     lines += ['', 'The paper compares open loop, fuzzy and AFTC; PID (retuned) and the AFTC '
               'with the paper\'s printed gains are added for honesty (docs/deviations.md: the '
-              'printed law saturates the ±10 V card).', '',
+              'printed law saturates the ±10 V card; it runs with the loss_of_control trip '
+              'off, which would stop it at 0 V 50 ms in).', '',
               '## Static and gradient loading: eM / eF in N·m (eF as % of the amplitude)', '',
               '| controller | static 80 N·m, 1 Hz | static 40 N·m, 6 Hz | gradient 100 N·m/rad, '
               '2 Hz (20 N·m) |', '|---|---|---|---|']

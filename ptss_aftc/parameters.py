@@ -7,7 +7,8 @@ parameters from :data:`CONTROLLER_PARAMS` and validates updates with
 test keeps them equal). Defaults are read from the core at import time (``PRESETS
 ['default']``, ``PID_PRESETS['retuned']``, ``FuzzyGains()``, ``NominalModel()``), so a
 gain retuned in ``aftc.py`` changes the table; regenerate the YAML files with
-``python -m ptss_aftc.parameters``.
+``python -m ptss_aftc.parameters``. The ``loss_of_control.*`` defaults come from
+``LossOfControlLimits()`` (ptss_aftc/supervisor.py).
 
 This module imports no rclpy.
 """
@@ -25,6 +26,7 @@ from .baselines import PID_PRESETS, FuzzyGains, PidGains
 from .controllers import CONTROLLERS, make_controller
 from .lti import LtiError, TransferFunction
 from .scenarios import K_TG
+from .supervisor import LossOfControlLimits
 
 Value = bool | int | float | str | tuple[float, ...]
 
@@ -203,6 +205,7 @@ def _table(specs: Sequence[ParamSpec]) -> dict[str, ParamSpec]:
 
 
 _MODEL = NominalModel()
+_LOSS = LossOfControlLimits()
 CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
     ParamSpec('controller', 'aftc', '', 'control law', choices=CONTROLLERS),
     ParamSpec('rate_hz', 2000.0, 'Hz', 'control rate (timer); read-only: the discretization '
@@ -223,6 +226,20 @@ CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
     ParamSpec('torque_limit', 250.0, 'N·m', 'trip (latched 0 V) when |Tl| of a sample exceeds '
               'this; references beyond it are refused; below the 300 N·m sensor range',
               **POSITIVE, high=300.0),
+    ParamSpec('loss_of_control.saturation_time', _LOSS.saturation_time, 's', 'trip '
+              'loss_of_control (latched 0 V) when |u| has stayed at the voltage limit (>= 0.999·'
+              'voltage_limit) for longer than this, lapses up to loss_of_control.gap_time '
+              'bridged; 0 disables', low=0.0, high=10.0),
+    ParamSpec('loss_of_control.error_limit', _LOSS.error_limit, 'N·m', 'trip loss_of_control '
+              'when |e1| = |Tl - xd| has stayed above this for longer than '
+              'loss_of_control.error_time, lapses up to loss_of_control.gap_time bridged; '
+              '0 disables', low=0.0, high=300.0),
+    ParamSpec('loss_of_control.error_time', _LOSS.error_time, 's', 'see '
+              'loss_of_control.error_limit', **POSITIVE, high=10.0),
+    ParamSpec('loss_of_control.gap_time', _LOSS.gap_time, 's', 'longest lapse that does not '
+              'end a saturation or large-error episode (a ±limit limit cycle swings rail to '
+              'rail in 0.5-3.5 ms at 2 kHz); shorter than the enabled conditions\' times',
+              low=0.0, high=1.0),
     ParamSpec('adapt', True, '', 'AFTC adaptive laws on (false: λ̂ frozen at λ0)'),
     ParamSpec('reference.mode', 'topic', '', 'torque reference: topic = load/torque_reference, '
               'gradient = reference.gradient · θd from actuator/command',
@@ -241,6 +258,11 @@ CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
               'identified actuator model denominator, highest power of s first; must be '
               'stable, of higher degree than num'),
 ])
+
+# Parameter values that switch the loss_of_control trip off, for runs that drive the
+# loop beyond what it can follow on purpose (the printed gains, a bandwidth sweep).
+LOSS_OF_CONTROL_OFF: dict[str, float] = {'loss_of_control.saturation_time': 0.0,
+                                         'loss_of_control.error_limit': 0.0}
 
 AFTC_GAIN_NAMES: tuple[str, ...] = tuple(f.name for f in fields(AftcGains))
 
@@ -298,6 +320,7 @@ class ControllerConfig:
     command_timeout: float
     reference_timeout: float
     torque_limit: float
+    loss_of_control: LossOfControlLimits
     adapt: bool
     reference_mode: str
     reference_gradient: float
@@ -326,8 +349,20 @@ class ControllerConfig:
             raise ParameterError(
                 f"parameter sensor_timeout = {v['sensor_timeout']!r} rejected: allowed at least "
                 f"2 control periods, {2.0 / v['rate_hz']:g} s at rate_hz {v['rate_hz']:g}")
+        loss = LossOfControlLimits(
+            v['voltage_limit'], v['loss_of_control.saturation_time'],
+            v['loss_of_control.error_limit'], v['loss_of_control.error_time'],
+            v['loss_of_control.gap_time'])
+        for name, enabled, t in (('saturation_time', loss.saturation_time > 0.0,
+                                  loss.saturation_time),
+                                 ('error_time', loss.error_limit > 0.0, loss.error_time)):
+            if enabled and loss.gap_time >= t:
+                raise ParameterError(
+                    f'parameter loss_of_control.gap_time = {loss.gap_time!r} rejected: allowed '
+                    f'shorter than loss_of_control.{name} {t:g} s (or that condition disabled)')
         cfg = cls(v['controller'], v['rate_hz'], v['voltage_limit'], v['sensor_timeout'],
-                  v['command_timeout'], v['reference_timeout'], v['torque_limit'], v['adapt'],
+                  v['command_timeout'], v['reference_timeout'], v['torque_limit'], loss,
+                  v['adapt'],
                   v['reference.mode'], v['reference.gradient'],
                   group('aftc', PRESETS['default']), group('pid', PID_PRESETS['retuned']),
                   group('fuzzy', FuzzyGains()), model)

@@ -13,9 +13,10 @@ reports ``loss_of_control`` when
 "Stayed" bridges lapses of up to ``gap_time``: a condition's episode starts at its
 first true tick and ends only when it has been false for longer than ``gap_time``. A
 ±10 V limit cycle swings from rail to rail through the linear range in 1-7 ticks
-(0.5-3.5 ms at 2 kHz, measured in the batch runner: default preset with two samples
-of delay, PID with two, the paper preset), so counting only consecutive ticks at the
-limit never gets past 9 ticks (4.5 ms) in such a cycle however long it lasts.
+(0.5-3.5 ms at 2 kHz, measured in the batch runner: default preset with two or three
+samples of delay, PID with two, the paper presets), so counting only consecutive
+ticks at the limit gives at most 9-16 ticks (4.5-8 ms) in such a cycle however long
+it lasts.
 
 A ``saturation_time`` or an ``error_limit`` of 0 disables that condition. Times are
 sums of the ``dt`` passed in, compared with a 1 ns tolerance for float rounding.

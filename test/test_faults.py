@@ -42,7 +42,10 @@ from ptss_aftc.controller_node import ControllerNode  # noqa: E402
 from ptss_aftc.graph import LockstepGraph  # noqa: E402
 from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, CLOCK_QOS, ELS_JOINT_STATES,  # noqa: E402
                                  MOTOR_VOLTAGE, PUBLISHER_QOS, TORQUE_REFERENCE)
+from ptss_aftc.controllers import INTERNAL_LABELS, make_controller  # noqa: E402
 from ptss_aftc.scenarios import get_scenario  # noqa: E402
+from ptss_aftc.supervisor import LossOfControlLimits, first_trip  # noqa: E402
+from ptss_sim.batch import simulate  # noqa: E402
 from ptss_sim.simulator_node import SimulatorNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -311,6 +314,109 @@ def test_torque_driven_beyond_the_limit_by_the_simulator_trips_and_latches():
         future = client.call_async(Trigger.Request())
         assert graph.spin_until(future.done, 5.0)
         assert not future.result().success and 'torque_limit' in future.result().message
+
+
+E1 = INTERNAL_LABELS.index('e1')
+LOSS = LossOfControlLimits()  # the defaults of the loss_of_control.* parameters
+
+
+def _at_limit(u: np.ndarray) -> np.ndarray:
+    return np.abs(u) >= 0.999 * LIMIT
+
+
+@pytest.mark.parametrize('name', ['static_1hz', 'static_6hz', 'extra_torque', 'gradient'])
+def test_loss_of_control_defaults_never_trip_the_default_aftc_in_the_papers_experiments(name):
+    # Whole 10 s runs. The margins (test_supervisor.py): these loops never reach the
+    # voltage limit, and their largest |e1| is under half of error_limit.
+    scenario = get_scenario(name)
+    with LockstepGraph(scenario, {}, {}, domain_id=int(os.environ['ROS_DOMAIN_ID'])) as graph:
+        graph.start()
+        ticks = int(round(scenario.duration / graph.period))
+        graph.run(ticks)
+        ctl = graph.controller
+        assert ctl.trip is None, ctl.trip
+        assert ctl.ticks >= ticks and ctl.tripped_ticks == 0 and ctl.stale_ticks == 0
+        data = np.asarray(graph.recorder.internals[:ticks])
+        assert not np.any(_at_limit(data[:, -1]))
+        assert np.max(np.abs(data[:, E1])) < 0.5 * LOSS.error_limit
+        print(f'{name}: {ticks} ticks, no trip; max |u| {np.max(np.abs(data[:, -1])):.2f} V, '
+              f'max |e1| {np.max(np.abs(data[:, E1])):.2f} N·m')
+
+
+def test_saturated_limit_cycle_trips_loss_of_control_within_a_tenth_of_a_second():
+    """PID (retuned) on a rig with 1 ms of sample-to-voltage latency (simulator
+    plant.voltage_delay = 2): the loop goes into a ±10 V limit cycle with |e1| near
+    100 N·m, below torque_limit, so no other trip sees it."""
+    scenario = get_scenario('extra_torque').with_duration(1.0)
+    with LockstepGraph(scenario, {'controller': 'pid'}, {'plant.voltage_delay': 2},
+                       domain_id=int(os.environ['ROS_DOMAIN_ID'])) as graph:
+        probe = graph.add_node(Node('voltage_probe', context=graph.context))
+        volts: list[float] = []
+        probe.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
+                                  PUBLISHER_QOS)
+        graph.start()
+        graph.run(800)
+        assert graph.spin_until(lambda: len(volts) >= 800, 5.0)
+        ctl = graph.controller
+        assert ctl.trip is not None and ctl.trip[0] == 'loss_of_control', ctl.trip
+        u = np.asarray(volts[:800])
+        e1 = np.asarray(graph.recorder.internals[:800])[:, E1]
+        k = ctl.ticks - ctl.tripped_ticks - 1  # the tick that tripped
+        onset = int(np.flatnonzero(_at_limit(u))[0])
+        assert 0.0 < (k - onset) * T <= 0.1, (onset, k)
+        assert np.max(np.abs(e1[onset:k])) > LOSS.error_limit  # a large error, not a burst
+        assert np.max(np.abs(e1)) < ctl.config.torque_limit    # invisible to torque_limit
+        assert np.all(u[k:] == 0.0) and np.count_nonzero(u[:k]) > 0.9 * k
+        # The batch runner with the same latency, replayed through the same monitor,
+        # trips on the same tick (the graph and the batch loop agree to a torque LSB).
+        r = simulate(make_controller('pid'), scenario, delay_samples=2)
+        batch_k, _ = first_trip(LOSS, r.internals['u'], r.error, T)
+        assert abs(k - batch_k) <= 1, (k, batch_k)
+        print(f'limit cycle from {onset * T:.4f} s, loss_of_control at {k * T:.4f} s '
+              f'({(k - onset) * T * 1e3:.1f} ms later; batch tick {batch_k}): {ctl.trip[1]}')
+
+
+def test_paper_preset_trips_loss_of_control_on_diagnostics_and_reset_restarts_from_rest():
+    # The printed gains saturate the card from the first ticks (docs/deviations.md): a
+    # real loss of control, so the node stops it. A reset is not refused (the cause
+    # does not persist at rest); the law restarts from rest and trips again.
+    scenario = get_scenario('static_1hz')
+    with LockstepGraph(scenario, {'aftc.preset': 'paper'}, {},
+                       domain_id=int(os.environ['ROS_DOMAIN_ID'])) as graph:
+        probe = graph.add_node(Node('diagnostics_probe', context=graph.context))
+        statuses: list[DiagnosticStatus] = []
+        probe.create_subscription(DiagnosticArray, '/diagnostics',
+                                  lambda m: statuses.extend(m.status), PUBLISHER_QOS)
+        reset = probe.create_client(Trigger, '/aftc_controller/reset')
+        assert graph.spin_until(reset.service_is_ready, 5.0)
+        graph.start()
+        graph.run(1100)  # past the first /diagnostics (2 Hz of node time)
+        ctl = graph.controller
+        assert ctl.trip is not None and ctl.trip[0] == 'loss_of_control', ctl.trip
+        u = np.asarray(graph.recorder.internals)[:, -1]
+        k = ctl.ticks - ctl.tripped_ticks - 1
+        onset = int(np.flatnonzero(_at_limit(u))[0])
+        assert 0.0 < (k - onset) * T <= 0.1 and np.all(u[k:] == 0.0)
+        assert graph.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR
+                                            for s in statuses), 5.0)
+        error = next(s for s in statuses if s.level == DiagnosticStatus.ERROR)
+        values = {kv.key: kv.value for kv in error.values}
+        assert 'loss_of_control' in error.message
+        assert values['trip_cause'] == 'loss_of_control'
+        assert 'saturation_time' in values['trip_detail']
+
+        future = reset.call_async(Trigger.Request())
+        assert graph.spin_until(future.done, 5.0)
+        answer = future.result()
+        assert answer.success and 'loss_of_control' in answer.message, answer.message
+        assert ctl.trip is None
+        start = len(graph.recorder.internals)
+        graph.run(600)
+        assert ctl.trip is not None and ctl.trip[0] == 'loss_of_control'
+        u = np.asarray(graph.recorder.internals[start:])[:, -1]
+        onset = int(np.flatnonzero(_at_limit(u))[0])
+        k = int(np.flatnonzero(u != 0.0)[-1]) + 1  # 0 V from the second trip on
+        assert 0.0 < (k - onset) * T <= 0.1 and np.all(u[k:] == 0.0)
 
 
 def test_stale_reference_unloads_and_stale_command_trips():

@@ -13,6 +13,7 @@ import pytest
 from ptss_aftc.aftc import PRESETS, AftcGains, NominalModel
 from ptss_aftc.parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, checked,
                                   defaults, flatten_ros_yaml, preset_values, retune)
+from ptss_aftc.supervisor import LossOfControlLimits
 from ptss_sim.parameters import SIMULATOR_PARAMS, plant_from_values
 from ptss_sim.plant import PlantParams
 
@@ -108,6 +109,33 @@ def test_parameters_doc_equals_the_tables():
     from ptss_aftc.parameters import parameters_markdown
     doc = Path(__file__).resolve().parent.parent / 'docs' / 'parameters.md'
     assert doc.read_text() == parameters_markdown(), 'run python -m ptss_aftc.parameters'
+
+
+def test_loss_of_control_parameters_reach_the_monitor_limits():
+    cfg = ControllerConfig.from_values({'voltage_limit': 5.0,
+                                        'loss_of_control.saturation_time': 0.2,
+                                        'loss_of_control.error_limit': 0.0})
+    lim = cfg.loss_of_control
+    assert (lim.voltage_limit, lim.saturation_time, lim.error_limit) == (5.0, 0.2, 0.0)
+    assert ControllerConfig.from_values({}).loss_of_control == LossOfControlLimits()
+
+
+@pytest.mark.parametrize('values, words', [
+    ({'loss_of_control.gap_time': 0.05}, ['loss_of_control.gap_time', '0.05',
+                                         'loss_of_control.saturation_time']),
+    ({'loss_of_control.saturation_time': 0.0, 'loss_of_control.error_time': 0.005},
+     ['loss_of_control.gap_time', 'loss_of_control.error_time']),
+    ({'loss_of_control.error_limit': -1.0}, ['loss_of_control.error_limit', '-1.0', '[0, 300]']),
+])
+def test_loss_of_control_gap_must_be_shorter_than_the_enabled_times(values, words):
+    with pytest.raises(ParameterError) as exc:
+        ControllerConfig.from_values(values)
+    for w in words:
+        assert w in str(exc.value)
+    # Both conditions disabled: any gap is fine.
+    ControllerConfig.from_values({'loss_of_control.saturation_time': 0.0,
+                                  'loss_of_control.error_limit': 0.0,
+                                  'loss_of_control.gap_time': 1.0})
 
 
 @pytest.mark.parametrize('value', [-1, 21, 2.0, True])
