@@ -26,8 +26,9 @@ integrator needs the pole count, not just the curve).
 :func:`design_bounds` picks the bounds (K1_max, K2_max) that reject a torque
 disturbance at the motor best at the paper's test frequencies (4 Hz extra torque,
 6 Hz static loading), among those for which every corner of the box [k1, K1_max] ×
-[k2, K2_max] has the stated margins: whatever λ̂1, λ̂2 do inside the box, the frozen
-loop keeps its margins. Plain numpy; no ROS.
+[k2, K2_max] has the stated margins at ``loop_delay`` and stays stable with one sample
+more: whatever λ̂1, λ̂2 do inside the box, the frozen loop keeps its margins, and a
+latency one sample worse than designed for does not destabilize it. Plain numpy; no ROS.
 """
 from __future__ import annotations
 
@@ -147,7 +148,7 @@ def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: flo
                   phase_margin_deg: float = 30.0) -> GainBounds:
     """The loop-gain box for a delay: (K1_max, K2_max) on the grids K1_GRID × K2_GRID
     that minimize the disturbance gain at the upper corner, among boxes whose four
-    corners all meet the margins. k1, k2 above the bounds are lowered to them.
+    corners all meet the margins and are stable at loop_delay + 1. k1, k2 above the bounds are lowered to them.
 
     Raises:
         MarginError: not even the smallest gains on the grid meet the margins.
@@ -156,9 +157,13 @@ def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: flo
         raise MarginError(f'loop_delay must be >= 0 samples, got {loop_delay}')
     args = (loop_delay, float(rate_hz), float(Km), float(Ks), float(Jm), float(Bm))
 
+    late = (loop_delay + 1,) + args[1:]
+
     def ok(a: float, b: float) -> LoopMargins | None:
         m = loop_margins(a, b, *args)
-        return m if m.meets(gain_margin_db, phase_margin_deg) else None
+        if not (m.meets(gain_margin_db, phase_margin_deg) and loop_margins(a, b, *late).stable):
+            return None
+        return m
 
     best: tuple[float, LoopMargins, float, float, float, float] | None = None
     for K1 in K1_GRID:

@@ -136,8 +136,11 @@ def run_job(job: Job) -> dict[str, Any]:
                  delay_samples=job.delay, schedule=job.condition.schedule())
     m = r.metrics_true
     state = {k: float(r.internals[k][-1]) for k in ADAPTIVE_STATE if k in r.internals}
-    return {'eF': m.eF, 'eM': m.eM, 'rms': m.rms, 'bounded': bool(np.isfinite(m.eF) and m.eM < 100.0),
-            'saturated': float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0)), 'state': state}
+    saturated = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
+    # Bounded: no saturation to speak of, and no error beyond twice the open loop's.
+    bounded = bool(np.isfinite(m.eM) and m.eM < 2.0 * OPEN_LOOP_EF and saturated < 1e-3)
+    return {'eF': m.eF, 'eM': m.eM, 'rms': m.rms, 'bounded': bounded, 'saturated': saturated,
+            'state': state}
 
 
 def run_all(jobs: list[Job], workers: int | None = None) -> list[dict[str, Any]]:
