@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance colcon-check clean
+.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins colcon-check clean
 
 all: test
 
@@ -39,6 +39,11 @@ paper-rates: $(STAMP)
 ## Lab acceptance study on the simulator: identify G5, model orders vs extra torque, bandwidths.
 acceptance: $(STAMP)
 	$(PY) -m ptss_aftc.acceptance --out results
+
+## The loop-gain box per loop delay (sampled-data margins) and its (K1, K2) plot.
+margins: $(STAMP)
+	@mkdir -p results
+	$(PY) -m ptss_aftc.margins_cli --plot results/margins.png
 
 ## Benchmarks: step costs, batch and lockstep speed, real-time loop timing → results/bench.md
 bench: $(STAMP)

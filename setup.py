@@ -32,6 +32,7 @@ setup(
             'identify_actuator = ptss_aftc.identify_cli:main',
             'bandwidth_test = ptss_aftc.bandwidth_cli:main',
             'lab_acceptance = ptss_aftc.acceptance:main',
+            'aftc_margins = ptss_aftc.margins_cli:main',
         ],
     },
 )
