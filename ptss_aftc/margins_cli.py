@@ -18,7 +18,8 @@ from typing import Sequence
 
 from ptss_aftc.aftc import PRESETS, NominalModel
 from ptss_aftc.cli import OneLineParser
-from ptss_aftc.margins import K1_GRID, K2_GRID, GainBounds, MarginError, design_bounds, loop_margins
+from ptss_aftc.margins import (K1_GRID, K2_GRID, GainBounds, MarginError, design_bounds,
+                               loop_margins)
 
 PROG = 'aftc_margins'
 DEFAULT_DELAYS: tuple[int, ...] = (0, 1, 2, 3, 4, 6)

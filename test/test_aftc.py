@@ -71,7 +71,7 @@ def expected_internals(g: AftcGains, k1: float, K1_max: float, lam1: float, x1: 
     capped = K1 > K1_max
     mu = -min(K1, K1_max) * e1 + mu2                              # Eq. (36), (27)
     if g.feedforward:
-        mu += xd_dot / 1964.7                                     # D4: xd'/Ks_hat
+        mu += xd_dot / NominalModel().Ks                           # D4: xd'/Ks_hat
     if capped:
         dmu_dlam1, lam1_dot, dmu_dx1, dmu_dxd = 0.0, 0.0, -K1_max, K1_max
     else:
