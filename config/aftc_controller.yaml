@@ -35,7 +35,7 @@ aftc_controller:
       phi2: 0.0
       bound_gains: true
       loop_delay: 3
-      gain_margin_db: 6.0
+      gain_margin_db: 10.0
       phase_margin_deg: 30.0
       lambda_max: 10.0
       dead_zone_e1: 0.6

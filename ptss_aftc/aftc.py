@@ -81,7 +81,7 @@ class AftcGains:
     phi2: float = 0.0
     bound_gains: bool = False  # D2: K1, K2 kept in the box of margins.design_bounds
     loop_delay: int = 3        # D2: samples between a sample and its voltage the loop must tolerate
-    gain_margin_db: float = 6.0     # D2: margins of every corner of the box
+    gain_margin_db: float = 10.0    # D2: margins of every corner of the box
     phase_margin_deg: float = 30.0  # D2
     lambda_max: float = math.inf  # D5
     dead_zone_e1: float = 0.0  # D5 (N·m): |e1| below it does not drive λ̂1
@@ -273,6 +273,16 @@ class AftcController:
         g, m, st = self.gains, self.model, self.state
         x1, x2, xd = inp.torque, inp.omega_m, inp.xd
         xd_dot = self._xd_dot(inp, dt)
+        xd_ddot = self._xd_dot_rate.update(xd_dot, dt) if g.feedforward else 0.0
+        x1_u2 = x1
+        if g.reference_lead:
+            # D9: the filtered xd' lags by 1/(2π fc) + dt/2, and the voltage acts loop_delay
+            # samples late; a smooth reference is predicted over both, and u2 balances the
+            # torque the shaft will carry when the voltage acts.
+            lead = self._lead_time(dt)
+            xd_dot += lead * xd_ddot
+            xd_ddot += lead * self._xd_ddot_rate.update(xd_ddot, dt)
+            x1_u2 = x1 + g.loop_delay * dt * xd_dot
         omega_a_hat, alpha_a_hat = self._actuator_estimate(inp, dt)
         lam1, lam2 = st.lambda1_hat, st.lambda2_hat
 
@@ -293,13 +303,6 @@ class AftcController:
             K1 = self._K1_max                                  # D2
         mu1 = -K1 * e1                                         # Eq. (36)
         mu_ff = mu2
-        xd_ddot = self._xd_dot_rate.update(xd_dot, dt) if g.feedforward else 0.0
-        if g.reference_lead:
-            # D9: the filtered xd' lags by 1/(2π fc) + dt/2, and the voltage acts loop_delay
-            # samples late; a smooth reference is predicted over both.
-            lead = self._lead_time(dt)
-            xd_dot += lead * xd_ddot
-            xd_ddot += lead * self._xd_ddot_rate.update(xd_ddot, dt)
         if g.feedforward:
             mu1 += xd_dot / m.Ks                               # D4
             mu_ff += xd_dot / m.Ks
@@ -327,7 +330,7 @@ class AftcController:
         w2 = dmu_dlam1 * lam1_dot + dmu_dxd * xd_dot + mu2_dot    # Eq. (47)
 
         # Step 2: velocity loop and voltage.
-        u2 = st.kappa_hat * x1 / (m.g2_min * m.Jm)                 # Eq. (44); κ̂ = 1 but D8
+        u2 = st.kappa_hat * x1_u2 / (m.g2_min * m.Jm)              # Eq. (44); κ̂ = 1 but D8
         n2 = 1.0
         if g.fuzzy_basis:
             for v, span in ((e1, g.span_e1), (x2, g.span_x2), (dmu_dx1, g.span_dmu),

@@ -127,7 +127,7 @@ def _margins_from(L: np.ndarray) -> tuple[float, float]:
     return (20.0 * math.log10(gm) if math.isfinite(gm) else math.inf), pm
 
 
-@lru_cache(maxsize=8192)
+@lru_cache(maxsize=65536)
 def loop_margins(K1: float, K2: float, loop_delay: int, rate_hz: float, Km: float, Ks: float,
                  Jm: float, Bm: float, points: int = 3000) -> LoopMargins:
     """The margins of the frozen AFTC loop (see the module docstring)."""
@@ -143,8 +143,9 @@ def loop_margins(K1: float, K2: float, loop_delay: int, rate_hz: float, Km: floa
 _parts = lru_cache(maxsize=64)(_loop_parts)
 
 
+@lru_cache(maxsize=256)
 def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: float, Bm: float,
-                  k1: float, k2: float, gain_margin_db: float = 6.0,
+                  k1: float, k2: float, gain_margin_db: float = 10.0,
                   phase_margin_deg: float = 30.0) -> GainBounds:
     """The loop-gain box for a delay: (K1_max, K2_max) on the grids K1_GRID × K2_GRID
     that minimize the disturbance gain at the upper corner, among boxes whose four
@@ -153,8 +154,11 @@ def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: flo
     Raises:
         MarginError: not even the smallest gains on the grid meet the margins.
     """
-    if loop_delay < 0:
-        raise MarginError(f'loop_delay must be >= 0 samples, got {loop_delay}')
+    if isinstance(loop_delay, bool) or not isinstance(loop_delay, int) or loop_delay < 0:
+        raise MarginError(f'loop_delay must be a whole number of samples >= 0, got {loop_delay!r}')
+    for name, v in (('rate_hz', rate_hz), ('Km', Km), ('Ks', Ks), ('Jm', Jm)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+            raise MarginError(f'{name} must be a finite number > 0, got {v!r}')
     args = (loop_delay, float(rate_hz), float(Km), float(Ks), float(Jm), float(Bm))
 
     late = (loop_delay + 1,) + args[1:]

@@ -32,8 +32,10 @@ def _parser() -> OneLineParser:
     p.add_argument('--rate', type=float, default=2000.0, help='sample rate (Hz), default 2000')
     p.add_argument('--delay', type=int, nargs='+', default=list(DEFAULT_DELAYS),
                    help='loop delays (samples), default 0 1 2 3 4 6')
-    p.add_argument('--gain-margin', type=float, default=6.0, help='dB, default 6')
-    p.add_argument('--phase-margin', type=float, default=30.0, help='degrees, default 30')
+    p.add_argument('--gain-margin', type=float, default=base.gain_margin_db,
+                   help=f'dB, default {base.gain_margin_db:g} (the default preset\'s)')
+    p.add_argument('--phase-margin', type=float, default=base.phase_margin_deg,
+                   help=f'degrees, default {base.phase_margin_deg:g}')
     p.add_argument('--k1', type=float, default=base.k1,
                    help=f'base torque-loop gain k1 (rad/s per N·m), default {base.k1:g}')
     p.add_argument('--k2', type=float, default=base.k2,

@@ -58,12 +58,20 @@ def test_paper_gains_satisfy_theorem_2_conditions():
 
 
 def test_aftc_adaptive_estimates_freeze_while_saturated():
-    c = AftcController(voltage_limit=0.01)
-    lam = c.internals()['lambda1_hat']
-    for _ in range(100):
-        c.step(ControlInput(50.0, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
-    assert c.internals()['lambda1_hat'] == lam
-    assert c.state.saturated_steps == 100
+    # Decision 8: a step whose computed voltage is beyond the limit moves no estimate.
+    for gains in (PAPER_GAINS, replace(DEFAULT_GAINS, loop_delay=0, lambda10=0.05)):
+        c = AftcController(gains, voltage_limit=0.01)
+        saturated = 0
+        for _ in range(100):
+            before = (c.state.lambda1_hat, c.state.lambda2_hat, c.state.Tc_hat,
+                      c.state.Jm_hat, c.state.Bm_hat, c.state.kappa_hat)
+            n = c.state.saturated_steps
+            c.step(ControlInput(50.0, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+            if c.state.saturated_steps > n:
+                saturated += 1
+                assert (c.state.lambda1_hat, c.state.lambda2_hat, c.state.Tc_hat,
+                        c.state.Jm_hat, c.state.Bm_hat, c.state.kappa_hat) == before
+        assert saturated >= 90
 
 
 def test_aftc_adaptive_estimate_grows_with_error_and_reset_restores_it():
