@@ -59,6 +59,7 @@ class GraphRun:
     omega_m: np.ndarray
     theta_a: np.ndarray
     omega_a: np.ndarray
+    torque_true: np.ndarray  # the simulator's noise-free shaft torque Ks (θm - θa), N·m
     metrics: TrackingMetrics
     steps: int
     timeouts: int
@@ -79,7 +80,7 @@ class _Recorder(Node):
         super().__init__('graph_recorder', **kwargs)
         self.internals: list[tuple[float, ...]] = []
         self.els: list[tuple[int, float, float, float]] = []
-        self.act: list[tuple[int, float, float]] = []
+        self.act: list[tuple[int, float, float, float]] = []
         self.create_subscription(Float64MultiArray, AFTC_INTERNAL,
                                  lambda m: self.internals.append(tuple(m.data)), PUBLISHER_QOS)
         self.create_subscription(JointState, ELS_JOINT_STATES, self._on_els, PUBLISHER_QOS)
@@ -93,7 +94,7 @@ class _Recorder(Node):
         self.els.append((self._ns(m), m.effort[0], m.position[0], m.velocity[0]))
 
     def _on_act(self, m: JointState) -> None:
-        self.act.append((self._ns(m), m.position[0], m.velocity[0]))
+        self.act.append((self._ns(m), m.position[0], m.velocity[0], m.effort[0]))
 
 
 def _overrides(table: Mapping[str, ParamSpec], values: Mapping[str, Any]) -> list[Parameter]:
@@ -222,7 +223,7 @@ class LockstepGraph:
         return GraphRun(
             t=t, internals=internals, sample_t=(els[:, 0] - origin) * 1e-9,
             torque=els[:, 1], theta_m=els[:, 2], omega_m=els[:, 3],
-            theta_a=act[:, 1], omega_a=act[:, 2],
+            theta_a=act[:, 1], omega_a=act[:, 2], torque_true=act[:, 3],
             metrics=tracking_metrics(t, internals['e1'], self.scenario.period),
             steps=self.simulator.steps, timeouts=self.simulator.timeouts,
             stale_ticks=self.controller.stale_ticks, nan_voltages=self.simulator.nan_voltages,

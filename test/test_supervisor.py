@@ -11,9 +11,12 @@ import math
 import subprocess
 import sys
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from ptss_aftc.aftc import PRESETS
 from ptss_aftc.scenarios import SCENARIOS
 from ptss_aftc.supervisor import (CAUSE, LossOfControlLimits, LossOfControlMonitor,
                                   SupervisorError, first_trip)
@@ -174,8 +177,13 @@ def test_defaults_never_trip_a_working_controller_and_keep_a_margin(controller, 
 # Saturated limit cycles of the batch runner: (controller, scenario, keyword arguments).
 # The first is the one of the brief: the default preset with two samples of delay goes
 # into a ±10 V cycle with |e1| up to 76 N·m at the top of the chirp.
+# The default AFTC, designed for 3 samples of latency, holds up to 10 in the batch runner;
+# designed for none (loop_delay 0, its widest loop-gain box) and run with two samples it
+# falls into a saturated limit cycle of about 70 N·m, the kind of loop this trip is for.
+_NO_LATENCY_AFTC = replace(PRESETS['default'], loop_delay=0)
 LIMIT_CYCLES = [
-    ('aftc', 'chirp', {'delay_samples': 2}),
+    ('aftc', 'extra_torque', {'delay_samples': 2, 'duration': 3.0,
+                              'aftc_gains': _NO_LATENCY_AFTC}),
     ('pid', 'extra_torque', {'delay_samples': 2, 'duration': 1.0}),
     ('aftc', 'extra_torque', {'aftc_gains': 'paper', 'duration': 1.0}),
     ('aftc', 'static_1hz', {'aftc_gains': 'paper', 'duration': 2.0}),
