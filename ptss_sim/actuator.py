@@ -8,7 +8,8 @@ static loading tests. Plain numpy; no ROS.
 """
 from __future__ import annotations
 
-from operator import mul
+import math
+from typing import Callable
 
 from ptss_aftc.lti import DiscreteLti, TransferFunction
 
@@ -26,6 +27,7 @@ class Actuator:
             raise ValueError(f'actuator model {num}/{den} is unstable: poles {self.tf.poles()}')
         self._sys: DiscreteLti | None = None
         self._maps: list[tuple[list[float], float]] = []
+        self._advance: Callable[[list[float], float], tuple] | None = None
         self.theta_a = 0.0
         self.omega_a = 0.0
 
@@ -50,6 +52,7 @@ class Actuator:
                 self._sys.x = x
             self._maps = self._sys.held_output_maps(
                 [dt * j / (points - 1) for j in range(points)] if points > 1 else [])
+            self._advance = _compile_advance(self._maps, self._sys)
         return self._sys
 
     def step(self, theta_d: float, dt: float) -> tuple[float, float]:
@@ -62,8 +65,42 @@ class Actuator:
         if self.fixed_shaft:
             return [0.0] * points, 0.0, 0.0
         sys = self._system(dt, points)
-        x, u = sys.x, float(theta_d)
-        path = [sum(map(mul, row, x)) + g * u for row, g in self._maps]
-        y, yd, _ = sys.step(u)
+        path, sys.x, y, yd = self._advance(sys.x, float(theta_d))
         self.theta_a, self.omega_a = y, yd
         return path, y, yd
+
+
+def _compile_advance(maps: list[tuple[list[float], float]], sys: DiscreteLti
+                     ) -> Callable[[list[float], float], tuple]:
+    """One function (x, u) -> (path, x_next, y, y') for these maps and this system.
+
+    The same arithmetic as ``[sum(map(mul, row, x)) + g * u for row, g in maps]``
+    followed by ``DiscreteLti.step(u)``, products summed left to right in the same
+    order, with the matrix entries written in as exact float literals (repr
+    round-trips): unrolled, the 21 stage values of a 2 kHz step cost a third of the
+    loops over lists. For Python <= 3.11, whose ``sum`` of floats adds left to right
+    (3.12 compensates, a difference of an ulp).
+    """
+    n = len(sys.x)
+    coeffs = [c for row, g in maps for c in (*row, g)]
+    coeffs += [c for row in sys._ad_rows for c in row] + list(sys._bd_list)
+    coeffs += [c for row, cu in sys._out_rows[:2] for c in (*row, cu)]
+    if not all(math.isfinite(c) for c in coeffs):
+        raise ValueError('actuator discretization is not finite')
+    xs = [f'x{j}' for j in range(n)]
+    zs = [f'z{j}' for j in range(n)]
+
+    def dot(row, names):
+        return ' + '.join(f'({c!r}) * {v}' for c, v in zip(row, names))
+
+    path = ', '.join(f'{dot(row, xs)} + ({g!r}) * u' for row, g in maps)
+    lines = ['def advance(x, u):', f'    {", ".join(xs)}, = x',
+             f'    path = [{path}]']
+    lines += [f'    {z} = {dot(row, xs)} + ({b!r}) * u'
+              for z, row, b in zip(zs, sys._ad_rows, sys._bd_list)]
+    (c0, u0), (c1, u1) = sys._out_rows[:2]
+    lines += [f'    return (path, [{", ".join(zs)}], {dot(c0, zs)} + ({u0!r}) * u, '
+              f'{dot(c1, zs)} + ({u1!r}) * u)']
+    scope: dict = {}
+    exec(compile('\n'.join(lines), '<actuator advance>', 'exec'), scope)  # noqa: S102
+    return scope['advance']

@@ -148,30 +148,37 @@ class ElsPlant:
         h = dt / n
         tm = p.Km * u + p.disturbance
         ks, jm, bm = p.Ks, p.Jm, p.Bm
-        tc, dts, ws, eps = (p.friction.Tc, p.friction.Ts - p.friction.Tc,
-                            p.friction.omega_s, p.friction.epsilon)
+        f = p.friction
+        tc, dts, ws, eps = f.Tc, f.Ts - f.Tc, f.omega_s, f.epsilon
         exp, tanh = math.exp, math.tanh
         # θa at every RK4 stage instant (sub-step ends and midpoints), exact.
         path, _, _ = self.actuator.advance(theta_d, dt, 2 * n + 1)
         th, om = self.theta_m, self.omega_m
-
-        def accel(theta_m: float, omega_m: float, theta_a: float) -> float:
-            w = omega_m / ws
-            friction = (tc + dts * exp(-w * w)) * tanh(omega_m / eps)
-            return (tm - bm * omega_m - ks * (theta_m - theta_a) - friction) / jm
-
+        # Classic RK4 with the acceleration of Eq. (15) written out at each stage
+        # (no call per stage): Jm ω' = Tm - Bm ω - Ks (θm - θa) - Tf(ω), Tf as in
+        # FrictionParams.torque. Same operations in the same order as a function would.
         half = 0.5 * h
-        for i in range(n):
-            a0, am, a1 = path[2 * i], path[2 * i + 1], path[2 * i + 2]
-            k1w = accel(th, om, a0)
+        stages = iter(path)
+        a0 = next(stages)
+        for am in stages:
+            a1 = next(stages)
+            w = om / ws
+            k1w = (tm - bm * om - ks * (th - a0) - (tc + dts * exp(-w * w)) * tanh(om / eps)) / jm
             k2t = om + half * k1w
-            k2w = accel(th + half * om, k2t, am)
+            w = k2t / ws
+            k2w = (tm - bm * k2t - ks * (th + half * om - am)
+                   - (tc + dts * exp(-w * w)) * tanh(k2t / eps)) / jm
             k3t = om + half * k2w
-            k3w = accel(th + half * k2t, k3t, am)
+            w = k3t / ws
+            k3w = (tm - bm * k3t - ks * (th + half * k2t - am)
+                   - (tc + dts * exp(-w * w)) * tanh(k3t / eps)) / jm
             k4t = om + h * k3w
-            k4w = accel(th + h * k3t, k4t, a1)
+            w = k4t / ws
+            k4w = (tm - bm * k4t - ks * (th + h * k3t - a1)
+                   - (tc + dts * exp(-w * w)) * tanh(k4t / eps)) / jm
             th += h * (om + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0
             om += h * (k1w + 2.0 * k2w + 2.0 * k3w + k4w) / 6.0
+            a0 = a1
         self.theta_m, self.omega_m = th, om
         self.t += dt
         self._last = self._measure(dt)
