@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance colcon-check clean
+.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance study study-integrity colcon-check clean
 
 all: test
 
@@ -39,6 +39,14 @@ paper-rates: $(STAMP)
 ## Lab acceptance study on the simulator: identify G5, model orders vs extra torque, bandwidths.
 acceptance: $(STAMP)
 	$(PY) -m ptss_aftc.acceptance --out results
+
+## Robustness study on dask.distributed (LocalCluster, one worker per core) → results/study.md
+study: $(STAMP)
+	$(PY) -m ptss_sim.robustness_study config/studies/default.yaml --out results
+
+## The control-integrity evidence: AFTC default, delays 0-6, 0.2 N·m noise, 120 s → results/integrity/study.md
+study-integrity: $(STAMP)
+	$(PY) -m ptss_sim.robustness_study config/studies/control_integrity.yaml --out results/integrity
 
 ## Benchmarks: step costs, batch and lockstep speed, real-time loop timing → results/bench.md
 bench: $(STAMP)

@@ -21,6 +21,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- robustness_study: dask.distributed (Debian/Ubuntu python3-distributed, which pulls
+       python3-dask; with pip: dask[distributed]). -->
+  <exec_depend>python3-distributed</exec_depend>
   <!-- rosbags is not in rosdep: install it with pip (see README). -->
 
   <test_depend>python3-pytest</test_depend>

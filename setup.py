@@ -13,8 +13,9 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/config/studies', glob('config/studies/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'rosbags', 'pyyaml', 'matplotlib'],
+    install_requires=['setuptools', 'numpy', 'rosbags', 'pyyaml', 'matplotlib', 'dask[distributed]'],
     zip_safe=True,
     maintainer='ptss_aftc developers',
     maintainer_email='ptss-aftc@example.org',
@@ -32,6 +33,7 @@ setup(
             'identify_actuator = ptss_aftc.identify_cli:main',
             'bandwidth_test = ptss_aftc.bandwidth_cli:main',
             'lab_acceptance = ptss_aftc.acceptance:main',
+            'robustness_study = ptss_sim.robustness_study:main',
         ],
     },
 )

@@ -33,6 +33,7 @@ import os
 from pathlib import Path
 import sys
 import time
+import uuid
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -63,7 +64,10 @@ _RESULT_MODULES = ('ptss_aftc/aftc.py', 'ptss_aftc/baselines.py', 'ptss_aftc/fuz
                    'ptss_aftc/lti.py', 'ptss_aftc/margins.py', 'ptss_aftc/controllers.py',
                    'ptss_aftc/control_input.py', 'ptss_aftc/metrics.py',
                    'ptss_aftc/scenarios.py', 'ptss_sim/batch.py', 'ptss_sim/plant.py',
-                   'ptss_sim/actuator.py', 'ptss_sim/studies.py', 'ptss_sim/robustness_study.py')
+                   'ptss_sim/actuator.py', 'ptss_sim/studies.py')
+# run_one's own definition of a row: bump it when run_one changes what it computes (this
+# module's report and engine code may change without invalidating the cache).
+RUN_VERSION = 1
 
 
 class StudyError(ValueError):
@@ -276,7 +280,7 @@ def load_study(path: str | os.PathLike) -> Study:
 def code_digest(root: Path | None = None) -> str:
     """Hash of the source of every module that decides a run's numbers."""
     root = root or Path(__file__).resolve().parent.parent
-    h = hashlib.sha256()
+    h = hashlib.sha256(f'run_one v{RUN_VERSION}'.encode())
     for rel in _RESULT_MODULES:
         h.update(rel.encode())
         h.update((root / rel).read_bytes())
@@ -424,12 +428,15 @@ def execute(specs: list[dict[str, Any]], cache: Path, *, client=None, scheduler:
                 client = own = Client(scheduler)
             else:
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None,
+                                       processes=True, dashboard_address=':0',
                                        silence_logs=40)
                 client = own = Client(cluster)
         try:
-            futures = {client.submit(task, s, key=f'ptss-run-{k}', pure=False, retries=retries): k
-                       for k, s in todo.items()}
+            # One dask key per run and invocation: a run is never computed twice in one
+            # study, and an erred key of an earlier invocation is not reused.
+            token = uuid.uuid4().hex[:8]
+            futures = {client.submit(task, s, key=f'ptss-run-{k}-{token}', pure=False,
+                                     retries=retries): k for k, s in todo.items()}
             for fut in as_completed(futures):
                 k = futures[fut]
                 try:

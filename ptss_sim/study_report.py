@@ -122,10 +122,10 @@ def write_report(study: Study, rows: list[dict[str, Any]], out: Path, *, wall: f
                 continue
             ef = np.array([r['eF'] if not r['diverged'] else np.inf for r in sel], float)
             rem = np.array([r['removal_pct'] if not r['diverged'] else -np.inf for r in sel], float)
-            q = lambda a, p: _f(float(np.percentile(a, p, method='inverted_cdf')))  # noqa: E731
+            q = lambda a, p, nd=3: _f(float(np.percentile(a, p, method='inverted_cdf')), nd)  # noqa: E731
             lines.append(f'| {label} | {sc} ({dur:g} s) | {len(sel)} | {sum(r["diverged"] for r in sel)} '
                          f'| {q(ef, 50)} | {q(ef, 90)} | {q(ef, 99)} | {q(ef, 100)} '
-                         f'| {q(rem, 50)} % | {q(rem, 10)} % | {q(rem, 0)} % |')
+                         f'| {q(rem, 50, 1)} % | {q(rem, 10, 1)} % | {q(rem, 0, 1)} % |')
     lines += ['', 'A diverged run counts as eF = ∞ and removal = −∞ in the percentiles.', '',
               '## Worst cases', '', '| controller | scenario | inputs | eM | eF | removal | saturated | diverged |',
               '|---|---|---|---|---|---|---|---|']

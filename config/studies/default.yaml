@@ -1,6 +1,6 @@
 # Default robustness study (make study): the AFTC presets and the retuned PID over
 # inertia × torque-constant mismatch, loop delay and sensor noise (grid), and over
-# 24 plants drawn at random (Monte Carlo), extra-torque test, 4 s runs.
+# 16 plants drawn at random (Monte Carlo), extra-torque test, 3 s runs.
 # robustness_study config/studies/default.yaml --out results
 name: default
 controllers:
@@ -8,13 +8,13 @@ controllers:
   - {label: AFTC latency_tolerant, controller: aftc, preset: latency_tolerant}
   - {label: PID retuned, controller: pid, preset: retuned}
 scenarios:
-  - {name: extra_torque, duration: 4.0}   # s; eF over the last two periods (0.5 s)
+  - {name: extra_torque, duration: 3.0}   # s; eF over the last two periods (0.5 s)
 plant:
   grid:                       # multipliers of Table 1's values
     Jm: [0.6, 1.0, 1.5]
     Km: [0.8, 1.0, 1.2]
   monte_carlo:
-    samples: 24
+    samples: 16
     factors:
       Jm: {uniform: [0.6, 1.5], seed: 11}
       Bm: {uniform: [0.6, 1.5], seed: 12}
