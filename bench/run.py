@@ -26,6 +26,7 @@ import random
 import sys
 import time
 
+from . import study as study_bench
 from .offline import PERIOD, STEP_CONTROLLERS, batch_runs, lockstep_runs, step_costs
 from .realtime import EXECUTORS, RealtimeResult, run_realtime
 
@@ -158,6 +159,8 @@ def bench(quick: bool) -> str:
     lines.append(f'| 5 | AFTC step / period | {aftc.median / PERIOD_US * 100:.1f} % | '
                  f'{aftc.p99 / PERIOD_US * 100:.1f} % | — | core law uses '
                  f'{aftc.median / PERIOD_US * 100:.1f} % of T |')
+    say('robustness study: per core and 2 workers vs 1')
+    lines += study_bench.rows(quick)
     lines += ['', f'### Executor, both nodes in one process, {exec_seconds:.0f} s each', '',
               '| executor | rate | period p50 | period p99 | periods > 1.5 T | CPU |',
               '|---|---|---|---|---|---|']

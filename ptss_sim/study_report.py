@@ -24,7 +24,7 @@ _UNITS = {'eF': 'N·m', 'eM': 'N·m', 'rms': 'N·m', 'eF_true': 'N·m', 'removal
 
 def _f(x: Any, nd: int = 3) -> str:
     if isinstance(x, float):
-        return f'{x:.{nd}f}' if math.isfinite(x) else '—'
+        return f'{x:.{nd}f}' if math.isfinite(x) else ('∞' if x > 0 else '−∞' if x < 0 else '—')
     return str(x)
 
 

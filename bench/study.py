@@ -1,0 +1,93 @@
+"""Speed of the robustness study's pieces: one batch run per core, and 2 workers vs 1.
+
+1. per core: the 10 s AFTC extra-torque batch run (sim s per wall s), and the plant
+   step alone (µs per 2 kHz period, 10 RK4 sub-steps);
+2. scaling: the same set of batch runs on a LocalCluster of 2 single-threaded
+   worker processes, first pinned to one worker, then spread over both; the ratio
+   of the two wall times, measured in one run.
+
+``python -m bench.study [--quick]``; ``make bench`` reports these rows too.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import time
+
+from ptss_aftc.controllers import make_controller
+from ptss_aftc.scenarios import get_scenario
+from ptss_sim.actuator import Actuator
+from ptss_sim.batch import simulate
+from ptss_sim.plant import ElsPlant, PlantParams
+
+
+def per_core(repeats: int = 3) -> tuple[float, float]:
+    """(median sim s per CPU s of the 10 s AFTC extra-torque run, plant step µs).
+
+    CPU time of this process, not wall time: on a shared machine under load the wall
+    time measures the other tenants (the bench prints the load average)."""
+    sc = get_scenario('extra_torque')
+    speeds = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        simulate(make_controller('aftc'), sc)
+        speeds.append(sc.duration / (time.process_time() - t0))
+    plant, n = ElsPlant(PlantParams(), Actuator.fifth_order()), 4000
+    t0 = time.process_time()
+    for k in range(n):
+        plant.step(math.sin(0.01 * k), 0.1 * math.sin(0.0125 * k), 5e-4)
+    return statistics.median(speeds), (time.process_time() - t0) / n * 1e6
+
+
+def _job(seed: int) -> float:
+    sc = get_scenario('extra_torque').with_duration(2.0)
+    return simulate(make_controller('aftc'), sc, plant_params=PlantParams(torque_noise_std=0.2),
+                    seed=seed).metrics.eF
+
+
+def scaling(runs: int = 8) -> tuple[float, float, float]:
+    """(wall s on 1 worker, wall s on 2 workers, ratio) for ``runs`` 2 s batch runs."""
+    from distributed import Client, LocalCluster, wait
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=':0',
+                      silence_logs=40) as cluster, Client(cluster) as client:
+        client.wait_for_workers(2)
+        one = sorted(client.scheduler_info()['workers'])[:1]
+        wait(client.map(_job, range(1000, 1002), pure=False))  # warm both workers' imports
+        t0 = time.perf_counter()
+        wait(client.map(_job, range(runs), workers=one, pure=False))
+        t1 = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        wait(client.map(_job, range(runs, 2 * runs), pure=False))
+        t2 = time.perf_counter() - t0
+    return t1, t2, t1 / t2
+
+
+def rows(quick: bool = False) -> list[str]:
+    """Markdown table rows (the columns of bench.run's table)."""
+    speed, plant_us = per_core(2 if quick else 3)
+    t1, t2, ratio = scaling(4 if quick else 8)
+    n = 4 if quick else 8
+    return [
+        f'| 6 | study: batch run per core, 10 s AFTC extra torque (sim s per CPU s) | {speed:.1f}× real time | — '
+        f'| ≥ 25× | {"met" if speed >= 25 else "**not met**"} |',
+        f'| 6 | study: plant step alone (RK4, 10 sub-steps, actuator) | {plant_us:.1f} µs | — | — | |',
+        f'| 6 | study: {n} runs of 2 s on a LocalCluster, 1 worker vs 2 | {t1:.1f} s vs {t2:.1f} s | — '
+        f'| ≥ 1.8× | {ratio:.2f}×: {"met" if ratio >= 1.8 else "**not met**"} (load average '
+        f'{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores) |',
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='python -m bench.study', description=__doc__.split('\n')[0])
+    parser.add_argument('--quick', action='store_true')
+    args = parser.parse_args(argv)
+    print('| # | figure | median | p99 | target | verdict / ratio |\n|---|---|---|---|---|---|')
+    print('\n'.join(rows(args.quick)))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
