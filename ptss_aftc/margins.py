@@ -117,27 +117,91 @@ def _loop_parts(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: float
     return T, num, comp_den, z, g, zo
 
 
-def _margins_from(L: np.ndarray) -> tuple[float, float]:
-    """(gain margin in dB, phase margin in deg) of a sampled loop response."""
-    mag = np.abs(L)
-    cross = np.flatnonzero((np.sign(L.imag[:-1]) != np.sign(L.imag[1:])) & (L.real[:-1] < 0.0))
-    gm = float(np.min(1.0 / mag[cross])) if cross.size else math.inf
-    unity = np.flatnonzero(np.sign(mag[:-1] - 1.0) != np.sign(mag[1:] - 1.0))
-    pm = float(np.min(180.0 - np.abs(np.degrees(np.angle(L[unity]))))) if unity.size else math.inf
-    return (20.0 * math.log10(gm) if math.isfinite(gm) else math.inf), pm
+@dataclass(frozen=True)
+class MarginMaps:
+    """Margins of the frozen loop at every (K1s[i], K2s[j]): arrays of shape (n1, n2)."""
+
+    K1s: tuple[float, ...]
+    K2s: tuple[float, ...]
+    gain_margin_db: np.ndarray
+    phase_margin_deg: np.ndarray
+    spectral_radius: np.ndarray
+    late_radius: np.ndarray        # the spectral radius with one sample more delay
+    disturbance_gain: np.ndarray
+
+    def at(self, i: int, j: int) -> LoopMargins:
+        return LoopMargins(self.K1s[i], self.K2s[j], float(self.gain_margin_db[i, j]),
+                           float(self.phase_margin_deg[i, j]),
+                           float(self.spectral_radius[i, j]), float(self.disturbance_gain[i, j]))
 
 
-@lru_cache(maxsize=65536)
+def margin_maps(K1s: tuple[float, ...], K2s: tuple[float, ...], loop_delay: int, rate_hz: float,
+                Km: float, Ks: float, Jm: float, Bm: float, points: int = 3000) -> MarginMaps:
+    """The margins of the frozen AFTC loop (see the module docstring) at every grid point,
+    vectorized: the loop's phase does not depend on K2 (a positive factor), so each K1
+    row needs one frequency response."""
+    return _margin_maps(tuple(map(float, K1s)), tuple(map(float, K2s)), int(loop_delay),
+                        float(rate_hz), float(Km), float(Ks), float(Jm), float(Bm), int(points))
+
+
+def _char_roots_radius(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: float,
+                       Bm: float, K1: np.ndarray, K2: np.ndarray) -> np.ndarray:
+    T, num, comp_den, _, _, _ = _parts(loop_delay, rate_hz, Km, Ks, Jm, Bm, 16)
+    k1 = K1[:, None]
+    k2 = K2[None, :]
+    # C_fb·num = (K2/T)·((K1·Ks·T + 1)·z - 1)·(n0·z + n1) = c2·z² + c1·z + c0
+    n0, n1 = float(num[0]), float(num[1])
+    a = (k1 * Ks * T + 1.0) * k2 / T
+    b = -k2 / T
+    c2, c1, c0 = a * n0, a * n1 + b * n0, b * n1
+    deg = comp_den.size - 1
+    coeffs = np.broadcast_to(comp_den, k1.shape[:1] + k2.shape[1:] + (deg + 1,)).copy()
+    coeffs[..., -3] += c2
+    coeffs[..., -2] += c1
+    coeffs[..., -1] += c0
+    monic = coeffs[..., 1:] / coeffs[..., :1]
+    comp = np.zeros(monic.shape[:-1] + (deg, deg))
+    comp[..., 0, :] = -monic
+    if deg > 1:
+        idx = np.arange(deg - 1)
+        comp[..., idx + 1, idx] = 1.0
+    return np.max(np.abs(np.linalg.eigvals(comp)), axis=-1)
+
+
+@lru_cache(maxsize=64)
+def _margin_maps(K1s: tuple[float, ...], K2s: tuple[float, ...], loop_delay: int,
+                 rate_hz: float, Km: float, Ks: float, Jm: float, Bm: float,
+                 points: int) -> MarginMaps:
+    T, num, comp_den, z, g, zo = _parts(loop_delay, rate_hz, Km, Ks, Jm, Bm, points)
+    K1 = np.asarray(K1s)
+    K2 = np.asarray(K2s)
+    gm = np.full((K1.size, K2.size), math.inf)
+    pm = np.full((K1.size, K2.size), math.inf)
+    a_part, b_part = Ks * z * g, (z - 1.0) / T * g       # L = K2·(K1·a_part + b_part)
+    for i, k1 in enumerate(K1):
+        h = k1 * a_part + b_part
+        mag, ph = np.abs(h), np.abs(np.degrees(np.angle(h)))
+        cross = (np.sign(h.imag[:-1]) != np.sign(h.imag[1:])) & (h.real[:-1] < 0.0)
+        if cross.any():
+            gm[i] = -20.0 * np.log10(K2 * mag[:-1][cross].max())  # 1/(K2·|h|) at the worst
+        above = K2[:, None] * mag[None, :] > 1.0
+        unity = above[:, :-1] != above[:, 1:]
+        pm[i] = np.where(unity, 180.0 - ph[None, :-1], math.inf).min(axis=1)
+    radius = _char_roots_radius(loop_delay, rate_hz, Km, Ks, Jm, Bm, K1, K2)
+    late = _char_roots_radius(loop_delay + 1, rate_hz, Km, Ks, Jm, Bm, K1, K2)
+    # |Tl/u_d| = |Ks z^(d+1) num / char| at the design frequencies.
+    n0, n1 = float(num[0]), float(num[1])
+    zz = zo[None, None, :]
+    cfb = (K2[None, :, None] * ((K1[:, None, None] * Ks * T + 1.0) * zz - 1.0) / T)
+    char = np.polyval(comp_den, zz) + cfb * (n0 * zz + n1)
+    dist = np.abs(Ks * zz ** (loop_delay + 1) * (n0 * zz + n1) / char).max(axis=-1)
+    return MarginMaps(K1s, K2s, gm, pm, radius, late, dist)
+
+
 def loop_margins(K1: float, K2: float, loop_delay: int, rate_hz: float, Km: float, Ks: float,
                  Jm: float, Bm: float, points: int = 3000) -> LoopMargins:
-    """The margins of the frozen AFTC loop (see the module docstring)."""
-    T, num, comp_den, z, g, zo = _parts(loop_delay, rate_hz, Km, Ks, Jm, Bm, points)
-    c_fb = np.array([K2 * K1 * Ks * T + K2, -K2]) / T       # C_fb, times z^-1
-    char = np.polyadd(comp_den, np.polymul(c_fb, num))
-    radius = float(np.max(np.abs(np.roots(char))))
-    gm, pm = _margins_from(K2 * (K1 * Ks * z + (z - 1.0) / T) * g)  # C_fb·z^-d·P/(1 - ...)
-    dist = np.abs(Ks * zo ** (loop_delay + 1) * np.polyval(num, zo) / np.polyval(char, zo))
-    return LoopMargins(K1, K2, gm, pm, radius, float(dist.max()))
+    """The margins of the frozen AFTC loop at one (K1, K2) (see the module docstring)."""
+    return margin_maps((K1,), (K2,), loop_delay, rate_hz, Km, Ks, Jm, Bm, points).at(0, 0)
 
 
 _parts = lru_cache(maxsize=64)(_loop_parts)
@@ -149,7 +213,8 @@ def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: flo
                   phase_margin_deg: float = 30.0) -> GainBounds:
     """The loop-gain box for a delay: (K1_max, K2_max) on the grids K1_GRID × K2_GRID
     that minimize the disturbance gain at the upper corner, among boxes whose four
-    corners all meet the margins and are stable at loop_delay + 1. k1, k2 above the bounds are lowered to them.
+    corners all meet the margins and are stable at loop_delay + 1. k1, k2 above the
+    bounds are lowered to them.
 
     Raises:
         MarginError: not even the smallest gains on the grid meet the margins.
@@ -159,32 +224,27 @@ def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: flo
     for name, v in (('rate_hz', rate_hz), ('Km', Km), ('Ks', Ks), ('Jm', Jm)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
             raise MarginError(f'{name} must be a finite number > 0, got {v!r}')
-    args = (loop_delay, float(rate_hz), float(Km), float(Ks), float(Jm), float(Bm))
-
-    late = (loop_delay + 1,) + args[1:]
-
-    def ok(a: float, b: float) -> LoopMargins | None:
-        m = loop_margins(a, b, *args)
-        if not (m.meets(gain_margin_db, phase_margin_deg) and loop_margins(a, b, *late).stable):
-            return None
-        return m
-
-    best: tuple[float, LoopMargins, float, float, float, float] | None = None
-    for K1 in K1_GRID:
-        for K2 in K2_GRID:
-            top = ok(K1, K2)
-            if top is None:
-                continue
-            lo1, lo2 = min(k1, K1), min(k2, K2)
-            corners = [top, ok(lo1, lo2), ok(lo1, K2), ok(K1, lo2)]
-            if any(c is None for c in corners):
-                continue
-            worst = min(corners, key=lambda c: (c.gain_margin_db, c.phase_margin_deg))
-            if best is None or top.disturbance_gain < best[0]:
-                best = (top.disturbance_gain, worst, K1, K2, lo1, lo2)
-    if best is None:
+    K1s = tuple(sorted(set(K1_GRID) | {float(k1)}))
+    K2s = tuple(sorted(set(K2_GRID) | {float(k2)}))
+    m = margin_maps(K1s, K2s, loop_delay, rate_hz, Km, Ks, Jm, Bm)
+    with np.errstate(invalid='ignore'):
+        meets = ((m.spectral_radius < 1.0) & (m.late_radius < 1.0)
+                 & (m.gain_margin_db >= gain_margin_db) & (m.phase_margin_deg >= phase_margin_deg))
+    K1 = np.asarray(K1s)
+    K2 = np.asarray(K2s)
+    # Index of each box's lower corner: the base gain, or the top itself where it is lower.
+    lo_i = np.where(K1 > k1, K1s.index(float(k1)), np.arange(K1.size))
+    lo_j = np.where(K2 > k2, K2s.index(float(k2)), np.arange(K2.size))
+    box_ok = meets & meets[lo_i][:, lo_j] & meets[lo_i, :] & meets[:, lo_j]
+    on_grid = np.isin(K1, K1_GRID)[:, None] & np.isin(K2, K2_GRID)[None, :]
+    box_ok &= on_grid
+    if not box_ok.any():
         raise MarginError(
             f'no loop gains K1 <= {K1_GRID[-1]}, K2 <= {K2_GRID[-1]} give {gain_margin_db:g} dB '
             f'and {phase_margin_deg:g}° with {loop_delay} samples of delay at {rate_hz:g} Hz')
-    _, worst, K1, K2, lo1, lo2 = best
+    cost = np.where(box_ok, m.disturbance_gain, math.inf)
+    i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    corners = [m.at(i, j), m.at(lo_i[i], lo_j[j]), m.at(lo_i[i], j), m.at(i, lo_j[j])]
+    worst = min(corners, key=lambda c: (c.gain_margin_db, c.phase_margin_deg))
+    K1, K2, lo1, lo2 = K1s[i], K2s[j], K1s[lo_i[i]], K2s[lo_j[j]]
     return GainBounds(K1, K2, lo1, lo2, worst, loop_delay, float(rate_hz))

@@ -1,7 +1,8 @@
 """Velocity synchronization (Eq. 28) on and off, in the batch runner.
 
-The AFTC has no switch for μ2 = Ks_hat/g1min·ω̂a, so the "off" run is made from outside
-the law, with the public gains and the controller's input:
+The "off" run is made from outside the law, with the public gains and the
+controller's input (the law's own switch, ``AftcGains.velocity_sync``, used by the
+ablation of ``ptss_sim.studies``, gives μ2 ≡ 0 the same way):
 
 * ``on``: the default preset as it is. ω̂a comes from the identified actuator model
   driven by θd, corrected by the measured actuator angle θm − Tl/Ks_hat (D6 observer).
