@@ -57,6 +57,7 @@ aftc_controller:
       model_leakage: 0.02
       velocity_sync: true
       fuzzy_basis: true
+      align_samples: 1.5
       reference_lead: true
       span_x1: 300.0
       span_e1: 30.0

@@ -104,6 +104,7 @@ class AftcGains:
     model_leakage: float = 0.0   # D8 σ_m (1/s): pull back to the nominal values
     velocity_sync: bool = True   # μ2 of Eq. (28); off only for ablation studies
     fuzzy_basis: bool = True     # ||ξi||² of Eq. (8); off (held at 1) only for ablation studies
+    align_samples: float = 0.0   # D10: e2 compares x2 with μ this many samples behind ω̂a
     reference_lead: bool = False  # D9: xd' and xd'' of the feed-forward predicted over the
     #                              derivative filter's lag and loop_delay samples
     # Universes of the fuzzy inputs (decision 3): physical span mapped onto [-3, 3].
@@ -125,7 +126,7 @@ DEFAULT_GAINS = replace(
     torque_scale=300.0, rate_scale=3000.0, w2_scale=500.0, e1_scale=1.0, e2_scale=0.1,
     feedforward=True, observer_bandwidth=300.0, friction_rate=20.0,
     adapt_rate_Jm=3e-3, adapt_rate_Bm=4.0, adapt_rate_Km=0.03, model_leakage=0.02,
-    reference_lead=True)
+    reference_lead=True, align_samples=1.5)
 
 # The same law for a loop with a sample-to-voltage latency of up to 6 samples (3 ms); an
 # alias kept for users of the earlier preset of that name.
@@ -308,6 +309,13 @@ class AftcController:
             mu_ff += xd_dot / m.Ks
         mu = mu1 + mu2
         e2 = x2 - mu                                           # Eq. (26)
+        if g.align_samples:
+            # D10: x2, the encoder difference, is the velocity half a sample back, ω̂a the
+            # model's one sample ahead and the led xd' (D9) loop_delay samples ahead: the
+            # velocity error compares them at one instant, align_samples behind ω̂a's.
+            e2 += g.align_samples * dt * sync * alpha_a_hat
+            if g.reference_lead and g.feedforward:
+                e2 += (g.loop_delay - 1.0 + g.align_samples) * dt * xd_ddot / m.Ks
         # Products, not ** 2: a float power raises OverflowError where a product gives inf
         # (then u is not finite and the step returns 0 V).
         en1 = self._dead_zone(e1, g.dead_zone_e1) / g.e1_scale            # D5 dead zone
