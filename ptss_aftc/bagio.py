@@ -342,6 +342,24 @@ class BagRecorder:
         if self._failure is not None:
             raise BagError(f'recording {self.path} failed: {_one_line(self._failure)}')
 
+    def annotate(self, key: str, value: Any) -> None:
+        """Add ``key`` (finite JSON data) to the bag's description in metadata.yaml's
+        custom_data, written when the bag closes (what is known only at the end of a
+        test: its window, its validity). :func:`read_bag` merges it into ``metadata``.
+
+        Raises:
+            BagError: the bag is not open, or the value is not finite JSON data.
+        """
+        try:
+            text = json.dumps(value, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise BagError(f'{key}: not finite JSON data ({exc})') from None
+        with self._lock:
+            if not self._is_open:
+                raise BagError(f'{self.path} is not open')
+            # A new dict, not an update: the storage thread may be iterating the old one.
+            self._custom_data = {**self._custom_data, f'{CUSTOM_DATA_PREFIX}{key}': text}
+
     def add_topic(self, topic: str, msgtype: str) -> None:
         """Declare a topic of type ``msgtype`` (e.g. 'sensor_msgs/msg/JointState').
 
@@ -782,7 +800,15 @@ def _multiarray_fields(path: Path, topic: str, msgs: list[Any]) -> dict[str, np.
 
 def _metadata(path: Path, series: TopicSeries | None, custom: Mapping[str, Any]
               ) -> dict[str, Any]:
-    """The self-description: from the metadata topic, else from custom_data."""
+    """The self-description: from the metadata topic, else from custom_data; keys that
+    only custom_data holds (:meth:`BagRecorder.annotate`) are added either way."""
+    extra = {}
+    for key, value in custom.items():
+        if key.startswith(CUSTOM_DATA_PREFIX):
+            try:
+                extra[key[len(CUSTOM_DATA_PREFIX):]] = yaml.safe_load(value)
+            except yaml.YAMLError:
+                extra[key[len(CUSTOM_DATA_PREFIX):]] = value
     if series is not None:
         try:
             doc = yaml.safe_load(series.fields['data'][0])
@@ -790,12 +816,5 @@ def _metadata(path: Path, series: TopicSeries | None, custom: Mapping[str, Any]
             raise BagError(f'{path}: {series.topic} is not JSON/YAML ({_one_line(exc)})') from None
         if not isinstance(doc, dict):
             raise BagError(f'{path}: {series.topic} does not hold a mapping')
-        return doc
-    doc = {}
-    for key, value in custom.items():
-        if key.startswith(CUSTOM_DATA_PREFIX):
-            try:
-                doc[key[len(CUSTOM_DATA_PREFIX):]] = yaml.safe_load(value)
-            except yaml.YAMLError:
-                doc[key[len(CUSTOM_DATA_PREFIX):]] = value
-    return doc
+        return {**extra, **doc}
+    return extra

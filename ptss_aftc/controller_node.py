@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
@@ -45,28 +46,35 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from .aftc import PRESETS
 from .control_input import ControlInput
 from .controllers import INTERNAL_LABELS
-from .interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, ELS_JOINT_STATES, LOAD_MOTOR_JOINT,
-                        MOTOR_VOLTAGE, PUBLISHER_QOS, SUBSCRIBER_QOS, TORQUE_REFERENCE)
+from .interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES,
+                        LATCHED_QOS, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE, PUBLISHER_QOS,
+                        SUBSCRIBER_QOS, TORQUE_REFERENCE)
 from .parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, preset_values,
                          retune)
-from .ros_params import declare_table
+from .ros_params import declare_table, integers_as_doubles
 from .spinning import spin, stop_on_signals
 from .supervisor import LossOfControlMonitor
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
 LOOP_RATE_WARN = 0.95     # /diagnostics warns below this fraction of rate_hz
+FINALIZED_LINGER = 0.3    # s of wall time spun after the shutdown transition, before exit
 
 # Why an input message was dropped, by topic (counted, reported on /diagnostics).
 REJECT_REASONS: tuple[str, ...] = (
     'joint_states.wrong_joint', 'joint_states.array_length', 'joint_states.non_finite',
     'joint_states.stamp_backwards', 'joint_states.stamp_future',
     'command.non_finite', 'reference.non_finite', 'reference.out_of_range')
+# Parameters that would stop or break the running loop, refused while active (why).
+LOOP_PARAMS: dict[str, str] = {
+    'use_sim_time': 'the loop timer runs on the node clock, and switching clocks stops it '
+                    '(no tick, no 0 V, no /diagnostics) until the other clock runs',
+}
 # What latches the output at 0 V until ~/reset.
 TRIP_CAUSES: tuple[str, ...] = ('sensor_timeout', 'torque_limit', 'command_timeout',
                                 'controller_fault', 'loss_of_control')
@@ -102,6 +110,12 @@ class ControllerNode(LifecycleNode):
         self._xd = 0.0
         self._command_ns: int | None = None
         self._reference_ns: int | None = None
+        # The command watchdog: armed by a command, or by actuator/command_active true;
+        # disarmed by actuator/command_active false (the source ended the test orderly).
+        # A command arriving later than command_timeout after that re-arms it (a source
+        # that does not speak actuator/command_active); one queued before does not.
+        self._command_armed = True
+        self._command_ended_ns: int | None = None
         # Counters (cumulative); the 2 Hz timer reports their changes.
         self.ticks = 0
         self.waiting_ticks = 0
@@ -169,7 +183,9 @@ class ControllerNode(LifecycleNode):
                                      SUBSCRIBER_QOS),
             self.create_subscription(Float64, ACTUATOR_COMMAND, self._on_command, SUBSCRIBER_QOS),
             self.create_subscription(Float64, TORQUE_REFERENCE, self._on_reference,
-                                     SUBSCRIBER_QOS)]
+                                     SUBSCRIBER_QOS),
+            self.create_subscription(Bool, COMMAND_ACTIVE, self._on_command_active,
+                                     LATCHED_QOS)]
         self._report_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._report)
         return super().on_configure(state)
 
@@ -228,7 +244,9 @@ class ControllerNode(LifecycleNode):
     # Parameters ---------------------------------------------------------------------------
 
     def _load_preset(self, params: list[Parameter]) -> list[Parameter]:
-        """Pre-set: setting aftc.preset also sets every aftc gain not in the same call."""
+        """Pre-set: a whole number for a double becomes that double (then range-checked as
+        any double); setting aftc.preset also sets every aftc gain not in the same call."""
+        params = integers_as_doubles(self, params)
         names = {p.name for p in params}
         preset = next((p.value for p in params if p.name == 'aftc.preset'), None)
         if preset not in PRESETS:
@@ -238,6 +256,13 @@ class ControllerNode(LifecycleNode):
 
     def _check_update(self, params: list[Parameter]) -> SetParametersResult:
         """On-set: check every value and the resulting whole set; keep it for the next tick."""
+        if self.lifecycle_state == 'active':
+            for p in params:
+                if p.name in LOOP_PARAMS and p.value != self.get_parameter(p.name).value:
+                    return SetParametersResult(successful=False, reason=(
+                        f'parameter {p.name} cannot change while the controller is active: '
+                        f'{LOOP_PARAMS[p.name]}; deactivate it first (ros2 lifecycle set '
+                        f'{self.get_fully_qualified_name()} deactivate)'))
         proposed = dict(self._values)
         try:
             for p in params:
@@ -293,7 +318,21 @@ class ControllerNode(LifecycleNode):
             self.rejected['command.non_finite'] += 1
             return
         self._theta_d = msg.data
-        self._command_ns = self.get_clock().now().nanoseconds
+        now_ns = self.get_clock().now().nanoseconds
+        self._command_ns = now_ns
+        if not self._command_armed and (now_ns - self._command_ended_ns) * 1e-9 > \
+                self._config.command_timeout:
+            self._command_armed = True
+
+    def _on_command_active(self, msg: Bool) -> None:
+        """actuator/command_active: true arms the command watchdog from now (the first
+        command must follow within command_timeout), false disarms it."""
+        now_ns = self.get_clock().now().nanoseconds
+        self._command_armed = bool(msg.data)
+        if msg.data:
+            self._command_ns, self._command_ended_ns = now_ns, None
+        else:
+            self._command_ended_ns = now_ns
 
     def _on_reference(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
@@ -367,7 +406,7 @@ class ControllerNode(LifecycleNode):
             self._trip('torque_limit', f'|Tl| = {abs(sample[1]):.3f} N·m > torque_limit '
                        f'{cfg.torque_limit:g} N·m')
             return 0.0, None
-        if (self._command_ns is not None
+        if (self._command_armed and self._command_ns is not None
                 and (now_ns - self._command_ns) * 1e-9 > cfg.command_timeout):
             age = (now_ns - self._command_ns) * 1e-9
             self._trip('command_timeout', f'actuator/command {age:.6f} s old > command_timeout '
@@ -422,7 +461,7 @@ class ControllerNode(LifecycleNode):
         elif abs(sample[1]) > cfg.torque_limit:
             causes.append(f'torque_limit: |Tl| = {abs(sample[1]):.3f} N·m > '
                           f'{cfg.torque_limit:g} N·m')
-        if (self._command_ns is not None
+        if (self._command_armed and self._command_ns is not None
                 and (now_ns - self._command_ns) * 1e-9 > cfg.command_timeout):
             if self.count_publishers(ACTUATOR_COMMAND) > 0:
                 causes.append(f'command_timeout: actuator/command has a publisher but nothing '
@@ -517,6 +556,7 @@ class ControllerNode(LifecycleNode):
             'joint_states_age_s': f'{sample_age:.6f}',
             'max_joint_states_age_s': f'{self.max_sample_age:.6f}',
             'command_age_s': self._age(self._command_ns, now_ns),
+            'command_watchdog': 'armed' if self._command_armed else 'disarmed (test ended)',
             'reference_age_s': self._age(self._reference_ns, now_ns),
             'ticks': str(self.ticks), 'waiting_ticks': str(self.waiting_ticks),
             'stale_ticks': str(self.stale_ticks), 'tripped_ticks': str(self.tripped_ticks),
@@ -554,7 +594,12 @@ def main(args: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         return 1
     try:
-        spin(node, until=stopped)
+        # ros2 lifecycle set ... shutdown: the process ends once finalized (0 V went out
+        # in on_shutdown); spin a little longer so the service answer reaches the caller.
+        spin(node, until=lambda: stopped() or node.lifecycle_state == 'finalized')
+        if node.lifecycle_state == 'finalized':
+            deadline = time.monotonic() + FINALIZED_LINGER
+            spin(node, until=lambda: stopped() or time.monotonic() > deadline)
     finally:
         if node.lifecycle_state in ('unconfigured', 'inactive', 'active'):
             node.trigger_shutdown()

@@ -17,6 +17,10 @@ ELS_JOINT_STATES = 'els/joint_states'
 ACTUATOR_JOINT_STATES = 'actuator/joint_states'
 ACTUATOR_COMMAND = 'actuator/command'
 TORQUE_REFERENCE = 'load/torque_reference'
+COMMAND_ACTIVE = 'actuator/command_active'
+"""std_msgs/Bool, latched: true while a test's command source runs (the controller's
+command watchdog is armed), false once it has ended orderly (set-points ramped to 0
+and held): the controller then holds the last θd and xd and does not trip on the pause."""
 MOTOR_VOLTAGE = 'els/motor_voltage'
 AFTC_INTERNAL = 'aftc/internal'
 CLOCK = '/clock'
@@ -28,6 +32,9 @@ PUBLISHER_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
 SUBSCRIBER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                             durability=DurabilityPolicy.VOLATILE)
+# actuator/command_active: the newest state reaches a controller started later.
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # /clock: rclpy's own time-source subscription is best-effort, depth 1.
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)

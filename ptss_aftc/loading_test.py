@@ -51,6 +51,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
 
 from .bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
                     TOPIC_TYPES, BagError, BagRecorder)
@@ -60,7 +61,7 @@ from .interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, 
                         ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from .metrics import MetricsError
 from .report import BagAnalysis, ReportError, analyze_bag
-from .scenario_driver import ScenarioDriver
+from .scenario_driver import EndPhase, ScenarioDriver
 from .scenarios import SCENARIOS, Scenario, ScenarioError, get_scenario, load_csv_scenario
 
 RECORDED_TOPICS: dict[str, str] = {k: v for k, v in TOPIC_TYPES.items() if k != METADATA_TOPIC}
@@ -76,6 +77,68 @@ RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                           durability=DurabilityPolicy.VOLATILE)
 DRAIN_QUIET = 0.05
 """Wall time (s) without a new message after which a finished test stops recording."""
+EXIT_INVALID = 3
+"""Exit status of a test that ran but whose result must not be used (the controller
+tripped, or was not active, during it)."""
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """One /diagnostics status of the controller node: its node-clock stamp (ns), the
+    lifecycle state, the trip cause ('none' when not tripped) and detail, and the
+    cumulative trip count."""
+
+    stamp_ns: int
+    state: str
+    trip_cause: str
+    trip_detail: str
+    trips: int
+    message: str
+
+    @property
+    def tripped(self) -> bool:
+        return self.trip_cause != 'none'
+
+    def problem(self) -> str | None:
+        """Why a result recorded now could not be trusted, or None."""
+        if self.state != 'active':
+            return f'controller {self.state}, not active'
+        if self.tripped:
+            return f'controller tripped by {self.trip_cause}: {self.trip_detail}'
+        return None
+
+
+class ControllerWatch:
+    """The controller's /diagnostics as :class:`ControllerStatus` es, on ``node``:
+    ``latest`` (None before the first), and every one received while :attr:`watching`.
+    ``controller_node`` is the node name (a namespace before it is ignored)."""
+
+    def __init__(self, node: Node, controller_node: str) -> None:
+        self.name = f'{controller_node.rsplit("/", 1)[-1]}: torque loop'
+        self.latest: ControllerStatus | None = None
+        self.seen: list[ControllerStatus] = []
+        self.watching = False
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                 DIAGNOSTICS_QOS)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name != self.name:
+                continue
+            v = {kv.key: kv.value for kv in st.values}
+            try:
+                trips = int(v.get('trips', '0'))
+            except ValueError:
+                trips = 0
+            self.latest = ControllerStatus(
+                msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                v.get('state', '?'), v.get('trip_cause', 'none'), v.get('trip_detail', ''),
+                trips, st.message)
+            if self.watching:
+                self.seen.append(self.latest)
 
 
 class LoadingTestError(RuntimeError):
@@ -273,6 +336,15 @@ def _parser() -> argparse.ArgumentParser:
                    'wall clock, for the real-time simulator or a rig (default)')
     p.add_argument('--controller-node', default='aftc_controller', metavar='NAME',
                    help='node whose parameters are stored in the bag (default: %(default)s)')
+    p.add_argument('--reset', action='store_true', help='clear a latched trip of the '
+                   'controller through its ~/reset before the test (default: refuse to run '
+                   'on a tripped controller, naming the cause)')
+    p.add_argument('--end-ramp', type=float, default=EndPhase.ramp, metavar='S',
+                   help='after the scenario, ramp the set-points to 0 over S s '
+                   '(default: %(default)s)')
+    p.add_argument('--end-hold', type=float, default=EndPhase.hold, metavar='S',
+                   help='then hold them at 0 for S s before ending the test '
+                   '(default: %(default)s)')
     p.add_argument('--wait', type=float, default=10.0, metavar='S',
                    help='wall time to wait for the controller, the sensors and /clock '
                    '(default: %(default)s s)')
@@ -339,12 +411,74 @@ def _spin_until(executor: EventsExecutor, stop: _Stop, done: Callable[[], bool],
     return True
 
 
-def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int) -> None:
+def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int,
+                   reasons: Sequence[str] = ()) -> None:
     m = analysis.metrics
-    print(f'loading_test: {analysis.scenario_name}: eM = {m.eM:.3f} N·m, eF = {m.eF:.3f} N·m '
-          f'(last two periods of {analysis.period:g} s), RMS = {m.rms:.3f} N·m over '
+    flag = 'INVALID ' if reasons else ''
+    print(f'loading_test: {flag}{analysis.scenario_name}: eM = {m.eM:.3f} N·m, eF = {m.eF:.3f} N·m '
+          f'(last two periods of {analysis.period:g} s up to the scenario end), RMS = {m.rms:.3f} N·m over '
           f'{m.samples} samples; {ticks} set-points published; bag {rec.path} '
           f'({rec.message_count} messages)', flush=True)
+
+
+def _preflight(args: argparse.Namespace, tap: Node, watch: ControllerWatch,
+               spin: Callable[[Callable[[], bool], float], bool]) -> ControllerStatus:
+    """The controller's status once it is fit to be measured: active and not tripped
+    (a latched trip cleared through its ~/reset with ``--reset``).
+
+    Raises:
+        LoadingTestError: no /diagnostics from the controller, not active, tripped (and
+            no --reset, or the reset was refused).
+    """
+    node = args.controller_node
+    if not spin(lambda: watch.latest is not None, args.wait):
+        raise LoadingTestError(f'no /diagnostics from {node!r} within {args.wait:g} s: '
+                               'cannot tell whether it is active and untripped')
+    status = watch.latest
+    if status.state != 'active':
+        raise LoadingTestError(f'refused: controller {node!r} is {status.state}, not active '
+                               f'(ros2 lifecycle set {node} activate)')
+    if not status.tripped:
+        return status
+    cause = f'controller {node!r} is tripped by {status.trip_cause}: {status.trip_detail}'
+    if not args.reset:
+        raise LoadingTestError(f'refused: {cause}; pass --reset to clear it through '
+                               f'{node}/reset, or find the cause first (README, "When the '
+                               'controller trips")')
+    client = tap.create_client(Trigger, f'{node}/reset')
+    if not client.wait_for_service(timeout_sec=args.wait):
+        raise LoadingTestError(f'{cause}; its reset service {node}/reset does not answer')
+    answer = client.call_async(Trigger.Request())
+    if not spin(answer.done, args.wait) or answer.result() is None:
+        raise LoadingTestError(f'{cause}; {node}/reset did not answer within {args.wait:g} s')
+    if not answer.result().success:
+        raise LoadingTestError(f'{cause}; --reset: {answer.result().message}')
+    print(f'loading_test: {node}/reset: {answer.result().message}', flush=True)
+    after = status.stamp_ns
+    if not spin(lambda: watch.latest.stamp_ns > after and not watch.latest.tripped,
+                args.wait):
+        raise LoadingTestError(f'{cause}; after --reset /diagnostics still reports: '
+                               f'{watch.latest.message}')
+    return watch.latest
+
+
+def _verdict(before: ControllerStatus, seen: Sequence[ControllerStatus],
+             final: ControllerStatus | None) -> list[str]:
+    """Why the result of a test is INVALID (empty: valid), from the controller's status
+    before it, every status during it and the first one after its end."""
+    reasons = []
+    for st in seen:
+        problem = st.problem()
+        if problem is not None:
+            reasons.append(f'{problem} (diagnostics at {st.stamp_ns * 1e-9:.3f} s)')
+            break
+    if final is None:
+        reasons.append('no /diagnostics from the controller after the test: cannot tell '
+                       'whether it tripped')
+    elif final.trips > before.trips:
+        reasons.append(f'the controller tripped {final.trips - before.trips} time(s) during '
+                       'the test')
+    return reasons
 
 
 def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
@@ -355,6 +489,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
     executor = EventsExecutor(context=context)
     sim_time = [Parameter('use_sim_time', value=True)] if lockstep else []
     tap = BagTap(context=context, parameter_overrides=sim_time)
+    watch = ControllerWatch(tap, args.controller_node)
     executor.add_node(tap)
     driver: ScenarioDriver | None = None
     try:
@@ -367,12 +502,14 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             if stop.signum is None:
                 raise LoadingTestError(f'no publisher on {tap.names[ELS_JOINT_STATES]} within '
                                        f'{args.wait:g} s: is the simulator or the rig running?')
+        before = _preflight(args, tap, watch, spin)
         rate = float(parameters.get('rate_hz', 2000.0))
         with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
                          parameters=parameters) as rec:
             tap.attach(rec)
-            driver = ScenarioDriver(scenario, rate, context=context,
-                                    parameter_overrides=sim_time)
+            watch.watching = True
+            driver = ScenarioDriver(scenario, rate, end=EndPhase(args.end_ramp, args.end_hold),
+                                    context=context, parameter_overrides=sim_time)
             executor.add_node(driver)
             print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
                   f'{args.mode}) into {bag_path}', flush=True)
@@ -380,19 +517,45 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 if stop.signum is None:
                     raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
                                            'simulator running with lockstep: true?')
-            spin(lambda: driver.done, scenario.duration * 100.0 + args.wait)
-            # Stop publishing; the node lives on until the end, as a tick already queued
-            # in the executor may still run (and is counted and recorded).
-            for timer in driver.timers:
-                timer.cancel()
+            # The scenario, then its end phase: set-points ramped to 0 and held, then
+            # actuator/command_active false (the controller disarms its command watchdog).
+            spin(lambda: driver.finished,
+                 (scenario.duration + args.end_ramp + args.end_hold) * 100.0 + args.wait)
+            driver.stop()  # cut short by a signal: publish nothing more
+            finished_ns = driver.get_clock().now().nanoseconds
+            ticks, start_ns, end_ns = driver.ticks, driver.start_ns, driver.end_ns
+            # Gone, the driver no longer holds a lockstep simulator back waiting for its
+            # commands; actuator/command_active false is delivered first.
+            driver.wait_for_ended(1.0)
+            executor.remove_node(driver)
+            driver.destroy_node()
+            driver = None
+            # The first /diagnostics from after the end phase: did the controller trip?
+            if stop.signum is None:
+                spin(lambda: watch.latest is not None and watch.latest.stamp_ns >= finished_ns,
+                     args.wait)
+            final = watch.latest if watch.latest.stamp_ns >= finished_ns else None
+            watch.watching = False
             spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
             tap.detach()
-            ticks = driver.ticks
+            reasons = _verdict(before, watch.seen, final)
+            if start_ns is not None:
+                rec.annotate('test_window', {
+                    'start_ns': start_ns, 'end_ns': end_ns,
+                    'clock': 'sim' if lockstep else 'wall',
+                    'description': 'node-clock time (ns, the els/joint_states header-stamp '
+                                   'base) of the first set-point and of the scenario end; '
+                                   'metrics end at end_ns'})
+            rec.annotate('validity', {'valid': not reasons, 'reasons': reasons})
         if stop.signum is not None:
             print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
                   f'closed with {rec.message_count} messages', file=sys.stderr)
             return 128 + stop.signum
-        _print_metrics(analyze_bag(bag_path), rec, ticks)
+        _print_metrics(analyze_bag(bag_path), rec, ticks, reasons)
+        if reasons:
+            print(f'loading_test: INVALID result, do not use it: {"; ".join(reasons)}',
+                  file=sys.stderr)
+            return EXIT_INVALID
         return 0
     finally:
         if driver is not None:
@@ -402,8 +565,10 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The ``loading_test`` command. Exit status: 0 done, 1 the test failed (no
-    controller, no sensors, no /clock, a bag or metric error), 2 bad arguments,
+    """The ``loading_test`` command. Exit status: 0 done, 1 the test failed or was
+    refused (no controller, controller inactive or tripped, no sensors, no /clock, a
+    bag or metric error), 2 bad arguments, 3 (EXIT_INVALID) the test ran but the
+    controller tripped or was inactive during it (the bag is marked invalid),
     128 + N stopped by signal N (SIGINT, SIGTERM)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(remove_ros_args(['loading_test', *argv])[1:])
@@ -411,6 +576,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'loading_test: error: --wait must be a finite number > 0 s, got {args.wait!r}',
               file=sys.stderr)
         return 2
+    for name in ('end_ramp', 'end_hold'):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and 0.0 <= value <= 60.0):
+            print(f'loading_test: error: --{name.replace("_", "-")} must be in [0, 60] s, '
+                  f'got {value!r}', file=sys.stderr)
+            return 2
     try:
         scenario = _scenario(args)
     except ScenarioError as exc:

@@ -176,8 +176,10 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
                 open_loop: str | os.PathLike[str] | None = None) -> BagAnalysis:
     """Analyse one loading-test bag (and optionally its open-loop reference run).
 
-    ``period`` (s, the t_p of eF) and ``frequency`` (Hz) default to the bag's stored
-    scenario; without one, ``period`` is required and the frequency is 1/period. The
+    A bag that stores its ``test_window`` (loading_test does) is analysed over the
+    test proper: samples stamped from its start to its end, so the last two periods of
+    eF end where the scenario ends. ``period`` (s, the t_p of eF) and ``frequency``
+    (Hz) default to the bag's stored scenario; without one, ``period`` is required and the frequency is 1/period. The
     open-loop bag is analysed with the same period and frequency; the extra torque
     removed is 100·(1 − eF/eF_open_loop) %.
 
@@ -202,6 +204,15 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
     torque = js.fields['effort']
     xd = _hold(ref, js.receive_ns, ref.fields['data'])
     keep = np.isfinite(xd) & np.isfinite(torque)
+    window = bag.metadata.get('test_window')
+    if window is not None and time_base == 'header stamps':
+        # The test proper (loading_test stores it): from its first set-point to the end
+        # of its scenario, not the ramp-down and pause recorded after it.
+        in_test = (sample_ns >= int(window['start_ns'])) & (sample_ns <= int(window['end_ns']))
+        keep &= in_test
+    elif window is not None and time_base != 'header stamps':
+        warnings.append('the stored test window is on header stamps, which are unusable: '
+                        'metrics over the whole recording')
     if not np.any(np.isfinite(torque)):
         raise ReportError(f'{bag.path}: els/joint_states carries no effort (torque Tl)')
     if not np.all(keep):

@@ -11,6 +11,7 @@ from typing import Any, Mapping
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from .parameters import ParamSpec, Value
 
@@ -41,12 +42,43 @@ def ros_value(spec: ParamSpec, value: Value) -> Any:
     return list(value) if spec.kind is tuple else value
 
 
+def integers_as_doubles(node: Node, params: list[Parameter]) -> list[Parameter]:
+    """``params`` with a whole number given for a declared double (or double array)
+    turned into that double: ``ros2 param set /n k1 -1`` sends an INTEGER, which rclpy
+    would refuse as the wrong type before the range check. For a pre-set callback."""
+    out = []
+    for p in params:
+        declared = node._descriptors.get(p.name)  # noqa: SLF001 - rclpy keeps no public map
+        want = declared.type if declared is not None else None
+        if want == ParameterType.PARAMETER_DOUBLE and p.type_ == Parameter.Type.INTEGER:
+            p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+        elif (want == ParameterType.PARAMETER_DOUBLE_ARRAY
+              and p.type_ == Parameter.Type.INTEGER_ARRAY):
+            p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+        out.append(p)
+    return out
+
+
+def _override_as_double(node: Node, name: str, spec: ParamSpec) -> None:
+    """A startup override (``-p k1:=1``, a params file's ``1``) that is a whole number
+    for a double parameter becomes that double before it is declared."""
+    overrides = node._parameter_overrides  # noqa: SLF001 - no public access in rclpy
+    given = overrides.get(name)
+    if given is None:
+        return
+    if spec.kind is float and given.type_ == Parameter.Type.INTEGER:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(given.value))
+    elif spec.kind is tuple and given.type_ == Parameter.Type.INTEGER_ARRAY:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY,
+                                    [float(v) for v in given.value])
+
+
 def declare_table(node: Node, table: Mapping[str, ParamSpec],
                   defaults: Mapping[str, Value] | None = None) -> dict[str, Value]:
     """Declare every table entry on ``node`` and return the resulting values, checked.
 
     ``defaults`` replaces table defaults (e.g. a preset's gains); ``--ros-args``
-    overrides still win.
+    overrides still win, a whole number accepted for a double.
 
     Raises:
         rclpy.exceptions.ParameterException: an override of the wrong type or out of
@@ -56,6 +88,7 @@ def declare_table(node: Node, table: Mapping[str, ParamSpec],
     values: dict[str, Value] = {}
     for name, spec in table.items():
         default = spec.default if defaults is None else defaults.get(name, spec.default)
+        _override_as_double(node, name, spec)
         param = node.declare_parameter(name, ros_value(spec, default), descriptor(spec))
         values[name] = spec.check(param.value)
     return values

@@ -7,32 +7,63 @@ controller and the plant use them at the next tick, whatever order the nodes'
 callbacks for one clock step run in, which is what makes a lockstep run
 deterministic. The controller therefore uses xd(s) and θd(s) at tick s (xd = θd = 0
 before the first set-point), and the plant holds θd(s + T) over [s, s + T].
+
+With an :class:`EndPhase` the test ends orderly: past the scenario's duration the
+set-points ramp linearly from their last values to 0 over ``ramp`` s, are held at 0
+for ``hold`` s, and then the driver publishes ``false`` on actuator/command_active
+(latched; ``true`` went out before the first set-point) and stops publishing, so
+the controller disarms its command watchdog instead of tripping on the pause.
+Without one (the lockstep graph) it keeps publishing the signals' values.
 """
 from __future__ import annotations
 
-from rclpy.node import Node
-from std_msgs.msg import Float64
+from dataclasses import dataclass
 
-from .interface import ACTUATOR_COMMAND, PUBLISHER_QOS, TORQUE_REFERENCE
+from rclpy.duration import Duration
+from rclpy.node import Node
+from std_msgs.msg import Bool, Float64
+
+from .interface import (ACTUATOR_COMMAND, COMMAND_ACTIVE, LATCHED_QOS, PUBLISHER_QOS,
+                        TORQUE_REFERENCE)
 from .scenarios import Scenario
+
+
+@dataclass(frozen=True)
+class EndPhase:
+    """How a test ends: ramp to 0 over ``ramp`` s, hold 0 for ``hold`` s (both ≥ 0)."""
+
+    ramp: float = 0.2
+    hold: float = 0.2
+
+    def __post_init__(self) -> None:
+        if not (self.ramp >= 0.0 and self.hold >= 0.0):
+            raise ValueError(f'end phase ramp and hold must be >= 0 s, got {self.ramp!r}, '
+                             f'{self.hold!r}')
 
 
 class ScenarioDriver(Node):
     """Publishes one scenario's set-points; ``done`` once scenario time reaches its
-    duration (it keeps publishing the signals' values after that)."""
+    duration; with ``end`` (an :class:`EndPhase`), ``finished`` once the end phase is
+    over and actuator/command_active is false."""
 
     def __init__(self, scenario: Scenario, rate_hz: float = 2000.0, lead: float | None = None,
-                 **kwargs) -> None:
+                 end: EndPhase | None = None, **kwargs) -> None:
         super().__init__('scenario_driver', **kwargs)
         self.scenario = scenario
         self.period = 1.0 / rate_hz
         self.lead = self.period if lead is None else lead
+        self.end = end
         self.start_ns: int | None = None
         self.ticks = 0
+        self.finished = False
         self._cmd_pub = self.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
         self._ref_pub = self.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
+        self._active_pub = None
+        if end is not None:
+            self._active_pub = self.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
+            self._active_pub.publish(Bool(data=True))
         self._cmd, self._ref = Float64(), Float64()
-        self.create_timer(self.period, self._tick)
+        self._timer = self.create_timer(self.period, self._tick)
 
     @property
     def scenario_time(self) -> float:
@@ -45,13 +76,44 @@ class ScenarioDriver(Node):
     def done(self) -> bool:
         return self.scenario_time >= self.scenario.duration
 
+    @property
+    def end_ns(self) -> int | None:
+        """Node-clock time (ns) at which the scenario proper ends, the end of the
+        metrics window; None before the first tick."""
+        if self.start_ns is None:
+            return None
+        return self.start_ns + int(round(self.scenario.duration * 1e9))
+
+    def wait_for_ended(self, timeout: float) -> bool:
+        """Whether every subscriber acknowledged actuator/command_active (false, once
+        ``finished``) within ``timeout`` s; True without an end phase."""
+        if self._active_pub is None:
+            return True
+        return self._active_pub.wait_for_all_acked(Duration(seconds=timeout))
+
+    def stop(self) -> None:
+        """Stop publishing set-points (actuator/command_active is left as it is)."""
+        self._timer.cancel()
+
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self.start_ns is None:
             self.start_ns = now
         s = (now - self.start_ns) * 1e-9 + self.lead
-        self._cmd.data = float(self.scenario.theta_d(s))
-        self._ref.data = float(self.scenario.xd(s))
+        sc, end = self.scenario, self.end
+        if end is None or s <= sc.duration:
+            theta_d, xd = float(sc.theta_d(s)), float(sc.xd(s))
+        else:
+            past = s - sc.duration
+            if past > end.ramp + end.hold:
+                self._timer.cancel()
+                self._active_pub.publish(Bool(data=False))
+                self.finished = True
+                return
+            scale = max(0.0, 1.0 - past / end.ramp) if end.ramp > 0.0 else 0.0
+            theta_d = scale * float(sc.theta_d(sc.duration))
+            xd = scale * float(sc.xd(sc.duration))
+        self._cmd.data, self._ref.data = theta_d, xd
         self._cmd_pub.publish(self._cmd)
         self._ref_pub.publish(self._ref)
         self.ticks += 1
