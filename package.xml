@@ -11,7 +11,10 @@
   <maintainer email="ptss-aftc@example.org">ptss_aftc developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every import of the package has its key here (test_packaging checks it). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
@@ -21,9 +24,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosbags is not in rosdep: install it with pip (see README). -->
+  <!-- rosbags (bags) is not in rosdep: install it with pip (README, "In the lab"). -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- mcap and mcap-ros2-support (the tests' second bag reader) are not in rosdep: pip. -->
 
   <export>
     <build_type>ament_python</build_type>

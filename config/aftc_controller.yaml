@@ -1,4 +1,4 @@
-aftc_controller:
+/**/aftc_controller:
   ros__parameters:
     controller: aftc
     rate_hz: 2000.0

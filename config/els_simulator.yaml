@@ -1,4 +1,4 @@
-els_simulator:
+/**/els_simulator:
   ros__parameters:
     rate_hz: 2000.0
     lockstep: false

@@ -417,7 +417,8 @@ class ControllerNode(LifecycleNode):
             xd = cfg.reference_gradient * theta_d
         elif (self._reference_ns is not None
               and (now_ns - self._reference_ns) * 1e-9 > cfg.reference_timeout):
-            self.reference_stale_ticks += 1
+            if self._command_armed:  # after an orderly end xd = 0 is the plan, not a fault
+                self.reference_stale_ticks += 1
             xd = 0.0
         else:
             xd = self._xd

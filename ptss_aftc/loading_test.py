@@ -481,6 +481,28 @@ def _verdict(before: ControllerStatus, seen: Sequence[ControllerStatus],
     return reasons
 
 
+RATE_WARN = 0.9
+"""A test whose set-points or samples came at less than this fraction of rate_hz is
+reported with a warning (a starved real-time loop: the result is degraded)."""
+
+
+def _rate_warnings(scenario: Scenario, rate: float, ticks: int, samples: int,
+                   span_ns: int, end_phase: float) -> list[str]:
+    """Warnings when the driver's set-points or the recorded samples fell short of
+    ``rate`` (Hz) over the test."""
+    out = []
+    expected = (scenario.duration + end_phase) * rate
+    if ticks < RATE_WARN * expected:
+        out.append(f'{ticks} set-points published of {expected:.0f} at rate_hz {rate:g} '
+                   f'({100.0 * ticks / expected:.0f} %): the driver was starved, the '
+                   'result is degraded')
+    if span_ns > 0 and samples < RATE_WARN * expected:
+        out.append(f'{samples} els/joint_states samples recorded of about {expected:.0f} '
+                   f'({100.0 * samples / expected:.0f} %): the loop was starved, the result '
+                   'is degraded')
+    return out
+
+
 def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
          stop: _Stop) -> int:
     lockstep = args.mode == 'lockstep'
@@ -546,12 +568,18 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                     'description': 'node-clock time (ns, the els/joint_states header-stamp '
                                    'base) of the first set-point and of the scenario end; '
                                    'metrics end at end_ns'})
-            rec.annotate('validity', {'valid': not reasons, 'reasons': reasons})
+            warnings = _rate_warnings(scenario, rate, ticks, tap.counts[ELS_JOINT_STATES],
+                                      end_ns - start_ns if start_ns is not None else 0,
+                                      args.end_ramp + args.end_hold)
+            rec.annotate('validity', {'valid': not reasons, 'reasons': reasons,
+                                      'warnings': warnings})
         if stop.signum is not None:
             print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
                   f'closed with {rec.message_count} messages', file=sys.stderr)
             return 128 + stop.signum
         _print_metrics(analyze_bag(bag_path), rec, ticks, reasons)
+        for w in warnings:
+            print(f'loading_test: warning: {w}', file=sys.stderr)
         if reasons:
             print(f'loading_test: INVALID result, do not use it: {"; ".join(reasons)}',
                   file=sys.stderr)

@@ -247,6 +247,18 @@ def _final_window(a: BagAnalysis) -> np.ndarray:
     return a.t >= a.t[-1] - 2.0 * a.period - 1e-9
 
 
+def require_matplotlib() -> None:
+    """Raises ReportError, saying how to install it, when matplotlib cannot be imported."""
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+    except ImportError as exc:
+        raise ReportError(f'the plots need matplotlib, which cannot be imported ({exc}): '
+                          'install it (sudo apt install python3-matplotlib, or rosdep '
+                          'install --from-paths src --ignore-src, or pip install '
+                          'matplotlib)') from None
+
+
 def _figure(rows: int):
     # Imported here: matplotlib is slow to import and only the plots need it. An Agg
     # canvas on a bare Figure leaves pyplot's global backend alone.
@@ -405,6 +417,9 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
     scenario = a.metadata.get('scenario') or {}
     lines = [
         f'# Loading test report: {a.path.name}', '',
+        *([f'**INVALID: {"; ".join(invalid_reasons(a))}.** The numbers below were recorded '
+           'while the controller was not in control; do not use them.', '']
+          if invalid_reasons(a) else []),
         '| item | value |', '|---|---|',
         f'| bag | `{a.path}` |',
         f'| scenario | {scenario.get("name", "not stored")}'
@@ -455,6 +470,7 @@ def write_report(analysis: BagAnalysis, out_dir: str | os.PathLike[str], *,
     out = Path(out_dir)
     if out.exists() and not force:
         raise ReportError(f'{out} exists already; use --force to overwrite')
+    require_matplotlib()  # before the directory: a failed report leaves nothing behind
     try:
         out.mkdir(parents=True, exist_ok=force)
     except OSError as exc:
@@ -480,7 +496,19 @@ def _parser() -> argparse.ArgumentParser:
                    'the response; default: from the bag\'s scenario, else 1/period')
     p.add_argument('--force', action='store_true', help='write into an existing output '
                    'directory')
+    p.add_argument('--allow-invalid', action='store_true', help='report a bag that '
+                   'loading_test marked INVALID (the controller tripped or was inactive '
+                   'during the test); the report then says so')
     return p
+
+
+def invalid_reasons(analysis: BagAnalysis) -> list[str]:
+    """Why loading_test marked the bag INVALID (its metadata ``validity``); empty if it
+    did not (or the bag was recorded by something else)."""
+    validity = analysis.metadata.get('validity') or {}
+    if validity.get('valid', True):
+        return []
+    return [str(r) for r in validity.get('reasons', [])] or ['marked invalid']
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -492,12 +520,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ReportError(f'{out} exists already; use --force to overwrite')
         analysis = analyze_bag(args.bag, period=args.period, frequency=args.frequency,
                                open_loop=args.open_loop)
+        invalid = invalid_reasons(analysis)
+        if invalid and not args.allow_invalid:
+            raise ReportError(f'{args.bag} is marked INVALID by loading_test: '
+                              f'{"; ".join(invalid)}; no numbers without --allow-invalid')
         md = write_report(analysis, out, force=args.force)
     except (BagError, ReportError, MetricsError, OSError) as exc:
         print(f'bag_report: error: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     for w in analysis.warnings:
         print(f'bag_report: warning: {w}', file=sys.stderr)
+    if invalid:
+        print(f'bag_report: warning: INVALID bag, reported on request: {"; ".join(invalid)}',
+              file=sys.stderr)
     print(md)
     return 0
 

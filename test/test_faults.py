@@ -35,12 +35,13 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
+from std_msgs.msg import Bool, Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from ptss_aftc.controller_node import ControllerNode  # noqa: E402
 from ptss_aftc.graph import LockstepGraph  # noqa: E402
-from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, CLOCK_QOS, ELS_JOINT_STATES,  # noqa: E402
+from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, CLOCK_QOS, COMMAND_ACTIVE,  # noqa: E402
+                                 ELS_JOINT_STATES, LATCHED_QOS,
                                  MOTOR_VOLTAGE, PUBLISHER_QOS, TORQUE_REFERENCE)
 from ptss_aftc.controllers import INTERNAL_LABELS, make_controller  # noqa: E402
 from ptss_aftc.scenarios import get_scenario  # noqa: E402
@@ -676,3 +677,173 @@ def test_simulator_takes_nan_and_absent_voltage_as_0_V():
         assert all(math.isfinite(v) for v in (m.torque, m.theta_m, m.omega_m))
     finally:
         _close(ctx, executor)
+
+
+# --- issue 13: an orderly end of a test, loop parameters, shutdown ---------------------
+
+def test_orderly_end_disarms_the_command_watchdog_and_a_silent_source_mid_test_trips():
+    r = Rig({'command_timeout': 0.01})
+    try:
+        active = r.node.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
+        assert r.spin_until(lambda: active.get_subscription_count() >= 1, 5.0)
+        active.publish(Bool(data=True))
+        for _ in range(10):
+            r.step(10.0, command=0.0, reference=10.0)
+        # The test ends orderly: set-points at 0, then actuator/command_active false.
+        r.step(10.0, command=0.0, reference=0.0)
+        active.publish(Bool(data=False))
+        assert r.spin_until(lambda: not r.ctl._command_armed, 5.0)
+        # The pause after it, 10 times command_timeout: no trip, the loop keeps control.
+        for _ in range(200):
+            assert _ok(r.step(10.0))
+        assert r.ctl.trip is None and r.ctl.reference_stale_ticks == 0
+        # The next test starts without a reset; a command source silent during it trips.
+        active.publish(Bool(data=True))
+        assert r.spin_until(lambda: r.ctl._command_armed, 5.0)
+        for _ in range(5):
+            r.step(10.0, command=0.0, reference=10.0)
+        assert r.ctl.trip is None
+        steps = 0
+        while r.ctl.trip is None and steps < 40:
+            r.step(10.0, reference=10.0)
+            steps += 1
+        assert r.ctl.trip[0] == 'command_timeout' and r.volts[-1] == 0.0
+        assert 0.01 / T <= steps <= 0.01 / T + 2
+    finally:
+        r.close()
+
+
+def test_a_command_long_after_an_orderly_end_rearms_the_watchdog():
+    """A source that does not speak actuator/command_active, after one that did."""
+    r = Rig({'command_timeout': 0.01})
+    try:
+        active = r.node.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
+        assert r.spin_until(lambda: active.get_subscription_count() >= 1, 5.0)
+        r.step(10.0, command=0.0)
+        active.publish(Bool(data=False))
+        assert r.spin_until(lambda: not r.ctl._command_armed, 5.0)
+        for _ in range(40):
+            r.step(10.0)
+        r.step(10.0, command=0.01)  # 20 ms after the end > command_timeout: armed again
+        assert r.ctl._command_armed
+        for _ in range(40):
+            r.step(10.0)
+        assert r.ctl.trip is not None and r.ctl.trip[0] == 'command_timeout'
+    finally:
+        r.close()
+
+
+def _set(rig: Rig, params: list[Parameter]):
+    client = AsyncParameterClient(rig.node, f'{rig.namespace}/aftc_controller')
+    assert client.wait_for_services(5.0)
+    future = client.set_parameters(params)
+    assert rig.spin_until(future.done, 5.0)
+    return future.result().results
+
+
+def test_use_sim_time_and_rate_hz_are_refused_while_active_with_the_reason(rig):
+    rig.step(10.0, reference=20.0)
+    (res,) = _set(rig, [Parameter('use_sim_time', value=False)])
+    assert not res.successful and 'use_sim_time' in res.reason
+    assert 'while the controller is active' in res.reason and 'deactivate' in res.reason
+    assert rig.ctl.get_parameter('use_sim_time').value is True
+    assert rig.ctl.get_clock().ros_time_is_active  # still on the rig's /clock
+    assert _ok(rig.step(10.0, reference=20.0)) and rig.volts[-1] != 0.0
+    (res,) = _set(rig, [Parameter('rate_hz', value=1000.0)])
+    assert not res.successful and 'rate_hz' in res.reason
+    # Inactive, the clock may change: the loop is stopped anyway.
+    assert rig.transition(Transition.TRANSITION_DEACTIVATE)
+    (res,) = _set(rig, [Parameter('use_sim_time', value=True)])
+    assert res.successful, res.reason
+
+
+def test_use_sim_time_refused_on_an_active_real_time_controller_which_keeps_ticking():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    executor = EventsExecutor(context=ctx)
+    try:
+        ctl = ControllerNode(context=ctx, namespace='/rt_sim_time')
+        probe = Node('probe', context=ctx, namespace='/rt_sim_time')
+        for n in (ctl, probe):
+            executor.add_node(n)
+        client = AsyncParameterClient(probe, '/rt_sim_time/aftc_controller')
+        assert client.wait_for_services(5.0)
+        future = client.set_parameters([Parameter('use_sim_time', value=True)])
+        deadline = time.monotonic() + 5.0
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        (res,) = future.result().results
+        assert not res.successful and 'use_sim_time' in res.reason
+        ticks = ctl.ticks
+        deadline = time.monotonic() + 5.0
+        while ctl.ticks < ticks + 50 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        assert ctl.ticks >= ticks + 50  # on the wall clock, as before
+    finally:
+        _close(ctx, executor)
+
+
+@pytest.mark.parametrize('name, value, stored', [
+    ('pid.ki', 10, 10.0), ('aftc.k1', 0, 0.0), ('voltage_limit', 5, 5.0),
+    ('actuator_model.num', [7328], [7328.0])])
+def test_a_whole_number_is_accepted_for_a_double_parameter(rig, name, value, stored):
+    (res,) = _set(rig, [Parameter(name, value=value)])
+    assert res.successful, res.reason
+    got = rig.ctl.get_parameter(name)
+    assert got.type_ in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY)
+    assert list(got.value) == stored if isinstance(stored, list) else got.value == stored
+
+
+def test_a_whole_number_out_of_range_gets_the_range_message_not_a_type_error(rig):
+    (res,) = _set(rig, [Parameter('aftc.k1', value=-1)])
+    assert not res.successful
+    assert 'Wrong parameter type' not in res.reason and 'aftc.k1' in res.reason
+    assert 'range' in res.reason, res.reason
+    (res,) = _set(rig, [Parameter('rate_hz', value=2000)])  # read-only stays read-only
+    assert not res.successful and 'read-only' in res.reason
+
+
+def test_lifecycle_shutdown_sends_0_V_and_the_process_exits():
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args',
+         '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    executor = EventsExecutor(context=ctx)
+    try:
+        node = Node('shutdown_probe', context=ctx)
+        volts: list[float] = []
+        node.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
+                                 PUBLISHER_QOS)
+        joint = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
+        reference = node.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
+        change = node.create_client(ChangeState, 'aftc_controller/change_state')
+
+        def feed():  # Tl = 0 against xd = 50 N·m: the controller drives a voltage
+            joint.publish(_sample(node.get_clock().now().nanoseconds, 0.0))
+            reference.publish(Float64(data=50.0))
+
+        node.create_timer(0.002, feed)
+        executor.add_node(node)
+
+        def spin_until(done, timeout):
+            deadline = time.monotonic() + timeout
+            while not done() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.01)
+            return done()
+
+        assert spin_until(lambda: volts and volts[-1] != 0.0, 30.0), proc.poll()
+        future = change.call_async(ChangeState.Request(
+            transition=Transition(id=Transition.TRANSITION_ACTIVE_SHUTDOWN)))
+        assert spin_until(future.done, 10.0) and future.result().success
+        assert spin_until(lambda: proc.poll() is not None, 10.0), 'still running'
+        spin_until(lambda: False, 0.3)
+        out = proc.stdout.read()
+        assert proc.returncode == 0 and 'Traceback' not in out, out
+        assert volts[-1] == 0.0
+    finally:
+        _close(ctx, executor)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
