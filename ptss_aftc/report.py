@@ -203,21 +203,22 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
                         'using receive times')
     torque = js.fields['effort']
     xd = _hold(ref, js.receive_ns, ref.fields['data'])
-    keep = np.isfinite(xd) & np.isfinite(torque)
+    finite = np.isfinite(xd) & np.isfinite(torque)
+    in_test = np.ones_like(finite)
     window = bag.metadata.get('test_window')
     if window is not None and time_base == 'header stamps':
         # The test proper (loading_test stores it): from its first set-point to the end
         # of its scenario, not the ramp-down and pause recorded after it.
         in_test = (sample_ns >= int(window['start_ns'])) & (sample_ns <= int(window['end_ns']))
-        keep &= in_test
-    elif window is not None and time_base != 'header stamps':
+    elif window is not None:
         warnings.append('the stored test window is on header stamps, which are unusable: '
                         'metrics over the whole recording')
+    keep = finite & in_test
     if not np.any(np.isfinite(torque)):
         raise ReportError(f'{bag.path}: els/joint_states carries no effort (torque Tl)')
-    if not np.all(keep):
-        warnings.append(f'{int(np.sum(~keep))} of {keep.size} samples dropped (no torque '
-                        'reference yet, or no effort)')
+    if not np.all(finite[in_test]):
+        warnings.append(f'{int(np.sum(in_test & ~finite))} of {int(np.sum(in_test))} samples '
+                        'dropped (no torque reference yet, or no effort)')
     recv = js.receive_ns[keep]
     t = (sample_ns[keep] - sample_ns[keep][0]) * 1e-9
     xd, torque = xd[keep], torque[keep]

@@ -182,3 +182,179 @@ def test_missing_controller_is_a_one_line_error_and_exit_1(tmp_path):
     assert proc.returncode == 1 and "controller node 'nobody' not found" in err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / 'b').exists()
+
+
+# --- issue 13: loading tests that cannot lie ----------------------------------------------
+
+OPEN_LOOP_EF = 12.433  # N·m, Table 2's open-loop eF reproduced by the simulator (README)
+
+
+def _status(domain: str, timeout: float = 20.0):
+    """The newest aftc_controller /diagnostics status (values as a dict), via rclpy."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(domain))
+    try:
+        node = rclpy.create_node('status_probe', context=ctx)
+        got = []
+        node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: got.extend(
+            {kv.key: kv.value for kv in s.values} for s in m.status
+            if s.name == 'aftc_controller: torque loop'), 10)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(node)
+        deadline = time.monotonic() + timeout
+        while not got and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        executor.remove_node(node)
+        node.destroy_node()
+        return got[-1] if got else None
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def _inject_torque(domain: str, torque: float = 299.0) -> None:
+    """One els/joint_states sample of ``torque`` stamped now, as a faulty sensor would."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from sensor_msgs.msg import JointState
+    from ptss_aftc.interface import ELS_JOINT_STATES, PUBLISHER_QOS
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(domain))
+    try:
+        node = rclpy.create_node('fault_injector', context=ctx)
+        pub = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for _ in range(20):  # the simulator's samples interleave: send a few
+            msg = JointState(name=['load_motor'], position=[0.0], velocity=[0.0],
+                             effort=[torque])
+            msg.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(msg)
+            executor.spin_once(timeout_sec=0.002)
+        pub.wait_for_all_acked()
+        executor.remove_node(node)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_two_lockstep_tests_in_a_row_both_measure_the_closed_loop_without_a_trip(tmp_path):
+    domain = str(next_domain())
+    procs = _start_loop(domain, lockstep=True)
+    try:
+        results = []
+        for i in range(2):
+            bag_path = tmp_path / f'run{i}'
+            proc = _loading_test(domain, 'extra_torque', '--duration', '1.0', '--bag',
+                                 str(bag_path), '--mode', 'lockstep', '--wait', '30')
+            out, err = proc.communicate(timeout=120.0)
+            assert proc.returncode == 0, err
+            assert 'INVALID' not in out + err
+            (line,) = [x for x in out.splitlines() if 'eF =' in x]
+            results.append((float(line.split('eF = ')[1].split()[0]), read_bag(bag_path)))
+        status = _status(domain)  # after the second test's end, and its pause
+    finally:
+        stop(procs)
+    for ef, bag in results:
+        # Closed loop: well below the open loop's extra torque (which run 2 used to be).
+        assert ef < 0.5 * OPEN_LOOP_EF, ef
+        assert bag.metadata['validity'] == {'valid': True, 'reasons': [],
+                                            'warnings': bag.metadata['validity']['warnings']}
+    assert status is not None and status['trip_cause'] == 'none', status
+    assert status['command_watchdog'].startswith('disarmed')
+
+
+def test_metrics_window_ends_at_the_scenario_end_not_at_the_end_of_the_recording(tmp_path):
+    from ptss_aftc.report import analyze_bag
+    domain = str(next_domain())
+    procs = _start_loop(domain, lockstep=True)
+    try:
+        bag_path = tmp_path / 'w'
+        proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
+                             '--mode', 'lockstep', '--wait', '30', '--end-hold', '0.3')
+        _, err = proc.communicate(timeout=120.0)
+    finally:
+        stop(procs)
+    assert proc.returncode == 0, err
+    bag = read_bag(bag_path)
+    window = bag.metadata['test_window']
+    assert window['clock'] == 'sim'
+    assert window['end_ns'] - window['start_ns'] == 500_000_000  # the scenario's duration
+    stamps = bag.topic('els/joint_states').stamp_ns
+    # The recording goes on through the end phase (ramp 0.2 s + hold 0.3 s)...
+    assert (stamps[-1] - window['end_ns']) * 1e-9 >= 0.4
+    # ...but the analysis stops at the scenario end: its last sample is the one at end_ns.
+    a = analyze_bag(bag_path)
+    kept = stamps[(stamps >= window['start_ns']) & (stamps <= window['end_ns'])]
+    # (the first sample or two of the window come before the first set-point arrives)
+    assert kept.size - 3 <= a.t.size <= kept.size
+    assert 0.5 - 2 * 0.0005 <= a.t[-1] <= 0.5
+    assert (window['end_ns'] - kept[-1]) < 500_000  # within one period of the end
+    assert not any('samples dropped' in w for w in a.warnings) or a.t.size < kept.size
+
+
+@pytest.fixture(scope='module')
+def no_rt_loop():
+    """Controller (no-real-time profile) and simulator in real time, own domain."""
+    domain = str(next_domain())
+    cmds = [[sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
+             str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')],
+            [sys.executable, '-m', 'ptss_sim.simulator_node']]
+    procs = [subprocess.Popen(c, env=clean_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for c in cmds]
+    yield domain
+    stop(procs)
+
+
+def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_rt_loop,
+                                                                              tmp_path):
+    assert _status(no_rt_loop) is not None
+    _inject_torque(no_rt_loop)
+    deadline = time.monotonic() + 20.0
+    status = _status(no_rt_loop)
+    while status['trip_cause'] == 'none' and time.monotonic() < deadline:
+        status = _status(no_rt_loop)
+    assert status['trip_cause'] == 'torque_limit', status
+    proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '0.5', '--bag',
+                         str(tmp_path / 'refused'), '--wait', '30')
+    out, err = proc.communicate(timeout=60.0)
+    assert proc.returncode == 1, out + err
+    assert 'refused' in err and 'torque_limit' in err and '--reset' in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'refused').exists()
+    proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '1.0', '--bag',
+                         str(tmp_path / 'reset'), '--wait', '30', '--reset')
+    out, err = proc.communicate(timeout=60.0)
+    assert 'reset; was tripped by torque_limit' in out, out + err
+    # The test ran; on this shared machine a real-time stall may still trip it (3).
+    assert proc.returncode in (0, 3), err
+    assert read_bag(tmp_path / 'reset').metadata['validity']['valid'] == (proc.returncode == 0)
+
+
+def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_rt_loop,
+                                                                              tmp_path):
+    from ptss_aftc.report import main as bag_report
+    bag_path = tmp_path / 'tripped'
+    proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '3.0', '--bag',
+                         str(bag_path), '--wait', '30', '--reset')
+    _wait_recording(proc)
+    time.sleep(0.5)
+    _inject_torque(no_rt_loop)
+    out, err = proc.communicate(timeout=60.0)
+    assert proc.returncode == 3, out + err
+    assert 'INVALID' in out and 'INVALID result, do not use it' in err
+    assert 'tripped' in err
+    validity = read_bag(bag_path).metadata['validity']
+    assert validity['valid'] is False and any('torque_limit' in r or 'tripped' in r
+                                              for r in validity['reasons'])
+    # bag_report gives no numbers for it unless asked to.
+    assert bag_report([str(bag_path), '--out', str(tmp_path / 'rep')]) == 1
+    assert not (tmp_path / 'rep').exists()
+    assert bag_report([str(bag_path), '--out', str(tmp_path / 'rep'), '--allow-invalid']) == 0
+    assert 'INVALID' in (tmp_path / 'rep' / 'report.md').read_text()
