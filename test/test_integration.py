@@ -212,6 +212,54 @@ def test_params_file_loads_at_startup_and_bad_value_is_reported(tmp_path):
             rclpy.try_shutdown(context=ctx)
 
 
+@pytest.mark.parametrize('namespace', ['/', '/rig1', '/lab/rig2'])
+def test_a_namespaced_node_takes_its_params_file_and_whole_numbers_for_doubles(tmp_path,
+                                                                              namespace):
+    from ptss_aftc.controller_node import ControllerNode
+    from rclpy.context import Context
+    from ptss_sim.simulator_node import SimulatorNode
+
+    edited = tmp_path / 'c.yaml'
+    edited.write_text((ROOT / 'config' / 'aftc_controller.yaml').read_text()
+                      .replace('k1: ', 'k1: 0.2 #', 1).replace('ki: ', 'ki: 7 #', 1))
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '-r', f'__ns:={namespace}', '--params-file',
+                                  str(edited), '--params-file',
+                                  str(ROOT / 'config' / 'els_simulator.yaml'),
+                                  '-p', 'aftc.k2:=1'])
+    try:
+        node = ControllerNode(context=ctx)
+        sim = SimulatorNode(context=ctx)
+        assert node.get_namespace() == namespace
+        assert node.config.aftc_gains.k1 == 0.2  # from the file, under the namespace
+        assert node.get_parameter('pid.ki').value == 7.0  # a whole number in the file
+        assert node.config.aftc_gains.k2 == 1.0  # and on the command line
+        assert sim.plant.p.Ks == 1964.7  # each node takes its own key only
+        node.destroy_node()
+        sim.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_the_no_real_time_profile_starts_a_controller_with_its_values():
+    from ptss_aftc.controller_node import ControllerNode
+    from ptss_aftc.parameters import preset_values
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file',
+                                  str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')])
+    try:
+        node = ControllerNode(context=ctx)
+        assert node.config.sensor_timeout == 0.05
+        assert node.get_parameter('aftc.preset').value == 'latency_tolerant'
+        assert node.get_parameter('aftc.loop_delay').value == \
+            preset_values('latency_tolerant')['aftc.loop_delay']
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     """Controller and simulator as separate processes (as the entry points run them),
     a driver and a listener here: static loading xd = 20 sin(2π t) N·m on the fixed

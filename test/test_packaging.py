@@ -86,3 +86,37 @@ def test_colcon_build_installs_an_aftc_controller_that_starts_with_the_params_fi
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+# Third-party modules imported by the package → their rosdep key (None: not in rosdep,
+# installed with pip as the README says).
+ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
+               'matplotlib': 'python3-matplotlib', 'rclpy': 'rclpy',
+               'rcl_interfaces': 'rcl_interfaces', 'builtin_interfaces': 'builtin_interfaces',
+               'std_msgs': 'std_msgs', 'sensor_msgs': 'sensor_msgs',
+               'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs',
+               'std_srvs': 'std_srvs', 'lifecycle_msgs': 'lifecycle_msgs', 'rosbags': None}
+
+
+def test_package_xml_has_a_rosdep_key_for_every_third_party_import():
+    import ast
+    import xml.etree.ElementTree as ET
+
+    imported = set()
+    for path in [*(ROOT / 'ptss_aftc').glob('*.py'), *(ROOT / 'ptss_sim').glob('*.py')]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported.update(a.name.split('.')[0] for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                imported.add(node.module.split('.')[0])
+    third_party = {m for m in imported if m not in sys.stdlib_module_names
+                   and m not in ('ptss_aftc', 'ptss_sim', '__future__')}
+    unknown = third_party - ROSDEP_KEYS.keys()
+    assert not unknown, f'add the rosdep key of {sorted(unknown)} to package.xml and here'
+    declared = {e.text for e in ET.parse(ROOT / 'package.xml').getroot().iter('exec_depend')}
+    missing = {ROSDEP_KEYS[m] for m in third_party if ROSDEP_KEYS[m]} - declared
+    assert not missing, f'package.xml lacks <exec_depend> {sorted(missing)}'
+    readme = (ROOT / 'README.md').read_text()
+    for m in third_party:
+        if ROSDEP_KEYS[m] is None:
+            assert f'pip install' in readme and m in readme, m

@@ -144,3 +144,27 @@ def test_simulator_voltage_delay_is_an_integer_in_0_to_20(value):
         checked(SIMULATOR_PARAMS, {'plant.voltage_delay': value})
     assert SIMULATOR_PARAMS['plant.voltage_delay'].read_only
     assert checked(SIMULATOR_PARAMS, {'plant.voltage_delay': 20})['plant.voltage_delay'] == 20
+
+
+def test_params_files_are_keyed_for_the_node_in_any_namespace():
+    import yaml
+    for node in ('aftc_controller', 'els_simulator'):
+        doc = yaml.safe_load((CONFIG / f'{node}.yaml').read_text())
+        assert list(doc) == [f'/**/{node}']
+    doc = yaml.safe_load((CONFIG / 'aftc_controller_no_rt.yaml').read_text())
+    assert list(doc) == ['/**/aftc_controller']
+
+
+def test_no_rt_profile_file_holds_the_table_with_the_profile_and_its_preset_gains():
+    from ptss_aftc.parameters import NO_RT_PROFILE, profile_values
+    values = flatten_ros_yaml((CONFIG / 'aftc_controller_no_rt.yaml').read_text(),
+                              'aftc_controller')
+    assert values.keys() == CONTROLLER_PARAMS.keys()
+    assert values == {k: v for k, v in profile_values(NO_RT_PROFILE).items()}
+    # The watchdog waits 50 ms: 100 periods, above the 6-50 ms stalls of a shared
+    # machine; the gains are the latency_tolerant preset's, not the default's.
+    assert values['sensor_timeout'] == 0.05 and values['aftc.preset'] == 'latency_tolerant'
+    for name, v in preset_values('latency_tolerant').items():
+        assert values[name] == v, name
+    assert values['aftc.loop_delay'] != CONTROLLER_PARAMS['aftc.loop_delay'].default
+    ControllerConfig.from_values(values)  # a valid whole set

@@ -7,6 +7,7 @@ eF is that amplitude, the final RMS is that amplitude / √2, Tl/xd = R and the 
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -419,3 +420,36 @@ def test_membership_figure_draws_the_seven_functions_of_the_fuzzy_module(tmp_pat
                 assert mu[np.argmin(np.abs(z - half))] == pytest.approx(0.5, abs=1e-3)
     png = write_membership_functions(tmp_path / 'fig3.png')
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_without_matplotlib_the_cli_says_how_to_install_it_and_leaves_no_directory(
+        good_bag, tmp_path, capsys, monkeypatch):
+    for name in ('matplotlib', 'matplotlib.figure', 'matplotlib.backends.backend_agg'):
+        monkeypatch.setitem(sys.modules, name, None)  # import raises ImportError
+    out = tmp_path / 'no_mpl'
+    assert main([str(good_bag), '--out', str(out)]) == 1
+    line = _one_error_line(capsys)
+    assert 'matplotlib' in line and 'python3-matplotlib' in line and 'pip install' in line
+    assert not out.exists()
+    monkeypatch.undo()
+    assert main([str(good_bag), '--out', str(out)]) == 0  # the next run needs no --force
+
+
+def test_a_bag_marked_invalid_gets_no_numbers_without_allow_invalid(tmp_path, capsys):
+    import json
+    import yaml
+    path = tmp_path / 'invalid'
+    write_sine_test(path, extras=False)
+    meta = path / 'metadata.yaml'
+    info = yaml.safe_load(meta.read_text())
+    info['rosbag2_bagfile_information']['custom_data']['ptss_aftc.validity'] = json.dumps(
+        {'valid': False, 'reasons': ['controller tripped by sensor_timeout: stale'],
+         'warnings': []})
+    meta.write_text(yaml.safe_dump(info))
+    assert main([str(path), '--out', str(tmp_path / 'r')]) == 1
+    line = _one_error_line(capsys)
+    assert 'INVALID' in line and 'sensor_timeout' in line and '--allow-invalid' in line
+    assert not (tmp_path / 'r').exists()
+    assert main([str(path), '--out', str(tmp_path / 'r'), '--allow-invalid']) == 0
+    assert 'INVALID' in capsys.readouterr().err
+    assert '**INVALID: controller tripped' in (tmp_path / 'r' / 'report.md').read_text()
