@@ -13,7 +13,9 @@ aftc/internal. The node never acts on input it cannot trust (README.md, "Safety 
 * trips latch the output at 0 V until ``~/reset`` (std_srvs/Trigger), which refuses
   while the cause persists and resets the controller state: no valid sample newer
   than ``sensor_timeout`` (by header stamp against the node clock), |Tl| above
-  ``torque_limit``, actuator/command older than ``command_timeout`` once received,
+  ``torque_limit``, actuator/command older than ``command_timeout`` once received
+  (not after an orderly end: ``false`` on actuator/command_active disarms that
+  watchdog, ``true`` or a command more than ``command_timeout`` later arms it),
   any exception, non-finite output or non-finite internal of the core, and loss of
   control (ptss_aftc.supervisor: |u| at the voltage limit or |e1| above
   ``loss_of_control.error_limit`` for longer than its ``loss_of_control.*`` time);
@@ -24,7 +26,10 @@ Lifecycle: unconfigured → (configure: publishers, subscriptions, /diagnostics)
 inactive (publishes nothing on els/motor_voltage) → (activate: controller reset, tick
 timer) → active. Deactivate and shutdown from active publish 0 V once first.
 ``autostart`` (default true) configures and activates at start-up. ``main`` turns
-Ctrl-C and SIGTERM into the shutdown transition, so 0 V goes out before the exit.
+Ctrl-C and SIGTERM into the shutdown transition, so 0 V goes out before the exit;
+once finalized (a shutdown requested through ~/change_state too) the process exits.
+While active, parameters that would stop the loop (LOOP_PARAMS: use_sim_time) are
+refused with the reason; a whole number is taken for a double parameter.
 
 Nothing is logged from the tick: counts and trips are logged (only when they change)
 and published on /diagnostics from a 2 Hz timer of the node clock. Parameter updates
