@@ -330,12 +330,12 @@ class ControllerNode(LifecycleNode):
             self._command_armed = True
 
     def _on_command_active(self, msg: Bool) -> None:
-        """actuator/command_active: true arms the command watchdog from now (the first
-        command must follow within command_timeout), false disarms it."""
+        """actuator/command_active: true arms the command watchdog (from the first
+        command of the new test on, as for any source), false disarms it."""
         now_ns = self.get_clock().now().nanoseconds
         self._command_armed = bool(msg.data)
         if msg.data:
-            self._command_ns, self._command_ended_ns = now_ns, None
+            self._command_ns, self._command_ended_ns = None, None
         else:
             self._command_ended_ns = now_ns
 
