@@ -80,6 +80,8 @@ DRAIN_QUIET = 0.05
 EXIT_INVALID = 3
 """Exit status of a test that ran but whose result must not be used (the controller
 tripped, or was not active, during it)."""
+RESET_RETRY = 0.2
+"""Wall time (s) between two --reset requests that the controller refused."""
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
@@ -448,11 +450,19 @@ def _preflight(args: argparse.Namespace, tap: Node, watch: ControllerWatch,
     client = tap.create_client(Trigger, f'{node}/reset')
     if not client.wait_for_service(timeout_sec=args.wait):
         raise LoadingTestError(f'{cause}; its reset service {node}/reset does not answer')
-    answer = client.call_async(Trigger.Request())
-    if not spin(answer.done, args.wait) or answer.result() is None:
-        raise LoadingTestError(f'{cause}; {node}/reset did not answer within {args.wait:g} s')
-    if not answer.result().success:
-        raise LoadingTestError(f'{cause}; --reset: {answer.result().message}')
+    # A cause that persists for a moment (a stall of the sample stream) may clear:
+    # ask again every RESET_RETRY s until --wait runs out.
+    deadline = time.monotonic() + args.wait
+    while True:
+        answer = client.call_async(Trigger.Request())
+        if not spin(answer.done, args.wait) or answer.result() is None:
+            raise LoadingTestError(f'{cause}; {node}/reset did not answer within '
+                                   f'{args.wait:g} s')
+        if answer.result().success:
+            break
+        if time.monotonic() + RESET_RETRY > deadline:
+            raise LoadingTestError(f'{cause}; --reset: {answer.result().message}')
+        spin(lambda: False, RESET_RETRY)
     print(f'loading_test: {node}/reset: {answer.result().message}', flush=True)
     after = status.stamp_ns
     if not spin(lambda: watch.latest.stamp_ns > after and not watch.latest.tripped,
