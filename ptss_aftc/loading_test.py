@@ -17,8 +17,11 @@ xd, u and the internals against each sample relies on, and sim time would stamp
 messages of one lockstep step alike. The bag also stores the scenario, the controller
 node's parameters (fetched from it with a parameter client) and the package version.
 
-Ctrl-C and SIGTERM stop the test: the driver is destroyed first (nothing more is
-published), the bag is closed cleanly, the exit status is 128 + the signal number.
+Ctrl-C and SIGTERM stop the test: the driver ends it orderly from where it is (the
+end phase: set-points ramped to 0, held, actuator/command_active false), the bag is
+closed cleanly, the exit status is 128 + the signal number. A test is INVALID (exit
+3, bag ``validity``) when the controller tripped or was not active during it; one is
+refused on a controller that is tripped (unless ``--reset``) or not active.
 SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bagio).
 
 :func:`record_lockstep` is the same test in one process: a
@@ -553,7 +556,14 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             # actuator/command_active false (the controller disarms its command watchdog).
             spin(lambda: driver.finished,
                  (scenario.duration + args.end_ramp + args.end_hold) * 100.0 + args.wait)
-            driver.stop()  # cut short by a signal: publish nothing more
+            if stop.signum is not None and driver.start_ns is not None:
+                # Stopped early: still unload orderly (ramp from where it is, hold,
+                # actuator/command_active false), not leave the rig loaded and tripping.
+                driver.end_now()
+                deadline = time.monotonic() + 10.0 * (args.end_ramp + args.end_hold) + 1.0
+                while not driver.finished and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.02)
+            driver.stop()  # publish nothing more
             finished_ns = driver.get_clock().now().nanoseconds
             ticks, start_ns, end_ns = driver.ticks, driver.start_ns, driver.end_ns
             # Gone, the driver no longer holds a lockstep simulator back waiting for its

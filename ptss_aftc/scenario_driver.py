@@ -63,6 +63,8 @@ class ScenarioDriver(Node):
             self._active_pub = self.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
             self._active_pub.publish(Bool(data=True))
         self._cmd, self._ref = Float64(), Float64()
+        # The end phase once begun: (scenario time it began, θd and xd it ramps from).
+        self._ending: tuple[float, float, float] | None = None
         self._timer = self.create_timer(self.period, self._tick)
 
     @property
@@ -91,6 +93,13 @@ class ScenarioDriver(Node):
             return True
         return self._active_pub.wait_for_all_acked(Duration(seconds=timeout))
 
+    def end_now(self) -> None:
+        """Begin the end phase now (a test stopped early, Ctrl-C): ramp from the last
+        set-points published, hold, then actuator/command_active false."""
+        if self.end is not None and self._ending is None:
+            s = max(0.0, self.scenario_time) + self.lead
+            self._ending = (s, self._cmd.data, self._ref.data)
+
     def stop(self) -> None:
         """Stop publishing set-points (actuator/command_active is left as it is)."""
         self._timer.cancel()
@@ -101,18 +110,21 @@ class ScenarioDriver(Node):
             self.start_ns = now
         s = (now - self.start_ns) * 1e-9 + self.lead
         sc, end = self.scenario, self.end
-        if end is None or s <= sc.duration:
+        if end is not None and self._ending is None and s > sc.duration:
+            self._ending = (sc.duration, float(sc.theta_d(sc.duration)),
+                            float(sc.xd(sc.duration)))
+        if self._ending is None:
             theta_d, xd = float(sc.theta_d(s)), float(sc.xd(s))
         else:
-            past = s - sc.duration
+            began, theta_from, xd_from = self._ending
+            past = s - began
             if past > end.ramp + end.hold:
                 self._timer.cancel()
                 self._active_pub.publish(Bool(data=False))
                 self.finished = True
                 return
             scale = max(0.0, 1.0 - past / end.ramp) if end.ramp > 0.0 else 0.0
-            theta_d = scale * float(sc.theta_d(sc.duration))
-            xd = scale * float(sc.xd(sc.duration))
+            theta_d, xd = scale * theta_from, scale * xd_from
         self._cmd.data, self._ref.data = theta_d, xd
         self._cmd_pub.publish(self._cmd)
         self._ref_pub.publish(self._ref)

@@ -94,8 +94,9 @@ def test_realtime_run_records_every_topic_stores_its_description_and_prints_metr
     ticks = int(last.split(' set-points published')[0].rsplit(' ', 1)[1])
     assert len(bag.topic('actuator/command')) == ticks
     assert len(bag.topic('load/torque_reference')) == ticks
-    # 1 s of wall time at up to 2 kHz (a loaded machine runs Python timers slower).
-    assert 100 <= ticks <= 2001
+    # 1 s of wall time and the 0.4 s end phase at up to 2 kHz (a loaded machine runs
+    # Python timers slower).
+    assert 100 <= ticks <= 2801
     assert len(bag.topic('els/joint_states')) > 1000
 
 
@@ -110,6 +111,13 @@ def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp
     out, err = proc.communicate(timeout=20.0)
     assert proc.returncode == 128 + sig, err
     assert 'Traceback' not in err and f'stopped by {sig.name}' in err
+    # Stopped early, the test still ended orderly: no command_timeout trip (a stall
+    # of this shared machine may trip sensor_timeout, which is not the test's doing).
+    bag = read_bag(bag_path)
+    assert bag.topic('actuator/command').fields['data'][-1] == 0.0
+    status = _status(realtime_loop)
+    assert status['trip_cause'] != 'command_timeout', status
+    assert status['command_watchdog'].startswith('disarmed')
     assert (bag_path / 'metadata.yaml').exists() and not (bag_path / '.recording').exists()
     assert any(bag_path.glob('*.db3'))
     bag = read_bag(bag_path)
