@@ -176,8 +176,10 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
                 open_loop: str | os.PathLike[str] | None = None) -> BagAnalysis:
     """Analyse one loading-test bag (and optionally its open-loop reference run).
 
-    ``period`` (s, the t_p of eF) and ``frequency`` (Hz) default to the bag's stored
-    scenario; without one, ``period`` is required and the frequency is 1/period. The
+    A bag that stores its ``test_window`` (loading_test does) is analysed over the
+    test proper: samples stamped from its start to its end, so the last two periods of
+    eF end where the scenario ends. ``period`` (s, the t_p of eF) and ``frequency``
+    (Hz) default to the bag's stored scenario; without one, ``period`` is required and the frequency is 1/period. The
     open-loop bag is analysed with the same period and frequency; the extra torque
     removed is 100·(1 − eF/eF_open_loop) %.
 
@@ -201,12 +203,22 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
                         'using receive times')
     torque = js.fields['effort']
     xd = _hold(ref, js.receive_ns, ref.fields['data'])
-    keep = np.isfinite(xd) & np.isfinite(torque)
+    finite = np.isfinite(xd) & np.isfinite(torque)
+    in_test = np.ones_like(finite)
+    window = bag.metadata.get('test_window')
+    if window is not None and time_base == 'header stamps':
+        # The test proper (loading_test stores it): from its first set-point to the end
+        # of its scenario, not the ramp-down and pause recorded after it.
+        in_test = (sample_ns >= int(window['start_ns'])) & (sample_ns <= int(window['end_ns']))
+    elif window is not None:
+        warnings.append('the stored test window is on header stamps, which are unusable: '
+                        'metrics over the whole recording')
+    keep = finite & in_test
     if not np.any(np.isfinite(torque)):
         raise ReportError(f'{bag.path}: els/joint_states carries no effort (torque Tl)')
-    if not np.all(keep):
-        warnings.append(f'{int(np.sum(~keep))} of {keep.size} samples dropped (no torque '
-                        'reference yet, or no effort)')
+    if not np.all(finite[in_test]):
+        warnings.append(f'{int(np.sum(in_test & ~finite))} of {int(np.sum(in_test))} samples '
+                        'dropped (no torque reference yet, or no effort)')
     recv = js.receive_ns[keep]
     t = (sample_ns[keep] - sample_ns[keep][0]) * 1e-9
     xd, torque = xd[keep], torque[keep]
@@ -234,6 +246,18 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
 
 def _final_window(a: BagAnalysis) -> np.ndarray:
     return a.t >= a.t[-1] - 2.0 * a.period - 1e-9
+
+
+def require_matplotlib() -> None:
+    """Raises ReportError, saying how to install it, when matplotlib cannot be imported."""
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+    except ImportError as exc:
+        raise ReportError(f'the plots need matplotlib, which cannot be imported ({exc}): '
+                          'install it (sudo apt install python3-matplotlib, or rosdep '
+                          'install --from-paths src --ignore-src, or pip install '
+                          'matplotlib)') from None
 
 
 def _figure(rows: int):
@@ -394,6 +418,9 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
     scenario = a.metadata.get('scenario') or {}
     lines = [
         f'# Loading test report: {a.path.name}', '',
+        *([f'**INVALID: {"; ".join(invalid_reasons(a))}.** The numbers below were recorded '
+           'while the controller was not in control; do not use them.', '']
+          if invalid_reasons(a) else []),
         '| item | value |', '|---|---|',
         f'| bag | `{a.path}` |',
         f'| scenario | {scenario.get("name", "not stored")}'
@@ -444,6 +471,7 @@ def write_report(analysis: BagAnalysis, out_dir: str | os.PathLike[str], *,
     out = Path(out_dir)
     if out.exists() and not force:
         raise ReportError(f'{out} exists already; use --force to overwrite')
+    require_matplotlib()  # before the directory: a failed report leaves nothing behind
     try:
         out.mkdir(parents=True, exist_ok=force)
     except OSError as exc:
@@ -469,7 +497,19 @@ def _parser() -> argparse.ArgumentParser:
                    'the response; default: from the bag\'s scenario, else 1/period')
     p.add_argument('--force', action='store_true', help='write into an existing output '
                    'directory')
+    p.add_argument('--allow-invalid', action='store_true', help='report a bag that '
+                   'loading_test marked INVALID (the controller tripped or was inactive '
+                   'during the test); the report then says so')
     return p
+
+
+def invalid_reasons(analysis: BagAnalysis) -> list[str]:
+    """Why loading_test marked the bag INVALID (its metadata ``validity``); empty if it
+    did not (or the bag was recorded by something else)."""
+    validity = analysis.metadata.get('validity') or {}
+    if validity.get('valid', True):
+        return []
+    return [str(r) for r in validity.get('reasons', [])] or ['marked invalid']
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -481,12 +521,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ReportError(f'{out} exists already; use --force to overwrite')
         analysis = analyze_bag(args.bag, period=args.period, frequency=args.frequency,
                                open_loop=args.open_loop)
+        invalid = invalid_reasons(analysis)
+        if invalid and not args.allow_invalid:
+            raise ReportError(f'{args.bag} is marked INVALID by loading_test: '
+                              f'{"; ".join(invalid)}; no numbers without --allow-invalid')
         md = write_report(analysis, out, force=args.force)
     except (BagError, ReportError, MetricsError, OSError) as exc:
         print(f'bag_report: error: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     for w in analysis.warnings:
         print(f'bag_report: warning: {w}', file=sys.stderr)
+    if invalid:
+        print(f'bag_report: warning: INVALID bag, reported on request: {"; ".join(invalid)}',
+              file=sys.stderr)
     print(md)
     return 0
 
