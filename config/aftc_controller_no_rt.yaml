@@ -39,7 +39,7 @@
       phi2: 0.0
       bound_gains: true
       loop_delay: 6
-      gain_margin_db: 6.0
+      gain_margin_db: 10.0
       phase_margin_deg: 30.0
       lambda_max: 10.0
       dead_zone_e1: 0.6
@@ -61,6 +61,7 @@
       model_leakage: 0.02
       velocity_sync: true
       fuzzy_basis: true
+      align_samples: 1.5
       reference_lead: true
       span_x1: 300.0
       span_e1: 30.0
