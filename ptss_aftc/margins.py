@@ -224,27 +224,34 @@ def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: flo
     for name, v in (('rate_hz', rate_hz), ('Km', Km), ('Ks', Ks), ('Jm', Jm)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
             raise MarginError(f'{name} must be a finite number > 0, got {v!r}')
-    K1s = tuple(sorted(set(K1_GRID) | {float(k1)}))
-    K2s = tuple(sorted(set(K2_GRID) | {float(k2)}))
-    m = margin_maps(K1s, K2s, loop_delay, rate_hz, Km, Ks, Jm, Bm)
-    with np.errstate(invalid='ignore'):
-        meets = ((m.spectral_radius < 1.0) & (m.late_radius < 1.0)
-                 & (m.gain_margin_db >= gain_margin_db) & (m.phase_margin_deg >= phase_margin_deg))
-    K1 = np.asarray(K1s)
-    K2 = np.asarray(K2s)
-    # Index of each box's lower corner: the base gain, or the top itself where it is lower.
-    lo_i = np.where(K1 > k1, K1s.index(float(k1)), np.arange(K1.size))
-    lo_j = np.where(K2 > k2, K2s.index(float(k2)), np.arange(K2.size))
-    box_ok = meets & meets[lo_i][:, lo_j] & meets[lo_i, :] & meets[:, lo_j]
-    on_grid = np.isin(K1, K1_GRID)[:, None] & np.isin(K2, K2_GRID)[None, :]
-    box_ok &= on_grid
+    model = (loop_delay, rate_hz, Km, Ks, Jm, Bm)
+    k1, k2 = float(k1), float(k2)
+    grid = margin_maps(K1_GRID, K2_GRID, *model)          # cached per delay, rate, model
+    row = margin_maps((k1,), K2_GRID, *model)             # (k1, K2): one frequency response
+    col = margin_maps(K1_GRID, (k2,), *model)             # (K1, k2)
+    point = margin_maps((k1,), (k2,), *model)
+
+    def meets(m: MarginMaps) -> np.ndarray:
+        with np.errstate(invalid='ignore'):
+            return ((m.spectral_radius < 1.0) & (m.late_radius < 1.0)
+                    & (m.gain_margin_db >= gain_margin_db)
+                    & (m.phase_margin_deg >= phase_margin_deg))
+
+    top, r, c, pt = meets(grid), meets(row)[0], meets(col)[:, 0], bool(meets(point)[0, 0])
+    lower1 = (np.asarray(K1_GRID) > k1)[:, None]           # the box's k1 is below K1
+    lower2 = (np.asarray(K2_GRID) > k2)[None, :]
+    r2, c2 = r[None, :], c[:, None]
+    low_low = np.where(lower1 & lower2, pt, np.where(lower1, r2, np.where(lower2, c2, top)))
+    box_ok = top & low_low & np.where(lower1, r2, top) & np.where(lower2, c2, top)
     if not box_ok.any():
         raise MarginError(
             f'no loop gains K1 <= {K1_GRID[-1]}, K2 <= {K2_GRID[-1]} give {gain_margin_db:g} dB '
             f'and {phase_margin_deg:g}° with {loop_delay} samples of delay at {rate_hz:g} Hz')
-    cost = np.where(box_ok, m.disturbance_gain, math.inf)
+    cost = np.where(box_ok, grid.disturbance_gain, math.inf)
     i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
-    corners = [m.at(i, j), m.at(lo_i[i], lo_j[j]), m.at(lo_i[i], j), m.at(i, lo_j[j])]
-    worst = min(corners, key=lambda c: (c.gain_margin_db, c.phase_margin_deg))
-    K1, K2, lo1, lo2 = K1s[i], K2s[j], K1s[lo_i[i]], K2s[lo_j[j]]
+    K1, K2 = K1_GRID[i], K2_GRID[j]
+    lo1, lo2 = min(k1, K1), min(k2, K2)
+    corners = [grid.at(i, j), loop_margins(lo1, lo2, *model), loop_margins(lo1, K2, *model),
+               loop_margins(K1, lo2, *model)]
+    worst = min(corners, key=lambda m: (m.gain_margin_db, m.phase_margin_deg))
     return GainBounds(K1, K2, lo1, lo2, worst, loop_delay, float(rate_hz))

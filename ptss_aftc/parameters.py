@@ -170,6 +170,9 @@ AFTC_FIELDS: dict[str, tuple[str, dict, str]] = {
     'model_leakage': ('1/s', NON_NEGATIVE, 'leakage of Ĵm, B̂m, κ̂ back to nominal (D8)'),
     'velocity_sync': ('', {}, 'velocity synchronization μ2, Eq. (28) (off: ablation only)'),
     'fuzzy_basis': ('', {}, '||ξi||² of Eq. (8) computed (off: held at 1, ablation only)'),
+    'align_samples': ('samples', dict(low=0.0, high=10.0), 'the velocity error e2 compares x2 '
+                      'with μ this many samples behind the one-ahead ω̂a (D10; 1.5: the '
+                      'encoder difference is half a sample old)'),
     'reference_lead': ('', {}, 'reference feed-forward predicted over the derivative filter '
                        'lag and loop_delay samples (D9)'),
     'torque_scale': ('N·m', POSITIVE, 'torque normalization of the robust terms (D3)'),

@@ -276,10 +276,14 @@ def test_sensor_silence_gives_0_V_within_timeout_plus_one_period_then_latches(ri
     assert not refused.success and 'sensor_timeout' in refused.message
     # Samples come back: still latched at 0 V until ~/reset.
     assert all(rig.step(10.0, reference=20.0) == 0.0 for _ in range(20))
-    lam = rig.ctl.core.internals()['lambda1_hat']
+    # The adaptive state (λ̂, T̂c, Ĵm, B̂m, κ̂) moved while tracking; the reset restarts it.
+    names = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat', 'kappa_hat')
+    before = [getattr(rig.ctl.core.state, n) for n in names]
     ok = rig.reset()
     assert ok.success and 'sensor_timeout' in ok.message
-    assert rig.ctl.core.internals()['lambda1_hat'] == rig.ctl.config.aftc_gains.lambda10 != lam
+    g, m = rig.ctl.config.aftc_gains, rig.ctl.config.model
+    rest = [g.lambda10, g.lambda20, 0.0, m.Jm, m.Bm, 1.0]
+    assert [getattr(rig.ctl.core.state, n) for n in names] == rest != before
     assert all(_ok(rig.step(10.0, reference=20.0)) for _ in range(5))
     assert rig.volts[-1] != 0.0
 
@@ -505,7 +509,10 @@ def test_burst_of_parameter_updates_applies_whole_sets_and_refuses_bad_ones(rig)
         assert result.successful == valid, (params, result.reason)
         if not valid:
             assert any(p.name in result.reason for p in params), result.reason
-    assert len(seen) >= 24 and all(k2 == 5.0 * k1 for k1, k2 in seen), seen
+    # Every tick saw a whole set: the defaults, or a good set's k1 with its k2 = 5·k1.
+    first = seen[0]
+    assert len(seen) >= 24 and all(p == first or p[1] == 5.0 * p[0] for p in seen), seen
+    assert any(p[1] == 5.0 * p[0] for p in seen)
     last_good = [p for valid, p, _ in requests if valid][-1]
     assert core.gains.k1 == last_good[0].value and rig.ctl.trip is None
 
@@ -615,9 +622,10 @@ def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
         joint = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
         reference = node.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
 
-        def feed():  # Tl = 0 against xd = 50 N·m: the controller drives a voltage
+        def feed():  # Tl = 0 against xd = 20 N·m: the controller drives a voltage (an error
+            # below loss_of_control.error_limit, so it keeps driving it)
             joint.publish(_sample(node.get_clock().now().nanoseconds, 0.0))
-            reference.publish(Float64(data=50.0))
+            reference.publish(Float64(data=20.0))
 
         node.create_timer(0.002, feed)
         executor.add_node(node)
@@ -820,9 +828,10 @@ def test_lifecycle_shutdown_sends_0_V_and_the_process_exits():
         reference = node.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
         change = node.create_client(ChangeState, 'aftc_controller/change_state')
 
-        def feed():  # Tl = 0 against xd = 50 N·m: the controller drives a voltage
+        def feed():  # Tl = 0 against xd = 20 N·m: the controller drives a voltage (an error
+            # below loss_of_control.error_limit, so it keeps driving it)
             joint.publish(_sample(node.get_clock().now().nanoseconds, 0.0))
-            reference.publish(Float64(data=50.0))
+            reference.publish(Float64(data=20.0))
 
         node.create_timer(0.002, feed)
         executor.add_node(node)

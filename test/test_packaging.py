@@ -95,7 +95,8 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
                'rcl_interfaces': 'rcl_interfaces', 'builtin_interfaces': 'builtin_interfaces',
                'std_msgs': 'std_msgs', 'sensor_msgs': 'sensor_msgs',
                'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs',
-               'std_srvs': 'std_srvs', 'lifecycle_msgs': 'lifecycle_msgs', 'rosbags': None}
+               'std_srvs': 'std_srvs', 'lifecycle_msgs': 'lifecycle_msgs', 'rosbags': None,
+               'distributed': 'python3-distributed', 'dask': 'python3-distributed'}
 
 
 def test_package_xml_has_a_rosdep_key_for_every_third_party_import():

@@ -47,7 +47,12 @@ def test_withholding_the_command_alone_leaves_the_observer_estimating(runs):
 
 def test_synchronization_removes_extra_torque_and_its_absence_costs(runs):
     ef = {k: r.metrics.eF for k, r in runs.items()}
-    assert ef['on'] < ef['command_withheld'] < ef['off'] < ef['open_loop']
+    # With μ2 the AFTC removes most of the open-loop extra torque; the observer alone
+    # (θd withheld) keeps some synchronization; without any, the feedback alone (its
+    # gains bounded for 3 samples of delay) does no better than leaving the motor free.
+    assert ef['on'] < 0.1 * ef['open_loop']
+    assert ef['on'] < ef['command_withheld'] < ef['off']
+    assert ef['off'] > 0.5 * ef['open_loop']
 
 
 def test_command_withheld_forwards_reset_internals_and_name():
