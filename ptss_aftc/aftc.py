@@ -7,20 +7,29 @@ model compensation u2 (44). Each step has one adaptive scalar λ̂i that scales 
 fuzzy robust term ψi (the T-S fuzzy systems enter only through ||ξi||).
 
 Preset ``paper`` is the law and gains as printed. Preset ``default`` keeps the law and
-changes only what the sampled loop needs (docs/deviations.md):
+changes what a sampled loop with latency and a noisy sensor needs (docs/deviations.md);
+each change is a switch or a gain that the paper preset leaves off:
 
-* D1 gains k1, k2 inside the 2 kHz sampled-data stable region;
-* D2 total loop gains K1 = k1 + λ̂1ψ1 and K2 = k2 + λ̂2ψ2 bounded by K1_max, K2_max;
+* D1 base gains k1, k2 inside the 2 kHz sampled-data stable region;
+* D2 total loop gains K1 = k1 + λ̂1ψ1 and K2 = k2 + λ̂2ψ2 kept in the box that
+  margins.design_bounds derives from ``loop_delay`` (``bound_gains``);
 * D3 robust terms normalized: torques by torque_scale, rates by rate_scale, errors
   in the adaptive laws by e1_scale, e2_scale, so ψi and λ̂i are dimensionless O(1);
 * D4 the computable derivative terms that the paper dominates with its robust terms
   are used as certainty-equivalence feed-forward: xd'/Ks_hat in μ1, and
-  (Jm_hat·w2 + Bm_hat·x2)/Km_hat in u;
-* D5 λ̂i projected onto [0, lambda_max];
+  (Ĵm·μ_ff' + B̂m·μ_ff)/Km_hat in u (``feedforward``);
+* D5 adaptation that cannot drift: dead zones on e1, e2, no drive while Ki is on its
+  bound, λ̂i projected onto [0, lambda_max];
 * D6 the actuator model's velocity estimate ω̂a corrected by the measured actuator
   angle θm - Tl/Ks_hat (Eq. 16) through an observer (the paper runs Ga(s) open loop);
-* D7 the Coulomb part of the friction in f2 estimated online (one more adaptive
-  scalar T̂c) and compensated.
+* D7 the Coulomb part of the friction in f2 estimated online (T̂c), switched by the
+  feed-forward velocity μ_ff;
+* D8 the inertia, damping and torque-constant compensation adapted online (Ĵm, B̂m, κ̂);
+* D9 the reference feed-forward led over the derivative filter's lag and loop_delay;
+* D10 the velocity error e2 taken at one instant for x2, ω̂a and the led xd'.
+
+The switches ``velocity_sync`` (μ2) and ``fuzzy_basis`` (||ξi||) exist for ablation
+studies only.
 
 Discretization (decision 7): the actuator model is exact ZOH (lti.DiscreteLti); the
 λ̂ laws are integrated exactly for the sample-held ψ e² (leakage makes them linear);
@@ -34,7 +43,7 @@ import math
 from .control_input import INTERNAL_LABELS, ControlInput, FilteredRate, check_step, clamp
 from .fuzzy import norm_sq_1d, norm_sq_1d_with_derivative, scale
 from .lti import DiscreteLti, LtiObserver, TransferFunction
-from .margins import MarginError, design_bounds
+from .margins import design_bounds
 
 GA_NUM: tuple[float, ...] = (7328.0,)
 GA_DEN: tuple[float, ...] = (1.0, 108.0, 7372.0)  # Eq. (71), the identified actuator
