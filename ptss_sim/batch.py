@@ -189,20 +189,27 @@ def paper_tables(duration: float | None = None, progress=None) -> str:
         lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
 
     lines += ['', '### Ablation: AFTC default preset, adaptation on vs frozen (eF, N·m)', '',
-              '| experiment | adaptive (λ̂1, λ̂2, T̂c) | λ̂1, λ̂2 adaptive, no friction estimate (D7 off) '
-              '| all frozen at λ10, λ20, T̂c = 0 |', '|---|---|---|---|']
-    no_d7 = replace(PRESETS['default'], friction_rate=0.0)
+              '| experiment | adaptive | D7 off (no friction estimate) | D8 off (model not adapted) '
+              '| λ̂1, λ̂2 frozen | all frozen (λ10, λ20, T̂c = 0, nominal model) |',
+              '|---|---|---|---|---|---|']
+    base = PRESETS['default']
+    variants = [('', {}), (' without D7', {'aftc_gains': replace(base, friction_rate=0.0)}),
+                (' without D8', {'aftc_gains': replace(base, adapt_rate_Jm=0.0, adapt_rate_Bm=0.0,
+                                                       adapt_rate_Km=0.0)}),
+                (' λ frozen', {'aftc_gains': replace(base, Gamma1=0.0, Gamma2=0.0)}),
+                (' frozen', {'adapt': False})]
     for sc in ('extra_torque', 'static_1hz', 'static_6hz', 'gradient'):
-        on = go(f'ablation {sc}', 'aftc', sc).metrics.eF
-        lam_only = go(f'ablation {sc} without D7', 'aftc', sc, aftc_gains=no_d7).metrics.eF
-        off = go(f'ablation {sc} frozen', 'aftc', sc, adapt=False).metrics.eF
-        lines.append(f'| {sc} | {_fmt(on)} | {_fmt(lam_only)} | {_fmt(off)} |')
+        cells = [_fmt(go(f'ablation {sc}{label}', 'aftc', sc, **kw).metrics.eF)
+                 for label, kw in variants]
+        lines.append(f'| {sc} | ' + ' | '.join(cells) + ' |')
 
     lines += ['', '### Robustness of the default AFTC in the extra-torque experiment', '',
               '| condition | eF (N·m) | removed | eF of the noise-free torque |', '|---|---|---|---|']
     for label, kw in [('nominal', {}), ('one-sample delay', {'delay_samples': 1}),
                       ('0.2 N·m torque noise (σ)', {'noise': 0.2}),
-                      ('delay + noise', {'delay_samples': 1, 'noise': 0.2})]:
+                      ('delay + noise', {'delay_samples': 1, 'noise': 0.2}),
+                      ('3 samples (the default loop_delay) + noise',
+                       {'delay_samples': 3, 'noise': 0.2})]:
         r = go(f'robustness {label}', 'aftc', 'extra_torque', **kw)
         lines.append(f'| {label} | {_fmt(r.metrics.eF)} | '
                      f'{extra_torque_removed(e_open, r.metrics.eF):.1f} % | {_fmt(r.metrics_true.eF)} |')
