@@ -26,8 +26,10 @@ from .metrics import extra_torque_removed, tracking_metrics
 from .scenarios import get_scenario
 
 OPEN_LOOP_EF = 12.433  # N·m, open-loop eF of the extra-torque test (make paper-batch)
-CASES: tuple[tuple[int, int], ...] = ((0, 0), (1, 1), (1, 0), (2, 2), (2, 1), (3, 3), (3, 2),
-                                      (4, 4), (4, 3), (6, 6), (6, 5))
+# (voltage_delay, aftc.loop_delay): the batch evidence cases, and the node's default
+# loop_delay (3) against a loop of 2 samples.
+CASES: tuple[tuple[int, int], ...] = ((0, 0), (1, 1), (1, 0), (2, 2), (2, 1), (2, 3), (3, 3),
+                                      (3, 2), (4, 4), (4, 3), (6, 6), (6, 5))
 
 
 def run_case(delay: int, loop_delay: int, duration: float, noise: float,
