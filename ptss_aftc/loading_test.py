@@ -20,8 +20,11 @@ node's parameters (fetched from it with a parameter client) and the package vers
 Ctrl-C and SIGTERM stop the test: the driver ends it orderly from where it is (the
 end phase: set-points ramped to 0, held, actuator/command_active false), the bag is
 closed cleanly, the exit status is 128 + the signal number. A test is INVALID (exit
-3, bag ``validity``) when the controller tripped or was not active during it; one is
-refused on a controller that is tripped (unless ``--reset``) or not active.
+3, bag ``validity``) when the controller tripped or was not active during it, when its
+voltage sat at the limit for longer than ``--max-saturation``, or when a second
+publisher of els/joint_states appeared during it; one is refused on a controller that
+is tripped (unless ``--reset``) or not active, and when els/joint_states has more than
+one publisher (another rig or simulator on the domain).
 SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bagio).
 
 :func:`record_lockstep` is the same test in one process: a
@@ -37,6 +40,7 @@ import math
 import os
 from pathlib import Path
 import signal
+import struct
 import sys
 import time
 from typing import Any
@@ -88,6 +92,99 @@ RESET_RETRY = 0.2
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
+SATURATION_FRACTION = 0.999
+"""A voltage with |u| >= this fraction of the controller's voltage_limit is saturated."""
+MAX_SATURATION = 0.05
+"""Default --max-saturation (s): a test whose voltage sat at the limit for a longer
+unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
+50 ms too, but it can be disabled or raised)."""
+PUBLISHER_POLL = 0.1
+"""Wall time (s) between two counts of the els/joint_states publishers during a test."""
+
+
+class SaturationCounter:
+    """The voltages of one test against ``limit`` (V): ticks seen, saturated ticks
+    (|u| >= SATURATION_FRACTION·limit) and the longest unbroken run of them."""
+
+    def __init__(self, limit: float) -> None:
+        self.limit = float(limit)
+        self.threshold = SATURATION_FRACTION * abs(self.limit)
+        self.ticks = self.saturated = self.longest = self._run = 0
+
+    def update(self, u: float) -> None:
+        self.ticks += 1
+        if abs(u) >= self.threshold:  # NaN is not saturated (the controller trips on it)
+            self.saturated += 1
+            self._run += 1
+            self.longest = max(self.longest, self._run)
+        else:
+            self._run = 0
+
+    def update_raw(self, data: bytes) -> None:
+        """One std_msgs/Float64 as CDR bytes (4-byte encapsulation header, then the
+        double in the byte order it names)."""
+        if len(data) >= 12:
+            self.update(struct.unpack_from('<d' if data[1] else '>d', data, 4)[0])
+
+    def problem(self, rate_hz: float, max_seconds: float) -> str | None:
+        """Why the test is INVALID for saturation (longest run, in control periods of
+        1/rate_hz, over ``max_seconds``), or None."""
+        longest_s = self.longest / rate_hz
+        if longest_s <= max_seconds + 1e-12:
+            return None
+        return (f'voltage saturated (|u| >= {SATURATION_FRACTION:g}·voltage_limit '
+                f'{self.limit:g} V) for {longest_s:.3f} s on end ({self.longest} ticks) > '
+                f'--max-saturation {max_seconds:g} s; {self.saturated} of {self.ticks} '
+                'ticks saturated')
+
+
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+"""What rmw reports as the node name of an endpoint discovered before its node."""
+
+
+def publishers_of(node: Node, topic: str) -> list[str]:
+    """The fully qualified node names of the publishers of ``topic`` (a resolved name)
+    that ``node`` has discovered, sorted (one per publisher; a publisher discovered
+    before its node is named ``.../_NODE_NAME_UNKNOWN_`` for a moment)."""
+    return sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                  for i in node.get_publishers_info_by_topic(topic))
+
+
+def _named(names: Sequence[str]) -> bool:
+    return not any(UNKNOWN_NODE in n for n in names)
+
+
+class PublisherWatch:
+    """Counts the publishers of ``topic`` on ``node`` (at most every PUBLISHER_POLL s of
+    wall time through :meth:`poll`); ``extra`` holds the publishers' names and the wall
+    time (s since the start of watching) when more than one was first seen."""
+
+    def __init__(self, node: Node, topic: str) -> None:
+        self.node, self.topic = node, topic
+        self.extra: tuple[float, list[str]] | None = None
+        self._t0 = self._last = time.monotonic()
+
+    def poll(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if self.extra is not None and _named(self.extra[1]):
+            return
+        if not force and now - self._last < PUBLISHER_POLL:
+            return
+        self._last = now
+        names = publishers_of(self.node, self.topic)
+        if self.extra is not None:  # seen before its node: keep the time, learn the names
+            if len(names) >= len(self.extra[1]):
+                self.extra = (self.extra[0], names)
+        elif len(names) > 1:
+            self.extra = (now - self._t0, names)
+
+    def problem(self) -> str | None:
+        if self.extra is None:
+            return None
+        at, names = self.extra
+        return (f'{len(names)} publishers on {self.topic} during the test (from '
+                f'{at:.2f} s of wall time): {", ".join(names)}; another rig or simulator '
+                'on this ROS domain?')
 
 
 @dataclass(frozen=True)
@@ -165,6 +262,8 @@ class BagTap(Node):
         self.counts = dict.fromkeys(RECORDED_TOPICS, 0)
         self.ignored = 0
         self.last_message = time.monotonic()
+        self.saturation: SaturationCounter | None = None
+        """When set, every recorded els/motor_voltage is counted into it."""
         self._subs = {
             topic: self.create_subscription(_MESSAGE_CLASSES[msgtype], topic,
                                             self._callback(topic), RECORDER_QOS, raw=True)
@@ -180,6 +279,8 @@ class BagTap(Node):
                 return
             self.bag.write_raw(name, time.time_ns(), data)
             self.counts[topic] += 1
+            if topic == MOTOR_VOLTAGE and self.saturation is not None:
+                self.saturation.update_raw(data)
         return on_message
 
     def attach(self, bag: BagRecorder) -> None:
@@ -350,6 +451,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--end-hold', type=float, default=EndPhase.hold, metavar='S',
                    help='then hold them at 0 for S s before ending the test '
                    '(default: %(default)s)')
+    p.add_argument('--max-saturation', type=float, default=MAX_SATURATION, metavar='S',
+                   help='a test whose voltage sat at the limit (|u| >= 0.999·voltage_limit) '
+                   'for an unbroken stretch longer than S s (counted in control periods, '
+                   '1/rate_hz) is INVALID (default: %(default)s s)')
     p.add_argument('--wait', type=float, default=10.0, metavar='S',
                    help='wall time to wait for the controller, the sensors and /clock '
                    '(default: %(default)s s)')
@@ -538,7 +643,19 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 raise LoadingTestError(f'no publisher on {tap.names[ELS_JOINT_STATES]} within '
                                        f'{args.wait:g} s: is the simulator or the rig running?')
         before = _preflight(args, tap, watch, spin)
+        js_topic = tap.names[ELS_JOINT_STATES]
+        publishers = publishers_of(tap, js_topic)
+        if len(publishers) > 1:
+            # A publisher discovered before its node has no name yet: wait for it a little.
+            spin(lambda: _named(publishers_of(tap, js_topic)), 1.0)
+            publishers = publishers_of(tap, js_topic) or publishers
+            raise LoadingTestError(
+                f'refused: {len(publishers)} publishers on {js_topic}: '
+                f'{", ".join(publishers)}; another rig or simulator on this ROS domain '
+                '(ROS_DOMAIN_ID)? stop it or move to another domain or namespace')
         rate = float(parameters.get('rate_hz', 2000.0))
+        tap.saturation = SaturationCounter(float(parameters.get('voltage_limit', 10.0)))
+        pubs = PublisherWatch(tap, js_topic)
         with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
                          parameters=parameters) as rec:
             tap.attach(rec)
@@ -554,8 +671,11 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                                            'simulator running with lockstep: true?')
             # The scenario, then its end phase: set-points ramped to 0 and held, then
             # actuator/command_active false (the controller disarms its command watchdog).
-            spin(lambda: driver.finished,
-                 (scenario.duration + args.end_ramp + args.end_hold) * 100.0 + args.wait)
+            def finished() -> bool:
+                pubs.poll()
+                return driver.finished
+            spin(finished, (scenario.duration + args.end_ramp + args.end_hold) * 100.0
+                 + args.wait)
             if stop.signum is not None and driver.start_ns is not None:
                 # Stopped early: still unload orderly (ramp from where it is, hold,
                 # actuator/command_active false), not leave the rig loaded and tripping.
@@ -580,7 +700,19 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             watch.watching = False
             spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
             tap.detach()
+            pubs.poll(force=True)
+            if pubs.extra is not None and not _named(pubs.extra[1]):
+                spin(lambda: (pubs.poll(force=True), _named(pubs.extra[1]))[1], 1.0)
             reasons = _verdict(before, watch.seen, final)
+            sat = tap.saturation
+            for problem in (sat.problem(rate, args.max_saturation), pubs.problem()):
+                if problem is not None:
+                    reasons.append(problem)
+            rec.annotate('saturation', {
+                'voltage_limit': sat.limit, 'fraction': SATURATION_FRACTION,
+                'ticks': sat.ticks, 'saturated_ticks': sat.saturated,
+                'longest_ticks': sat.longest, 'longest_s': sat.longest / rate,
+                'max_saturation_s': args.max_saturation})
             if start_ns is not None:
                 rec.annotate('test_window', {
                     'start_ns': start_ns, 'end_ns': end_ns,
@@ -614,15 +746,21 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``loading_test`` command. Exit status: 0 done, 1 the test failed or was
-    refused (no controller, controller inactive or tripped, no sensors, no /clock, a
-    bag or metric error), 2 bad arguments, 3 (EXIT_INVALID) the test ran but the
-    controller tripped or was inactive during it (the bag is marked invalid),
+    refused (no controller, controller inactive or tripped, more than one publisher of
+    els/joint_states, no sensors, no /clock, a bag or metric error), 2 bad arguments,
+    3 (EXIT_INVALID) the test ran but the controller tripped, was inactive or saturated
+    for longer than --max-saturation during it, or a second publisher of
+    els/joint_states appeared (the bag is marked invalid),
     128 + N stopped by signal N (SIGINT, SIGTERM)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(remove_ros_args(['loading_test', *argv])[1:])
     if not (math.isfinite(args.wait) and args.wait > 0.0):
         print(f'loading_test: error: --wait must be a finite number > 0 s, got {args.wait!r}',
               file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.max_saturation) and args.max_saturation >= 0.0):
+        print('loading_test: error: --max-saturation must be a finite number >= 0 s, got '
+              f'{args.max_saturation!r}', file=sys.stderr)
         return 2
     for name in ('end_ramp', 'end_hold'):
         value = getattr(args, name)

@@ -29,12 +29,15 @@ ROOT = Path(__file__).resolve().parent.parent
 LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
 
 
-def _start_loop(domain: str, lockstep: bool) -> list[subprocess.Popen]:
+def _start_loop(domain: str, lockstep: bool,
+                controller_args: tuple[str, ...] = ()) -> list[subprocess.Popen]:
     """Controller and simulator processes, as their entry points run them; in real
-    time with the no-real-time profile (README: this machine has no real-time kernel)."""
+    time with the no-real-time profile (README: this machine has no real-time kernel).
+    ``controller_args``: more ROS arguments for the controller (``-p name:=value``)."""
     sim_time = (['-p', 'use_sim_time:=true'] if lockstep else
                 ['--params-file', str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')])
-    cmds = [[sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', *sim_time],
+    cmds = [[sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', *sim_time,
+             *controller_args],
             [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args',
              '-p', f'lockstep:={"true" if lockstep else "false"}']]
     return [subprocess.Popen(c, env=clean_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
@@ -374,3 +377,94 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
     assert not (tmp_path / 'rep').exists()
     assert bag_report([str(bag_path), '--out', str(tmp_path / 'rep'), '--allow-invalid']) == 0
     assert 'INVALID' in (tmp_path / 'rep' / 'report.md').read_text()
+
+
+# --- issue 13: a second publisher of els/joint_states; sustained saturation ---------------
+
+class _RoguePublisher:
+    """A plain rclpy node publishing on els/joint_states (another rig or simulator on
+    the same domain), in this process, on ``domain``; nothing is sent (it need not be:
+    its existence on the graph is what the test counts)."""
+
+    def __init__(self, domain: str, name: str = 'rogue_rig') -> None:
+        import rclpy
+        from rclpy.context import Context
+        from sensor_msgs.msg import JointState
+        from ptss_aftc.interface import ELS_JOINT_STATES, PUBLISHER_QOS
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=int(domain))
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.pub = self.node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
+
+    def close(self) -> None:
+        import rclpy
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_next(tmp_path):
+    domain = str(next_domain())
+    procs = _start_loop(domain, lockstep=True)
+    rogue = None
+    try:
+        # It appears during the run: the run is INVALID, with the publishers named.
+        bag_path = tmp_path / 'during'
+        proc = _loading_test(domain, 'static_6hz', '--duration', '3.0', '--bag',
+                             str(bag_path), '--mode', 'lockstep', '--wait', '30')
+        _wait_recording(proc)
+        rogue = _RoguePublisher(domain)
+        out, err = proc.communicate(timeout=120.0)
+        assert proc.returncode == 3, out + err
+        assert 'INVALID' in out and 'INVALID result, do not use it' in err
+        assert '2 publishers on /els/joint_states' in err
+        assert '/els_simulator' in err and '/rogue_rig' in err
+        validity = read_bag(bag_path).metadata['validity']
+        assert validity['valid'] is False
+        assert any('/rogue_rig' in r for r in validity['reasons']), validity
+        # Still there before the next run: refused, one line naming both, no bag.
+        proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
+                             str(tmp_path / 'before'), '--mode', 'lockstep', '--wait', '30')
+        out, err = proc.communicate(timeout=60.0)
+        assert proc.returncode == 1, out + err
+        assert 'refused: 2 publishers on /els/joint_states: /els_simulator, /rogue_rig' in err
+        assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'before').exists()
+    finally:
+        if rogue is not None:
+            rogue.close()
+        stop(procs)
+
+
+def test_sustained_saturation_makes_a_lockstep_run_invalid_in_bag_output_and_exit_code(
+        tmp_path):
+    # The paper preset saturates the ±10 V card on static_6hz; the controller's own
+    # loss_of_control trips are switched off, so only loading_test can notice.
+    domain = str(next_domain())
+    procs = _start_loop(domain, lockstep=True, controller_args=(
+        '-p', 'aftc.preset:=paper', '-p', 'loss_of_control.saturation_time:=0.0',
+        '-p', 'loss_of_control.error_limit:=0.0'))
+    try:
+        bag_path = tmp_path / 'sat'
+        proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
+                             '--mode', 'lockstep', '--wait', '30')
+        out, err = proc.communicate(timeout=120.0)
+        assert proc.returncode == 3, out + err
+        assert 'INVALID' in out and 'INVALID result, do not use it' in err
+        assert 'voltage saturated' in err and '--max-saturation 0.05 s' in err
+        bag = read_bag(bag_path)
+        validity = bag.metadata['validity']
+        assert validity['valid'] is False
+        assert any('voltage saturated' in r for r in validity['reasons']), validity
+        assert not any('tripped' in r for r in validity['reasons']), validity
+        sat = bag.metadata['saturation']
+        assert sat['voltage_limit'] == 10.0 and sat['longest_s'] > 0.05
+        assert sat['ticks'] == len(bag.topic('els/motor_voltage'))
+        # The same run with a threshold above its longest saturation is valid.
+        longest = sat['longest_s']
+        proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
+                             str(tmp_path / 'lenient'), '--mode', 'lockstep', '--wait', '30',
+                             '--max-saturation', str(longest + 10.0))
+        out, err = proc.communicate(timeout=120.0)
+        assert proc.returncode == 0, out + err
+        assert read_bag(tmp_path / 'lenient').metadata['validity']['valid'] is True
+    finally:
+        stop(procs)
