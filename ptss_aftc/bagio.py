@@ -565,7 +565,9 @@ class TopicSeries:
     joint, NaN where the message leaves the sequence empty; Float64 → 'data';
     Float64MultiArray → one array per label of ``layout.dim[0].label``
     (``data0``, ``data1``... without labels); String → 'data' (object array of str);
-    DiagnosticArray → 'level', the highest status level of each message.
+    DiagnosticArray → 'level', the highest status level of each message, and the
+    controller's 'trip_cause', 'trip_detail', 'trips', 'tripped_ticks'
+    (``_controller_fields``).
     """
 
     topic: str
@@ -776,9 +778,36 @@ def _to_series(path: Path, topic: str, msgtype: str, recv: list[int], stamps: li
         fields = {'data': np.array([m.data for m in msgs], dtype=object)}
     else:
         fields = {'level': np.array([max((int(s.level) for s in m.status), default=0)
-                                     for m in msgs], dtype=np.float64)}
+                                     for m in msgs], dtype=np.float64),
+                  **_controller_fields(msgs)}
     has_header = msgtype in (JOINT_STATE, DIAGNOSTIC_ARRAY)
     return TopicSeries(topic, msgtype, receive, stamp if has_header else None, fields)
+
+
+def _controller_fields(msgs: list[Any]) -> dict[str, np.ndarray]:
+    """The controller's trip state of each DiagnosticArray, from its first status that
+    carries a ``trip_cause`` value (the controller node's): 'trip_cause', 'trip_detail'
+    (object arrays of str, '' in messages without such a status), 'trips' and
+    'tripped_ticks' (cumulative counts, NaN without)."""
+    cause, detail, trips, tripped = [], [], [], []
+    for m in msgs:
+        values: dict[str, str] = {}
+        for st in m.status:
+            kv = {x.key: x.value for x in st.values}
+            if 'trip_cause' in kv:
+                values = kv
+                break
+        cause.append(values.get('trip_cause', ''))
+        detail.append(values.get('trip_detail', ''))
+        for out, key in ((trips, 'trips'), (tripped, 'tripped_ticks')):
+            try:
+                out.append(float(values[key]))
+            except (KeyError, ValueError):
+                out.append(math.nan)
+    return {'trip_cause': np.array(cause, dtype=object),
+            'trip_detail': np.array(detail, dtype=object),
+            'trips': np.array(trips, dtype=np.float64),
+            'tripped_ticks': np.array(tripped, dtype=np.float64)}
 
 
 def _multiarray_fields(path: Path, topic: str, msgs: list[Any]) -> dict[str, np.ndarray]:

@@ -62,6 +62,18 @@ class ToneResponse:
 
 
 @dataclass(frozen=True)
+class Trip:
+    """A trip of the controller, from the bag's /diagnostics: ``t`` in s on the
+    analysis' time axis (may lie outside the analysed samples), the cause and detail.
+    The time is the status' stamp less its tripped ticks since the previous status
+    (÷ rate_hz): the tick of the trip, not the 2 Hz status that reported it."""
+
+    t: float
+    cause: str
+    detail: str
+
+
+@dataclass(frozen=True)
 class BagAnalysis:
     """Everything a report shows about one bag.
 
@@ -90,6 +102,8 @@ class BagAnalysis:
     open_loop: BagAnalysis | None = None
     extra_torque_removed: float | None = None
     warnings: tuple[str, ...] = field(default=())
+    trips: tuple[Trip, ...] = field(default=())
+    """The controller's trips (:class:`Trip`) from /diagnostics, in time order."""
 
     @property
     def scenario_name(self) -> str:
@@ -149,6 +163,35 @@ def _hold(source: TopicSeries, at_ns: np.ndarray, values: np.ndarray) -> np.ndar
     """values (of source's messages) held at times at_ns (receive-time clock); NaN before."""
     idx = np.searchsorted(source.receive_ns, at_ns, side='right') - 1
     return np.where(idx >= 0, values[np.clip(idx, 0, None)], np.nan)
+
+
+def controller_trips(diag: TopicSeries, t0_ns: int, rate_hz: float, *,
+                     stamps: bool = True) -> list[Trip]:
+    """The onsets of the controller's trips in a /diagnostics series (bagio's
+    'trip_cause', 'trips', 'tripped_ticks' fields): a status that is tripped while
+    the one before was not, or whose trip count went up. Times in s from ``t0_ns`` on
+    the header stamps (``stamps``) or the receive times."""
+    fields = diag.fields
+    if 'trip_cause' not in fields:
+        return []
+    at_ns = diag.stamp_ns if stamps and diag.stamp_ns is not None else diag.receive_ns
+    order = np.argsort(at_ns, kind='stable')
+    out: list[Trip] = []
+    prev_cause, prev_trips, prev_ticks = None, math.nan, math.nan
+    for i in order:
+        cause = str(fields['trip_cause'][i])
+        if not cause:  # not the controller's status
+            continue
+        trips, ticks = float(fields['trips'][i]), float(fields['tripped_ticks'][i])
+        onset = cause != 'none' and (prev_cause == 'none' or trips > prev_trips)
+        if prev_cause is None and cause != 'none':
+            onset = True  # tripped already in the first status recorded
+        if onset:
+            since = ticks - prev_ticks if math.isfinite(ticks - prev_ticks) else 0.0
+            t_ns = int(at_ns[i]) - since / rate_hz * 1e9
+            out.append(Trip((t_ns - t0_ns) * 1e-9, cause, str(fields['trip_detail'][i])))
+        prev_cause, prev_trips, prev_ticks = cause, trips, ticks
+    return out
 
 
 def _defaults(bag: BagData, period: float | None, frequency: float | None
@@ -237,9 +280,20 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
     if open_loop is not None:
         ol = analyze_bag(open_loop, period=p, frequency=f)
         removed = extra_torque_removed(ol.metrics.eF, metrics.eF)
+    trips: list[Trip] = []
+    if '/diagnostics' in bag.series:
+        params = bag.metadata.get('controller_parameters') or {}
+        try:
+            rate = float(params.get('rate_hz', 2000.0))
+        except (TypeError, ValueError):
+            rate = 2000.0
+        on_stamps = time_base == 'header stamps'
+        t0 = int(sample_ns[keep][0]) if on_stamps else int(recv[0])
+        trips = controller_trips(bag.series['/diagnostics'], t0, rate if rate > 0 else 2000.0,
+                                 stamps=on_stamps)
     return BagAnalysis(Path(path), dict(bag.metadata), p, p_src, f, f_src, time_base, t, xd,
                        torque, error, voltage, internals, metrics, response, ol, removed,
-                       tuple(warnings))
+                       tuple(warnings), tuple(trips))
 
 
 # --- files ----------------------------------------------------------------------
@@ -277,14 +331,34 @@ def _save(fig, out_dir: Path, name: str) -> Path:
     return path
 
 
-def write_plots(analysis: BagAnalysis, out_dir: str | os.PathLike[str]) -> list[Path]:
-    """PNG plots into an existing directory: torque.png (xd and Tl, whole run and last
-    two periods), error.png (e1, with the open-loop e1 when given), voltage.png (u) and
-    adaptive.png (λ̂1, λ̂2) when the bag has them. Returns the files written."""
-    out, a = Path(out_dir), analysis
+TRIP_COLOR = 'black'
+
+
+def mark_trips(ax, trips: Sequence[Trip], t_lo: float, t_hi: float) -> int:
+    """A dashed vertical line at each trip in [t_lo, t_hi] on ``ax``, labelled with its
+    cause (``trip: <cause>``, legend label and text at the top). Returns how many."""
+    n = 0
+    for trip in trips:
+        if not (t_lo - 1e-9 <= trip.t <= t_hi + 1e-9):
+            continue
+        ax.axvline(trip.t, color=TRIP_COLOR, ls='--', lw=1.0, label=f'trip: {trip.cause}')
+        ax.text(trip.t, 0.98, f' trip: {trip.cause} ', transform=ax.get_xaxis_transform(),
+                rotation=90, ha='right', va='top', fontsize='small', color=TRIP_COLOR)
+        n += 1
+    return n
+
+
+def plot_figures(analysis: BagAnalysis) -> dict[str, Any]:
+    """The report's figures by file name: torque.png (xd and Tl, whole run and last two
+    periods), error.png (e1, with the open-loop e1 when given), voltage.png (u) and
+    adaptive.png (λ̂1, λ̂2) when the bag has them. Every time axis marks the
+    controller's trips that fall in its span (:func:`mark_trips`)."""
+    a = analysis
     title = f'{a.path.name} ({a.scenario_name})'
     fin = _final_window(a)
-    written = []
+    figures: dict[str, Any] = {}
+    span = (float(a.t[0]), float(a.t[-1]))
+    zoom_span = (float(a.t[fin][0]), float(a.t[-1]))
 
     fig, (full, zoom) = _figure(2)
     for ax, sel, what in ((full, slice(None), 'whole run'), (zoom, fin, 'last two periods')):
@@ -292,8 +366,9 @@ def write_plots(analysis: BagAnalysis, out_dir: str | os.PathLike[str]) -> list[
         ax.plot(a.t[sel], a.torque[sel], label='measured Tl', color='tab:red', lw=0.8)
         ax.set(xlabel='t (s)', ylabel='torque (N·m)', title=f'{title}: torque, {what}')
         ax.grid(True, alpha=0.3)
+        mark_trips(ax, a.trips, *(span if sel is not fin else zoom_span))
     full.legend(loc='upper right', ncols=2, fontsize='small', framealpha=0.85)
-    written.append(_save(fig, out, 'torque.png'))
+    figures['torque.png'] = fig
 
     fig, (full, zoom) = _figure(2)
     for ax, sel, what in ((full, slice(None), 'whole run'), (zoom, fin, 'last two periods')):
@@ -305,15 +380,17 @@ def write_plots(analysis: BagAnalysis, out_dir: str | os.PathLike[str]) -> list[
         ax.plot(a.t[sel], a.error[sel], color='tab:red', lw=0.8, label='e1 = Tl − xd')
         ax.set(xlabel='t (s)', ylabel='error (N·m)', title=f'{title}: tracking error, {what}')
         ax.grid(True, alpha=0.3)
+        mark_trips(ax, a.trips, *(span if sel is not fin else zoom_span))
     full.legend(loc='upper right', ncols=2, fontsize='small', framealpha=0.85)
-    written.append(_save(fig, out, 'error.png'))
+    figures['error.png'] = fig
 
     if a.voltage is not None:
         fig, (ax,) = _figure(1)
         ax.plot(a.t, a.voltage, color='tab:green', lw=0.8)
         ax.set(xlabel='t (s)', ylabel='u (V)', title=f'{title}: motor voltage')
         ax.grid(True, alpha=0.3)
-        written.append(_save(fig, out, 'voltage.png'))
+        mark_trips(ax, a.trips, *span)
+        figures['voltage.png'] = fig
 
     labels = [x for x in ADAPTIVE_LABELS if x in a.internals]
     if labels:
@@ -323,8 +400,16 @@ def write_plots(analysis: BagAnalysis, out_dir: str | os.PathLike[str]) -> list[
             ax.set(xlabel='t (s)', ylabel=ADAPTIVE_LABELS[label],
                    title=f'{title}: adaptive estimate {ADAPTIVE_LABELS[label]} ({label})')
             ax.grid(True, alpha=0.3)
-        written.append(_save(fig, out, 'adaptive.png'))
-    return written
+            mark_trips(ax, a.trips, *span)
+        figures['adaptive.png'] = fig
+    return figures
+
+
+def write_plots(analysis: BagAnalysis, out_dir: str | os.PathLike[str]) -> list[Path]:
+    """:func:`plot_figures` as PNG files in an existing directory; returns the files
+    written."""
+    out = Path(out_dir)
+    return [_save(fig, out, name) for name, fig in plot_figures(analysis).items()]
 
 
 @dataclass(frozen=True)
@@ -453,6 +538,10 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
                   f'| {r.reference_amplitude:.3f} | {r.measured_amplitude:.3f} | '
                   f'{_num(r.amplitude_ratio, ".4f")} | {_num(r.phase_lag_deg, ".2f")} | '
                   f'{r.error_amplitude:.3f} |']
+    if a.trips:
+        lines += ['', '## Controller trips (from /diagnostics; dashed lines on the plots)', '',
+                  '| t (s) | cause | detail |', '|---|---|---|']
+        lines += [f'| {tr.t:.4f} | {tr.cause} | {tr.detail} |' for tr in a.trips]
     if plots:
         lines += ['', '## Plots', '']
         lines += [f'![{Path(p).stem}]({Path(p).name})' for p in plots]

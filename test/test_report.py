@@ -453,3 +453,80 @@ def test_a_bag_marked_invalid_gets_no_numbers_without_allow_invalid(tmp_path, ca
     assert main([str(path), '--out', str(tmp_path / 'r'), '--allow-invalid']) == 0
     assert 'INVALID' in capsys.readouterr().err
     assert '**INVALID: controller tripped' in (tmp_path / 'r' / 'report.md').read_text()
+
+
+# --- the trip on the plots (issue 13) --------------------------------------------
+
+def _controller_diagnostics(stamp_ns: int, cause: str, trips: int, tripped_ticks: int):
+    """A /diagnostics message as the controller publishes it (the keys report reads)."""
+    from ptss_aftc.bagio import DIAGNOSTIC_ARRAY, jazzy_typestore
+    types = jazzy_typestore().types
+    kv = types['diagnostic_msgs/msg/KeyValue']
+    values = {'state': 'active', 'trip_cause': cause,
+              'trip_detail': '' if cause == 'none' else f'{cause} detail',
+              'trips': str(trips), 'tripped_ticks': str(tripped_ticks)}
+    status = types['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=2 if cause != 'none' else 0, name='aftc_controller: torque loop',
+        message='x', hardware_id='els', values=[kv(key=k, value=v) for k, v in values.items()])
+    return types[DIAGNOSTIC_ARRAY](header=joint_state_msg(stamp_ns, 'x').header,
+                                   status=[status])
+
+
+def test_trips_from_diagnostics_are_marked_on_the_time_series_plots(tmp_path):
+    from ptss_aftc.bagio import DIAGNOSTIC_ARRAY
+    from ptss_aftc.report import plot_figures
+    path = tmp_path / 'tripped'
+    # Statuses at 2 Hz: a torque_limit trip reported at 1.5 s after 600 tripped ticks
+    # (so at 1.2 s), a reset, then a command_timeout reported at 2.5 s after 200 more
+    # tripped ticks (2.4 s): onsets by a tripped status after an untripped one and by a
+    # trip count that went up.
+    statuses = [(0.5, 'none', 0, 0), (1.0, 'none', 0, 0), (1.5, 'torque_limit', 1, 600),
+                (2.0, 'none', 1, 1600), (2.5, 'command_timeout', 2, 1800),
+                (3.0, 'command_timeout', 2, 2800)]
+    # xd a 2 Hz sine, Tl = 0.9 xd, 3 s at 2 kHz, header stamps = receive times.
+    with BagRecorder(path, scenario=SCENARIO,
+                     parameters={'controller': 'aftc', 'rate_hz': 2000}) as bag:
+        for topic, msgtype in {'els/joint_states': JOINT_STATE, 'load/torque_reference': FLOAT64,
+                               'els/motor_voltage': FLOAT64,
+                               '/diagnostics': DIAGNOSTIC_ARRAY}.items():
+            bag.add_topic(topic, msgtype)
+        k = np.arange(int(round(3.0 / DT)) + 1)
+        for i in k:
+            ns = T0_NS + int(i) * 500_000
+            xd = A * math.sin(2 * math.pi * F * i * DT)
+            bag.write('els/joint_states', ns, joint_state_msg(ns, 'load_motor', 0.0, 0.0,
+                                                              0.9 * xd))
+            bag.write('load/torque_reference', ns, float64_msg(xd))
+            bag.write('els/motor_voltage', ns, float64_msg(1.0))
+        for t, cause, trips, ticks in statuses:
+            ns = T0_NS + int(round(t * 1e9))
+            bag.write('/diagnostics', ns, _controller_diagnostics(ns, cause, trips, ticks))
+    a = analyze_bag(path)
+    assert [(round(tr.t, 6), tr.cause) for tr in a.trips] == [(1.2, 'torque_limit'),
+                                                              (2.4, 'command_timeout')]
+    figures = plot_figures(a)
+
+    def trip_lines(ax):
+        return [(float(line.get_xdata()[0]), line.get_label()) for line in ax.get_lines()
+                if line.get_label().startswith('trip:')
+                and line.get_xdata()[0] == line.get_xdata()[1]]
+
+    def trip_texts(ax):
+        return [x.get_text().strip() for x in ax.texts]
+
+    full, zoom = figures['error.png'].axes
+    assert trip_lines(full) == [(pytest.approx(1.2), 'trip: torque_limit'),
+                                (pytest.approx(2.4), 'trip: command_timeout')]
+    assert trip_texts(full) == ['trip: torque_limit', 'trip: command_timeout']
+    # The zoom (last two periods, 2.0-3.0 s) shows only the trip inside it.
+    assert trip_lines(zoom) == [(pytest.approx(2.4), 'trip: command_timeout')]
+    assert len(trip_lines(figures['torque.png'].axes[0])) == 2
+    assert len(trip_lines(figures['voltage.png'].axes[0])) == 2
+    # A bag without /diagnostics: no markers.
+    plain = tmp_path / 'plain'
+    write_sine_test(plain)
+    assert analyze_bag(plain).trips == ()
+    assert trip_lines(plot_figures(analyze_bag(plain))['error.png'].axes[0]) == []
+    # The Markdown lists the trips.
+    md = markdown_summary(a)
+    assert '## Controller trips' in md and '| 1.2000 | torque_limit |' in md
