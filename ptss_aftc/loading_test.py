@@ -86,7 +86,8 @@ DRAIN_QUIET = 0.05
 """Wall time (s) without a new message after which a finished test stops recording."""
 EXIT_INVALID = 3
 """Exit status of a test that ran but whose result must not be used (the controller
-tripped, or was not active, during it)."""
+tripped, was not active or saturated for longer than --max-saturation during it, or a
+second publisher of els/joint_states appeared)."""
 RESET_RETRY = 0.2
 """Wall time (s) between two --reset requests that the controller refused."""
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
