@@ -360,7 +360,9 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
                                                                               tmp_path):
     from ptss_aftc.report import main as bag_report
     bag_path = tmp_path / 'tripped'
-    proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '3.0', '--bag',
+    # 6 s: on a loaded machine the injector can take seconds to connect, and its fault
+    # must land inside the test, not after it.
+    proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '6.0', '--bag',
                          str(bag_path), '--wait', '30', '--reset')
     _wait_recording(proc)
     time.sleep(0.5)
