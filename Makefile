@@ -4,11 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-<<<<<<< HEAD
-.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins colcon-check clean
-=======
-.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance study study-integrity colcon-check clean
->>>>>>> study
+.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins study study-integrity colcon-check clean
 
 all: test
 
@@ -44,12 +40,11 @@ paper-rates: $(STAMP)
 acceptance: $(STAMP)
 	$(PY) -m ptss_aftc.acceptance --out results
 
-<<<<<<< HEAD
 ## The loop-gain box per loop delay (sampled-data margins) and its (K1, K2) plot.
 margins: $(STAMP)
 	@mkdir -p results
 	$(PY) -m ptss_aftc.margins_cli --plot results/margins.png
-=======
+
 ## Robustness study on dask.distributed (LocalCluster, one worker per core) → results/study.md
 study: $(STAMP)
 	$(PY) -m ptss_sim.robustness_study config/studies/default.yaml --out results
@@ -57,7 +52,6 @@ study: $(STAMP)
 ## The control-integrity evidence: AFTC default, delays 0-6, 0.2 N·m noise, 120 s → results/integrity/study.md
 study-integrity: $(STAMP)
 	$(PY) -m ptss_sim.robustness_study config/studies/control_integrity.yaml --out results/integrity
->>>>>>> study
 
 ## Benchmarks: step costs, batch and lockstep speed, real-time loop timing → results/bench.md
 bench: $(STAMP)
