@@ -58,8 +58,8 @@ from .aftc import PRESETS
 from .control_input import ControlInput
 from .controllers import INTERNAL_LABELS
 from .interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES,
-                        LATCHED_QOS, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE, PUBLISHER_QOS,
-                        SUBSCRIBER_QOS, TORQUE_REFERENCE)
+                        INPUT_QOS, LATCHED_QOS, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE,
+                        PUBLISHER_QOS, TORQUE_REFERENCE)
 from .parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, preset_values,
                          retune)
 from .ros_params import declare_table, integers_as_doubles
@@ -185,10 +185,9 @@ class ControllerNode(LifecycleNode):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
         self._input_subs = [
             self.create_subscription(JointState, ELS_JOINT_STATES, self._on_joint_states,
-                                     SUBSCRIBER_QOS),
-            self.create_subscription(Float64, ACTUATOR_COMMAND, self._on_command, SUBSCRIBER_QOS),
-            self.create_subscription(Float64, TORQUE_REFERENCE, self._on_reference,
-                                     SUBSCRIBER_QOS),
+                                     INPUT_QOS),
+            self.create_subscription(Float64, ACTUATOR_COMMAND, self._on_command, INPUT_QOS),
+            self.create_subscription(Float64, TORQUE_REFERENCE, self._on_reference, INPUT_QOS),
             self.create_subscription(Bool, COMMAND_ACTIVE, self._on_command_active,
                                      LATCHED_QOS)]
         self._report_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._report)
