@@ -6,7 +6,12 @@ clean environment (so the ROS wheels' start-up re-exec sets LD_LIBRARY_PATH itse
 * ``two_processes``: the real executables, ``python -m ptss_aftc.controller_node`` and
   ``python -m ptss_sim.simulator_node``, with config/*.yaml, talking over DDS;
 * ``one_process``: both nodes in one executor in one process (``python -m
-  bench.realtime host``, below), with the executor chosen on the command line.
+  bench.realtime host``, below), with the executor chosen on the command line;
+* ``floor``: as ``two_processes`` with the controller replaced by ``bench.floor``, a
+  bare rclpy node with the same interface and a trivial law (what rclpy alone costs).
+
+Extra ROS arguments for the controller (or floor) and for the simulator select the
+trigger and the real-time settings of a run (:data:`CONFIGS`).
 
 The scenario, :data:`SCENARIO`, is static loading at a quarter of the paper's
 amplitude (shaft fixed, xd = 20 sin(2π t) N·m, as in test_integration: the paper's
@@ -88,16 +93,35 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def commands(mode: str, executor: str = 'events') -> list[list[str]]:
+RT_ARGS: tuple[str, ...] = ('-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true')
+SAMPLE_ARGS: tuple[str, ...] = ('-p', 'trigger:=sample')
+# label: (mode, controller (or floor) arguments, simulator arguments)
+CONFIGS: dict[str, tuple[str, tuple[str, ...], tuple[str, ...]]] = {
+    'floor, timer': ('floor', (), ()),
+    'controller, timer': ('two_processes', (), ()),
+    'controller, sample': ('two_processes', SAMPLE_ARGS, ()),
+    'floor, timer, priority 50': ('floor', RT_ARGS, RT_ARGS),
+    'controller, timer, priority 50': ('two_processes', RT_ARGS, RT_ARGS),
+    'floor, sample, priority 50': ('floor', SAMPLE_ARGS + RT_ARGS, RT_ARGS),
+    'controller, sample, priority 50': ('two_processes', SAMPLE_ARGS + RT_ARGS, RT_ARGS),
+}
+
+
+def commands(mode: str, executor: str = 'events', ctl_extra: tuple[str, ...] = (),
+             sim_extra: tuple[str, ...] = ()) -> list[list[str]]:
     """The child command lines of a configuration."""
-    sim_args = ['--ros-args', '--params-file', str(SIMULATOR_YAML), '-p', 'fixed_shaft:=true']
-    ctl_args = ['--ros-args', '--params-file', str(CONTROLLER_YAML), *TIMEOUT_ARGS]
+    sim_args = ['--ros-args', '--params-file', str(SIMULATOR_YAML), '-p', 'fixed_shaft:=true',
+                *sim_extra]
+    ctl_args = ['--ros-args', '--params-file', str(CONTROLLER_YAML), *TIMEOUT_ARGS, *ctl_extra]
     if mode == 'two_processes':
         return [[sys.executable, '-m', 'ptss_aftc.controller_node', *ctl_args],
                 [sys.executable, '-m', 'ptss_sim.simulator_node', *sim_args]]
+    if mode == 'floor':
+        return [[sys.executable, '-m', 'bench.floor', '--ros-args', *ctl_extra],
+                [sys.executable, '-m', 'ptss_sim.simulator_node', *sim_args]]
     if mode == 'one_process':
         return [[sys.executable, '-m', 'bench.realtime', 'host', '--executor', executor]]
-    raise ValueError(f'unknown mode {mode!r}; known: two_processes, one_process')
+    raise ValueError(f'unknown mode {mode!r}; known: two_processes, one_process, floor')
 
 
 @dataclass(frozen=True)
@@ -119,6 +143,7 @@ class RealtimeResult:
     law_share: float | None   # ticks that ran the control law (not tripped/waiting/stale)
     trip_cause: str           # the controller's trip_cause at the end ('none': no trip)
     cpu_harness: tuple[float, float] = (math.nan, math.nan)  # driver, observer (cores)
+    load: float = math.nan    # 1-minute load average at the end of the run
 
 
 @dataclass(frozen=True)
@@ -218,7 +243,8 @@ def _analyse(mode: str, executor: str, seconds: float, internals: list, samples:
         float(np.mean(periods > LATE_FACTOR * PERIOD * 1e6)),
         Stats.of(timing.latencies_us) if timing.latencies_us.size else None,
         timing.matched_share, cpu, timing.lost, law,
-        reports[-1].get('trip_cause', 'unknown') if reports else 'unknown')
+        reports[-1].get('trip_cause', 'unknown') if reports
+        else ('n/a' if mode == 'floor' else 'unknown'))
 
 
 def _poll(subscriptions, stores, heard: dict, record) -> None:
@@ -265,7 +291,9 @@ def _reset_if_tripped(node, reports: list, attempts: int = 10, timeout: float = 
 
 
 def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
-                 warmup: float = 2.0, startup_timeout: float = 60.0) -> RealtimeResult:
+                 warmup: float = 2.0, startup_timeout: float = 60.0,
+                 ctl_extra: tuple[str, ...] = (), sim_extra: tuple[str, ...] = ()
+                 ) -> RealtimeResult:
     """Start the children and the driver, record ``seconds`` after ``warmup`` s of the
     scenario, stop them all (SIGINT).
 
@@ -287,7 +315,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
 
     from ptss_aftc.interface import AFTC_INTERNAL, ELS_JOINT_STATES
 
-    cmds = commands(mode, executor)
+    cmds = commands(mode, executor, ctl_extra, sim_extra)
     cmds.append([sys.executable, '-m', 'bench.realtime', 'drive'])
     logs = [tempfile.TemporaryFile('w+') for _ in cmds]
     procs = [subprocess.Popen(c, env=clean_env(), cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
@@ -347,7 +375,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
         for log in logs:
             log.close()
     result = _analyse(mode, executor, seconds, internals, samples, diagnostics, cpu[:-2])
-    return replace(result, cpu_harness=(cpu[-2], cpu[-1]))
+    return replace(result, cpu_harness=(cpu[-2], cpu[-1]), load=os.getloadavg()[0])
 
 
 def drive() -> int:
@@ -407,7 +435,7 @@ def main(argv: list[str] | None = None) -> int:
     h.add_argument('--executor', choices=EXECUTORS, default='events')
     sub.add_parser('drive', help='play SCENARIO (used by the benchmark)')
     r = sub.add_parser('run', help='one real-time run, printed')
-    r.add_argument('mode', choices=('one_process', 'two_processes'))
+    r.add_argument('mode', choices=('one_process', 'two_processes', 'floor'))
     r.add_argument('--seconds', type=float, default=5.0)
     r.add_argument('--executor', choices=EXECUTORS, default='events')
     args, ros_args = parser.parse_known_args(argv)
@@ -415,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
         return host(args.executor, ros_args)
     if args.command == 'drive':
         return drive()
-    print(run_realtime(args.mode, args.seconds, args.executor))
+    print(run_realtime(args.mode, args.seconds, args.executor, ctl_extra=tuple(ros_args)))
     return 0
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 from datetime import datetime, timezone
+import math
 import os
 from pathlib import Path
 import platform
@@ -28,7 +29,7 @@ import time
 
 from . import study as study_bench
 from .offline import PERIOD, STEP_CONTROLLERS, batch_runs, lockstep_runs, step_costs
-from .realtime import EXECUTORS, RealtimeResult, run_realtime
+from .realtime import CONFIGS, EXECUTORS, RealtimeResult, run_realtime
 
 ROOT = Path(__file__).resolve().parent.parent
 PERIOD_US = PERIOD * 1e6
@@ -93,6 +94,51 @@ def _rt_rows(r: RealtimeResult | str, label: str) -> list[str]:
     ]
 
 
+def _targets(label: str, r: RealtimeResult) -> str:
+    """The issue's targets for a two-process run: met or not, by name."""
+    rt = 'priority 50' in label
+    lat = r.latency.p99 if r.latency else math.inf
+    checks = ([('rate ≥ 1995 Hz', r.rate_hz >= 1995.0), ('p99 ≤ 600 µs', r.period.p99 <= 600.0),
+               ('late < 0.5 %', r.late_share < 0.005)] if rt else
+              [('rate ≥ 1990 Hz', r.rate_hz >= 1990.0), ('late < 2 %', r.late_share < 0.02)])
+    if rt and 'controller' in label:
+        checks.append(('latency p99 ≤ 300 µs', lat <= 300.0) if 'sample' in label
+                      else ('latency p99 ≤ 2 T', lat <= 2 * PERIOD_US))
+    return ', '.join(f'{name}: {"met" if ok else "**not met**"}' for name, ok in checks)
+
+
+def floor_table(results: dict[str, RealtimeResult | str], seconds: float) -> list[str]:
+    """The controller against the floor (bench/floor.py), two processes each."""
+    lines = ['', f'### Real time, two processes, {seconds:.0f} s each: the controller against '
+             f'the floor', '',
+             'CPU per tick: the controller (or floor) process\'s CPU time over its ticks. '
+             'Ratios: to the floor run with the same trigger and priority (target ≤ 1.2×).', '',
+             '| run | rate | period p50 | period p99 | > 1.5 T | latency p50 | latency p99 '
+             '| CPU per tick | × floor (CPU, p99) | load avg | targets |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    for label, r in results.items():
+        if isinstance(r, str):
+            lines.append(f'| {label} | failed: {r} | | | | | | | | | |')
+            continue
+        tick = r.cpu[0] / r.rate_hz * 1e6
+        floor = results.get(label.replace('controller', 'floor'))
+        if label.startswith('floor') or isinstance(floor, str) or floor is None:
+            if label.startswith('controller') and 'sample' in label and 'priority' not in label:
+                floor = results.get('floor, timer')
+            else:
+                floor = None
+        ratio = '—'
+        if floor is not None and not isinstance(floor, str):
+            ftick = floor.cpu[0] / floor.rate_hz * 1e6
+            ratio = f'{tick / ftick:.2f}×, {r.period.p99 / floor.period.p99:.2f}×'
+        lat = (f'{_us(r.latency.median)} | {_us(r.latency.p99)}' if r.latency else 'n/a | n/a')
+        trip = '' if r.trip_cause in ('none', 'n/a') else f'; **tripped ({r.trip_cause})**'
+        lines.append(f'| {label} | {r.rate_hz:.1f} Hz | {_us(r.period.median)} | '
+                     f'{_us(r.period.p99)} | {r.late_share * 100:.2f} % | {lat} | {_us(tick)} | '
+                     f'{ratio} | {r.load:.2f} | {_targets(label, r)}{trip} |')
+    return lines
+
+
 def bench(quick: bool) -> str:
     """Run every benchmark and return the Markdown report."""
     repeats = 2 if quick else 5
@@ -118,6 +164,14 @@ def bench(quick: bool) -> str:
             rt[mode] = run_realtime(mode, rt_seconds)
         except RuntimeError as exc:
             rt[mode] = str(exc).splitlines()[0]
+    floors: dict[str, RealtimeResult | str] = {}
+    for label, (mode, ctl_extra, sim_extra) in CONFIGS.items():
+        say(f'real time, {label}, {rt_seconds:.0f} s')
+        try:
+            floors[label] = run_realtime(mode, rt_seconds, ctl_extra=ctl_extra,
+                                         sim_extra=sim_extra)
+        except RuntimeError as exc:
+            floors[label] = str(exc).splitlines()[0]
     execs = {}
     for ex in EXECUTORS:
         say(f'executor comparison: {ex}, one process, {exec_seconds:.0f} s')
@@ -161,6 +215,7 @@ def bench(quick: bool) -> str:
                  f'{aftc.median / PERIOD_US * 100:.1f} % of T |')
     say('robustness study: per core and 2 workers vs 1')
     lines += study_bench.rows(quick)
+    lines += floor_table(floors, rt_seconds)
     lines += ['', f'### Executor, both nodes in one process, {exec_seconds:.0f} s each', '',
               '| executor | rate | period p50 | period p99 | periods > 1.5 T | CPU |',
               '|---|---|---|---|---|---|']

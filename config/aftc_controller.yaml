@@ -4,6 +4,7 @@
     rate_hz: 2000.0
     voltage_limit: 10.0
     autostart: true
+    trigger: timer
     sensor_timeout: 0.005
     command_timeout: 0.1
     reference_timeout: 0.1
@@ -89,3 +90,8 @@
       - 1.0
       - 108.0
       - 7372.0
+    realtime:
+      priority: 0
+      cpus: ''
+      lock_memory: false
+      gc: manual

@@ -8,6 +8,7 @@
     rate_hz: 2000.0
     voltage_limit: 10.0
     autostart: true
+    trigger: timer
     sensor_timeout: 0.05
     command_timeout: 0.1
     reference_timeout: 0.1
@@ -93,3 +94,8 @@
       - 1.0
       - 108.0
       - 7372.0
+    realtime:
+      priority: 0
+      cpus: ''
+      lock_memory: false
+      gc: manual

@@ -36,3 +36,8 @@
       Ts: 4.6
       omega_s: 0.05
       epsilon: 0.01
+    realtime:
+      priority: 0
+      cpus: ''
+      lock_memory: false
+      gc: manual

@@ -38,6 +38,7 @@ are checked as a whole set and swapped in at the start of the next tick
 """
 from __future__ import annotations
 
+from array import array
 import math
 import sys
 import time
@@ -62,6 +63,7 @@ from .interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOI
                         PUBLISHER_QOS, TORQUE_REFERENCE)
 from .parameters import (CONTROLLER_PARAMS, ControllerConfig, ParameterError, preset_values,
                          retune)
+from .realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from .ros_params import declare_table, integers_as_doubles
 from .spinning import spin, stop_on_signals
 from .supervisor import LossOfControlMonitor
@@ -79,6 +81,8 @@ REJECT_REASONS: tuple[str, ...] = (
 LOOP_PARAMS: dict[str, str] = {
     'use_sim_time': 'the loop timer runs on the node clock, and switching clocks stops it '
                     '(no tick, no 0 V, no /diagnostics) until the other clock runs',
+    'trigger': 'the loop is built for one trigger at activation (a timer or the sample '
+               'callback)',
 }
 # What latches the output at 0 V until ~/reset.
 TRIP_CAUSES: tuple[str, ...] = ('sensor_timeout', 'torque_limit', 'command_timeout',
@@ -136,6 +140,11 @@ class ControllerNode(LifecycleNode):
         self._window: tuple[int, ...] = ()
         self._window_start_ns: int | None = None
         self._last_tick_ns: int | None = None
+        # The age of the sample each tick used, in periods, this /diagnostics window
+        # (preallocated: nothing is allocated per tick); reported as p50/p99/max.
+        self._ages = array('d', bytes(8 * (int(self._config.rate_hz * DIAGNOSTICS_PERIOD) * 4 + 64)))
+        self._n_ages = 0
+        self._sample_triggered = False
 
         self._voltage_pub = self._internal_pub = self._diag_pub = None
         self._input_subs: list = []
@@ -153,10 +162,22 @@ class ControllerNode(LifecycleNode):
         self._service_change_state.callback = self._guarded(self._service_change_state.callback)
         # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
         self.get_logger().info(f'{self._config.controller} at {self._config.rate_hz:g} Hz')
+        # Real-time settings (ptss_aftc.realtime): what the OS refuses is logged once
+        # here and kept on /diagnostics as a WARN.
+        self.realtime_refused = apply_realtime(RealtimeSettings.from_values(self._values))
+        if self.realtime_refused:
+            self.get_logger().warning('real-time settings not applied: '
+                                      + '; '.join(self.realtime_refused))
+        self._gc = GcControl(self._values['realtime.gc'])
         if self.get_parameter('autostart').value:
             for trigger in (self.trigger_configure, self.trigger_activate):
                 if trigger() != TransitionCallbackReturn.SUCCESS:
                     raise RuntimeError(f'aftc_controller: autostart {trigger.__name__} failed')
+        self._gc.start()
+
+    def destroy_node(self) -> None:
+        self._gc.stop()
+        super().destroy_node()
 
     def _guarded(self, callback):
         def change_state(request, response):
@@ -199,7 +220,13 @@ class ControllerNode(LifecycleNode):
         self._sample = self._last_stamp_ns = self._command_ns = self._reference_ns = None
         self._xd = 0.0
         self._window_start_ns = self._last_tick_ns = None
-        self._tick_timer = self.create_timer(self._dt, self._tick)
+        self._n_ages = 0
+        if self._values['trigger'] == 'timer':
+            self._tick_timer = self.create_timer(self._dt, self._tick)
+        else:  # the sample callback ticks; this timer only ticks for a silent sensor
+            self._sample_triggered = True
+            self._tick_timer = self.create_timer(self._config.sensor_timeout / 4.0,
+                                                 self._watchdog)
         return super().on_activate(state)  # enables the lifecycle publishers
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -226,6 +253,7 @@ class ControllerNode(LifecycleNode):
         return super().on_cleanup(state)
 
     def _stop_loop(self) -> None:
+        self._sample_triggered = False
         self._voltage.data = 0.0
         self._voltage_pub.publish(self._voltage)
         if self._tick_timer is not None:
@@ -316,6 +344,8 @@ class ControllerNode(LifecycleNode):
             return
         self._last_stamp_ns = stamp
         self._sample = (stamp, tl, theta, omega)
+        if self._sample_triggered:
+            self._tick()
 
     def _on_command(self, msg: Float64) -> None:
         if not math.isfinite(msg.data):
@@ -349,6 +379,14 @@ class ControllerNode(LifecycleNode):
         self._reference_ns = self.get_clock().now().nanoseconds
 
     # Loop ---------------------------------------------------------------------------------
+
+    def _watchdog(self) -> None:
+        """trigger: sample: a tick (0 V, then the sensor_timeout trip) when there is no
+        sample or the newest valid one is older than sensor_timeout."""
+        sample = self._sample
+        if sample is None or (self.get_clock().now().nanoseconds - sample[0]) * 1e-9 > \
+                self._config.sensor_timeout:
+            self._tick()
 
     def _tick(self) -> None:
         try:
@@ -406,6 +444,9 @@ class ControllerNode(LifecycleNode):
                        f'> sensor_timeout {cfg.sensor_timeout:g} s')
             return 0.0, None
         self.max_sample_age = max(self.max_sample_age, age)
+        if self._n_ages < len(self._ages):  # a stamp ahead of the clock counts as 0 periods
+            self._ages[self._n_ages] = age * cfg.rate_hz if age > 0.0 else 0.0
+            self._n_ages += 1
         if abs(sample[1]) > cfg.torque_limit:
             self._trip('torque_limit', f'|Tl| = {abs(sample[1]):.3f} N·m > torque_limit '
                        f'{cfg.torque_limit:g} N·m')
@@ -521,6 +562,9 @@ class ControllerNode(LifecycleNode):
         rejected_now = {k: v for k, v in zip(REJECT_REASONS, d[6:]) if v}
         rate = d[0] / span if span > 0.0 else math.nan
         cfg = self._config
+        ages = sorted(self._ages[:self._n_ages])
+        self._n_ages = 0
+        age_p99 = ages[min(len(ages) - 1, int(0.99 * len(ages)))] if ages else math.nan
 
         problems = []
         if rejected_now:
@@ -532,6 +576,11 @@ class ControllerNode(LifecycleNode):
             problems.append(f'load/torque_reference stale: xd = 0 for {d[3]} ticks')
         if rate < LOOP_RATE_WARN * cfg.rate_hz:
             problems.append(f'loop rate {rate:.1f} Hz < {LOOP_RATE_WARN:g} · rate_hz')
+        if age_p99 > cfg.aftc_gains.loop_delay:
+            problems.append(f'sample age p99 {age_p99:.2f} periods > aftc.loop_delay '
+                            f'{cfg.aftc_gains.loop_delay} the loop gains are designed for')
+        if self.realtime_refused:
+            problems.append('real-time settings not applied: ' + '; '.join(self.realtime_refused))
         if not active:
             level, message = DiagnosticStatus.OK, f'{self.lifecycle_state}: not publishing'
         elif self.trip is not None:
@@ -560,6 +609,12 @@ class ControllerNode(LifecycleNode):
             'loop_rate_hz': f'{rate:.1f}' if span > 0.0 else 'n/a',
             'joint_states_age_s': f'{sample_age:.6f}',
             'max_joint_states_age_s': f'{self.max_sample_age:.6f}',
+            'trigger': self._values['trigger'],
+            'sample_age_count': str(len(ages)),
+            'sample_age_p50_periods': f'{ages[len(ages) // 2]:.3f}' if ages else 'n/a',
+            'sample_age_p99_periods': f'{age_p99:.3f}' if ages else 'n/a',
+            'sample_age_max_periods': f'{ages[-1]:.3f}' if ages else 'n/a',
+            'realtime': '; '.join(self.realtime_refused) or 'applied',
             'command_age_s': self._age(self._command_ns, now_ns),
             'command_watchdog': 'armed' if self._command_armed else 'disarmed (test ended)',
             'reference_age_s': self._age(self._reference_ns, now_ns),
@@ -578,6 +633,7 @@ class ControllerNode(LifecycleNode):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
+        self._gc.collect()  # realtime.gc manual: here, between ticks, never inside one
 
     @staticmethod
     def _age(stamp_ns: int | None, now_ns: int) -> str:

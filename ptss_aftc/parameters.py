@@ -231,6 +231,19 @@ def _table(specs: Sequence[ParamSpec]) -> dict[str, ParamSpec]:
 
 _MODEL = NominalModel()
 _LOSS = LossOfControlLimits()
+# Both nodes: applied once at start-up (ptss_aftc.realtime), so read-only.
+REALTIME_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('realtime.priority', 0, '', 'SCHED_FIFO priority of every thread of the process '
+              '(1-99; 0: the default scheduler); not permitted: a WARN on /diagnostics',
+              low=0, high=99, read_only=True),
+    ParamSpec('realtime.cpus', '', '', 'CPU affinity of the process, CPU numbers and ranges '
+              '("1", "0,2-3"; "": unchanged)', read_only=True),
+    ParamSpec('realtime.lock_memory', False, '', 'mlockall(MCL_CURRENT | MCL_FUTURE): no page '
+              'faults in the loop; not permitted: a WARN on /diagnostics', read_only=True),
+    ParamSpec('realtime.gc', 'manual', '', 'garbage collector: manual = start-up heap frozen, '
+              'no automatic collection (none inside a tick), collected from the 2 Hz timer; '
+              'auto = Python\'s default', choices=('manual', 'auto'), read_only=True),
+)
 CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
     ParamSpec('controller', 'aftc', '', 'control law', choices=CONTROLLERS),
     ParamSpec('rate_hz', 2000.0, 'Hz', 'control rate (timer); read-only: the discretization '
@@ -239,6 +252,10 @@ CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
               high=100.0),
     ParamSpec('autostart', True, '', 'configure and activate the lifecycle node at start-up '
               '(false: wait in unconfigured for lifecycle transitions)', read_only=True),
+    ParamSpec('trigger', 'timer', '', 'what runs the control step: timer = a timer at rate_hz '
+              '(node clock); sample = each valid els/joint_states sample, in its callback (the '
+              'rig\'s sample clock paces the loop; a watchdog timer still trips a silent '
+              'sensor); refused while active', choices=('timer', 'sample')),
     ParamSpec('sensor_timeout', 0.005, 's', 'watchdog: trip (latched 0 V) when the newest valid '
               'els/joint_states sample is older than this, by header stamp against the node '
               'clock; at least 2 control periods', **POSITIVE, high=1.0),
@@ -282,6 +299,7 @@ CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
     ParamSpec('actuator_model.den', tuple(_MODEL.actuator_den), '',
               'identified actuator model denominator, highest power of s first; must be '
               'stable, of higher degree than num'),
+    *REALTIME_PARAMS,
 ])
 
 # Parameter values that switch the loss_of_control trip off, for runs that drive the

@@ -61,7 +61,8 @@ def integers_as_doubles(node: Node, params: list[Parameter]) -> list[Parameter]:
 
 def _override_as_double(node: Node, name: str, spec: ParamSpec) -> None:
     """A startup override (``-p k1:=1``, a params file's ``1``) that is a whole number
-    for a double parameter becomes that double before it is declared."""
+    for a double parameter becomes that double before it is declared (and for a string
+    parameter, its text)."""
     overrides = node._parameter_overrides  # noqa: SLF001 - no public access in rclpy
     given = overrides.get(name)
     if given is None:
@@ -71,6 +72,9 @@ def _override_as_double(node: Node, name: str, spec: ParamSpec) -> None:
     elif spec.kind is tuple and given.type_ == Parameter.Type.INTEGER_ARRAY:
         overrides[name] = Parameter(name, Parameter.Type.DOUBLE_ARRAY,
                                     [float(v) for v in given.value])
+    elif spec.kind is str and given.type_ == Parameter.Type.INTEGER:
+        # realtime.cpus:=1 (or a params file's 1) parses as an INTEGER
+        overrides[name] = Parameter(name, Parameter.Type.STRING, str(given.value))
 
 
 def declare_table(node: Node, table: Mapping[str, ParamSpec],

@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Any, Mapping
 
-from ptss_aftc.parameters import NON_NEGATIVE, POSITIVE, ParameterError, ParamSpec, checked
+from ptss_aftc.parameters import (NON_NEGATIVE, POSITIVE, REALTIME_PARAMS, ParameterError,
+                                  ParamSpec, checked)
 
 from .actuator import G5_DEN, G5_NUM, Actuator
 from .plant import ElsPlant, FrictionParams, PlantParams
@@ -74,6 +75,7 @@ SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
               'of d voltages, initially 0 V), as ptss_sim.batch.simulate(delay_samples=d)',
               low=0, high=20, read_only=True),
     *_group('friction', FrictionParams(), FRICTION_FIELDS),
+    *REALTIME_PARAMS,
 ]}
 
 

@@ -30,6 +30,7 @@ import sys
 import time
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -42,6 +43,7 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOIN
                                  CLOCK_QOS, ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE,
                                  PUBLISHER_QOS, SUBSCRIBER_QOS)
 from ptss_aftc.parameters import ParameterError
+from ptss_aftc.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros_params import declare_table
 from ptss_aftc.spinning import spin, stop_on_signals
 from ptss_sim.plant import Measurement
@@ -101,10 +103,23 @@ class SimulatorNode(Node):
             self.create_timer(min(0.05, self._timeout / 4.0), self._watch)
         else:
             self.create_timer(self._dt, self._tick_real_time)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
         self.create_timer(REPORT_PERIOD, self._report)
         # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
         self.get_logger().info(f'{"lockstep" if self.lockstep else "real time"} at '
                                f'{v["rate_hz"]:g} Hz')
+        # Real-time settings (ptss_aftc.realtime): a refusal is logged once and kept on
+        # /diagnostics as a WARN.
+        self.realtime_refused = apply_realtime(RealtimeSettings.from_values(v))
+        if self.realtime_refused:
+            self.get_logger().warning('real-time settings not applied: '
+                                      + '; '.join(self.realtime_refused))
+        self._gc = GcControl(v['realtime.gc'])
+        self._gc.start()
+
+    def destroy_node(self) -> None:
+        self._gc.stop()
+        super().destroy_node()
 
     @property
     def clock_ns(self) -> int:
@@ -213,6 +228,21 @@ class SimulatorNode(Node):
                 f'{d[1]} held voltages dropped to 0 V for want of a newer one, {d[2]} lockstep '
                 f'timeouts (no voltage or command within {self._timeout} s); totals {counts}')
             self._reported = counts
+        message = 'running' if self.running or not self.lockstep else 'waiting to start'
+        level = DiagnosticStatus.OK
+        if self.realtime_refused:
+            level = DiagnosticStatus.WARN
+            message += '; real-time settings not applied: ' + '; '.join(self.realtime_refused)
+        values = {'steps': self.steps, 'nan_voltages': self.nan_voltages,
+                  'absent_voltages': self.absent_voltages, 'lockstep_timeouts': self.timeouts,
+                  'realtime': '; '.join(self.realtime_refused) or 'applied'}
+        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: simulated rig',
+                                  hardware_id='els_sim', message=message,
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+        self._gc.collect()  # realtime.gc manual: between samples, never inside one
 
 
 def main(args: list[str] | None = None) -> int:

@@ -14,7 +14,7 @@ import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
@@ -109,3 +109,111 @@ def test_interleaved_inf_velocity_samples_in_real_time_never_trip_sensor_timeout
     assert int(last['rejected.joint_states.non_finite']) > 1000
     assert int(last['waiting_ticks']) < int(last['ticks']) // 2
     assert len(volts) > 2000 and all(math.isfinite(u) for u in volts)
+
+
+def _publish_and_wait(r: Rig, msg, until) -> None:
+    r.joint_pub.publish(msg)
+    assert r.spin_until(until)
+
+
+def _clock_step(r: Rig, sample_age_periods: int) -> None:
+    """One period on the rig's /clock with a sample ``sample_age_periods`` old at the tick."""
+    r.k += 1
+    stamp = r.now_ns - sample_age_periods * 500_000
+    _publish_and_wait(r, _sample(stamp, 10.0),
+                      lambda: r.ctl._sample is not None and r.ctl._sample[0] == stamp)
+    n = len(r.volts)
+    r.clock_pub.publish(Clock(clock=_stamp(r.now_ns)))
+    assert r.spin_until(lambda: len(r.volts) > n)
+
+
+def test_diagnostics_give_the_sample_age_in_periods_and_warn_above_loop_delay():
+    r = Rig()
+    try:
+        assert r.ctl.config.aftc_gains.loop_delay == 3
+        r.k = 10  # stamps 2 and 5 periods back stay positive
+        while not r.diagnostics and r.k < 1100:  # 2 Hz of node time: 1000 steps
+            _clock_step(r, 2)
+        first = r.diagnostics[-1]
+        v = _diag_values(first)
+        assert first.level == DiagnosticStatus.OK, first.message  # OK: 2 periods <= loop_delay 3
+        assert (v['sample_age_p50_periods'], v['sample_age_p99_periods'],
+                v['sample_age_max_periods']) == ('2.000', '2.000', '2.000')
+        assert 900 <= int(v['sample_age_count']) <= 1001
+        seen = len(r.diagnostics)
+        r.k += 3  # 5 periods old from now on, and no stamp goes backwards
+        while len(r.diagnostics) == seen and r.k < 2200:
+            _clock_step(r, 5)
+        second = r.diagnostics[-1]
+        v = _diag_values(second)
+        assert second.level == DiagnosticStatus.WARN, second.message
+        assert 'sample age p99 5.00 periods > aftc.loop_delay 3' in second.message
+        assert v['sample_age_p99_periods'] == '5.000' and v['trip_cause'] == 'none'
+    finally:
+        r.close()
+
+
+def test_trigger_sample_publishes_the_laws_voltage_in_the_sample_callback():
+    from ptss_aftc.control_input import ControlInput
+    from ptss_aftc.parameters import ControllerConfig
+
+    r = Rig({'trigger': 'sample'})
+    try:
+        core = ControllerConfig.from_values({}).build()
+        for k in range(1, 201):  # /clock only keeps the stamps from being ahead of it
+            r.clock_pub.publish(Clock(clock=_stamp(k * 500_000)))
+            assert r.spin_until(lambda: r.ctl.get_clock().now().nanoseconds == k * 500_000)
+            n = len(r.volts)
+            torque = 10.0 + 0.01 * k
+            _publish_and_wait(r, _sample(k * 500_000, torque), lambda: len(r.volts) > n)
+            assert len(r.volts) == n + 1
+            assert r.volts[-1] == core.step(ControlInput(torque, 0.0, 0.0, 0.0, 0.0), 5e-4)
+            if k % 20 == 0:  # a bad sample gives no tick
+                r.joint_pub.publish(_sample((k + 1) * 500_000, 1.0, velocity=[math.inf]))
+                r.spin_until(lambda: False, 0.02)
+                assert len(r.volts) == n + 1
+        assert r.ctl.trip is None and r.ctl.ticks == 200
+    finally:
+        r.close()
+
+
+def test_trigger_sample_trips_a_silent_sensor_within_sensor_timeout_and_a_half():
+    r = Rig({'trigger': 'sample'})
+    try:
+        for k in range(1, 11):
+            r.k = k
+            r.clock_pub.publish(Clock(clock=_stamp(r.now_ns)))
+            n = len(r.volts)
+            _publish_and_wait(r, _sample(r.now_ns, 10.0), lambda: len(r.volts) > n)
+        last_sample = r.k
+        while r.ctl.trip is None and r.k < last_sample + 40:
+            r.k += 1
+            r.clock_pub.publish(Clock(clock=_stamp(r.now_ns)))
+            r.spin_until(lambda: False, 0.005)
+        assert r.ctl.trip is not None and r.ctl.trip[0] == 'sensor_timeout'
+        assert (r.k - last_sample) * 5e-4 <= 1.5 * 0.005 + 1e-3  # timeout, watchdog, a period
+        assert r.volts[-1] == 0.0
+    finally:
+        r.close()
+
+
+def test_trigger_is_refused_while_active_and_taken_at_the_next_activation():
+    from lifecycle_msgs.msg import Transition
+    from rclpy.parameter import Parameter
+    from test_faults import _set
+
+    r = Rig()
+    try:
+        (res,) = _set(r, [Parameter('trigger', value='sample')])
+        assert not res.successful and 'trigger' in res.reason and 'active' in res.reason
+        assert r.transition(Transition.TRANSITION_DEACTIVATE)
+        (res,) = _set(r, [Parameter('trigger', value='sample')])
+        assert res.successful, res.reason
+        assert r.transition(Transition.TRANSITION_ACTIVATE)
+        r.wait_inputs_matched()
+        n = len(r.volts)
+        _publish_and_wait(r, _sample(500_000, 10.0), lambda: len(r.volts) > n)
+        (res,) = _set(r, [Parameter('trigger', value='bogus')])
+        assert not res.successful
+    finally:
+        r.close()
