@@ -4,6 +4,7 @@
     rate_hz: 2000.0
     voltage_limit: 10.0
     autostart: true
+    internal_decimation: 1
     trigger: timer
     sensor_timeout: 0.005
     command_timeout: 0.1

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 from array import array
 import math
+import struct
 import sys
 import time
 
@@ -50,6 +51,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
@@ -87,6 +89,9 @@ LOOP_PARAMS: dict[str, str] = {
 # What latches the output at 0 V until ~/reset.
 TRIP_CAUSES: tuple[str, ...] = ('sensor_timeout', 'torque_limit', 'command_timeout',
                                 'controller_fault', 'loss_of_control')
+
+
+_pack_double = struct.Struct('<d').pack_into
 
 
 class ControllerNode(LifecycleNode):
@@ -155,6 +160,13 @@ class ControllerNode(LifecycleNode):
             label=','.join(INTERNAL_LABELS), size=len(INTERNAL_LABELS),
             stride=len(INTERNAL_LABELS))]
         self._internal.data = [0.0] * len(INTERNAL_LABELS)
+        # The tick publishes CDR bytes prepared here (rclpy's message conversion costs
+        # more than the law): the doubles are written at fixed offsets each tick.
+        self._voltage_cdr = bytearray(serialize_message(self._voltage))
+        self._internal_cdr = bytearray(serialize_message(self._internal))
+        self._internal_at = len(self._internal_cdr) - 8 * len(INTERNAL_LABELS)
+        self._internal_pack = struct.Struct(f'<{len(INTERNAL_LABELS)}d').pack_into
+        self._internals_now = list(self._internal.data)
         self._reported_trips = 0
         self.create_service(Trigger, '~/reset', self._on_reset)
         # An invalid transition requested through ~/change_state raises RCLError inside
@@ -395,10 +407,12 @@ class ControllerNode(LifecycleNode):
             self.core_errors += 1
             self._trip('controller_fault', f'{type(exc).__name__}: {exc}')
             u = 0.0
-            self._internal.data[-1] = u
-        self._voltage.data = u
-        self._voltage_pub.publish(self._voltage)
-        self._internal_pub.publish(self._internal)
+            self._internals_now[-1] = u
+        _pack_double(self._voltage_cdr, 4, u)  # after the 4-byte CDR header
+        self._voltage_pub.publish(bytes(self._voltage_cdr))
+        if self.ticks % self._values['internal_decimation'] == 0:
+            self._internal_pack(self._internal_cdr, self._internal_at, *self._internals_now)
+            self._internal_pub.publish(bytes(self._internal_cdr))
 
     def _control(self) -> float:
         """This tick's voltage (V); fills the aftc/internal message."""
@@ -421,7 +435,7 @@ class ControllerNode(LifecycleNode):
         if internals is None:  # not stepped: the core's last internals, with this u
             internals = self._internals()
             internals[-1] = u
-        self._internal.data = internals
+        self._internals_now = internals
         return u
 
     def _checked_step(self, cfg: ControllerConfig, now_ns: int,

@@ -252,6 +252,9 @@ CONTROLLER_PARAMS: dict[str, ParamSpec] = _table([
               high=100.0),
     ParamSpec('autostart', True, '', 'configure and activate the lifecycle node at start-up '
               '(false: wait in unconfigured for lifecycle transitions)', read_only=True),
+    ParamSpec('internal_decimation', 1, 'ticks', 'aftc/internal is published every this many '
+              'ticks (1: every tick; els/motor_voltage is always published every tick)',
+              low=1, high=1000),
     ParamSpec('trigger', 'timer', '', 'what runs the control step: timer = a timer at rate_hz '
               '(node clock); sample = each valid els/joint_states sample, in its callback (the '
               'rig\'s sample clock paces the loop; a watchdog timer still trips a silent '
