@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins study study-integrity colcon-check clean
+.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins study study-integrity soak colcon-check clean
 
 all: test
 
@@ -56,6 +56,10 @@ study-integrity: $(STAMP)
 ## Benchmarks: step costs, batch and lockstep speed, real-time loop timing → results/bench.md
 bench: $(STAMP)
 	$(PY) -m bench.run
+
+## Soak (not part of make test): 10 min, two real-time processes, loading tests repeating → results/soak.md
+soak: $(STAMP)
+	$(PY) -m bench.soak --minutes 10
 
 ## Friction calibration against Table 2's open-loop row.
 calibrate: $(STAMP)
