@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
 .PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins study \
-        study-integrity studies graph-evidence colcon-check clean
+        study-integrity studies graph-evidence soak colcon-check clean
 
 all: test
 
@@ -67,6 +67,10 @@ graph-evidence: $(STAMP)
 ## Benchmarks: step costs, batch and lockstep speed, real-time loop timing → results/bench.md
 bench: $(STAMP)
 	$(PY) -m bench.run
+
+## Soak (not part of make test): 10 min, two real-time processes, loading tests repeating → results/soak.md
+soak: $(STAMP)
+	$(PY) -m bench.soak --minutes 10
 
 ## Friction calibration against Table 2's open-loop row.
 calibrate: $(STAMP)
