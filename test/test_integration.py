@@ -136,8 +136,12 @@ def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reas
         graph.start()
         graph.run(1100)
         # /diagnostics at 2 Hz of node (here simulated) time, loop rate in that time.
-        assert graph.spin_until(lambda: diagnostics, 2.0)
-        values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+        # The simulator publishes its own status on /diagnostics too: take the controller's.
+        def controller_status():
+            return [st for msg in diagnostics for st in msg.status
+                    if st.name.startswith('aftc_controller')]
+        assert graph.spin_until(controller_status, 2.0)
+        values = {kv.key: kv.value for kv in controller_status()[-1].values}
         assert abs(float(values['loop_rate_hz']) - 2000.0) <= 2.0
         assert values['stale_ticks'] == '0' and 'lambda1_hat' in values
         lam_before = graph.controller.core.internals()['lambda1_hat']
