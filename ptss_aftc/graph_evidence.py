@@ -14,7 +14,6 @@ leaves it).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -22,10 +21,9 @@ import time
 import numpy as np
 
 from .graph import GraphError, run_lockstep
-from .metrics import extra_torque_removed, tracking_metrics
+from .metrics import OPEN_LOOP_EF, extra_torque_removed, is_bounded, tracking_metrics
 from .scenarios import get_scenario
 
-OPEN_LOOP_EF = 12.433  # N·m, open-loop eF of the extra-torque test (make paper-batch)
 # (voltage_delay, aftc.loop_delay): the batch evidence cases, and the node's default
 # loop_delay (3) against a loop of 2 samples.
 CASES: tuple[tuple[int, int], ...] = ((0, 0), (1, 1), (1, 0), (2, 2), (2, 1), (2, 3), (3, 3),
@@ -48,7 +46,7 @@ def run_case(delay: int, loop_delay: int, duration: float, noise: float,
 
 
 def _row(delay: int, loop_delay: int, r: dict[str, float]) -> str:
-    bounded = math.isfinite(r['eM']) and r['eM'] < 2 * OPEN_LOOP_EF and r['saturated'] < 1e-3
+    bounded = is_bounded(r['eM'], r['saturated'])
     return (f'| {delay} | {loop_delay} | {r["eF"]:.3f} | '
             f'{extra_torque_removed(OPEN_LOOP_EF, r["eF"]):.1f} % | {r["eM"]:.3f} | '
             f'{"yes" if bounded else "NO"} | {100 * r["saturated"]:.2f} % | {r["wall"]:.0f} s |')

@@ -67,6 +67,16 @@ def tracking_metrics(t, error, period: float, t_start: float | None = None) -> T
     )
 
 
+# Open-loop eF of the extra-torque test on the nominal plant (make paper-batch), N·m.
+OPEN_LOOP_EF = 12.433
+
+
+def is_bounded(eM: float, saturated_share: float) -> bool:
+    """A closed-loop run that kept control: no saturation to speak of (under 0.1 % of
+    the samples at the voltage limit) and no error beyond twice the open loop's eF."""
+    return bool(np.isfinite(eM) and eM < 2.0 * OPEN_LOOP_EF and saturated_share < 1e-3)
+
+
 def extra_torque_removed(eF_open_loop: float, eF: float) -> float:
     """Percentage of the open-loop extra torque removed, on the eF basis (Table 2)."""
     if not (np.isfinite(eF_open_loop) and eF_open_loop > 0.0):

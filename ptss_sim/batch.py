@@ -252,12 +252,18 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f'paper_batch: {exc}', file=sys.stderr)
         return 2
+    emit(text, args.output, t0)
+    return 0
+
+
+def emit(text: str, output: str | None, t0: float) -> None:
+    """A command's Markdown on stdout (and into ``output`` if given), its wall time
+    since ``t0`` (time.perf_counter) on stderr."""
     print(text)
     print(f'({time.perf_counter() - t0:.1f} s wall)', file=sys.stderr)
-    if args.output:
-        with open(args.output, 'w', encoding='utf-8') as fh:
+    if output:
+        with open(output, 'w', encoding='utf-8') as fh:
             fh.write(text)
-    return 0
 
 
 if __name__ == '__main__':

@@ -28,7 +28,7 @@ from ptss_aftc.controllers import make_controller
 from ptss_aftc.metrics import TrackingMetrics, extra_torque_removed
 from ptss_aftc.scenarios import ScenarioError, get_scenario
 
-from .batch import RunResult, simulate
+from .batch import RunResult, emit, simulate
 from .plant import PlantParams
 
 RATES_HZ: tuple[float, ...] = (2000.0, 5000.0, 10000.0, 20000.0)
@@ -170,12 +170,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f'paper_rates: error: {exc}', file=sys.stderr)
         return 2
-    text = rates_table(runs, args.preset)
-    print(text)
-    print(f'({time.perf_counter() - t0:.1f} s wall)', file=sys.stderr)
-    if args.output:
-        with open(args.output, 'w', encoding='utf-8') as fh:
-            fh.write(text)
+    emit(rates_table(runs, args.preset), args.output, t0)
     return 0
 
 

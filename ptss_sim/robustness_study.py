@@ -42,12 +42,12 @@ import yaml
 from ptss_aftc.aftc import PRESETS, AftcGains
 from ptss_aftc.baselines import PID_PRESETS, PidGains
 from ptss_aftc.controllers import CONTROLLERS, make_controller
-from ptss_aftc.metrics import MetricsError
+from ptss_aftc.metrics import MetricsError, is_bounded
 from ptss_aftc.scenarios import SCENARIOS, ScenarioError, get_scenario
 
 from .batch import simulate
 from .plant import PlantError
-from .studies import OPEN_LOOP_EF, Condition
+from .studies import Condition
 
 FACTORS: tuple[str, ...] = ('Jm', 'Bm', 'Km', 'Ks', 'friction')
 """Plant factors a study may vary: multipliers of Table 1's Jm, Bm, Km, Ks and of the
@@ -339,8 +339,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
         sat = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
         # As studies.run_job's "bounded": no saturation to speak of and no error beyond
         # twice the open loop's; the open loop itself is the reference, never "diverged".
-        bounded = spec['controller'] == 'open_loop' or (
-            math.isfinite(m.eM) and m.eM < 2.0 * OPEN_LOOP_EF and sat < 1e-3)
+        bounded = spec['controller'] == 'open_loop' or is_bounded(m.eM, sat)
         out.update(eM=m.eM, eF=m.eF, rms=m.rms, eF_true=r.metrics_true.eF, saturated=sat,
                    diverged=not bounded)
     except (PlantError, MetricsError, OverflowError, ValueError) as exc:

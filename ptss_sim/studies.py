@@ -28,13 +28,12 @@ from typing import Any, Callable
 import numpy as np
 
 from ptss_aftc.aftc import PRESETS, AftcController, AftcGains
-from ptss_aftc.metrics import extra_torque_removed
+from ptss_aftc.metrics import OPEN_LOOP_EF, extra_torque_removed, is_bounded
 from ptss_aftc.scenarios import get_scenario
 
-from .batch import simulate
+from .batch import emit, simulate
 from .plant import FrictionParams, PlantParams
 
-OPEN_LOOP_EF = 12.433  # N·m: open-loop eF of the extra-torque test (make paper-batch)
 ADAPTIVE_STATE = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat', 'kappa_hat')
 
 
@@ -137,9 +136,8 @@ def run_job(job: Job) -> dict[str, Any]:
     m = r.metrics_true
     state = {k: float(r.internals[k][-1]) for k in ADAPTIVE_STATE if k in r.internals}
     saturated = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
-    # Bounded: no saturation to speak of, and no error beyond twice the open loop's.
-    bounded = bool(np.isfinite(m.eM) and m.eM < 2.0 * OPEN_LOOP_EF and saturated < 1e-3)
-    return {'eF': m.eF, 'eM': m.eM, 'rms': m.rms, 'bounded': bounded, 'saturated': saturated,
+    return {'eF': m.eF, 'eM': m.eM, 'rms': m.rms, 'bounded': is_bounded(m.eM, saturated),
+            'saturated': saturated,
             'state': state}
 
 
@@ -297,12 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.study in ('ablation', 'all'):
         parts += [f'### Ablation, extra torque, delay {args.delay} (python -m ptss_sim.studies ablation)',
                   '', ablation(args.duration or 30.0, args.delay, args.workers)]
-    text = '\n'.join(parts)
-    print(text)
-    print(f'({time.perf_counter() - t0:.0f} s wall)', file=sys.stderr)
-    if args.output:
-        with open(args.output, 'w', encoding='utf-8') as fh:
-            fh.write(text)
+    emit('\n'.join(parts), args.output, t0)
     return 0
 
 
