@@ -25,7 +25,7 @@ test: $(STAMP)
 
 ## The main job: the paper's experiments through the ROS graph (lockstep) → results/report.md
 demo: $(STAMP)
-	$(PY) -m ptss_aftc.demo --out results --force
+	$(PY) -m ptss_sim.ros.demo --out results --force
 
 ## The paper's tables from the ROS-free batch runner (results/paper-batch.md).
 paper-batch: $(STAMP)
@@ -35,34 +35,34 @@ paper-batch: $(STAMP)
 ## The paper preset at 2, 5, 10 and 20 kHz on the four experiments (results/paper-rates.md).
 paper-rates: $(STAMP)
 	@mkdir -p results
-	$(PY) -m ptss_sim.rates --output results/paper-rates.md
+	$(PY) -m ptss_sim.closed_loop.rates --output results/paper-rates.md
 
 ## Lab acceptance study on the simulator: identify G5, model orders vs extra torque, bandwidths.
 acceptance: $(STAMP)
-	$(PY) -m ptss_aftc.acceptance --out results
+	$(PY) -m ptss_sim.closed_loop.acceptance --out results
 
 ## The loop-gain box per loop delay (sampled-data margins) and its (K1, K2) plot.
 margins: $(STAMP)
 	@mkdir -p results
-	$(PY) -m ptss_aftc.margins_cli --plot results/margins.png
+	$(PY) -m ptss_aftc.lab.margins_cli --plot results/margins.png
 
 ## Robustness study on dask.distributed (LocalCluster, one worker per core) → results/study.md
 study: $(STAMP)
-	$(PY) -m ptss_sim.robustness_study config/studies/default.yaml --out results
+	$(PY) -m ptss_sim.closed_loop.robustness_study config/studies/default.yaml --out results
 
 ## The control-integrity evidence: AFTC default, delays 0-6, 0.2 N·m noise, 120 s → results/integrity/study.md
 study-integrity: $(STAMP)
-	$(PY) -m ptss_sim.robustness_study config/studies/control_integrity.yaml --out results/integrity
+	$(PY) -m ptss_sim.closed_loop.robustness_study config/studies/control_integrity.yaml --out results/integrity
 
 ## The AFTC in a real loop (ROS-free): delay-and-noise evidence, adaptive vs frozen, ablation → results/studies.md
 studies: $(STAMP)
 	@mkdir -p results
-	$(PY) -m ptss_sim.studies all --output results/studies.md
+	$(PY) -m ptss_sim.closed_loop.studies all --output results/studies.md
 
 ## The delay-and-noise cases as 60 s lockstep loading tests through the ROS graph → results/graph-evidence.md
 graph-evidence: $(STAMP)
 	@mkdir -p results
-	$(PY) -m ptss_aftc.graph_evidence --output results/graph-evidence.md
+	$(PY) -m ptss_sim.ros.graph_evidence --output results/graph-evidence.md
 
 ## Benchmarks: step costs, batch and lockstep speed, real-time loop timing → results/bench.md
 bench: $(STAMP)

@@ -19,12 +19,11 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
-from ptss_aftc.controllers import INTERNAL_LABELS
-from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE,
-                                 ELS_JOINT_STATES, INPUT_QOS, LATCHED_QOS, MOTOR_VOLTAGE,
-                                 PUBLISHER_QOS, TORQUE_REFERENCE)
-from ptss_aftc.realtime import GcControl, RealtimeSettings, apply as apply_realtime
-from ptss_aftc.spinning import spin, stop_on_signals
+from ptss_aftc.control.registry import INTERNAL_LABELS
+from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
+from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
+from ptss_aftc.ros.spinning import spin, stop_on_signals
 
 IX1 = INTERNAL_LABELS.index('x1')
 KP = 0.1  # V/(N·m): below the retuned PID's 0.15 with no integral, stable on the fixed shaft

@@ -6,7 +6,7 @@
 * :func:`batch_runs`: wall time of ``ptss_sim.batch.simulate`` for the 10 s
   extra-torque experiment with the default plant (RK4 sub-step 50 µs).
 * :func:`lockstep_runs`: the ROS graph in lockstep (controller, simulator and driver
-  on one EventsExecutor, ``ptss_aftc.graph.LockstepGraph``), simulated seconds per
+  on one EventsExecutor, ``ptss_sim.ros.graph.LockstepGraph``), simulated seconds per
   wall second of spinning, without and with the graph's recorder.
 """
 from __future__ import annotations
@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from ptss_aftc.control_input import ControlInput
-from ptss_aftc.controllers import make_controller
-from ptss_aftc.scenarios import Scenario, get_scenario
+from ptss_aftc.control.control_input import ControlInput
+from ptss_aftc.control.registry import make_controller
+from ptss_aftc.loading.scenarios import Scenario, get_scenario
 from ptss_sim.batch import simulate
 
 PERIOD = 1.0 / 2000.0  # s, the paper's sample period
@@ -145,7 +145,7 @@ class LockstepResult:
 def _bare_lockstep(scenario: Scenario) -> float:
     """Wall s per simulated s of the lockstep loop with the graph's recorder taken off
     the executor (its subscriptions stay, so publishers still serve it)."""
-    from ptss_aftc.graph import GraphError, LockstepGraph  # rclpy only when this runs
+    from ptss_sim.ros.graph import GraphError, LockstepGraph  # rclpy only when this runs
 
     with LockstepGraph(scenario) as graph:
         graph.start()
@@ -164,7 +164,7 @@ def _bare_lockstep(scenario: Scenario) -> float:
 def lockstep_runs(repeats: int = 5, duration: float = 2.0) -> LockstepResult:
     """``repeats`` lockstep runs of the default AFTC, extra-torque experiment, ``duration``
     simulated seconds each, bare and recorded (graph set-up not counted)."""
-    from ptss_aftc.graph import run_lockstep  # rclpy only when this benchmark runs
+    from ptss_sim.ros.graph import run_lockstep  # rclpy only when this benchmark runs
 
     scenario = get_scenario('extra_torque').with_duration(duration)
     bare, recorded, eF = [], [], float('nan')

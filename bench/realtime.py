@@ -3,8 +3,8 @@
 Two configurations, both started as child processes with the venv's python and a
 clean environment (so the ROS wheels' start-up re-exec sets LD_LIBRARY_PATH itself):
 
-* ``two_processes``: the real executables, ``python -m ptss_aftc.controller_node`` and
-  ``python -m ptss_sim.simulator_node``, with config/*.yaml, talking over DDS;
+* ``two_processes``: the real executables, ``python -m ptss_aftc.ros.controller_node`` and
+  ``python -m ptss_sim.ros.simulator_node``, with config/*.yaml, talking over DDS;
 * ``one_process``: both nodes in one executor in one process (``python -m
   bench.realtime host``, below), with the executor chosen on the command line;
 * ``floor``: as ``two_processes`` with the controller replaced by ``bench.floor``, a
@@ -16,7 +16,7 @@ trigger and the real-time settings of a run (:data:`CONFIGS`).
 The scenario, :data:`SCENARIO`, is static loading at a quarter of the paper's
 amplitude (shaft fixed, xd = 20 sin(2π t) N·m, as in test_integration: the paper's
 80 N·m leaves little margin to the 250 N·m trip when a loaded machine stretches the
-loop), played by a :class:`~ptss_aftc.scenario_driver.ScenarioDriver` in a third
+loop), played by a :class:`~ptss_aftc.ros.scenario_driver.ScenarioDriver` in a third
 child process (``python -m bench.realtime drive``). The torque then changes by
 several sensor LSBs per sample, which lets the observer tell which sample each
 controller tick used (below).
@@ -53,9 +53,9 @@ import time
 
 import numpy as np
 
-from ptss_aftc.scenarios import Sine, get_scenario
+from ptss_aftc.loading.scenarios import Sine, get_scenario
 
-from .offline import PERIOD, Stats
+from bench.offline import PERIOD, Stats
 
 ROOT = Path(__file__).resolve().parent.parent
 CONTROLLER_YAML = ROOT / 'config' / 'aftc_controller.yaml'
@@ -114,11 +114,11 @@ def commands(mode: str, executor: str = 'events', ctl_extra: tuple[str, ...] = (
                 *sim_extra]
     ctl_args = ['--ros-args', '--params-file', str(CONTROLLER_YAML), *TIMEOUT_ARGS, *ctl_extra]
     if mode == 'two_processes':
-        return [[sys.executable, '-m', 'ptss_aftc.controller_node', *ctl_args],
-                [sys.executable, '-m', 'ptss_sim.simulator_node', *sim_args]]
+        return [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', *ctl_args],
+                [sys.executable, '-m', 'ptss_sim.ros.simulator_node', *sim_args]]
     if mode == 'floor':
         return [[sys.executable, '-m', 'bench.floor', '--ros-args', *ctl_extra],
-                [sys.executable, '-m', 'ptss_sim.simulator_node', *sim_args]]
+                [sys.executable, '-m', 'ptss_sim.ros.simulator_node', *sim_args]]
     if mode == 'one_process':
         return [[sys.executable, '-m', 'bench.realtime', 'host', '--executor', executor]]
     raise ValueError(f'unknown mode {mode!r}; known: two_processes, one_process, floor')
@@ -220,7 +220,7 @@ def _analyse(mode: str, executor: str, seconds: float, internals: list, samples:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from ptss_aftc.controllers import INTERNAL_LABELS
+    from ptss_aftc.control.registry import INTERNAL_LABELS
 
     if not internals or not samples:
         raise RuntimeError(f'{mode}: nothing recorded ({len(internals)} ticks, '
@@ -382,8 +382,8 @@ def drive() -> int:
     """The set-points of :data:`SCENARIO` at 2 kHz (EventsExecutor) until SIGINT."""
     import rclpy
 
-    from ptss_aftc.scenario_driver import ScenarioDriver
-    from ptss_aftc.spinning import spin
+    from ptss_aftc.ros.scenario_driver import ScenarioDriver
+    from ptss_aftc.ros.spinning import spin
 
     rclpy.init()
     node = ScenarioDriver(SCENARIO)
@@ -403,8 +403,8 @@ def host(executor: str, args: list[str] | None = None) -> int:
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
 
-    from ptss_aftc.controller_node import ControllerNode
-    from ptss_sim.simulator_node import SimulatorNode
+    from ptss_aftc.ros.controller_node import ControllerNode
+    from ptss_sim.ros.simulator_node import SimulatorNode
 
     rclpy.init(args=['--ros-args', '--params-file', str(CONTROLLER_YAML),
                      '--params-file', str(SIMULATOR_YAML), *TIMEOUT_ARGS, *(args or [])])

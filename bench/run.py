@@ -27,9 +27,9 @@ import random
 import sys
 import time
 
-from . import study as study_bench
-from .offline import PERIOD, STEP_CONTROLLERS, batch_runs, lockstep_runs, step_costs
-from .realtime import CONFIGS, EXECUTORS, RealtimeResult, run_realtime
+from bench import study as study_bench
+from bench.offline import PERIOD, STEP_CONTROLLERS, batch_runs, lockstep_runs, step_costs
+from bench.realtime import CONFIGS, EXECUTORS, RealtimeResult, run_realtime
 
 ROOT = Path(__file__).resolve().parent.parent
 PERIOD_US = PERIOD * 1e6

@@ -25,7 +25,7 @@ import sys
 import tempfile
 import time
 
-from .realtime import CONTROLLER_YAML, ROOT, SIMULATOR_YAML, clean_env
+from bench.realtime import CONTROLLER_YAML, ROOT, SIMULATOR_YAML, clean_env
 
 RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
 RSS_EVERY = 10.0
@@ -44,14 +44,14 @@ def soak(minutes: float) -> str:
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
 
-    from ptss_aftc.interface import PUBLISHER_QOS
+    from ptss_aftc.ros.qos import PUBLISHER_QOS
 
     env = clean_env()
     logs = [tempfile.TemporaryFile('w+') for _ in range(2)]
-    nodes = [subprocess.Popen([sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args',
+    nodes = [subprocess.Popen([sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
                                '--params-file', str(CONTROLLER_YAML), *RT],
                               env=env, cwd=ROOT, stdout=logs[0], stderr=subprocess.STDOUT),
-             subprocess.Popen([sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args',
+             subprocess.Popen([sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
                                '--params-file', str(SIMULATOR_YAML), *RT],
                               env=env, cwd=ROOT, stdout=logs[1], stderr=subprocess.STDOUT)]
     ctx = rclpy.Context()
@@ -89,7 +89,7 @@ def soak(minutes: float) -> str:
                                        float(hit[2]) if hit else None))
                 tests += 1
                 test = subprocess.Popen(
-                    [sys.executable, '-m', 'ptss_aftc.loading_test', 'extra_torque',
+                    [sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque',
                      '--duration', str(TEST_SECONDS), '--reset', '--wait', '30',
                      '--bag', str(Path(tempfile.mkdtemp()) / 'bag')],
                     env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

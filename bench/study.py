@@ -17,8 +17,8 @@ import statistics
 import sys
 import time
 
-from ptss_aftc.controllers import make_controller
-from ptss_aftc.scenarios import get_scenario
+from ptss_aftc.control.registry import make_controller
+from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.actuator import Actuator
 from ptss_sim.batch import simulate
 from ptss_sim.plant import ElsPlant, PlantParams

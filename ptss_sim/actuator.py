@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from ptss_aftc.lti import DiscreteLti, TransferFunction
+from ptss_aftc.control.lti import DiscreteLti, TransferFunction
 
 G5_NUM: tuple[float, ...] = (3.4e9, 2.0e13, 2.8e16)
 G5_DEN: tuple[float, ...] = (1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16)

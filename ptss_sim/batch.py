@@ -17,14 +17,14 @@ import time
 
 import numpy as np
 
-from ptss_aftc.aftc import PRESETS
-from ptss_aftc.control_input import INTERNAL_LABELS, ControlInput
-from ptss_aftc.controllers import CONTROLLERS, make_controller
-from ptss_aftc.metrics import TrackingMetrics, extra_torque_removed, tracking_metrics
-from ptss_aftc.scenarios import SCENARIOS, Scenario, get_scenario
+from ptss_aftc.control.aftc import PRESETS
+from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
+from ptss_aftc.control.registry import CONTROLLERS, make_controller
+from ptss_aftc.loading.metrics import TrackingMetrics, extra_torque_removed, tracking_metrics
+from ptss_aftc.loading.scenarios import SCENARIOS, Scenario, get_scenario
 
-from .actuator import Actuator
-from .plant import ElsPlant, PlantParams
+from ptss_sim.actuator import Actuator
+from ptss_sim.plant import ElsPlant, PlantParams
 
 # Table 2 of the paper (N·m).
 PAPER_TABLE2: dict[str, tuple[float, float]] = {
@@ -72,7 +72,7 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
              schedule: Callable[[float], PlantParams] | None = None) -> RunResult:
     """Run ``controller`` (any object with ``step(ControlInput, dt)``) on the plant.
 
-    Sample timing is the lockstep ROS graph's (ptss_aftc/graph.py), so the two give
+    Sample timing is the lockstep ROS graph's (ptss_sim/ros/graph.py), so the two give
     the same numbers: tick k at s_k = k·T reads the sample taken at s_k with xd(s_k)
     and θd(s_k) (both 0 at k = 0, before the first set-point arrives); the plant then
     holds the tick's voltage and θd(s_k + T) over [s_k, s_k + T]. xd' is the

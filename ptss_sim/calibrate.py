@@ -13,11 +13,11 @@ import sys
 
 import numpy as np
 
-from ptss_aftc.controllers import make_controller
-from ptss_aftc.scenarios import get_scenario
+from ptss_aftc.control.registry import make_controller
+from ptss_aftc.loading.scenarios import get_scenario
 
-from .batch import PAPER_TABLE2, simulate
-from .plant import FrictionParams, PlantParams
+from ptss_sim.batch import PAPER_TABLE2, simulate
+from ptss_sim.plant import FrictionParams, PlantParams
 
 
 def open_loop_ef(tc: float, duration: float | None = None) -> float:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import math
 import numpy as np
 
-from .actuator import Actuator
+from ptss_sim.actuator import Actuator
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@ message order of a lockstep ``loading_test`` recording, so that the bag tools
 (``bag_report``, ``identify_actuator``, ``bandwidth_test --from-bag``) read it exactly
 as they read a bag recorded through the ROS graph.
 
-Timing, as in the lockstep graph (ptss_aftc/graph.py, simulator_node, scenario_driver):
+Timing, as in the lockstep graph (ptss_sim/ros/graph.py, simulator_node, scenario_driver):
 sample k (scenario time s_k = k·T) is stamped on the clock τ_k = (k + 1)·T; then the
 driver publishes θd(s_k + T) and xd(s_k + T), then the controller the voltage u_k.
 ``loading_test`` stamps receive times with the wall clock; here the receive times are
@@ -18,12 +18,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ptss_aftc.bagio import FLOAT64, JOINT_STATE, BagRecorder, float64_msg, joint_state_msg
+from ptss_aftc.loading.bagio import FLOAT64, JOINT_STATE, BagRecorder, float64_msg, joint_state_msg
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES,
                                  ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE,
                                  TORQUE_REFERENCE)
 
-from .batch import RunResult
+from ptss_sim.batch import RunResult
 
 
 def write_run_bag(run: RunResult, path: str | os.PathLike[str],
@@ -36,7 +36,7 @@ def write_run_bag(run: RunResult, path: str | os.PathLike[str],
     self-description with the run's scenario.
 
     Raises:
-        ptss_aftc.bagio.BagError: the path exists or the bag cannot be written.
+        ptss_aftc.loading.bagio.BagError: the path exists or the bag cannot be written.
     """
     n = run.t.size
     period_ns = int(round((run.t[1] - run.t[0]) * 1e9))

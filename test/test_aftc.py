@@ -1,6 +1,6 @@
-"""The AFTC law itself (ptss_aftc.aftc), checked against Eq. (25)-(56) recomputed here.
+"""The AFTC law itself (ptss_aftc.control.aftc), checked against Eq. (25)-(56) recomputed here.
 
-Nothing below calls ptss_aftc.fuzzy: the memberships, the rule grid and ||ξ||² are
+Nothing below calls ptss_aftc.control.fuzzy: the memberships, the rule grid and ||ξ||² are
 rebuilt from Eq. (8), (11), (12) (seven Gaussians at -3..3, h = 1/(2·sqrt(2 ln 2)));
 ||ξ||² is summed over the full rule grid by brute force (7 rules for ξ1, 7^5 = 16807
 for ξ2), not by the product formula the controller uses. The controller's internals
@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from ptss_aftc.aftc import DEFAULT_GAINS, PAPER_GAINS, AftcController, AftcGains, NominalModel
-from ptss_aftc.control_input import ControlInput
+from ptss_aftc.control.aftc import DEFAULT_GAINS, PAPER_GAINS, AftcController, AftcGains, NominalModel
+from ptss_aftc.control.control_input import ControlInput
 
 DT = 1.0 / 2000.0
 CENTRES = np.arange(-3.0, 4.0)                     # NB..PB, Eq. (12)

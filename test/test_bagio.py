@@ -1,4 +1,4 @@
-"""Tests of ptss_aftc.bagio: recording, reading, crash safety, bad input."""
+"""Tests of ptss_aftc.loading.bagio: recording, reading, crash safety, bad input."""
 from __future__ import annotations
 
 import math
@@ -22,7 +22,7 @@ from std_msgs.msg import Float64
 import yaml
 
 from ptss_aftc import __version__
-from ptss_aftc.bagio import (
+from ptss_aftc.loading.bagio import (
     DIAGNOSTIC_ARRAY,
     FLOAT64,
     FLOAT64_MULTI_ARRAY,
@@ -36,7 +36,7 @@ from ptss_aftc.bagio import (
     joint_state_msg,
     read_bag,
 )
-from ptss_aftc.scenarios import get_scenario
+from ptss_aftc.loading.scenarios import get_scenario
 
 T0_NS = 1_700_000_000_000_000_000  # an epoch time, as a lab recorder stamps
 DT_NS = 500_000  # 2 kHz
@@ -438,7 +438,7 @@ def test_read_rejects_a_message_that_does_not_decode(tmp_path):
 
 _RECORDER = textwrap.dedent('''
     import sys, time
-    from ptss_aftc.bagio import BagRecorder, FLOAT64, float64_msg
+    from ptss_aftc.loading.bagio import BagRecorder, FLOAT64, float64_msg
     path, storage, active = sys.argv[1], sys.argv[2], float(sys.argv[3])
     written = 0
     try:
@@ -461,7 +461,7 @@ _RCLPY_RECORDER = textwrap.dedent('''
     import sys, time
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from ptss_aftc.bagio import BagRecorder, FLOAT64, float64_msg
+    from ptss_aftc.loading.bagio import BagRecorder, FLOAT64, float64_msg
     rclpy.init()
     node = rclpy.create_node('recorder_under_test')
     executor = SingleThreadedExecutor()

@@ -1,4 +1,4 @@
-"""Tests of ptss_aftc.bandwidth: stepped-sine test signal, Tl/xd analysis, double ten.
+"""Tests of ptss_aftc.lab.bandwidth: stepped-sine test signal, Tl/xd analysis, double ten.
 
 Known linear "torque loops" stand in for the ELS: a gain with a pure delay (simulated
 analytically, so the expected response is exactly K e^{-j w tau}) and a second-order
@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from ptss_aftc.bandwidth import (BandwidthError, SteppedSine, bandwidth_report, chirp_scenario,
+from ptss_aftc.lab.bandwidth import (BandwidthError, SteppedSine, bandwidth_report, chirp_scenario,
                                  stepped_sine_response, stepped_sine_scenario,
                                  write_bandwidth_plot)
-from ptss_aftc.identification import FrequencyResponse, welch_response
-from ptss_aftc.lti import TransferFunction
+from ptss_aftc.lab.identification import FrequencyResponse, welch_response
+from ptss_aftc.control.lti import TransferFunction
 from zoh_sim import simulate_zoh, zoh
 
 DT = 5e-4  # s, 2 kHz

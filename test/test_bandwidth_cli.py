@@ -15,9 +15,10 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from ptss_aftc.bandwidth import bandwidth_report, stepped_sine_scenario  # noqa: E402
-from ptss_aftc.bandwidth_cli import main, response_from_bag  # noqa: E402
-from ptss_aftc.lti import DiscreteLti, TransferFunction  # noqa: E402
+from ptss_aftc.lab.bandwidth import bandwidth_report, stepped_sine_scenario  # noqa: E402
+from ptss_sim.ros.bandwidth_cli import main  # noqa: E402
+from ptss_aftc.lab.bandwidth_bag import response_from_bag
+from ptss_aftc.control.lti import DiscreteLti, TransferFunction  # noqa: E402
 from ptss_sim.batch import RunResult  # noqa: E402
 from ptss_sim.run_bag import write_run_bag  # noqa: E402
 

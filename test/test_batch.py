@@ -9,7 +9,7 @@ loading: eF <= 15 % of the 20 N·m command amplitude.
 import numpy as np
 import pytest
 
-from ptss_aftc.metrics import extra_torque_removed
+from ptss_aftc.loading.metrics import extra_torque_removed
 from ptss_sim.batch import run
 
 
@@ -34,9 +34,9 @@ def test_default_aftc_static_and_gradient_loading(scenario, amplitude, share):
 def test_adapted_model_and_friction_beat_their_best_nominal_constants_on_a_mismatched_plant():
     # Friction twice the nominal: the adaptive estimates (T̂c, Ĵm, B̂m, κ̂; D7, D8) follow
     # the plant, the same law frozen at the values it converges to on the nominal plant
-    # cannot (ptss_sim.studies adaptation: -65 %).
-    from ptss_sim.studies import NOMINAL, Condition, Job, run_job
-    from ptss_aftc.aftc import PRESETS
+    # cannot (ptss_sim.closed_loop.studies adaptation: -65 %).
+    from ptss_sim.closed_loop.studies import NOMINAL, Condition, Job, run_job
+    from ptss_aftc.control.aftc import PRESETS
     g = PRESETS['default']
     nominal = run_job(Job(g, 'extra_torque', 15.0, NOMINAL, delay=3))['state']
     plant = Condition('friction x2', friction=2.0)
@@ -54,7 +54,7 @@ def test_paper_preset_runs_to_the_end_with_bounded_voltage():
 
 
 def test_bad_run_arguments_are_rejected():
-    from ptss_aftc.scenarios import ScenarioError
+    from ptss_aftc.loading.scenarios import ScenarioError
     with pytest.raises(ScenarioError):
         run('aftc', 'no_such_scenario')
     with pytest.raises(ValueError):
@@ -65,7 +65,7 @@ def test_default_aftc_with_a_higher_order_actuator_model_stays_stable(open_loop_
     # The observer (D6) must not slow a model's fast poles: with the 5th-order model
     # itself as the identified actuator (poles down to -45688 rad/s) the loop must
     # work at least as well as with Ga.
-    from ptss_aftc.aftc import NominalModel
+    from ptss_aftc.control.aftc import NominalModel
     from ptss_sim.actuator import G5_DEN, G5_NUM
     r = run('aftc', 'extra_torque', model=NominalModel(actuator_num=G5_NUM, actuator_den=G5_DEN))
     assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
@@ -78,8 +78,8 @@ def test_default_aftc_stays_bounded_for_a_minute_with_delay_and_noise(open_loop_
     # 0.2 N·m sensor noise, judged on the noise-free torque after 60 s: the earlier
     # default drifted into a ±10 V limit cycle within 40 s at 2 samples.
     from dataclasses import replace
-    from ptss_aftc.aftc import PRESETS
-    from ptss_sim.studies import Condition, Job, run_job
+    from ptss_aftc.control.aftc import PRESETS
+    from ptss_sim.closed_loop.studies import Condition, Job, run_job
     g = replace(PRESETS['default'], loop_delay=designed)
     r = run_job(Job(g, 'extra_torque', 60.0, Condition('noise', noise=0.2), delay=actual))
     assert r['bounded'] and r['saturated'] == 0.0
@@ -87,7 +87,7 @@ def test_default_aftc_stays_bounded_for_a_minute_with_delay_and_noise(open_loop_
 
 
 def test_run_records_every_internal_the_controller_reports():
-    from ptss_aftc.control_input import INTERNAL_LABELS
+    from ptss_aftc.control.control_input import INTERNAL_LABELS
     r = run('aftc', 'extra_torque', duration=0.6)
     assert set(INTERNAL_LABELS) | {'K1', 'K2', 'psi1', 'psi2', 'Tc_hat'} <= set(r.internals)
     tc = r.internals['Tc_hat']

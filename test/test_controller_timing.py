@@ -25,7 +25,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from node_procs import ROOT, clean_env, stop  # noqa: E402
-from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE, PUBLISHER_QOS  # noqa: E402
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
+from ptss_aftc.ros.qos import PUBLISHER_QOS
 from test_faults import Rig, _close, _sample, _stamp  # noqa: E402
 
 
@@ -57,7 +58,7 @@ def _feed_controller(params: list[str], seconds: float, bad_after_each: bool):
     millisecond, each followed at once by one with -Inf velocity when ``bad_after_each``;
     returns (voltages received, /diagnostics statuses, process output)."""
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', *params],
+        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', *params],
         env=clean_env(), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
@@ -154,8 +155,8 @@ def test_diagnostics_give_the_sample_age_in_periods_and_warn_above_loop_delay():
 
 
 def test_trigger_sample_publishes_the_laws_voltage_in_the_sample_callback():
-    from ptss_aftc.control_input import ControlInput
-    from ptss_aftc.parameters import ControllerConfig
+    from ptss_aftc.control.control_input import ControlInput
+    from ptss_aftc.params.controller import ControllerConfig
 
     r = Rig({'trigger': 'sample'})
     try:

@@ -19,9 +19,9 @@ import math
 from hypothesis import HealthCheck, given, settings, strategies as st
 import pytest
 
-from ptss_aftc.aftc import PRESETS
-from ptss_aftc.control_input import ControlInput, ControllerInputError
-from ptss_aftc.controllers import make_controller
+from ptss_aftc.control.aftc import PRESETS
+from ptss_aftc.control.control_input import ControlInput, ControllerInputError
+from ptss_aftc.control.registry import make_controller
 from ptss_sim.actuator import Actuator
 from ptss_sim.plant import ElsPlant
 

@@ -22,8 +22,8 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 import pytest  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
-from ptss_aftc.bagio import jazzy_typestore  # noqa: E402
-from ptss_aftc.demo import (  # noqa: E402
+from ptss_aftc.loading.bagio import jazzy_typestore  # noqa: E402
+from ptss_sim.ros.demo import (  # noqa: E402
     CONTROLLERS,
     main,
     paper_figures_markdown,
@@ -31,7 +31,7 @@ from ptss_aftc.demo import (  # noqa: E402
     run_one,
     write_paper_figures,
 )
-from ptss_aftc.scenarios import get_scenario  # noqa: E402
+from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_sim.batch import run as batch_run  # noqa: E402
 
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m

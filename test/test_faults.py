@@ -38,16 +38,15 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool, Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from ptss_aftc.controller_node import ControllerNode  # noqa: E402
-from ptss_aftc.graph import LockstepGraph  # noqa: E402
-from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, CLOCK_QOS, COMMAND_ACTIVE,  # noqa: E402
-                                 ELS_JOINT_STATES, LATCHED_QOS,
-                                 MOTOR_VOLTAGE, PUBLISHER_QOS, TORQUE_REFERENCE)
-from ptss_aftc.controllers import INTERNAL_LABELS, make_controller  # noqa: E402
-from ptss_aftc.scenarios import get_scenario  # noqa: E402
-from ptss_aftc.supervisor import LossOfControlLimits, first_trip  # noqa: E402
+from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
+from ptss_sim.ros.graph import LockstepGraph  # noqa: E402
+from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.ros.qos import CLOCK_QOS, LATCHED_QOS, PUBLISHER_QOS
+from ptss_aftc.control.registry import INTERNAL_LABELS, make_controller  # noqa: E402
+from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
+from ptss_aftc.control.supervisor import LossOfControlLimits, first_trip  # noqa: E402
 from ptss_sim.batch import simulate  # noqa: E402
-from ptss_sim.simulator_node import SimulatorNode  # noqa: E402
+from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 T_NS = 500_000  # 2 kHz
@@ -608,7 +607,7 @@ def _clean_env() -> dict[str, str]:
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args',
+        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
          '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True)
     ctx = Context()
@@ -813,7 +812,7 @@ def test_a_whole_number_out_of_range_gets_the_range_message_not_a_type_error(rig
 
 def test_lifecycle_shutdown_sends_0_V_and_the_process_exits():
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args',
+        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
          '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True)
     ctx = Context()

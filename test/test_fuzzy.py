@@ -5,7 +5,7 @@ import random
 import numpy as np
 import pytest
 
-from ptss_aftc import fuzzy
+from ptss_aftc.control import fuzzy
 
 
 def test_memberships_peak_at_their_centres():

@@ -1,8 +1,8 @@
-"""ptss_aftc.graph_evidence: a lockstep loading test through the ROS graph with the
+"""ptss_sim.ros.graph_evidence: a lockstep loading test through the ROS graph with the
 simulator's voltage delay and sensor noise, judged on the simulator's true torque."""
 import math
 
-from ptss_aftc.graph_evidence import CASES, main, run_case
+from ptss_sim.ros.graph_evidence import CASES, main, run_case
 
 
 def test_a_delayed_noisy_lockstep_run_is_measured_on_the_true_torque():

@@ -1,4 +1,4 @@
-"""Tests of ptss_aftc.identification: frequency-response estimation and the TF fit.
+"""Tests of ptss_aftc.lab.identification: frequency-response estimation and the TF fit.
 
 Data come from known transfer functions simulated exactly (ZOH, 2 kHz, the convention
 of zoh_sim) with seeded measurement noise; the expected coefficients and responses are
@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import yaml
 
-from ptss_aftc.identification import (FrequencyResponse, IdentificationError, actuator_yaml,
+from ptss_aftc.lab.identification import (FrequencyResponse, IdentificationError, actuator_yaml,
                                       fit_quality, fit_transfer_function, format_polynomial,
                                       fundamental_period, tone_response, welch_response,
                                       write_actuator_yaml, write_bode_plot)
-from ptss_aftc.lti import TransferFunction
-from ptss_aftc.scenarios import Chirp, MultiSine
+from ptss_aftc.control.lti import TransferFunction
+from ptss_aftc.loading.scenarios import Chirp, MultiSine
 from zoh_sim import simulate_zoh, zoh
 
 DT = 5e-4  # s, the rig's 2 kHz

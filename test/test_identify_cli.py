@@ -1,6 +1,6 @@
 """Tests of the identify_actuator command on bags of simulated known actuators.
 
-One bag is recorded through the ROS graph in lockstep (loading_test.record_lockstep),
+One bag is recorded through the ROS graph in lockstep (lockstep_test.record_lockstep),
 the others are batch runs written with ptss_sim.run_bag in the graph's message order.
 The expected coefficients are those of the simulated actuators, never the code's own
 output; the simulated θa carries no noise, so an order-n fit of an order-n system is
@@ -16,10 +16,10 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import yaml  # noqa: E402
 
-from ptss_aftc.controllers import make_controller  # noqa: E402
-from ptss_aftc.identify_cli import main, read_io  # noqa: E402
-from ptss_aftc.lti import TransferFunction  # noqa: E402
-from ptss_aftc.scenarios import Chirp, Scenario, get_scenario  # noqa: E402
+from ptss_aftc.control.registry import make_controller  # noqa: E402
+from ptss_aftc.lab.identify_cli import main, read_io  # noqa: E402
+from ptss_aftc.control.lti import TransferFunction  # noqa: E402
+from ptss_aftc.loading.scenarios import Chirp, Scenario, get_scenario  # noqa: E402
 from ptss_sim.actuator import G5_DEN, G5_NUM, Actuator  # noqa: E402
 from ptss_sim.batch import RunResult, simulate  # noqa: E402
 from ptss_sim.run_bag import write_run_bag  # noqa: E402
@@ -46,7 +46,7 @@ def fitted(yaml_path):
 def graph_bag(tmp_path_factory):
     """4.5 s of the multi-sine scenario (period 2 s) through the ROS graph, actuator G2
     (record_lockstep's own report needs more than two periods)."""
-    from ptss_aftc.loading_test import record_lockstep
+    from ptss_sim.ros.lockstep_test import record_lockstep
     path = tmp_path_factory.mktemp('graph') / 'multisine'
     record_lockstep(get_scenario('multisine').with_duration(4.5), path,
                     {'controller': 'open_loop'},

@@ -35,14 +35,15 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from ptss_aftc.control_input import ControlInput  # noqa: E402
-from ptss_aftc.graph import LockstepGraph, run_lockstep  # noqa: E402
-from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE, SUBSCRIBER_QOS  # noqa: E402
-from ptss_aftc.metrics import tracking_metrics  # noqa: E402
-from ptss_aftc.parameters import ControllerConfig  # noqa: E402
-from ptss_aftc.scenario_driver import ScenarioDriver  # noqa: E402
-from ptss_aftc.scenarios import K_TG, Sine, get_scenario  # noqa: E402
-from ptss_aftc.controllers import make_controller  # noqa: E402
+from ptss_aftc.control.control_input import ControlInput  # noqa: E402
+from ptss_sim.ros.graph import LockstepGraph, run_lockstep  # noqa: E402
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
+from ptss_aftc.ros.qos import SUBSCRIBER_QOS
+from ptss_aftc.loading.metrics import tracking_metrics  # noqa: E402
+from ptss_aftc.params.controller import ControllerConfig  # noqa: E402
+from ptss_aftc.ros.scenario_driver import ScenarioDriver  # noqa: E402
+from ptss_aftc.loading.scenarios import K_TG, Sine, get_scenario  # noqa: E402
+from ptss_aftc.control.registry import make_controller  # noqa: E402
 from ptss_sim.batch import simulate  # noqa: E402
 from ptss_sim.parameters import plant_from_values  # noqa: E402
 from ptss_sim.plant import PlantParams  # noqa: E402
@@ -183,11 +184,11 @@ def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reas
 
 
 def test_params_file_loads_at_startup_and_bad_value_is_reported(tmp_path):
-    from ptss_aftc.controller_node import ControllerNode
-    from ptss_aftc.parameters import ParameterError
+    from ptss_aftc.ros.controller_node import ControllerNode
+    from ptss_aftc.params.spec import ParameterError
     from rclpy.context import Context
     from rclpy.exceptions import ParameterException
-    from ptss_sim.simulator_node import SimulatorNode
+    from ptss_sim.ros.simulator_node import SimulatorNode
 
     good = tmp_path / 'c.yaml'
     good.write_text((ROOT / 'config' / 'aftc_controller.yaml').read_text()
@@ -219,9 +220,9 @@ def test_params_file_loads_at_startup_and_bad_value_is_reported(tmp_path):
 @pytest.mark.parametrize('namespace', ['/', '/rig1', '/lab/rig2'])
 def test_a_namespaced_node_takes_its_params_file_and_whole_numbers_for_doubles(tmp_path,
                                                                               namespace):
-    from ptss_aftc.controller_node import ControllerNode
+    from ptss_aftc.ros.controller_node import ControllerNode
     from rclpy.context import Context
-    from ptss_sim.simulator_node import SimulatorNode
+    from ptss_sim.ros.simulator_node import SimulatorNode
 
     edited = tmp_path / 'c.yaml'
     edited.write_text((ROOT / 'config' / 'aftc_controller.yaml').read_text()
@@ -246,8 +247,8 @@ def test_a_namespaced_node_takes_its_params_file_and_whole_numbers_for_doubles(t
 
 
 def test_the_no_real_time_profile_starts_a_controller_with_its_values():
-    from ptss_aftc.controller_node import ControllerNode
-    from ptss_aftc.parameters import preset_values
+    from ptss_aftc.ros.controller_node import ControllerNode
+    from ptss_aftc.params.controller import preset_values
     from rclpy.context import Context
 
     ctx = Context()
@@ -279,10 +280,10 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     """
     env = clean_env()
     cmds = [
-        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
+        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'sensor_timeout:=0.05',
          '-p', 'aftc.preset:=latency_tolerant'],
-        [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args', '--params-file',
+        [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'els_simulator.yaml'), '-p', 'fixed_shaft:=true'],
     ]
     procs = [subprocess.Popen(c, env=env, cwd=ROOT, stdout=subprocess.PIPE,

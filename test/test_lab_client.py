@@ -16,9 +16,9 @@ from node_procs import ROOT, clean_env, stop
 def test_readme_interface_client_drives_controller_and_simulator():
     env = clean_env()
     nodes = [
-        [sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
+        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'aftc_controller.yaml'), '-p', 'use_sim_time:=true'],
-        [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args', '--params-file',
+        [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args', '--params-file',
          str(ROOT / 'config' / 'els_simulator.yaml'), '-p', 'lockstep:=true'],
     ]
     procs = [subprocess.Popen(c, env=env, cwd=ROOT, stdout=subprocess.DEVNULL,

@@ -19,8 +19,8 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 import pytest  # noqa: E402
 
 from ptss_aftc import __version__  # noqa: E402
-from ptss_aftc.bagio import read_bag  # noqa: E402
-from ptss_aftc.loading_test import RECORDED_TOPICS, main  # noqa: E402
+from ptss_aftc.loading.bagio import read_bag  # noqa: E402
+from ptss_aftc.ros.loading_test import RECORDED_TOPICS, main  # noqa: E402
 
 from ros_domains import next_domain  # noqa: E402
 from node_procs import clean_env, stop  # noqa: E402
@@ -36,9 +36,9 @@ def _start_loop(domain: str, lockstep: bool,
     ``controller_args``: more ROS arguments for the controller (``-p name:=value``)."""
     sim_time = (['-p', 'use_sim_time:=true'] if lockstep else
                 ['--params-file', str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')])
-    cmds = [[sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', *sim_time,
+    cmds = [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', *sim_time,
              *controller_args],
-            [sys.executable, '-m', 'ptss_sim.simulator_node', '--ros-args',
+            [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
              '-p', f'lockstep:={"true" if lockstep else "false"}']]
     return [subprocess.Popen(c, env=clean_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL) for c in cmds]
@@ -53,7 +53,7 @@ def realtime_loop():
 
 
 def _loading_test(domain: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, '-m', 'ptss_aftc.loading_test', *args],
+    return subprocess.Popen([sys.executable, '-m', 'ptss_aftc.ros.loading_test', *args],
                             env=clean_env(domain), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 
@@ -240,7 +240,8 @@ def _inject_torque(domain: str, torque: float = 299.0) -> None:
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
-    from ptss_aftc.interface import ELS_JOINT_STATES, PUBLISHER_QOS
+    from ptss_aftc.interface import ELS_JOINT_STATES
+    from ptss_aftc.ros.qos import PUBLISHER_QOS
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(domain))
     try:
@@ -291,7 +292,7 @@ def test_two_lockstep_tests_in_a_row_both_measure_the_closed_loop_without_a_trip
 
 
 def test_metrics_window_ends_at_the_scenario_end_not_at_the_end_of_the_recording(tmp_path):
-    from ptss_aftc.report import analyze_bag
+    from ptss_aftc.loading.report import analyze_bag
     domain = str(next_domain())
     procs = _start_loop(domain, lockstep=True)
     try:
@@ -323,9 +324,9 @@ def test_metrics_window_ends_at_the_scenario_end_not_at_the_end_of_the_recording
 def no_rt_loop():
     """Controller (no-real-time profile) and simulator in real time, own domain."""
     domain = str(next_domain())
-    cmds = [[sys.executable, '-m', 'ptss_aftc.controller_node', '--ros-args', '--params-file',
+    cmds = [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', '--params-file',
              str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')],
-            [sys.executable, '-m', 'ptss_sim.simulator_node']]
+            [sys.executable, '-m', 'ptss_sim.ros.simulator_node']]
     procs = [subprocess.Popen(c, env=clean_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL) for c in cmds]
     yield domain
@@ -358,7 +359,7 @@ def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_r
 
 def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_rt_loop,
                                                                               tmp_path):
-    from ptss_aftc.report import main as bag_report
+    from ptss_aftc.loading.report import main as bag_report
     bag_path = tmp_path / 'tripped'
     # 6 s: on a loaded machine the injector can take seconds to connect, and its fault
     # must land inside the test, not after it.
@@ -392,7 +393,8 @@ class _RoguePublisher:
         import rclpy
         from rclpy.context import Context
         from sensor_msgs.msg import JointState
-        from ptss_aftc.interface import ELS_JOINT_STATES, PUBLISHER_QOS
+        from ptss_aftc.interface import ELS_JOINT_STATES
+        from ptss_aftc.ros.qos import PUBLISHER_QOS
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=int(domain))
         self.node = rclpy.create_node(name, context=self.ctx)

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from ptss_aftc.lti import DiscreteLti, LtiError, LtiObserver, TransferFunction
+from ptss_aftc.control.lti import DiscreteLti, LtiError, LtiObserver, TransferFunction
 
 GA = ([7328.0], [1.0, 108.0, 7372.0])
 G5 = ([3.4e9, 2.0e13, 2.8e16], [1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16])

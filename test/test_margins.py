@@ -1,4 +1,4 @@
-"""Sampled-data margins of the frozen AFTC loop (ptss_aftc.margins) and the
+"""Sampled-data margins of the frozen AFTC loop (ptss_aftc.control.margins) and the
 ``aftc_margins`` command.
 
 The loop is rebuilt here without the module: the plant of Eq. (15)-(16) with θa = 0,
@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ptss_aftc.aftc import NominalModel
-from ptss_aftc.margins import MarginError, design_bounds, loop_margins
-from ptss_aftc.margins_cli import main
+from ptss_aftc.control.aftc import NominalModel
+from ptss_aftc.control.margins import MarginError, design_bounds, loop_margins
+from ptss_aftc.lab.margins_cli import main
 
 RATE = 2000.0
 T = 1.0 / RATE

@@ -28,7 +28,8 @@ def _voltages_heard(domain_id: int, wanted: int, timeout: float) -> int:
     from rclpy.experimental import EventsExecutor
     from std_msgs.msg import Float64
 
-    from ptss_aftc.interface import MOTOR_VOLTAGE, SUBSCRIBER_QOS
+    from ptss_aftc.interface import MOTOR_VOLTAGE
+    from ptss_aftc.ros.qos import SUBSCRIBER_QOS
 
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     ctx = rclpy.Context()

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from ptss_aftc.metrics import tracking_metrics
-from ptss_aftc.scenarios import get_scenario
+from ptss_aftc.loading.metrics import tracking_metrics
+from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.actuator import Actuator
 from ptss_sim.plant import ElsPlant, FrictionParams, PlantError, PlantParams
 

@@ -1,4 +1,4 @@
-"""Tests of ptss_sim.rates: the paper preset at several sampling rates.
+"""Tests of ptss_sim.closed_loop.rates: the paper preset at several sampling rates.
 
 Why the faster loop must do better: the printed law is a continuous-time design whose
 torque loop has the gain k1·Ks = 1.1·1964.7 ≈ 2161 rad/s. Sampled with period T, a
@@ -13,7 +13,7 @@ from __future__ import annotations
 import pytest
 
 from ptss_sim.plant import PlantParams
-from ptss_sim.rates import RATES_HZ, main, rate_runs, run_at_rate, saturation_share
+from ptss_sim.closed_loop.rates import RATES_HZ, main, rate_runs, run_at_rate, saturation_share
 
 PAPER_REMOVED = 100.0 * (1.0 - 2.231 / 12.461)  # Table 2, AFTC: 82 %
 

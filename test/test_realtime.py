@@ -1,4 +1,4 @@
-"""ptss_aftc.realtime: real-time settings of a node process, applied and refused, in
+"""ptss_aftc.ros.realtime: real-time settings of a node process, applied and refused, in
 child processes (a SCHED_FIFO or locked pytest would change every test after it), and
 the nodes' fallback reported on /diagnostics."""
 from __future__ import annotations
@@ -14,8 +14,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 
 from node_procs import ROOT, clean_env, stop
-from ptss_aftc.parameters import ParameterError
-from ptss_aftc.realtime import GcControl, RealtimeSettings, apply, parse_cpus
+from ptss_aftc.params.spec import ParameterError
+from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply, parse_cpus
 
 
 @pytest.mark.parametrize('text, cpus', [('', ()), ('1', (1,)), ('0,1', (0, 1)),
@@ -34,11 +34,11 @@ UNPRIVILEGED = ['setpriv', '--bounding-set=-sys_nice,-ipc_lock', '--inh-caps=-sy
 
 
 def _child(code: str, unprivileged: bool = False) -> str:
-    """Run ``code`` (with ptss_aftc.realtime imported) in a child python; its stdout.
+    """Run ``code`` (with ptss_aftc.ros.realtime imported) in a child python; its stdout.
     ``unprivileged``: without CAP_SYS_NICE and CAP_IPC_LOCK (as a lab user without the
     rtprio and memlock limits of the PREEMPT_RT set-up)."""
     pre = UNPRIVILEGED if unprivileged else []
-    out = subprocess.run([*pre, sys.executable, '-c', 'from ptss_aftc.realtime import *\n' + code],
+    out = subprocess.run([*pre, sys.executable, '-c', 'from ptss_aftc.ros.realtime import *\n' + code],
                          env=clean_env('0'), cwd=ROOT, capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0, out.stderr
@@ -103,7 +103,7 @@ def _diagnostics_of(args: list[str], module: str, name: str, seconds: float):
     from rclpy.node import Node
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from ptss_aftc.interface import PUBLISHER_QOS
+    from ptss_aftc.ros.qos import PUBLISHER_QOS
 
     proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args],
                             env=clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
@@ -139,8 +139,8 @@ def _diagnostics_of(args: list[str], module: str, name: str, seconds: float):
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason='needs the permission to set SCHED_FIFO')
-@pytest.mark.parametrize('module, name', [('ptss_aftc.controller_node', 'aftc_controller'),
-                                          ('ptss_sim.simulator_node', 'els_simulator')])
+@pytest.mark.parametrize('module, name', [('ptss_aftc.ros.controller_node', 'aftc_controller'),
+                                          ('ptss_sim.ros.simulator_node', 'els_simulator')])
 def test_both_nodes_run_every_thread_sched_fifo_on_the_given_cpu(module, name):
     statuses, policies, affinities, out = _diagnostics_of(
         ['-p', 'realtime.priority:=10', '-p', 'realtime.cpus:=0',
@@ -150,8 +150,8 @@ def test_both_nodes_run_every_thread_sched_fifo_on_the_given_cpu(module, name):
     assert policies == {os.SCHED_FIFO} and affinities == {(0,)}
 
 
-@pytest.mark.parametrize('module, name', [('ptss_aftc.controller_node', 'aftc_controller'),
-                                          ('ptss_sim.simulator_node', 'els_simulator')])
+@pytest.mark.parametrize('module, name', [('ptss_aftc.ros.controller_node', 'aftc_controller'),
+                                          ('ptss_sim.ros.simulator_node', 'els_simulator')])
 def test_a_refused_setting_is_a_warn_on_diagnostics_and_one_log_line(module, name):
     statuses, _, _, out = _diagnostics_of(['-p', 'realtime.cpus:=1000'], module, name, 30.0)
     assert statuses, out

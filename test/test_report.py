@@ -1,4 +1,4 @@
-"""Tests of ptss_aftc.report: numbers from bags of known sinusoids, files, the CLI.
+"""Tests of ptss_aftc.loading.report: numbers from bags of known sinusoids, files, the CLI.
 
 The expected figures follow from the signals written: with xd = A sin(ωt) and
 Tl = R·A sin(ωt − φ), e1 = Tl − xd is a sinusoid of amplitude A·|R·e^{−jφ} − 1|, so
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ptss_aftc.bagio import (
+from ptss_aftc.loading.bagio import (
     FLOAT64,
     FLOAT64_MULTI_ARRAY,
     JOINT_STATE,
@@ -22,8 +22,8 @@ from ptss_aftc.bagio import (
     float64_multiarray_msg,
     joint_state_msg,
 )
-from ptss_aftc.metrics import MetricsError
-from ptss_aftc.report import (
+from ptss_aftc.loading.metrics import MetricsError
+from ptss_aftc.loading.report import (
     ErrorTrace,
     ReportError,
     analyze_bag,
@@ -36,7 +36,7 @@ from ptss_aftc.report import (
     write_membership_functions,
     write_report,
 )
-from ptss_aftc.scenarios import get_scenario
+from ptss_aftc.loading.scenarios import get_scenario
 
 T0_NS = 1_700_000_000_000_000_000
 DT = 5e-4  # s, 2 kHz
@@ -406,7 +406,7 @@ def test_error_overlay_refuses_no_traces_and_mismatched_arrays():
 
 
 def test_membership_figure_draws_the_seven_functions_of_the_fuzzy_module(tmp_path):
-    from ptss_aftc import fuzzy
+    from ptss_aftc.control import fuzzy
     (ax,) = membership_figure().axes
     lines = ax.get_lines()
     assert [ln.get_label() for ln in lines] == list(fuzzy.LABELS)
@@ -459,7 +459,7 @@ def test_a_bag_marked_invalid_gets_no_numbers_without_allow_invalid(tmp_path, ca
 
 def _controller_diagnostics(stamp_ns: int, cause: str, trips: int, tripped_ticks: int):
     """A /diagnostics message as the controller publishes it (the keys report reads)."""
-    from ptss_aftc.bagio import DIAGNOSTIC_ARRAY, jazzy_typestore
+    from ptss_aftc.loading.bagio import DIAGNOSTIC_ARRAY, jazzy_typestore
     types = jazzy_typestore().types
     kv = types['diagnostic_msgs/msg/KeyValue']
     values = {'state': 'active', 'trip_cause': cause,
@@ -473,8 +473,8 @@ def _controller_diagnostics(stamp_ns: int, cause: str, trips: int, tripped_ticks
 
 
 def test_trips_from_diagnostics_are_marked_on_the_time_series_plots(tmp_path):
-    from ptss_aftc.bagio import DIAGNOSTIC_ARRAY
-    from ptss_aftc.report import plot_figures
+    from ptss_aftc.loading.bagio import DIAGNOSTIC_ARRAY
+    from ptss_aftc.loading.report import plot_figures
     path = tmp_path / 'tripped'
     # Statuses at 2 Hz: a torque_limit trip reported at 1.5 s after 600 tripped ticks
     # (so at 1.2 s), a reset, then a command_timeout reported at 2.5 s after 200 more

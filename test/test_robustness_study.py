@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from ptss_aftc.controllers import make_controller
-from ptss_aftc.scenarios import get_scenario
-from ptss_sim import robustness_study as rs
+from ptss_aftc.control.registry import make_controller
+from ptss_aftc.loading.scenarios import get_scenario
+from ptss_sim.closed_loop import robustness_study as rs
 from ptss_sim.batch import simulate
-from ptss_sim.studies import Condition
+from ptss_sim.closed_loop.studies import Condition
 
 DURATION = 1.0  # s simulated per run: short, the engine is under test, not the law
 

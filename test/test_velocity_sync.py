@@ -1,4 +1,4 @@
-"""Tests of ptss_sim.velocity_sync: μ2 (Eq. 28) on and off without a switch in the law.
+"""Tests of ptss_sim.closed_loop.velocity_sync: μ2 (Eq. 28) on and off without a switch in the law.
 
 Expected from the physics: in the extra-torque test (xd = 0) the extra torque is
 Ks·(θm − θa), the shaft twisted by the actuator moving away from the motor. μ2 = ω̂a
@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ptss_aftc.controllers import make_controller
-from ptss_aftc.scenarios import get_scenario
+from ptss_aftc.control.registry import make_controller
+from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.batch import simulate
-from ptss_sim.velocity_sync import CASES, CommandWithheld, velocity_sync_runs
+from ptss_sim.closed_loop.velocity_sync import CASES, CommandWithheld, velocity_sync_runs
 
 
 @pytest.fixture(scope='module')

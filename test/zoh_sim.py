@@ -1,14 +1,14 @@
 """Test helper: sample a linear system driven through a zero-order hold.
 
 y[k] is the output at t[k], the instant u[k] is applied and then held until t[k+1]
-(the convention of ptss_aftc.identification). Against the continuous system this
+(the convention of ptss_aftc.lab.identification). Against the continuous system this
 record carries exactly the hold's response, zoh(omega, dt), up to aliasing.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ptss_aftc.lti import DiscreteLti, TransferFunction
+from ptss_aftc.control.lti import DiscreteLti, TransferFunction
 
 
 def simulate_zoh(tf: TransferFunction, u: np.ndarray, dt: float) -> np.ndarray:

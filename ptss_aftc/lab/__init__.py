@@ -1,0 +1,2 @@
+"""Lab tools on recorded loading tests: actuator identification, torque-loop bandwidth,
+the AFTC's loop-gain box."""

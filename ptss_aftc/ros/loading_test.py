@@ -1,0 +1,714 @@
+"""``loading_test``: play a scenario into the ELS loop, record the interface, print eM/eF.
+
+The test publishes θd on actuator/command and xd on load/torque_reference through a
+:class:`~ptss_aftc.ros.scenario_driver.ScenarioDriver`, records every interface topic
+(``bagio.TOPIC_TYPES``) into a rosbag2 bag while it runs and, at the end, prints the
+tracking metrics of the finished bag (``report.analyze_bag``). It works against
+
+- the simulator in lockstep (``--mode lockstep``: the simulator owns /clock, this
+  process follows it with ``use_sim_time``, scenario time starts at its first tick);
+- the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock).
+
+Recording: :class:`BagTap` holds one ``raw=True`` subscription per topic and hands the
+CDR bytes from the wire to a :class:`~ptss_aftc.loading.bagio.BagRecorder`, stamped with the
+receive time on the system wall clock (ns since the epoch, like ``ros2 bag record``
+without ``--use-sim-time``): receive order is what the report's zero-order hold of
+xd, u and the internals against each sample relies on, and sim time would stamp
+messages of one lockstep step alike. The bag also stores the scenario, the controller
+node's parameters (fetched from it with a parameter client) and the package version.
+
+Ctrl-C and SIGTERM stop the test: the driver ends it orderly from where it is (the
+end phase: set-points ramped to 0, held, actuator/command_active false), the bag is
+closed cleanly, the exit status is 128 + the signal number. A test is INVALID (exit
+3, bag ``validity``) when the controller tripped or was not active during it, when its
+voltage sat at the limit for longer than ``--max-saturation``, or when a second
+publisher of els/joint_states appeared during it; one is refused on a controller that
+is tripped (unless ``--reset``) or not active, and when els/joint_states has more than
+one publisher (another rig or simulator on the domain).
+SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bagio).
+
+:class:`BagTap` and :func:`fetch_parameters` also record the same test in one process,
+through the simulator's lockstep graph (``ptss_sim.ros.lockstep_test``).
+"""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+import math
+import os
+from pathlib import Path
+import signal
+import struct
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from ptss_aftc.loading.bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
+                    TOPIC_TYPES, BagError, BagRecorder)
+from ptss_aftc.cli import OneLineParser
+from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK,
+                        ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.loading.metrics import MetricsError
+from ptss_aftc.loading.report import BagAnalysis, ReportError, analyze_bag
+from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
+from ptss_aftc.loading.scenarios import SCENARIOS, Scenario, ScenarioError, get_scenario, load_csv_scenario
+
+RECORDED_TOPICS: dict[str, str] = {k: v for k, v in TOPIC_TYPES.items() if k != METADATA_TOPIC}
+"""The topics a loading test records (interface name → type); the bag adds its own
+/loading_test/metadata."""
+
+_MESSAGE_CLASSES = {JOINT_STATE: JointState, FLOAT64: Float64,
+                    FLOAT64_MULTI_ARRAY: Float64MultiArray, DIAGNOSTIC_ARRAY: DiagnosticArray}
+# Reliable, so a reliable publisher never drops for us; deep, so a burst of a 2 kHz
+# topic waiting for the executor (0.5 s worth) is kept.
+RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+DRAIN_QUIET = 0.05
+"""Wall time (s) without a new message after which a finished test stops recording."""
+EXIT_INVALID = 3
+"""Exit status of a test that ran but whose result must not be used (the controller
+tripped, was not active or saturated for longer than --max-saturation during it, or a
+second publisher of els/joint_states appeared)."""
+RESET_RETRY = 0.2
+"""Wall time (s) between two --reset requests that the controller refused."""
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+SATURATION_FRACTION = 0.999
+"""A voltage with |u| >= this fraction of the controller's voltage_limit is saturated."""
+MAX_SATURATION = 0.05
+"""Default --max-saturation (s): a test whose voltage sat at the limit for a longer
+unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
+50 ms too, but it can be disabled or raised)."""
+PUBLISHER_POLL = 0.1
+"""Wall time (s) between two counts of the els/joint_states publishers during a test."""
+
+
+class SaturationCounter:
+    """The voltages of one test against ``limit`` (V): ticks seen, saturated ticks
+    (|u| >= SATURATION_FRACTION·limit) and the longest unbroken run of them."""
+
+    def __init__(self, limit: float) -> None:
+        self.limit = float(limit)
+        self.threshold = SATURATION_FRACTION * abs(self.limit)
+        self.ticks = self.saturated = self.longest = self._run = 0
+
+    def update(self, u: float) -> None:
+        self.ticks += 1
+        if abs(u) >= self.threshold:  # NaN is not saturated (the controller trips on it)
+            self.saturated += 1
+            self._run += 1
+            self.longest = max(self.longest, self._run)
+        else:
+            self._run = 0
+
+    def update_raw(self, data: bytes) -> None:
+        """One std_msgs/Float64 as CDR bytes (4-byte encapsulation header, then the
+        double in the byte order it names)."""
+        if len(data) >= 12:
+            self.update(struct.unpack_from('<d' if data[1] else '>d', data, 4)[0])
+
+    def problem(self, rate_hz: float, max_seconds: float) -> str | None:
+        """Why the test is INVALID for saturation (longest run, in control periods of
+        1/rate_hz, over ``max_seconds``), or None."""
+        longest_s = self.longest / rate_hz
+        if longest_s <= max_seconds + 1e-12:
+            return None
+        return (f'voltage saturated (|u| >= {SATURATION_FRACTION:g}·voltage_limit '
+                f'{self.limit:g} V) for {longest_s:.3f} s on end ({self.longest} ticks) > '
+                f'--max-saturation {max_seconds:g} s; {self.saturated} of {self.ticks} '
+                'ticks saturated')
+
+
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+"""What rmw reports as the node name of an endpoint discovered before its node."""
+
+
+def publishers_of(node: Node, topic: str) -> list[str]:
+    """The fully qualified node names of the publishers of ``topic`` (a resolved name)
+    that ``node`` has discovered, sorted (one per publisher; a publisher discovered
+    before its node is named ``.../_NODE_NAME_UNKNOWN_`` for a moment)."""
+    return sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                  for i in node.get_publishers_info_by_topic(topic))
+
+
+def _named(names: Sequence[str]) -> bool:
+    return not any(UNKNOWN_NODE in n for n in names)
+
+
+class PublisherWatch:
+    """Counts the publishers of ``topic`` on ``node`` (at most every PUBLISHER_POLL s of
+    wall time through :meth:`poll`); ``extra`` holds the publishers' names and the wall
+    time (s since the start of watching) when more than one was first seen."""
+
+    def __init__(self, node: Node, topic: str) -> None:
+        self.node, self.topic = node, topic
+        self.extra: tuple[float, list[str]] | None = None
+        self._t0 = self._last = time.monotonic()
+
+    def poll(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if self.extra is not None and _named(self.extra[1]):
+            return
+        if not force and now - self._last < PUBLISHER_POLL:
+            return
+        self._last = now
+        names = publishers_of(self.node, self.topic)
+        if self.extra is not None:  # seen before its node: keep the time, learn the names
+            if len(names) >= len(self.extra[1]):
+                self.extra = (self.extra[0], names)
+        elif len(names) > 1:
+            self.extra = (now - self._t0, names)
+
+    def problem(self) -> str | None:
+        if self.extra is None:
+            return None
+        at, names = self.extra
+        return (f'{len(names)} publishers on {self.topic} during the test (from '
+                f'{at:.2f} s of wall time): {", ".join(names)}; another rig or simulator '
+                'on this ROS domain?')
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """One /diagnostics status of the controller node: its node-clock stamp (ns), the
+    lifecycle state, the trip cause ('none' when not tripped) and detail, and the
+    cumulative trip count."""
+
+    stamp_ns: int
+    state: str
+    trip_cause: str
+    trip_detail: str
+    trips: int
+    message: str
+
+    @property
+    def tripped(self) -> bool:
+        return self.trip_cause != 'none'
+
+    def problem(self) -> str | None:
+        """Why a result recorded now could not be trusted, or None."""
+        if self.state != 'active':
+            return f'controller {self.state}, not active'
+        if self.tripped:
+            return f'controller tripped by {self.trip_cause}: {self.trip_detail}'
+        return None
+
+
+class ControllerWatch:
+    """The controller's /diagnostics as :class:`ControllerStatus` es, on ``node``:
+    ``latest`` (None before the first), and every one received while :attr:`watching`.
+    ``controller_node`` is the node name (a namespace before it is ignored)."""
+
+    def __init__(self, node: Node, controller_node: str) -> None:
+        self.name = f'{controller_node.rsplit("/", 1)[-1]}: torque loop'
+        self.latest: ControllerStatus | None = None
+        self.seen: list[ControllerStatus] = []
+        self.watching = False
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                 DIAGNOSTICS_QOS)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name != self.name:
+                continue
+            v = {kv.key: kv.value for kv in st.values}
+            try:
+                trips = int(v.get('trips', '0'))
+            except ValueError:
+                trips = 0
+            self.latest = ControllerStatus(
+                msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                v.get('state', '?'), v.get('trip_cause', 'none'), v.get('trip_detail', ''),
+                trips, st.message)
+            if self.watching:
+                self.seen.append(self.latest)
+
+
+class LoadingTestError(RuntimeError):
+    """The loading test cannot run as asked; the message is one line."""
+
+
+class BagTap(Node):
+    """Raw subscriptions of :data:`RECORDED_TOPICS` feeding a BagRecorder.
+
+    Messages arriving while no bag is attached are counted in :attr:`ignored` only.
+    ``counts`` holds the messages written per interface name. ``**kwargs`` go to
+    rclpy's Node.
+    """
+
+    def __init__(self, name: str = 'loading_test', **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.bag: BagRecorder | None = None
+        self.names = {topic: self.resolve_topic_name(topic) for topic in RECORDED_TOPICS}
+        self.counts = dict.fromkeys(RECORDED_TOPICS, 0)
+        self.ignored = 0
+        self.last_message = time.monotonic()
+        self.saturation: SaturationCounter | None = None
+        """When set, every recorded els/motor_voltage is counted into it."""
+        self._subs = {
+            topic: self.create_subscription(_MESSAGE_CLASSES[msgtype], topic,
+                                            self._callback(topic), RECORDER_QOS, raw=True)
+            for topic, msgtype in RECORDED_TOPICS.items()}
+
+    def _callback(self, topic: str) -> Callable[[bytes], None]:
+        name = self.names[topic]
+
+        def on_message(data: bytes) -> None:
+            self.last_message = time.monotonic()
+            if self.bag is None:
+                self.ignored += 1
+                return
+            self.bag.write_raw(name, time.time_ns(), data)
+            self.counts[topic] += 1
+            if topic == MOTOR_VOLTAGE and self.saturation is not None:
+                self.saturation.update_raw(data)
+        return on_message
+
+    def attach(self, bag: BagRecorder) -> None:
+        """Declare every topic in ``bag`` and record into it from now on.
+
+        Raises:
+            BagError: the bag is not open.
+        """
+        for topic, msgtype in RECORDED_TOPICS.items():
+            bag.add_topic(self.names[topic], msgtype)
+        self.bag = bag
+
+    def detach(self) -> None:
+        """Stop recording (the bag stays open for its owner to close)."""
+        self.bag = None
+
+    def unmatched(self, topics: Sequence[str]) -> list[str]:
+        """Those of ``topics`` (interface names) that no publisher serves yet."""
+        return [t for t in topics if self._subs[t].get_publisher_count() == 0]
+
+
+def _json_value(value: Any) -> Any:
+    """A parameter value as finite JSON data (arrays → lists, ±inf/NaN → strings)."""
+    if isinstance(value, (str, bool, int)) or value is None:
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    if isinstance(value, bytes):
+        return list(value)
+    return [_json_value(v) for v in value]
+
+
+def fetch_parameters(node: Node, spin_until: Callable[[Callable[[], bool], float], bool],
+                     target: str, timeout: float) -> dict[str, Any]:
+    """Every parameter of node ``target`` (name → value), through a parameter client
+    on ``node``; ``spin_until(done, timeout_s)`` spins the executor ``node`` is on.
+
+    Raises:
+        LoadingTestError: the node's parameter services do not answer within ``timeout`` s.
+    """
+    client = AsyncParameterClient(node, target)
+    if not client.wait_for_services(timeout_sec=timeout):
+        raise LoadingTestError(f'controller node {target!r} not found (no parameter '
+                               f'services within {timeout:g} s); start it or pass '
+                               '--controller-node')
+    listed = client.list_parameters()
+    if not spin_until(listed.done, timeout) or listed.result() is None:
+        raise LoadingTestError(f'controller node {target!r} did not list its parameters')
+    names = sorted(listed.result().result.names)
+    got = client.get_parameters(names)
+    if not spin_until(got.done, timeout) or got.result() is None:
+        raise LoadingTestError(f'controller node {target!r} did not return its parameters')
+    return {n: _json_value(parameter_value_to_python(v))
+            for n, v in zip(names, got.result().values)}
+
+
+# --- the executable -----------------------------------------------------------------------
+
+def _parser() -> argparse.ArgumentParser:
+    p = OneLineParser(prog='loading_test', description='Play a loading-test scenario into the ELS '
+                'loop (simulator or rig), record the interface topics into a rosbag2 bag and '
+                'print eM, eF and RMS of the torque error.')
+    p.add_argument('scenario', nargs='?', metavar='SCENARIO',
+                   help=f'built-in scenario: {", ".join(sorted(SCENARIOS))}')
+    p.add_argument('--csv', metavar='FILE', help='scenario from a CSV with columns t, theta_d, '
+                   'xd (s, rad, N·m), instead of SCENARIO')
+    p.add_argument('--period', type=float, metavar='S', help='period t_p of eF (s); required '
+                   'with --csv, default for a built-in scenario: its own')
+    p.add_argument('--duration', type=float, metavar='S', help='test duration (s, at least two '
+                   'periods); default: the scenario\'s')
+    p.add_argument('--bag', metavar='PATH', help='new bag directory (default: '
+                   'loading_test_<scenario>_<date-time>)')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime',
+                   help='lockstep: follow the simulator\'s /clock (use_sim_time); realtime: '
+                   'wall clock, for the real-time simulator or a rig (default)')
+    p.add_argument('--controller-node', default='aftc_controller', metavar='NAME',
+                   help='node whose parameters are stored in the bag (default: %(default)s)')
+    p.add_argument('--reset', action='store_true', help='clear a latched trip of the '
+                   'controller through its ~/reset before the test (default: refuse to run '
+                   'on a tripped controller, naming the cause)')
+    p.add_argument('--end-ramp', type=float, default=EndPhase.ramp, metavar='S',
+                   help='after the scenario, ramp the set-points to 0 over S s '
+                   '(default: %(default)s)')
+    p.add_argument('--end-hold', type=float, default=EndPhase.hold, metavar='S',
+                   help='then hold them at 0 for S s before ending the test '
+                   '(default: %(default)s)')
+    p.add_argument('--max-saturation', type=float, default=MAX_SATURATION, metavar='S',
+                   help='a test whose voltage sat at the limit (|u| >= 0.999·voltage_limit) '
+                   'for an unbroken stretch longer than S s (counted in control periods, '
+                   '1/rate_hz) is INVALID (default: %(default)s s)')
+    p.add_argument('--wait', type=float, default=10.0, metavar='S',
+                   help='wall time to wait for the controller, the sensors and /clock '
+                   '(default: %(default)s s)')
+    return p
+
+
+def _scenario(args: argparse.Namespace) -> Scenario:
+    """The scenario the arguments ask for.
+
+    Raises:
+        ScenarioError: neither or both of SCENARIO and --csv, unknown name, bad file,
+            period or duration.
+    """
+    if (args.scenario is None) == (args.csv is None):
+        raise ScenarioError('give exactly one of SCENARIO or --csv FILE')
+    if args.period is not None and not (math.isfinite(args.period) and args.period > 0.0):
+        raise ScenarioError(f'--period must be a finite number > 0 s, got {args.period!r}')
+    if args.csv is not None:
+        if args.period is None:
+            raise ScenarioError('--csv needs --period S (the t_p of eF)')
+        if not Path(args.csv).is_file():
+            raise ScenarioError(f'no CSV file {args.csv}')
+        scenario = load_csv_scenario(args.csv, args.period)
+    else:
+        scenario = get_scenario(args.scenario)
+        if args.period is not None:
+            scenario = replace(scenario, period=args.period)
+    if args.duration is not None:
+        scenario = scenario.with_duration(args.duration)
+    return scenario
+
+
+class _Stop:
+    """Within ``with``: SIGINT and SIGTERM set :attr:`signum`, which the spin loop checks;
+    the previous handlers come back on exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Stop:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signum = signum
+
+
+def _spin_until(executor: EventsExecutor, stop: _Stop, done: Callable[[], bool],
+                timeout: float) -> bool:
+    """Spin until ``done()`` (True), ``timeout`` s or a stop signal (False)."""
+    deadline = time.monotonic() + timeout
+    while not done():
+        if stop.signum is not None or time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.02)
+    return True
+
+
+def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int,
+                   reasons: Sequence[str] = ()) -> None:
+    m = analysis.metrics
+    flag = 'INVALID ' if reasons else ''
+    print(f'loading_test: {flag}{analysis.scenario_name}: eM = {m.eM:.3f} N·m, eF = {m.eF:.3f} N·m '
+          f'(last two periods of {analysis.period:g} s up to the scenario end), RMS = {m.rms:.3f} N·m over '
+          f'{m.samples} samples; {ticks} set-points published; bag {rec.path} '
+          f'({rec.message_count} messages)', flush=True)
+
+
+def _preflight(args: argparse.Namespace, tap: Node, watch: ControllerWatch,
+               spin: Callable[[Callable[[], bool], float], bool]) -> ControllerStatus:
+    """The controller's status once it is fit to be measured: active and not tripped
+    (a latched trip cleared through its ~/reset with ``--reset``).
+
+    Raises:
+        LoadingTestError: no /diagnostics from the controller, not active, tripped (and
+            no --reset, or the reset was refused).
+    """
+    node = args.controller_node
+    if not spin(lambda: watch.latest is not None, args.wait):
+        raise LoadingTestError(f'no /diagnostics from {node!r} within {args.wait:g} s: '
+                               'cannot tell whether it is active and untripped')
+    status = watch.latest
+    if status.state != 'active':
+        raise LoadingTestError(f'refused: controller {node!r} is {status.state}, not active '
+                               f'(ros2 lifecycle set {node} activate)')
+    if not status.tripped:
+        return status
+    cause = f'controller {node!r} is tripped by {status.trip_cause}: {status.trip_detail}'
+    if not args.reset:
+        raise LoadingTestError(f'refused: {cause}; pass --reset to clear it through '
+                               f'{node}/reset, or find the cause first (README, "When the '
+                               'controller trips")')
+    client = tap.create_client(Trigger, f'{node}/reset')
+    if not client.wait_for_service(timeout_sec=args.wait):
+        raise LoadingTestError(f'{cause}; its reset service {node}/reset does not answer')
+    # A cause that persists for a moment (a stall of the sample stream) may clear:
+    # ask again every RESET_RETRY s until --wait runs out.
+    deadline = time.monotonic() + args.wait
+    while True:
+        answer = client.call_async(Trigger.Request())
+        if not spin(answer.done, args.wait) or answer.result() is None:
+            raise LoadingTestError(f'{cause}; {node}/reset did not answer within '
+                                   f'{args.wait:g} s')
+        if answer.result().success:
+            break
+        if time.monotonic() + RESET_RETRY > deadline:
+            raise LoadingTestError(f'{cause}; --reset: {answer.result().message}')
+        spin(lambda: False, RESET_RETRY)
+    print(f'loading_test: {node}/reset: {answer.result().message}', flush=True)
+    after = status.stamp_ns
+    if not spin(lambda: watch.latest.stamp_ns > after and not watch.latest.tripped,
+                args.wait):
+        raise LoadingTestError(f'{cause}; after --reset /diagnostics still reports: '
+                               f'{watch.latest.message}')
+    return watch.latest
+
+
+def _verdict(before: ControllerStatus, seen: Sequence[ControllerStatus],
+             final: ControllerStatus | None) -> list[str]:
+    """Why the result of a test is INVALID (empty: valid), from the controller's status
+    before it, every status during it and the first one after its end."""
+    reasons = []
+    for st in seen:
+        problem = st.problem()
+        if problem is not None:
+            reasons.append(f'{problem} (diagnostics at {st.stamp_ns * 1e-9:.3f} s)')
+            break
+    if final is None:
+        reasons.append('no /diagnostics from the controller after the test: cannot tell '
+                       'whether it tripped')
+    elif final.trips > before.trips:
+        reasons.append(f'the controller tripped {final.trips - before.trips} time(s) during '
+                       'the test')
+    return reasons
+
+
+RATE_WARN = 0.9
+"""A test whose set-points or samples came at less than this fraction of rate_hz is
+reported with a warning (a starved real-time loop: the result is degraded)."""
+
+
+def _rate_warnings(scenario: Scenario, rate: float, ticks: int, samples: int,
+                   span_ns: int, end_phase: float) -> list[str]:
+    """Warnings when the driver's set-points or the recorded samples fell short of
+    ``rate`` (Hz) over the test."""
+    out = []
+    expected = (scenario.duration + end_phase) * rate
+    if ticks < RATE_WARN * expected:
+        out.append(f'{ticks} set-points published of {expected:.0f} at rate_hz {rate:g} '
+                   f'({100.0 * ticks / expected:.0f} %): the driver was starved, the '
+                   'result is degraded')
+    if span_ns > 0 and samples < RATE_WARN * expected:
+        out.append(f'{samples} els/joint_states samples recorded of about {expected:.0f} '
+                   f'({100.0 * samples / expected:.0f} %): the loop was starved, the result '
+                   'is degraded')
+    return out
+
+
+def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
+         stop: _Stop) -> int:
+    lockstep = args.mode == 'lockstep'
+    context = Context()
+    rclpy.init(args=ros_args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    executor = EventsExecutor(context=context)
+    sim_time = [Parameter('use_sim_time', value=True)] if lockstep else []
+    tap = BagTap(context=context, parameter_overrides=sim_time)
+    watch = ControllerWatch(tap, args.controller_node)
+    executor.add_node(tap)
+    driver: ScenarioDriver | None = None
+    try:
+        def spin(done: Callable[[], bool], timeout: float) -> bool:
+            return _spin_until(executor, stop, done, timeout)
+
+        parameters = fetch_parameters(tap, spin, args.controller_node, args.wait)
+        if stop.signum is None and not spin(lambda: not tap.unmatched([ELS_JOINT_STATES]),
+                                            args.wait):
+            if stop.signum is None:
+                raise LoadingTestError(f'no publisher on {tap.names[ELS_JOINT_STATES]} within '
+                                       f'{args.wait:g} s: is the simulator or the rig running?')
+        before = _preflight(args, tap, watch, spin)
+        js_topic = tap.names[ELS_JOINT_STATES]
+        publishers = publishers_of(tap, js_topic)
+        if len(publishers) > 1:
+            # A publisher discovered before its node has no name yet: wait for it a little.
+            spin(lambda: _named(publishers_of(tap, js_topic)), 1.0)
+            publishers = publishers_of(tap, js_topic) or publishers
+            raise LoadingTestError(
+                f'refused: {len(publishers)} publishers on {js_topic}: '
+                f'{", ".join(publishers)}; another rig or simulator on this ROS domain '
+                '(ROS_DOMAIN_ID)? stop it or move to another domain or namespace')
+        rate = float(parameters.get('rate_hz', 2000.0))
+        tap.saturation = SaturationCounter(float(parameters.get('voltage_limit', 10.0)))
+        pubs = PublisherWatch(tap, js_topic)
+        with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
+                         parameters=parameters) as rec:
+            tap.attach(rec)
+            watch.watching = True
+            driver = ScenarioDriver(scenario, rate, end=EndPhase(args.end_ramp, args.end_hold),
+                                    context=context, parameter_overrides=sim_time)
+            executor.add_node(driver)
+            print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
+                  f'{args.mode}) into {bag_path}', flush=True)
+            if lockstep and not spin(lambda: driver.start_ns is not None, args.wait):
+                if stop.signum is None:
+                    raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
+                                           'simulator running with lockstep: true?')
+            # The scenario, then its end phase: set-points ramped to 0 and held, then
+            # actuator/command_active false (the controller disarms its command watchdog).
+            def finished() -> bool:
+                pubs.poll()
+                return driver.finished
+            spin(finished, (scenario.duration + args.end_ramp + args.end_hold) * 100.0
+                 + args.wait)
+            if stop.signum is not None and driver.start_ns is not None:
+                # Stopped early: still unload orderly (ramp from where it is, hold,
+                # actuator/command_active false), not leave the rig loaded and tripping.
+                driver.end_now()
+                deadline = time.monotonic() + 10.0 * (args.end_ramp + args.end_hold) + 1.0
+                while not driver.finished and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.02)
+            driver.stop()  # publish nothing more
+            finished_ns = driver.get_clock().now().nanoseconds
+            ticks, start_ns, end_ns = driver.ticks, driver.start_ns, driver.end_ns
+            # Gone, the driver no longer holds a lockstep simulator back waiting for its
+            # commands; actuator/command_active false is delivered first.
+            driver.wait_for_ended(1.0)
+            executor.remove_node(driver)
+            driver.destroy_node()
+            driver = None
+            # The first /diagnostics from after the end phase: did the controller trip?
+            if stop.signum is None:
+                spin(lambda: watch.latest is not None and watch.latest.stamp_ns >= finished_ns,
+                     args.wait)
+            final = watch.latest if watch.latest.stamp_ns >= finished_ns else None
+            watch.watching = False
+            spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
+            tap.detach()
+            pubs.poll(force=True)
+            if pubs.extra is not None and not _named(pubs.extra[1]):
+                spin(lambda: (pubs.poll(force=True), _named(pubs.extra[1]))[1], 1.0)
+            reasons = _verdict(before, watch.seen, final)
+            sat = tap.saturation
+            for problem in (sat.problem(rate, args.max_saturation), pubs.problem()):
+                if problem is not None:
+                    reasons.append(problem)
+            rec.annotate('saturation', {
+                'voltage_limit': sat.limit, 'fraction': SATURATION_FRACTION,
+                'ticks': sat.ticks, 'saturated_ticks': sat.saturated,
+                'longest_ticks': sat.longest, 'longest_s': sat.longest / rate,
+                'max_saturation_s': args.max_saturation})
+            if start_ns is not None:
+                rec.annotate('test_window', {
+                    'start_ns': start_ns, 'end_ns': end_ns,
+                    'clock': 'sim' if lockstep else 'wall',
+                    'description': 'node-clock time (ns, the els/joint_states header-stamp '
+                                   'base) of the first set-point and of the scenario end; '
+                                   'metrics end at end_ns'})
+            warnings = _rate_warnings(scenario, rate, ticks, tap.counts[ELS_JOINT_STATES],
+                                      end_ns - start_ns if start_ns is not None else 0,
+                                      args.end_ramp + args.end_hold)
+            rec.annotate('validity', {'valid': not reasons, 'reasons': reasons,
+                                      'warnings': warnings})
+        if stop.signum is not None:
+            print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
+                  f'closed with {rec.message_count} messages', file=sys.stderr)
+            return 128 + stop.signum
+        _print_metrics(analyze_bag(bag_path), rec, ticks, reasons)
+        for w in warnings:
+            print(f'loading_test: warning: {w}', file=sys.stderr)
+        if reasons:
+            print(f'loading_test: INVALID result, do not use it: {"; ".join(reasons)}',
+                  file=sys.stderr)
+            return EXIT_INVALID
+        return 0
+    finally:
+        if driver is not None:
+            driver.destroy_node()
+        tap.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``loading_test`` command. Exit status: 0 done, 1 the test failed or was
+    refused (no controller, controller inactive or tripped, more than one publisher of
+    els/joint_states, no sensors, no /clock, a bag or metric error), 2 bad arguments,
+    3 (EXIT_INVALID) the test ran but the controller tripped, was inactive or saturated
+    for longer than --max-saturation during it, or a second publisher of
+    els/joint_states appeared (the bag is marked invalid),
+    128 + N stopped by signal N (SIGINT, SIGTERM)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser().parse_args(remove_ros_args(['loading_test', *argv])[1:])
+    if not (math.isfinite(args.wait) and args.wait > 0.0):
+        print(f'loading_test: error: --wait must be a finite number > 0 s, got {args.wait!r}',
+              file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.max_saturation) and args.max_saturation >= 0.0):
+        print('loading_test: error: --max-saturation must be a finite number >= 0 s, got '
+              f'{args.max_saturation!r}', file=sys.stderr)
+        return 2
+    for name in ('end_ramp', 'end_hold'):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and 0.0 <= value <= 60.0):
+            print(f'loading_test: error: --{name.replace("_", "-")} must be in [0, 60] s, '
+                  f'got {value!r}', file=sys.stderr)
+            return 2
+    try:
+        scenario = _scenario(args)
+    except ScenarioError as exc:
+        print(f'loading_test: error: {exc}', file=sys.stderr)
+        return 2
+    bag_path = Path(args.bag or f'loading_test_{Path(scenario.name).name.replace(":", "_")}_'
+                    f'{time.strftime("%Y%m%d_%H%M%S")}')
+    if bag_path.exists():
+        print(f'loading_test: error: {bag_path} exists already; not overwriting',
+              file=sys.stderr)
+        return 2
+    with _Stop() as stop:
+        try:
+            return _run(args, scenario, bag_path, ['loading_test', *argv], stop)
+        except (LoadingTestError, BagError, ReportError, MetricsError) as exc:
+            if stop.signum is not None:  # a wait cut short by the signal
+                print(f'loading_test: stopped by {signal.Signals(stop.signum).name} before '
+                      'recording', file=sys.stderr)
+                return 128 + stop.signum
+            print(f'loading_test: error: {exc}', file=sys.stderr)
+            return 1
+        except ExternalShutdownException:
+            print('loading_test: error: the ROS context was shut down', file=sys.stderr)
+            return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

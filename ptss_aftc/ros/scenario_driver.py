@@ -1,0 +1,131 @@
+"""A node that plays a ``scenarios.Scenario``: θd on actuator/command, xd on
+load/torque_reference, once per tick of a timer on the node clock.
+
+Scenario time starts at the first tick. Each tick at scenario time s publishes the
+set-points for s + ``lead`` (default one period): they are then in place before the
+controller and the plant use them at the next tick, whatever order the nodes'
+callbacks for one clock step run in, which is what makes a lockstep run
+deterministic. The controller therefore uses xd(s) and θd(s) at tick s (xd = θd = 0
+before the first set-point), and the plant holds θd(s + T) over [s, s + T].
+
+With an :class:`EndPhase` the test ends orderly: past the scenario's duration the
+set-points ramp linearly from their last values to 0 over ``ramp`` s, are held at 0
+for ``hold`` s, and then the driver publishes ``false`` on actuator/command_active
+(latched; ``true`` went out before the first set-point) and stops publishing, so
+the controller disarms its command watchdog instead of tripping on the pause.
+Without one (the lockstep graph) it keeps publishing the signals' values.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+from std_msgs.msg import Bool, Float64
+
+from ptss_aftc.interface import ACTUATOR_COMMAND, COMMAND_ACTIVE, TORQUE_REFERENCE
+from ptss_aftc.ros.qos import LATCHED_QOS, PUBLISHER_QOS
+from ptss_aftc.loading.scenarios import Scenario
+
+
+@dataclass(frozen=True)
+class EndPhase:
+    """How a test ends: ramp to 0 over ``ramp`` s, hold 0 for ``hold`` s (both ≥ 0)."""
+
+    ramp: float = 0.2
+    hold: float = 0.2
+
+    def __post_init__(self) -> None:
+        if not (self.ramp >= 0.0 and self.hold >= 0.0):
+            raise ValueError(f'end phase ramp and hold must be >= 0 s, got {self.ramp!r}, '
+                             f'{self.hold!r}')
+
+
+class ScenarioDriver(Node):
+    """Publishes one scenario's set-points; ``done`` once scenario time reaches its
+    duration; with ``end`` (an :class:`EndPhase`), ``finished`` once the end phase is
+    over and actuator/command_active is false."""
+
+    def __init__(self, scenario: Scenario, rate_hz: float = 2000.0, lead: float | None = None,
+                 end: EndPhase | None = None, **kwargs) -> None:
+        super().__init__('scenario_driver', **kwargs)
+        self.scenario = scenario
+        self.period = 1.0 / rate_hz
+        self.lead = self.period if lead is None else lead
+        self.end = end
+        self.start_ns: int | None = None
+        self.ticks = 0
+        self.finished = False
+        self._cmd_pub = self.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
+        self._ref_pub = self.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
+        self._active_pub = None
+        if end is not None:
+            self._active_pub = self.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
+            self._active_pub.publish(Bool(data=True))
+        self._cmd, self._ref = Float64(), Float64()
+        # The end phase once begun: (scenario time it began, θd and xd it ramps from).
+        self._ending: tuple[float, float, float] | None = None
+        self._timer = self.create_timer(self.period, self._tick)
+
+    @property
+    def scenario_time(self) -> float:
+        """Scenario time of the last tick (s); -inf before the first."""
+        if self.start_ns is None:
+            return float('-inf')
+        return (self.get_clock().now().nanoseconds - self.start_ns) * 1e-9
+
+    @property
+    def done(self) -> bool:
+        return self.scenario_time >= self.scenario.duration
+
+    @property
+    def end_ns(self) -> int | None:
+        """Node-clock time (ns) at which the scenario proper ends, the end of the
+        metrics window; None before the first tick."""
+        if self.start_ns is None:
+            return None
+        return self.start_ns + int(round(self.scenario.duration * 1e9))
+
+    def wait_for_ended(self, timeout: float) -> bool:
+        """Whether every subscriber acknowledged actuator/command_active (false, once
+        ``finished``) within ``timeout`` s; True without an end phase."""
+        if self._active_pub is None:
+            return True
+        return self._active_pub.wait_for_all_acked(Duration(seconds=timeout))
+
+    def end_now(self) -> None:
+        """Begin the end phase now (a test stopped early, Ctrl-C): ramp from the last
+        set-points published, hold, then actuator/command_active false."""
+        if self.end is not None and self._ending is None:
+            s = max(0.0, self.scenario_time) + self.lead
+            self._ending = (s, self._cmd.data, self._ref.data)
+
+    def stop(self) -> None:
+        """Stop publishing set-points (actuator/command_active is left as it is)."""
+        self._timer.cancel()
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.start_ns is None:
+            self.start_ns = now
+        s = (now - self.start_ns) * 1e-9 + self.lead
+        sc, end = self.scenario, self.end
+        if end is not None and self._ending is None and s > sc.duration:
+            self._ending = (sc.duration, float(sc.theta_d(sc.duration)),
+                            float(sc.xd(sc.duration)))
+        if self._ending is None:
+            theta_d, xd = float(sc.theta_d(s)), float(sc.xd(s))
+        else:
+            began, theta_from, xd_from = self._ending
+            past = s - began
+            if past > end.ramp + end.hold:
+                self._timer.cancel()
+                self._active_pub.publish(Bool(data=False))
+                self.finished = True
+                return
+            scale = max(0.0, 1.0 - past / end.ramp) if end.ramp > 0.0 else 0.0
+            theta_d, xd = scale * theta_from, scale * xd_from
+        self._cmd.data, self._ref.data = theta_d, xd
+        self._cmd_pub.publish(self._cmd)
+        self._ref_pub.publish(self._ref)
+        self.ticks += 1

@@ -1,0 +1,1 @@
+"""Closed-loop tools on the ROS-free batch runner: studies, rates, acceptance."""

@@ -1,0 +1,149 @@
+"""The floor plan, read from the import graph (every import, deferred ones included).
+
+- ptss_sim may import ptss_aftc, never the reverse;
+- rclpy and the ROS message packages are imported only by modules under a ``ros``
+  subpackage, and no module outside ``ros`` imports one inside;
+- no import cycle between modules;
+- no product module over 400 lines;
+- docs/architecture.md is generated from this graph (``python test/test_architecture.py``).
+"""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ('ptss_aftc', 'ptss_sim')
+ROS = ('rclpy', 'rcl_interfaces', 'sensor_msgs', 'std_msgs', 'std_srvs', 'diagnostic_msgs',
+       'builtin_interfaces', 'rosgraph_msgs', 'lifecycle_msgs', 'rosidl_runtime_py')
+MAX_LINES = 400
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for pkg in PACKAGES:
+        for p in sorted((ROOT / pkg).rglob('*.py')):
+            parts = p.relative_to(ROOT).with_suffix('').parts
+            name = '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+            out[name] = p
+    return out
+
+
+def imports(name: str, path: Path) -> set[str]:
+    """Every module ``name`` imports (absolute names; relative ones resolved)."""
+    is_pkg = path.name == '__init__.py'
+    package = name if is_pkg else name.rpartition('.')[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding='utf8'))):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split('.')
+                base = base[:len(base) - (node.level - 1)]
+                mod = '.'.join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ''
+            found.add(mod)
+            found.update(f'{mod}.{a.name}' for a in node.names)  # `from pkg import module`
+    return found
+
+
+def project_edges() -> dict[str, set[str]]:
+    mods = modules()
+    return {name: {m for m in imports(name, p) if m in mods and m != name}
+            for name, p in mods.items()}
+
+
+def in_ros(name: str) -> bool:
+    return 'ros' in name.split('.')[1:]
+
+
+def test_ptss_aftc_never_imports_ptss_sim():
+    bad = {a: sorted(b for b in bs if b.startswith('ptss_sim'))
+           for a, bs in project_edges().items() if a.startswith('ptss_aftc')}
+    assert not {a: b for a, b in bad.items() if b}
+
+
+def test_rclpy_only_under_ros():
+    mods = modules()
+    bad = {}
+    for name, p in mods.items():
+        ros = sorted(m for m in imports(name, p) if m.split('.')[0] in ROS)
+        if ros and not in_ros(name):
+            bad[name] = ros
+    assert not bad, f'ROS imported outside a ros/ subpackage: {bad}'
+
+
+def test_no_module_outside_ros_imports_one_inside():
+    bad = {a: sorted(b for b in bs if in_ros(b)) for a, bs in project_edges().items()
+           if not in_ros(a)}
+    assert not {a: b for a, b in bad.items() if b}
+
+
+def test_no_import_cycle():
+    edges = project_edges()
+    # A package's __init__ importing nothing, edges to a package mean its __init__.
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> None:
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(edges[n]):
+            if state.get(m) == 1:
+                raise AssertionError('import cycle: ' + ' -> '.join(stack[stack.index(m):] + [m]))
+            if m not in state:
+                visit(m)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(edges):
+        if n not in state:
+            visit(n)
+
+
+@pytest.mark.parametrize('name', sorted(modules()))
+def test_module_size(name):
+    lines = len(modules()[name].read_text(encoding='utf8').splitlines())
+    assert lines <= MAX_LINES, f'{name}: {lines} lines (at most {MAX_LINES})'
+
+
+def first_line(path: Path) -> str:
+    doc = ast.get_docstring(ast.parse(path.read_text(encoding='utf8'))) or ''
+    para = ' '.join(doc.split('\n\n')[0].split())
+    return para.replace('|', '\\|')
+
+
+def architecture_markdown() -> str:
+    """docs/architecture.md: the layers, then each subpackage's modules (their docstring's
+    first sentence) and what the subpackage imports, read from the import graph."""
+    mods, edges = modules(), project_edges()
+    groups: dict[str, list[str]] = {}
+    for name in mods:
+        pkg = name if mods[name].name == '__init__.py' else name.rpartition('.')[0]
+        groups.setdefault(pkg, [])
+        if mods[name].name != '__init__.py':
+            groups[pkg].append(name)
+    out = [(ROOT / 'docs' / 'architecture.head.md').read_text(encoding='utf8').rstrip(), '']
+    for pkg in sorted(groups):
+        deps = sorted({m.rpartition('.')[0] if mods[m].name != '__init__.py' else m
+                       for n in groups[pkg] for m in edges[n]} - {pkg})
+        out += [f'## `{pkg}`', '', first_line(mods[pkg]), '',
+                'imports from: ' + (', '.join(f'`{d}`' for d in deps) or 'nothing of the project'), '',
+                '| module | what |', '|---|---|']
+        out += [f'| `{mods[n].relative_to(ROOT).as_posix()}` | {first_line(mods[n])} |'
+                for n in groups[pkg]]
+        out.append('')
+    return '\n'.join(out)
+
+
+def test_architecture_doc_is_generated_from_the_graph():
+    doc = (ROOT / 'docs' / 'architecture.md').read_text(encoding='utf8')
+    assert doc == architecture_markdown(), 'regenerate: python test/test_architecture.py'
+
+
+if __name__ == '__main__':
+    (ROOT / 'docs' / 'architecture.md').write_text(architecture_markdown(), encoding='utf8')
