@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import math
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 from ptss_sim.actuator import Actuator
 
 
@@ -79,7 +80,7 @@ class Measurement:
     omega_m_true: float  # rad/s
 
 
-class PlantError(ValueError):
+class PlantError(PtssError, ValueError):
     """A voltage or step the plant cannot take."""
 
 

@@ -4,11 +4,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from ptss_aftc.errors import PtssError
+
 INTERNAL_LABELS: tuple[str, ...] = (
     'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat', 'u')
 
 
-class ControllerInputError(ValueError):
+class ControllerInputError(PtssError, ValueError):
     """A sample or a time step that a controller must not act on."""
 
 

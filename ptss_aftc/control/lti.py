@@ -18,8 +18,10 @@ from operator import mul
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 
-class LtiError(ValueError):
+
+class LtiError(PtssError, ValueError):
     """A transfer function or a time step that cannot be simulated."""
 
 

@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.control.lti import expm
 
 # Frequencies (rad/s) where the bounds are chosen to reject disturbances: the extra-
@@ -47,7 +48,7 @@ K1_GRID: tuple[float, ...] = tuple(round(0.01 * i, 2) for i in range(1, 61))    
 K2_GRID: tuple[float, ...] = tuple(round(0.025 * i, 3) for i in range(1, 61))   # V per rad/s
 
 
-class MarginError(ValueError):
+class MarginError(PtssError, ValueError):
     """No loop gains meet the margins for this rate, delay and model."""
 
 

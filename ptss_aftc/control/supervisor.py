@@ -29,12 +29,14 @@ from dataclasses import dataclass
 import math
 from typing import Sequence
 
+from ptss_aftc.errors import PtssError
+
 CAUSE = 'loss_of_control'
 SATURATION_SHARE = 0.999  # |u| >= this · voltage_limit counts as at the limit
 _TIME_TOLERANCE = 1e-9    # s: "longer than" despite the rounding of a sum of dt
 
 
-class SupervisorError(ValueError):
+class SupervisorError(PtssError, ValueError):
     """Invalid limits, time step or input of the loss-of-control monitor."""
 
 

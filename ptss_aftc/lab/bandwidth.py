@@ -24,6 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.lab.identification import (FrequencyResponse, IdentificationError, tone_response,
                                       write_bode_plot)
 from ptss_aftc.loading.scenarios import Chirp, Scenario, Signal
@@ -34,7 +35,7 @@ HALF_POWER_RATIO = 1.0 / math.sqrt(2.0)  # the -3 dB (-3.01 dB, half power) ampl
 CHIRP_TAIL = 0.5             # s of rest recorded after a chirp, for the loop to settle
 
 
-class BandwidthError(ValueError):
+class BandwidthError(PtssError, ValueError):
     """Invalid test-signal parameters, or data that cannot give a bandwidth."""
 
 

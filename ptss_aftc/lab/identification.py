@@ -30,10 +30,11 @@ from typing import Mapping, Sequence
 import numpy as np
 import yaml
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.control.lti import LtiError, TransferFunction
 
 
-class IdentificationError(ValueError):
+class IdentificationError(PtssError, ValueError):
     """Unusable time series or frequency-response data, or an impossible fit."""
 
 

@@ -91,6 +91,7 @@ from rosbags.typesys import Stores, TypesysError, get_typestore
 from rosbags.typesys.store import Typestore
 import yaml
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc import __version__
 from ptss_aftc.loading.scenarios import Scenario, Sine
 
@@ -128,7 +129,7 @@ _LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE,
                    _NEVER, False)
 
 
-class BagError(Exception):
+class BagError(PtssError):
     """A bag that cannot be written or read as asked; the message is one line."""
 
 

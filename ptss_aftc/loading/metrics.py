@@ -10,8 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 
-class MetricsError(ValueError):
+
+class MetricsError(PtssError, ValueError):
     """Time series that no metric can be computed from."""
 
 

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.loading.bagio import BagData, BagError, TopicSeries, read_bag
 from ptss_aftc.loading.metrics import MetricsError, TrackingMetrics, extra_torque_removed, tracking_metrics
 from ptss_aftc.cli import OneLineParser
@@ -37,7 +38,7 @@ ADAPTIVE_LABELS = {'lambda1_hat': r'$\hat{\lambda}_1$', 'lambda2_hat': r'$\hat{\
 _MIN_REFERENCE_AMPLITUDE = 1e-6  # N·m; below it xd has no tone to compare Tl with
 
 
-class ReportError(ValueError):
+class ReportError(PtssError, ValueError):
     """A bag or an option that no report can be made from; the message is one line."""
 
 

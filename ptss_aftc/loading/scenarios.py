@@ -12,8 +12,10 @@ import math
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 
-class ScenarioError(ValueError):
+
+class ScenarioError(PtssError, ValueError):
     """An unknown scenario or invalid signal parameters."""
 
 

@@ -11,10 +11,12 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from ptss_aftc.errors import PtssError
+
 Value = bool | int | float | str | tuple[float, ...]
 
 
-class ParameterError(ValueError):
+class ParameterError(PtssError, ValueError):
     """A parameter value outside what its table entry allows."""
 
 

@@ -59,6 +59,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.loading.bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
                     TOPIC_TYPES, BagError, BagRecorder)
 from ptss_aftc.cli import OneLineParser
@@ -242,7 +243,7 @@ class ControllerWatch:
                 self.seen.append(self.latest)
 
 
-class LoadingTestError(RuntimeError):
+class LoadingTestError(PtssError, RuntimeError):
     """The loading test cannot run as asked; the message is one line."""
 
 

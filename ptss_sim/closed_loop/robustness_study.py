@@ -39,6 +39,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import yaml
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.control.aftc import PRESETS, AftcGains
 from ptss_aftc.control.baselines import PID_PRESETS, PidGains
 from ptss_aftc.control.registry import CONTROLLERS, make_controller
@@ -70,7 +71,7 @@ _RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/baselines.py'
 RUN_VERSION = 1
 
 
-class StudyError(ValueError):
+class StudyError(PtssError, ValueError):
     """A study file that cannot be run; the message names the field and the reason."""
 
 

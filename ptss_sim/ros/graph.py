@@ -26,6 +26,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.ros.controller_node import ControllerNode
 from ptss_aftc.control.registry import INTERNAL_LABELS
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
@@ -38,7 +39,7 @@ from ptss_aftc.ros.scenario_driver import ScenarioDriver
 from ptss_aftc.loading.scenarios import Scenario
 
 
-class GraphError(RuntimeError):
+class GraphError(PtssError, RuntimeError):
     """The graph did not come up or did not finish in time."""
 
 
