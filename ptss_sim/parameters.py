@@ -11,7 +11,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from ptss_aftc.params.controller import CONTROLLER_PARAMS, NO_RT_PROFILE, profile_values
+from ptss_aftc.params.controller_params import CONTROLLER_PARAMS, NO_RT_PROFILE, profile_values
 from ptss_aftc.params.spec import (NON_NEGATIVE, POSITIVE, REALTIME_PARAMS, ParameterError,
                                    ParamSpec, checked, group, markdown_table, ros_yaml)
 

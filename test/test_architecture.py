@@ -5,6 +5,7 @@
   subpackage, and no module outside ``ros`` imports one inside;
 - no import cycle between modules;
 - no product module over 400 lines;
+- every module has its own test file, ``test/test_<module>.py``;
 - docs/architecture.md is generated from this graph (``python test/test_architecture.py``).
 """
 from __future__ import annotations
@@ -109,6 +110,12 @@ def test_no_import_cycle():
 def test_module_size(name):
     lines = len(modules()[name].read_text(encoding='utf8').splitlines())
     assert lines <= MAX_LINES, f'{name}: {lines} lines (at most {MAX_LINES})'
+
+
+def test_every_module_has_its_own_test_file():
+    missing = sorted(f'test/test_{p.stem}.py' for p in modules().values()
+                     if p.name != '__init__.py' and not (ROOT / 'test' / f'test_{p.stem}.py').exists())
+    assert not missing, f'no test file: {missing}'
 
 
 def first_line(path: Path) -> str:

@@ -156,7 +156,7 @@ def test_diagnostics_give_the_sample_age_in_periods_and_warn_above_loop_delay():
 
 def test_trigger_sample_publishes_the_laws_voltage_in_the_sample_callback():
     from ptss_aftc.control.control_input import ControlInput
-    from ptss_aftc.params.controller import ControllerConfig
+    from ptss_aftc.params.controller_params import ControllerConfig
 
     r = Rig({'trigger': 'sample'})
     try:

@@ -40,7 +40,7 @@ from ptss_sim.ros.graph import LockstepGraph, run_lockstep  # noqa: E402
 from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
 from ptss_aftc.ros.qos import SUBSCRIBER_QOS
 from ptss_aftc.loading.metrics import tracking_metrics  # noqa: E402
-from ptss_aftc.params.controller import ControllerConfig  # noqa: E402
+from ptss_aftc.params.controller_params import ControllerConfig  # noqa: E402
 from ptss_aftc.ros.scenario_driver import ScenarioDriver  # noqa: E402
 from ptss_aftc.loading.scenarios import K_TG, Sine, get_scenario  # noqa: E402
 from ptss_aftc.control.registry import make_controller  # noqa: E402
@@ -248,7 +248,7 @@ def test_a_namespaced_node_takes_its_params_file_and_whole_numbers_for_doubles(t
 
 def test_the_no_real_time_profile_starts_a_controller_with_its_values():
     from ptss_aftc.ros.controller_node import ControllerNode
-    from ptss_aftc.params.controller import preset_values
+    from ptss_aftc.params.controller_params import preset_values
     from rclpy.context import Context
 
     ctx = Context()

@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from ptss_aftc.control.aftc import PRESETS, AftcGains, NominalModel
-from ptss_aftc.params.controller import (CONTROLLER_PARAMS, ControllerConfig, preset_values, retune)
+from ptss_aftc.params.controller_params import (CONTROLLER_PARAMS, ControllerConfig, preset_values, retune)
 from ptss_aftc.params.spec import ParameterError, checked, defaults, flatten_ros_yaml
 from ptss_aftc.control.supervisor import LossOfControlLimits
 from ptss_sim.parameters import SIMULATOR_PARAMS, plant_from_values
@@ -24,10 +24,10 @@ CONFIG = Path(__file__).resolve().parent.parent / 'config'
                                          ('els_simulator', SIMULATOR_PARAMS)])
 def test_config_yaml_holds_exactly_the_table_defaults(node, table):
     values = flatten_ros_yaml((CONFIG / f'{node}.yaml').read_text(), node)
-    assert values.keys() == table.keys(), 'regenerate with python -m ptss_aftc.params.controller'
+    assert values.keys() == table.keys(), 'regenerate with python -m ptss_aftc.params.controller_params'
     for name, spec in table.items():
         assert type(values[name]) is spec.kind, name
-        assert values[name] == spec.default, f'{name}: regenerate with python -m ptss_aftc.params.controller'
+        assert values[name] == spec.default, f'{name}: regenerate with python -m ptss_aftc.params.controller_params'
 
 
 def test_every_aftc_gain_and_model_field_is_a_parameter_with_the_core_default():
@@ -99,16 +99,16 @@ def test_defaults_are_valid_values_of_their_own_entries():
 
 
 def test_parameter_tables_import_no_rclpy():
-    code = ('import sys, ptss_aftc.params.controller, ptss_sim.parameters; '
+    code = ('import sys, ptss_aftc.params.controller_params, ptss_sim.parameters; '
             'sys.exit(1 if "rclpy" in sys.modules else 0)')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
 
 
 def test_parameters_doc_equals_the_tables():
     from pathlib import Path
-    from ptss_aftc.params.controller import parameters_markdown
+    from ptss_aftc.params.controller_params import parameters_markdown
     doc = Path(__file__).resolve().parent.parent / 'docs' / 'parameters.md'
-    assert doc.read_text() == parameters_markdown(), 'run python -m ptss_aftc.params.controller'
+    assert doc.read_text() == parameters_markdown(), 'run python -m ptss_aftc.params.controller_params'
 
 
 def test_loss_of_control_parameters_reach_the_monitor_limits():
@@ -156,7 +156,7 @@ def test_params_files_are_keyed_for_the_node_in_any_namespace():
 
 
 def test_no_rt_profile_file_holds_the_table_with_the_profile_and_its_preset_gains():
-    from ptss_aftc.params.controller import NO_RT_PROFILE, profile_values
+    from ptss_aftc.params.controller_params import NO_RT_PROFILE, profile_values
     values = flatten_ros_yaml((CONFIG / 'aftc_controller_no_rt.yaml').read_text(),
                               'aftc_controller')
     assert values.keys() == CONTROLLER_PARAMS.keys()

@@ -62,7 +62,7 @@ from ptss_aftc.control.control_input import ControlInput
 from ptss_aftc.control.registry import INTERNAL_LABELS
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
-from ptss_aftc.params.controller import (CONTROLLER_PARAMS, ControllerConfig, preset_values, retune)
+from ptss_aftc.params.controller_params import (CONTROLLER_PARAMS, ControllerConfig, preset_values, retune)
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table, integers_as_doubles

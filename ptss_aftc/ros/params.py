@@ -1,4 +1,4 @@
-"""Declaring ROS parameters from a parameter table (ptss_aftc.params.controller.ParamSpec).
+"""Declaring ROS parameters from a parameter table (ptss_aftc.params.controller_params.ParamSpec).
 
 Shared by the controller and the simulator node; this module is where the table
 meets rclpy.
@@ -87,7 +87,7 @@ def declare_table(node: Node, table: Mapping[str, ParamSpec],
     Raises:
         rclpy.exceptions.ParameterException: an override of the wrong type or out of
             the descriptor's range.
-        ptss_aftc.params.controller.ParameterError: an override the table rejects.
+        ptss_aftc.params.controller_params.ParameterError: an override the table rejects.
     """
     values: dict[str, Value] = {}
     for name, spec in table.items():

@@ -38,7 +38,7 @@ from ptss_aftc.lab.bandwidth import (BandwidthError, BandwidthReport, SteppedSin
                                  stepped_sine_scenario, write_bandwidth_plot)
 from ptss_aftc.lab.identification import FrequencyResponse, IdentificationError
 from ptss_aftc.loading.metrics import MetricsError
-from ptss_aftc.params.controller import LOSS_OF_CONTROL_OFF
+from ptss_aftc.params.controller_params import LOSS_OF_CONTROL_OFF
 from ptss_aftc.loading.report import ReportError, analyze_bag
 from ptss_aftc.loading.scenarios import Scenario
 from ptss_aftc.cli import CliError, OneLineParser

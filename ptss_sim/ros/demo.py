@@ -42,7 +42,7 @@ from ptss_sim.ros.graph import GraphError
 from ptss_aftc.ros.loading_test import LoadingTestError
 from ptss_sim.ros.lockstep_test import LockstepRecording, record_lockstep
 from ptss_aftc.loading.metrics import MetricsError, TrackingMetrics, extra_torque_removed
-from ptss_aftc.params.controller import LOSS_OF_CONTROL_OFF
+from ptss_aftc.params.controller_params import LOSS_OF_CONTROL_OFF
 from ptss_aftc.loading.report import (
     ErrorTrace,
     ReportError,

@@ -32,7 +32,7 @@ from ptss_aftc.control.registry import INTERNAL_LABELS
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import PUBLISHER_QOS
 from ptss_aftc.loading.metrics import TrackingMetrics, tracking_metrics
-from ptss_aftc.params.controller import CONTROLLER_PARAMS
+from ptss_aftc.params.controller_params import CONTROLLER_PARAMS
 from ptss_aftc.params.spec import ParamSpec
 from ptss_aftc.ros.params import ros_value
 from ptss_aftc.ros.scenario_driver import ScenarioDriver
@@ -253,7 +253,7 @@ def run_lockstep(scenario: Scenario, controller_params: Mapping[str, Any] | None
     lockstep and return the recording.
 
     ``controller_params`` and ``sim_params`` are ROS parameter values by name (the
-    tables in ptss_aftc.params.controller and ptss_sim.parameters); ``lockstep`` is forced
+    tables in ptss_aftc.params.controller_params and ptss_sim.parameters); ``lockstep`` is forced
     on, ``fixed_shaft`` defaults to the scenario's, the rates must agree.
 
     Raises:

@@ -7,7 +7,7 @@ parameters from :data:`CONTROLLER_PARAMS` and validates updates with
 test keeps them equal). Defaults are read from the core at import time (``PRESETS
 ['default']``, ``PID_PRESETS['retuned']``, ``FuzzyGains()``, ``NominalModel()``), so a
 gain retuned in ``aftc.py`` changes the table; regenerate the YAML files with
-``python -m ptss_aftc.params.controller``. The ``loss_of_control.*`` defaults come from
+``python -m ptss_aftc.params.controller_params``. The ``loss_of_control.*`` defaults come from
 ``LossOfControlLimits()`` (ptss_aftc/control/supervisor.py).
 
 This module imports no rclpy.
