@@ -25,7 +25,7 @@ PERIOD = 1.0 / 2000.0  # s, the paper's sample period
 
 STEP_CONTROLLERS: tuple[tuple[str, str, dict], ...] = (
     ('AFTC, default preset', 'aftc', {}),
-    ('AFTC, paper preset', 'aftc', {'aftc_gains': 'paper'}),
+    ('AFTC, paper preset', 'aftc', {'gains': 'paper'}),
     ('PID (retuned)', 'pid', {}),
     ('fuzzy PD', 'fuzzy', {}),
 )

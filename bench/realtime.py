@@ -220,7 +220,7 @@ def _analyse(mode: str, executor: str, seconds: float, internals: list, samples:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from ptss_aftc.control.registry import INTERNAL_LABELS
+    from ptss_aftc.control.control_input import INTERNAL_LABELS
 
     if not internals or not samples:
         raise RuntimeError(f'{mode}: nothing recorded ({len(internals)} ticks, '

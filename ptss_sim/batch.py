@@ -10,18 +10,20 @@ from __future__ import annotations
 
 import argparse
 from collections import deque
-from dataclasses import dataclass, field, replace
-from typing import Callable
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
 import sys
 import time
 
 import numpy as np
 
-from ptss_aftc.control.aftc import PRESETS
+from ptss_aftc.control.contract import Controller
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
-from ptss_aftc.control.registry import CONTROLLERS, make_controller
+from ptss_aftc.control.registry import controller_names
 from ptss_aftc.loading.metrics import TrackingMetrics, extra_torque_removed, tracking_metrics
 from ptss_aftc.loading.scenarios import SCENARIOS, Scenario, get_scenario
+from ptss_aftc.params.controller_params import ControllerConfig, preset_values
+from ptss_aftc.params.spec import Value
 
 from ptss_sim.actuator import Actuator
 from ptss_sim.plant import ElsPlant, PlantParams
@@ -66,11 +68,12 @@ def actuator_for(scenario: Scenario) -> Actuator:
     return Actuator.shaft_fixed() if scenario.fixed_shaft else Actuator.fifth_order()
 
 
-def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = PlantParams(),
+def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantParams = PlantParams(),
              actuator: Actuator | None = None, seed: int | None = 0, rate_hz: float = 2000.0,
              delay_samples: int = 0, analytic_xd_dot: bool = False,
              schedule: Callable[[float], PlantParams] | None = None) -> RunResult:
-    """Run ``controller`` (any object with ``step(ControlInput, dt)``) on the plant.
+    """Run ``controller`` (on the step interface of ``ptss_aftc.control.contract``) on
+    the plant.
 
     Sample timing is the lockstep ROS graph's (ptss_sim/ros/graph.py), so the two give
     the same numbers: tick k at s_k = k·T reads the sample taken at s_k with xd(s_k)
@@ -124,13 +127,24 @@ def simulate(controller, scenario: Scenario, *, plant_params: PlantParams = Plan
                      out['theta_a'], internals)
 
 
-def run(controller: str, scenario: str, *, noise: float = 0.0, delay_samples: int = 0,
-        duration: float | None = None, seed: int = 0, **controller_kw) -> RunResult:
-    """Convenience: controller and scenario by name."""
+def run(controller: str | Mapping[str, Value], scenario: str, *, noise: float = 0.0,
+        delay_samples: int = 0, duration: float | None = None, seed: int = 0) -> RunResult:
+    """The scenario named ``scenario`` (``duration`` s if given) on the nominal plant with
+    torque noise σ = ``noise`` (N·m), the controller built from the controller node's
+    parameter dict ``controller`` (e.g. ``{'controller': 'aftc', 'aftc.preset':
+    'paper'}``; missing names take the table defaults; a name alone means
+    ``{'controller': name}``).
+
+    Raises:
+        ParameterError: a bad parameter name or value.
+        ScenarioError: unknown scenario.
+        ValueError: as :func:`simulate`.
+    """
+    params = {'controller': controller} if isinstance(controller, str) else controller
     sc = get_scenario(scenario)
     if duration is not None:
         sc = sc.with_duration(duration)
-    return simulate(make_controller(controller, **controller_kw), sc,
+    return simulate(ControllerConfig.from_values(params).build(), sc,
                     plant_params=PlantParams(torque_noise_std=noise), seed=seed,
                     delay_samples=delay_samples)
 
@@ -146,16 +160,17 @@ def _status(r: RunResult) -> str:
 def paper_tables(duration: float | None = None, progress=None) -> str:
     """Markdown: Table 2 beside the paper, static and gradient loading, ablation and
     robustness, all from fresh batch runs on the nominal plant."""
-    def go(label, *a, **kw):
+    def go(label, params, scenario, **kw):
         if progress:
             progress(label)
-        return run(*a, duration=duration, **kw)
+        return run(params, scenario, duration=duration, **kw)
 
     lines = []
-    rows = [('open loop', 'open_loop', {}), ('PID (retuned)', 'pid', {}),
-            ('PID (paper gains)', 'pid', {'pid_gains': 'paper'}), ('fuzzy', 'fuzzy', {}),
-            ('AFTC (default preset)', 'aftc', {}), ('AFTC (paper preset)', 'aftc', {'aftc_gains': 'paper'})]
-    et = {label: go(f'extra_torque {label}', name, 'extra_torque', **kw) for label, name, kw in rows}
+    rows = [('open loop', {'controller': 'open_loop'}), ('PID (retuned)', {'controller': 'pid'}),
+            ('PID (paper gains)', {'controller': 'pid', **preset_values('paper', 'pid')}),
+            ('fuzzy', {'controller': 'fuzzy'}), ('AFTC (default preset)', {'controller': 'aftc'}),
+            ('AFTC (paper preset)', {'controller': 'aftc', 'aftc.preset': 'paper'})]
+    et = {label: go(f'extra_torque {label}', params, 'extra_torque') for label, params in rows}
     e_open = et['open loop'].metrics.eF
     lines += ['### Table 2: extra torque, θd = 0.1 sin(8πt) rad, xd = 0 (N·m)', '',
               '| controller | eM | eF | removed (eF) | paper eM | paper eF | paper removed |',
@@ -180,10 +195,10 @@ def paper_tables(duration: float | None = None, progress=None) -> str:
               '| controller | static 80 N·m 1 Hz | static 40 N·m 6 Hz | gradient 100 N·m/rad, 2 Hz |',
               '|---|---|---|---|']
     amp = {'static_1hz': 80.0, 'static_6hz': 40.0, 'gradient': 20.0}
-    for label, name, kw in rows[1:]:
+    for label, params in rows[1:]:
         cells = []
         for sc in ('static_1hz', 'static_6hz', 'gradient'):
-            m = go(f'{sc} {label}', name, sc, **kw).metrics
+            m = go(f'{sc} {label}', params, sc).metrics
             cells.append(f'{_fmt(m.eM)} / {_fmt(m.eF)} ({100 * m.eF / amp[sc]:.1f} %)'
                          if np.isfinite(m.eF) and m.eF < 1e4 else 'diverged')
         lines.append(f'| {label} | ' + ' | '.join(cells) + ' |')
@@ -192,15 +207,14 @@ def paper_tables(duration: float | None = None, progress=None) -> str:
               '| experiment | adaptive | D7 off (no friction estimate) | D8 off (model not adapted) '
               '| λ̂1, λ̂2 frozen | all frozen (λ10, λ20, T̂c = 0, nominal model) |',
               '|---|---|---|---|---|---|']
-    base = PRESETS['default']
-    variants = [('', {}), (' without D7', {'aftc_gains': replace(base, friction_rate=0.0)}),
-                (' without D8', {'aftc_gains': replace(base, adapt_rate_Jm=0.0, adapt_rate_Bm=0.0,
-                                                       adapt_rate_Km=0.0)}),
-                (' λ frozen', {'aftc_gains': replace(base, Gamma1=0.0, Gamma2=0.0)}),
+    variants = [('', {}), (' without D7', {'aftc.friction_rate': 0.0}),
+                (' without D8', {'aftc.adapt_rate_Jm': 0.0, 'aftc.adapt_rate_Bm': 0.0,
+                                 'aftc.adapt_rate_Km': 0.0}),
+                (' λ frozen', {'aftc.Gamma1': 0.0, 'aftc.Gamma2': 0.0}),
                 (' frozen', {'adapt': False})]
     for sc in ('extra_torque', 'static_1hz', 'static_6hz', 'gradient'):
-        cells = [_fmt(go(f'ablation {sc}{label}', 'aftc', sc, **kw).metrics.eF)
-                 for label, kw in variants]
+        cells = [_fmt(go(f'ablation {sc}{label}', {'controller': 'aftc', **params}, sc).metrics.eF)
+                 for label, params in variants]
         lines.append(f'| {sc} | ' + ' | '.join(cells) + ' |')
 
     lines += ['', '### Robustness of the default AFTC in the extra-torque experiment', '',
@@ -210,7 +224,7 @@ def paper_tables(duration: float | None = None, progress=None) -> str:
                       ('delay + noise', {'delay_samples': 1, 'noise': 0.2}),
                       ('3 samples (the default loop_delay) + noise',
                        {'delay_samples': 3, 'noise': 0.2})]:
-        r = go(f'robustness {label}', 'aftc', 'extra_torque', **kw)
+        r = go(f'robustness {label}', {'controller': 'aftc'}, 'extra_torque', **kw)
         lines.append(f'| {label} | {_fmt(r.metrics.eF)} | '
                      f'{extra_torque_removed(e_open, r.metrics.eF):.1f} % | {_fmt(r.metrics_true.eF)} |')
     return '\n'.join(lines) + '\n'
@@ -220,10 +234,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='paper_batch', description='Closed-loop runs of the ELS without ROS.')
     parser.add_argument('--paper', action='store_true', help="print the paper's tables")
-    parser.add_argument('--controller', choices=CONTROLLERS, default='aftc')
+    parser.add_argument('--controller', choices=controller_names(), default='aftc')
     parser.add_argument('--preset', default=None,
-                        help='AFTC preset (default | latency_tolerant | paper; default: default) '
-                        'or PID preset (retuned | paper; default: retuned)')
+                        help="the controller's gain preset (AFTC: default | latency_tolerant | "
+                        "paper; PID: retuned | paper; default: the first)")
     parser.add_argument('--scenario', choices=sorted(SCENARIOS), default='extra_torque')
     parser.add_argument('--duration', type=float, default=None, help='s (default: the scenario\'s)')
     parser.add_argument('--delay', type=int, default=0, help='computation delay, samples')
@@ -235,13 +249,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.paper:
             text = paper_tables(args.duration, progress=lambda s: print(f'  running {s}', file=sys.stderr))
         else:
-            kw = {}
+            params: dict[str, Value] = {'controller': args.controller}
             if args.preset is not None:
-                if args.controller not in ('aftc', 'pid'):
-                    raise ValueError(f'--preset applies to aftc and pid, not {args.controller}')
-                kw = {f'{args.controller}_gains': args.preset}
-            r = run(args.controller, args.scenario, noise=args.noise, delay_samples=args.delay,
-                    duration=args.duration, **kw)
+                params.update(preset_values(args.preset, args.controller))
+            r = run(params, args.scenario, noise=args.noise, delay_samples=args.delay,
+                    duration=args.duration)
             m = r.metrics
             label = args.controller + (f' ({args.preset})' if args.preset else '')
             sat = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))

@@ -1,42 +1,23 @@
 """The ROS parameters of the simulator node: one table, built from the core dataclasses.
 
-Defaults come from ``PlantParams()``, ``FrictionParams()`` and the 5th-order actuator
-model; ``config/els_simulator.yaml`` holds the same values (a test keeps them equal).
+Defaults, units, ranges and descriptions come from the fields of ``PlantParams()`` and
+``FrictionParams()`` (their metadata) and the 5th-order actuator model;
+``config/els_simulator.yaml`` holds the same values (a test keeps them equal).
 The plant parameters are read-only: the simulated rig is rebuilt by restarting the
 node, as a real one would be. This module imports no rclpy.
 """
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from ptss_aftc.params.controller_params import CONTROLLER_PARAMS, NO_RT_PROFILE, profile_values
-from ptss_aftc.params.spec import (NON_NEGATIVE, POSITIVE, REALTIME_PARAMS, ParameterError,
-                                   ParamSpec, checked, group, markdown_table, ros_yaml)
+from ptss_aftc.params.controller_params import NO_RT_PROFILE, controller_params, profile_values
+from ptss_aftc.params.spec import (POSITIVE, REALTIME_PARAMS, ParameterError, ParamSpec, checked,
+                                   from_group, group, markdown_table, ros_yaml)
 
 from ptss_sim.actuator import G5_DEN, G5_NUM, Actuator
 from ptss_sim.plant import ElsPlant, FrictionParams, PlantParams
-
-PLANT_FIELDS: dict[str, tuple[str, dict, str]] = {
-    'Km': ('N·m/V', POSITIVE, 'motor torque constant Km, Eq. (14)'),
-    'Ks': ('N·m/rad', POSITIVE, 'shaft stiffness Ks, Eq. (16)'),
-    'Jm': ('kg·m²', POSITIVE, 'motor inertia Jm, Eq. (15)'),
-    'Bm': ('N·m·s/rad', NON_NEGATIVE, 'motor damping Bm, Eq. (15)'),
-    'voltage_limit': ('V', POSITIVE, 'DA card range: the applied voltage is clipped to it'),
-    'substep': ('s', POSITIVE, 'RK4 integration step'),
-    'torque_noise_std': ('N·m', NON_NEGATIVE, 'torque-sensor Gaussian noise dn (std)'),
-    'torque_range': ('N·m', POSITIVE, 'torque-sensor full scale'),
-    'torque_bits': ('', NON_NEGATIVE, 'torque AD resolution over ±range (0: none)'),
-    'encoder_counts': ('counts/rev', NON_NEGATIVE, 'encoder resolution (0: ideal)'),
-    'disturbance': ('N·m', {}, 'constant disturbance torque Td, Eq. (15)'),
-}
-FRICTION_FIELDS: dict[str, tuple[str, dict, str]] = {
-    'Tc': ('N·m', NON_NEGATIVE, 'Coulomb friction Tc'),
-    'Ts': ('N·m', NON_NEGATIVE, 'static friction Ts'),
-    'omega_s': ('rad/s', POSITIVE, 'Stribeck velocity ωs'),
-    'epsilon': ('rad/s', POSITIVE, 'smoothing velocity ε of tanh(ω/ε)'),
-}
 
 
 SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
@@ -59,12 +40,12 @@ SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
               'power of s first', read_only=True),
     ParamSpec('actuator.den', tuple(G5_DEN), '', 'true actuator θa/θd denominator, highest '
               'power of s first; must be stable', read_only=True),
-    *group('plant', PlantParams(), PLANT_FIELDS, skip=('friction',), read_only=True),
+    *group('plant', PlantParams(), skip=('friction',), read_only=True),
     ParamSpec('plant.voltage_delay', 0, 'periods', 'sample-to-voltage latency of the loop '
               'under test: the voltage received for step k is applied d periods later (FIFO '
               'of d voltages, initially 0 V), as ptss_sim.batch.simulate(delay_samples=d)',
               low=0, high=20, read_only=True),
-    *group('friction', FrictionParams(), FRICTION_FIELDS, skip=('friction',), read_only=True),
+    *group('friction', FrictionParams(), read_only=True),
     *REALTIME_PARAMS,
 ]}
 
@@ -76,11 +57,8 @@ def plant_from_values(values: Mapping[str, Any]) -> ElsPlant:
         ParameterError: a bad name or value, or an actuator model that cannot be built.
     """
     v = checked(SIMULATOR_PARAMS, values)
-    friction = replace(FrictionParams(), **{f.name: v[f'friction.{f.name}']
-                                            for f in fields(FrictionParams)})
-    params = replace(PlantParams(), friction=friction,
-                     **{f.name: v[f'plant.{f.name}'] for f in fields(PlantParams)
-                        if f.name != 'friction'})
+    params = replace(from_group('plant', PlantParams(), v),
+                     friction=from_group('friction', FrictionParams(), v))
     try:
         actuator = Actuator(v['actuator.num'], v['actuator.den'], fixed_shaft=v['fixed_shaft'])
     except ValueError as exc:
@@ -92,7 +70,7 @@ def parameters_markdown() -> str:
     """docs/parameters.md: both nodes' parameter tables."""
     return ('# Parameters\n\nGenerated from the tables in code by `python -m ptss_sim.parameters` '
             '(which also writes `config/*.yaml`); a test holds all three equal.\n\n'
-            '## aftc_controller\n\n' + markdown_table(CONTROLLER_PARAMS) +
+            '## aftc_controller\n\n' + markdown_table(controller_params()) +
             '\n## els_simulator\n\n' + markdown_table(SIMULATOR_PARAMS))
 
 
@@ -100,9 +78,10 @@ def main() -> None:
     """Write config/aftc_controller.yaml, config/aftc_controller_no_rt.yaml,
     config/els_simulator.yaml and docs/parameters.md from the tables."""
     root = Path(__file__).resolve().parent.parent
-    (root / 'config' / 'aftc_controller.yaml').write_text(ros_yaml('aftc_controller', CONTROLLER_PARAMS))
+    params = controller_params()
+    (root / 'config' / 'aftc_controller.yaml').write_text(ros_yaml('aftc_controller', params))
     (root / 'config' / 'aftc_controller_no_rt.yaml').write_text(ros_yaml(
-        'aftc_controller', CONTROLLER_PARAMS, profile_values(NO_RT_PROFILE),
+        'aftc_controller', params, profile_values(NO_RT_PROFILE),
         '# aftc_controller on a machine without a real-time kernel (README, "In the lab"):\n'
         + ''.join(f'# {k}: {v}\n' for k, v in NO_RT_PROFILE.items())
         + '# Generated by python -m ptss_sim.parameters (NO_RT_PROFILE); do not edit.\n'))

@@ -20,7 +20,7 @@ curve smoothed at zero velocity. Calibrated against Table 2's open-loop row
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 import numpy as np
 
@@ -33,10 +33,14 @@ class FrictionParams:
     """Stribeck friction: Coulomb Tc, static Ts (N·m), Stribeck velocity ωs and
     smoothing velocity ε (rad/s)."""
 
-    Tc: float = 3.3
-    Ts: float = 4.6
-    omega_s: float = 0.05
-    epsilon: float = 0.01
+    Tc: float = field(default=3.3, metadata=dict(
+        unit='N·m', low=0.0, description='Coulomb friction Tc'))
+    Ts: float = field(default=4.6, metadata=dict(
+        unit='N·m', low=0.0, description='static friction Ts'))
+    omega_s: float = field(default=0.05, metadata=dict(
+        unit='rad/s', low=0.0, low_open=True, description='Stribeck velocity ωs'))
+    epsilon: float = field(default=0.01, metadata=dict(
+        unit='rad/s', low=0.0, low_open=True, description='smoothing velocity ε of tanh(ω/ε)'))
 
     def torque(self, omega: float) -> float:
         return ((self.Tc + (self.Ts - self.Tc) * math.exp(-(omega / self.omega_s) ** 2))
@@ -47,18 +51,30 @@ class FrictionParams:
 class PlantParams:
     """Table 1 values and the simulated instrumentation."""
 
-    Km: float = 37.7        # N·m/V
-    Ks: float = 1964.7      # N·m/rad
-    Jm: float = 0.045       # kg·m²
-    Bm: float = 2.16        # N·m/(rad/s)
+    Km: float = field(default=37.7, metadata=dict(
+        unit='N·m/V', low=0.0, low_open=True, description='motor torque constant Km, Eq. (14)'))
+    Ks: float = field(default=1964.7, metadata=dict(
+        unit='N·m/rad', low=0.0, low_open=True, description='shaft stiffness Ks, Eq. (16)'))
+    Jm: float = field(default=0.045, metadata=dict(
+        unit='kg·m²', low=0.0, low_open=True, description='motor inertia Jm, Eq. (15)'))
+    Bm: float = field(default=2.16, metadata=dict(
+        unit='N·m·s/rad', low=0.0, description='motor damping Bm, Eq. (15)'))
     friction: FrictionParams = FrictionParams()
-    voltage_limit: float = 10.0         # V, DA card range
-    substep: float = 50e-6              # s, RK4 step
-    torque_noise_std: float = 0.0       # N·m, dn
-    torque_range: float = 300.0         # N·m, sensor full scale
-    torque_bits: int = 16               # AD resolution over ±range (0: none)
-    encoder_counts: int = 2 ** 18       # counts per revolution (0: ideal)
-    disturbance: float = 0.0            # N·m, Td
+    voltage_limit: float = field(default=10.0, metadata=dict(
+        unit='V', low=0.0, low_open=True,
+        description='DA card range: the applied voltage is clipped to it'))
+    substep: float = field(default=50e-6, metadata=dict(
+        unit='s', low=0.0, low_open=True, description='RK4 integration step'))
+    torque_noise_std: float = field(default=0.0, metadata=dict(
+        unit='N·m', low=0.0, description='torque-sensor Gaussian noise dn (std)'))
+    torque_range: float = field(default=300.0, metadata=dict(
+        unit='N·m', low=0.0, low_open=True, description='torque-sensor full scale'))
+    torque_bits: int = field(default=16, metadata=dict(
+        low=0.0, description='torque AD resolution over ±range (0: none)'))
+    encoder_counts: int = field(default=2 ** 18, metadata=dict(
+        unit='counts/rev', low=0.0, description='encoder resolution (0: ideal)'))
+    disturbance: float = field(default=0.0, metadata=dict(
+        unit='N·m', description='constant disturbance torque Td, Eq. (15)'))
 
     def substeps(self, dt: float) -> int:
         """RK4 sub-steps per held interval of dt s: ceil(dt/substep), at least 1, so each

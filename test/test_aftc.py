@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 
-from ptss_aftc.control.aftc import DEFAULT_GAINS, PAPER_GAINS, AftcController, AftcGains, NominalModel
+from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PAPER_GAINS, AftcGains, NominalModel
+from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.control_input import ControlInput
 
 DT = 1.0 / 2000.0

@@ -36,7 +36,7 @@ def test_adapted_model_and_friction_beat_their_best_nominal_constants_on_a_misma
     # the plant, the same law frozen at the values it converges to on the nominal plant
     # cannot (ptss_sim.closed_loop.studies adaptation: -65 %).
     from ptss_sim.closed_loop.studies import NOMINAL, Condition, Job, run_job
-    from ptss_aftc.control.aftc import PRESETS
+    from ptss_aftc.control.aftc_gains import PRESETS
     g = PRESETS['default']
     nominal = run_job(Job(g, 'extra_torque', 15.0, NOMINAL, delay=3))['state']
     plant = Condition('friction x2', friction=2.0)
@@ -65,7 +65,7 @@ def test_default_aftc_with_a_higher_order_actuator_model_stays_stable(open_loop_
     # The observer (D6) must not slow a model's fast poles: with the 5th-order model
     # itself as the identified actuator (poles down to -45688 rad/s) the loop must
     # work at least as well as with Ga.
-    from ptss_aftc.control.aftc import NominalModel
+    from ptss_aftc.control.aftc_gains import NominalModel
     from ptss_sim.actuator import G5_DEN, G5_NUM
     r = run('aftc', 'extra_torque', model=NominalModel(actuator_num=G5_NUM, actuator_den=G5_DEN))
     assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
@@ -78,7 +78,7 @@ def test_default_aftc_stays_bounded_for_a_minute_with_delay_and_noise(open_loop_
     # 0.2 N·m sensor noise, judged on the noise-free torque after 60 s: the earlier
     # default drifted into a ±10 V limit cycle within 40 s at 2 samples.
     from dataclasses import replace
-    from ptss_aftc.control.aftc import PRESETS
+    from ptss_aftc.control.aftc_gains import PRESETS
     from ptss_sim.closed_loop.studies import Condition, Job, run_job
     g = replace(PRESETS['default'], loop_delay=designed)
     r = run_job(Job(g, 'extra_torque', 60.0, Condition('noise', noise=0.2), delay=actual))

@@ -5,7 +5,8 @@ import pytest
 
 from dataclasses import replace
 
-from ptss_aftc.control.aftc import DEFAULT_GAINS, PAPER_GAINS, AftcController
+from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PAPER_GAINS
+from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.registry import CONTROLLERS, ControlInput, ControllerInputError, make_controller
 
 GOOD = ControlInput(torque=1.0, theta_m=0.0, omega_m=0.0, theta_d=0.0, xd=0.0, xd_dot=0.0)
@@ -125,6 +126,6 @@ def test_aftc_velocity_synchronization_drives_the_motor_with_the_actuator():
 
 
 def test_aftc_refuses_an_unstable_actuator_model():
-    from ptss_aftc.control.aftc import NominalModel
+    from ptss_aftc.control.aftc_gains import NominalModel
     with pytest.raises(ValueError, match='unstable'):
         AftcController(model=NominalModel(actuator_num=(1.0,), actuator_den=(1.0, -5.0)))

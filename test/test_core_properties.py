@@ -19,7 +19,7 @@ import math
 from hypothesis import HealthCheck, given, settings, strategies as st
 import pytest
 
-from ptss_aftc.control.aftc import PRESETS
+from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.control.control_input import ControlInput, ControllerInputError
 from ptss_aftc.control.registry import make_controller
 from ptss_sim.actuator import Actuator
@@ -40,9 +40,7 @@ rig_samples = st.tuples(torque, st.floats(-20.0, 20.0), st.floats(-100.0, 100.0)
 
 
 def _make(name: str, preset: str | None):
-    if name == 'aftc':
-        return make_controller('aftc', aftc_gains=preset, voltage_limit=LIMIT)
-    return make_controller(name, voltage_limit=LIMIT)
+    return make_controller(name, preset, voltage_limit=LIMIT)
 
 
 @pytest.mark.parametrize('name, preset', CONTROLLERS)
@@ -68,7 +66,7 @@ def test_output_is_finite_and_within_the_limit_or_the_input_is_refused(name, pre
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seq=st.lists(rig_samples, min_size=1, max_size=200))
 def test_adaptive_estimates_stay_finite_and_projected_for_inputs_in_the_rigs_ranges(preset, seq):
-    ctl = make_controller('aftc', aftc_gains=preset, voltage_limit=LIMIT)
+    ctl = make_controller('aftc', preset, voltage_limit=LIMIT)
     lam_max = PRESETS[preset].lambda_max
     for values in seq:
         u = ctl.step(ControlInput(*values), DT)

@@ -52,8 +52,7 @@ def runs(tmp_path_factory):
 @pytest.mark.parametrize('key', ['open_loop', 'aftc', 'pid'])
 def test_bag_numbers_equal_the_batch_runner_to_one_torque_lsb(runs, key):
     r = runs[key]
-    batch = batch_run(r.controller.name, r.scenario.name, duration=r.scenario.duration,
-                      **r.controller.batch_kw).metrics
+    batch = batch_run(r.controller.params, r.scenario.name, duration=r.scenario.duration).metrics
     m = r.metrics
     assert abs(m.eM - batch.eM) <= TORQUE_LSB
     assert abs(m.eF - batch.eF) <= TORQUE_LSB

@@ -42,7 +42,8 @@ from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
 from ptss_sim.ros.graph import LockstepGraph  # noqa: E402
 from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import CLOCK_QOS, LATCHED_QOS, PUBLISHER_QOS
-from ptss_aftc.control.registry import INTERNAL_LABELS, make_controller  # noqa: E402
+from ptss_aftc.control.control_input import INTERNAL_LABELS  # noqa: E402
+from ptss_aftc.control.registry import make_controller  # noqa: E402
 from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_aftc.control.supervisor import LossOfControlLimits, first_trip  # noqa: E402
 from ptss_sim.batch import simulate  # noqa: E402

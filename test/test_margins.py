@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ptss_aftc.control.aftc import NominalModel
+from ptss_aftc.control.aftc_gains import NominalModel
 from ptss_aftc.control.margins import MarginError, design_bounds, loop_margins
 from ptss_aftc.lab.margins_cli import main
 

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from ptss_aftc.control.aftc import PRESETS, AftcGains, NominalModel
+from ptss_aftc.control.aftc_gains import PRESETS, AftcGains, NominalModel
 from ptss_aftc.params.controller_params import (CONTROLLER_PARAMS, ControllerConfig, preset_values, retune)
 from ptss_aftc.params.spec import ParameterError, checked, defaults, flatten_ros_yaml
 from ptss_aftc.control.supervisor import LossOfControlLimits

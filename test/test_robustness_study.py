@@ -49,8 +49,7 @@ def _study(tmp_path: Path, text: str) -> Path:
 
 def _direct(spec: dict) -> tuple[float, float, float]:
     """The same run through ptss_sim.batch directly, not through the study code."""
-    kw = {'aftc_gains': spec['preset']} if spec['controller'] == 'aftc' else (
-        {'pid_gains': spec['preset']} if spec['controller'] == 'pid' else {})
+    kw = {'gains': spec['preset']} if spec['controller'] in ('aftc', 'pid') else {}
     cond = Condition('direct', Jm=spec['Jm'], noise=spec['noise'])
     r = simulate(make_controller(spec['controller'], **kw),
                  get_scenario(spec['scenario']).with_duration(spec['duration']),

@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ptss_aftc.control.aftc import PRESETS
+from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.loading.scenarios import SCENARIOS
 from ptss_aftc.control.supervisor import (CAUSE, LossOfControlLimits, LossOfControlMonitor,
                                   SupervisorError, first_trip)

@@ -37,112 +37,15 @@ while the voltage saturates the λ̂ laws are frozen. Plain Python; no ROS.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import math
 
+from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, AftcGains, NominalModel
+from ptss_aftc.control.contract import LoopSettings
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput, FilteredRate, check_step, clamp
 from ptss_aftc.control.fuzzy import norm_sq_1d, norm_sq_1d_with_derivative, scale
 from ptss_aftc.control.lti import DiscreteLti, LtiObserver, TransferFunction
 from ptss_aftc.control.margins import design_bounds
-
-GA_NUM: tuple[float, ...] = (7328.0,)
-GA_DEN: tuple[float, ...] = (1.0, 108.0, 7372.0)  # Eq. (71), the identified actuator
-
-
-@dataclass(frozen=True)
-class NominalModel:
-    """Off-line identified plant values (Table 1) and the gain bounds g1min, g2min.
-
-    g1_min = Ks_hat and g2_min = Km_hat/Jm_hat (decision 2) make μ2 and u2 cancel
-    Φ1 and Φ2 exactly for the identified model; smaller values over-compensate.
-    """
-
-    Km: float = 37.7      # N·m/V
-    Ks: float = 1964.7    # N·m/rad
-    Jm: float = 0.045     # kg·m²
-    Bm: float = 2.16      # N·m/(rad/s)
-    g1_min: float = 1964.7
-    g2_min: float = 37.7 / 0.045
-    actuator_num: tuple[float, ...] = GA_NUM
-    actuator_den: tuple[float, ...] = GA_DEN
-
-
-@dataclass(frozen=True)
-class AftcGains:
-    """Gains of Eq. (36), (37), (55), (56) plus the default preset's bounds (D1-D5).
-
-    Units: k1 in rad/s per N·m, k2 in V per rad/s; Γ, σ, γ, ρ, λ0 as in the paper.
-    """
-
-    k1: float
-    k2: float
-    Gamma1: float
-    Gamma2: float
-    sigma1: float
-    sigma2: float
-    gamma1: float
-    gamma2: float
-    rho1: float
-    rho2: float
-    lambda10: float
-    lambda20: float
-    phi1: float = 0.0          # constant bounds φ1, φ2 of Eq. (24) (decision 5)
-    phi2: float = 0.0
-    bound_gains: bool = False  # D2: K1, K2 kept in the box of margins.design_bounds
-    loop_delay: int = 3        # D2: samples between a sample and its voltage the loop must tolerate
-    gain_margin_db: float = 10.0    # D2: margins of every corner of the box
-    phase_margin_deg: float = 30.0  # D2
-    lambda_max: float = math.inf  # D5
-    dead_zone_e1: float = 0.0  # D5 (N·m): |e1| below it does not drive λ̂1
-    dead_zone_e2: float = 0.0  # D5 (rad/s): |e2| below it drives neither λ̂2 nor the model (D8)
-    torque_scale: float = 1.0  # D3 (N·m): |xd| → |xd|/torque_scale in q1, q2
-    rate_scale: float = 1.0    # D3 (N·m/s): |xd'| → |xd'|/rate_scale in q1
-    w2_scale: float = 1.0      # D3 (rad/s²): |w2| → |w2|/w2_scale in q2
-    e1_scale: float = 1.0      # D3 (N·m): e1 → e1/e1_scale in Eq. (37)
-    e2_scale: float = 1.0      # D3 (rad/s): e2 → e2/e2_scale in Eq. (56)
-    feedforward: bool = False  # D4
-    observer_bandwidth: float = 0.0  # D6 (rad/s): 0 = the paper's open-loop actuator model
-    friction_rate: float = 0.0       # D7 Γf (N·m per rad/s per s): 0 = no friction estimate
-    friction_max: float = 10.0       # D7 bound of the Coulomb friction estimate (N·m)
-    friction_smoothing: float = 0.05  # D7 ε_f (rad/s) of tanh(μ_ff/ε_f)
-    # D8: the identified inertia, damping and torque constant of f2 (21) adapted online.
-    adapt_rate_Jm: float = 0.0   # Γ_J: Ĵm' = -Γ_J·μ_ff'·e2 (kg·m² per rad²/s³ per s)
-    adapt_rate_Bm: float = 0.0   # Γ_B: B̂m' = -Γ_B·μ_ff·e2
-    adapt_rate_Km: float = 0.0   # Γ_κ: κ̂' = -Γ_κ·x1·e2 (κ̂ scales u2 = κ̂·x1/Km_hat)
-    model_bound: float = 0.6     # D8: Ĵm, B̂m, κ̂ projected onto nominal·[1 - b, 1 + b]
-    model_leakage: float = 0.0   # D8 σ_m (1/s): pull back to the nominal values
-    velocity_sync: bool = True   # μ2 of Eq. (28); off only for ablation studies
-    fuzzy_basis: bool = True     # ||ξi||² of Eq. (8); off (held at 1) only for ablation studies
-    align_samples: float = 0.0   # D10: e2 compares x2 with μ this many samples behind ω̂a
-    reference_lead: bool = False  # D9: xd' and xd'' of the feed-forward predicted over the
-    #                              derivative filter's lag and loop_delay samples
-    # Universes of the fuzzy inputs (decision 3): physical span mapped onto [-3, 3].
-    span_x1: float = 300.0     # N·m, the torque sensor's range
-    span_e1: float = 30.0      # N·m
-    span_x2: float = 10.0      # rad/s
-    span_dmu: float = 2.0      # rad/s per N·m
-    span_xd: float = 300.0     # N·m
-    span_w2: float = 500.0     # rad/s²
-
-
-PAPER_GAINS = AftcGains(
-    k1=1.1, k2=0.5, Gamma1=0.2, Gamma2=0.6, sigma1=0.15, sigma2=0.25,
-    gamma1=0.5, gamma2=0.5, rho1=10.0, rho2=8.5, lambda10=0.4, lambda20=0.5)
-
-DEFAULT_GAINS = replace(
-    PAPER_GAINS, k1=0.05, k2=0.15, lambda10=0.4, lambda20=8.0,
-    bound_gains=True, loop_delay=3, lambda_max=10.0, dead_zone_e1=0.6, dead_zone_e2=0.02,
-    torque_scale=300.0, rate_scale=3000.0, w2_scale=500.0, e1_scale=1.0, e2_scale=0.1,
-    feedforward=True, observer_bandwidth=300.0, friction_rate=20.0,
-    adapt_rate_Jm=3e-3, adapt_rate_Bm=4.0, adapt_rate_Km=0.03, model_leakage=0.02,
-    reference_lead=True, align_samples=1.5)
-
-# The same law for a loop with a sample-to-voltage latency of up to 6 samples (3 ms); an
-# alias kept for users of the earlier preset of that name.
-LATENCY_TOLERANT_GAINS = replace(DEFAULT_GAINS, loop_delay=6)
-
-PRESETS: dict[str, AftcGains] = {'default': DEFAULT_GAINS, 'paper': PAPER_GAINS,
-                                 'latency_tolerant': LATENCY_TOLERANT_GAINS}
 
 
 @dataclass
@@ -222,6 +125,17 @@ class AftcController:
 
     def internals(self) -> dict[str, float]:
         return dict(self.state.internals)
+
+    def retune(self, gains: AftcGains, settings: LoopSettings) -> None:
+        """New gains, voltage limit and ``adapt`` in place: λ̂ and the actuator-model state
+        carry over (a changed λ0 moves only the leakage target).
+
+        Raises:
+            MarginError: no loop gains have the margins asked for (D2).
+        """
+        self.gains = gains
+        self.voltage_limit = settings.voltage_limit
+        self.adapt = settings.adapt
 
     def _make_estimator(self, dt: float) -> DiscreteLti:
         bw = self.gains.observer_bandwidth

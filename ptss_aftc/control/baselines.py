@@ -5,9 +5,10 @@ The torque error is e = xd - Tl (N·m). Plain Python; no ROS.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
+from ptss_aftc.control.contract import LoopSettings
 from ptss_aftc.control.control_input import ControlInput, FilteredRate, check_step, clamp
 from ptss_aftc.control.fuzzy import CENTERS, memberships, scale
 
@@ -35,6 +36,12 @@ class _ErrorFeedback:
     def internals(self) -> dict[str, float]:
         return dict(self._internals)
 
+    def retune(self, gains, settings: LoopSettings) -> None:
+        """New gains and voltage limit in place; the filtered error rate (and PID's
+        integral) carry over."""
+        self.gains = gains
+        self.voltage_limit = settings.voltage_limit
+
     def _error_and_rate(self, inp: ControlInput, dt: float) -> tuple[float, float]:
         """e = xd - Tl (N·m) and its filtered rate (N·m/s), after checking the input."""
         check_step(inp, dt)
@@ -58,6 +65,10 @@ class OpenLoop:
     def internals(self) -> dict[str, float]:
         return dict(self._internals)
 
+    def retune(self, gains: None, settings: LoopSettings) -> None:
+        """The new voltage limit (nothing else to take)."""
+        self.voltage_limit = settings.voltage_limit
+
     def step(self, inp: ControlInput, dt: float) -> float:
         check_step(inp, dt)
         self._internals = _internals(inp, 0.0)
@@ -68,18 +79,21 @@ class OpenLoop:
 class PidGains:
     """kp (V/N·m), ki (V/(N·m·s)), kd (V·s/N·m); derivative low-pass cut-off (Hz)."""
 
-    kp: float
-    ki: float
-    kd: float
-    derivative_cutoff_hz: float = 200.0
+    kp: float = field(metadata=dict(
+        unit='V/(N·m)', low=0.0, description='PID proportional gain on xd - Tl'))
+    ki: float = field(metadata=dict(unit='V/(N·m·s)', low=0.0, description='PID integral gain'))
+    kd: float = field(metadata=dict(unit='V·s/(N·m)', low=0.0, description='PID derivative gain'))
+    derivative_cutoff_hz: float = field(default=200.0, metadata=dict(
+        unit='Hz', low=0.0, low_open=True, description='PID derivative low-pass cut-off'))
 
 
 PID_PRESETS: dict[str, PidGains] = {
+    # Retuned for the 2 kHz sampled loop: a lower proportional gain and enough derivative
+    # to damp the shaft resonance (sqrt(Ks/Jm) = 209 rad/s, ζ = 0.11 open loop). The
+    # first preset is the default.
+    'retuned': PidGains(kp=0.15, ki=10.0, kd=2e-4, derivative_cutoff_hz=500.0),
     # Section 5.1 of the paper, read in SI units.
     'paper': PidGains(kp=0.7, ki=0.1, kd=0.0001),
-    # Retuned for the 2 kHz sampled loop: a lower proportional gain and enough derivative
-    # to damp the shaft resonance (sqrt(Ks/Jm) = 209 rad/s, ζ = 0.11 open loop).
-    'retuned': PidGains(kp=0.15, ki=10.0, kd=2e-4, derivative_cutoff_hz=500.0),
 }
 
 
@@ -120,10 +134,19 @@ class FuzzyGains:
     defuzzified output in [-1, 1] is multiplied by u_scale (V).
     """
 
-    e_span: float = 30.0
-    de_span: float = 6000.0
-    u_scale: float = 4.0
-    derivative_cutoff_hz: float = 200.0
+    e_span: float = field(default=30.0, metadata=dict(
+        unit='N·m', low=0.0, low_open=True,
+        description='fuzzy PD: error universe mapped onto [-3, 3]'))
+    de_span: float = field(default=6000.0, metadata=dict(
+        unit='N·m/s', low=0.0, low_open=True,
+        description='fuzzy PD: error-rate universe mapped onto [-3, 3]'))
+    u_scale: float = field(default=4.0, metadata=dict(
+        unit='V', low=0.0, description='fuzzy PD: output scale'))
+    derivative_cutoff_hz: float = field(default=200.0, metadata=dict(
+        unit='Hz', low=0.0, low_open=True, description='fuzzy PD: derivative low-pass cut-off'))
+
+
+FUZZY_PRESETS: dict[str, FuzzyGains] = {'default': FuzzyGains()}
 
 
 def rule_consequent(i: int, j: int) -> float:

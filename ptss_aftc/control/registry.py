@@ -1,42 +1,149 @@
-"""One factory for every controller on the common step interface."""
+"""The controller registry: one :class:`ControllerEntry` per control law (its name, gains
+presets, how to build it, when new gains keep its state), and one factory for all.
+
+A new controller is its module (a law implementing
+:class:`~ptss_aftc.control.contract.Controller`, its gains a frozen dataclass whose fields
+carry the parameter metadata) plus one :func:`register` call; the parameter table
+(``ptss_aftc.params.controller_params``), the batch runner and the controller node
+take it from here.
+"""
 from __future__ import annotations
 
-from ptss_aftc.control.aftc import PRESETS, AftcController, AftcGains, NominalModel
-from ptss_aftc.control.baselines import PID_PRESETS, FuzzyController, FuzzyGains, OpenLoop, PidController, PidGains
-from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput, ControllerInputError
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
 
-CONTROLLERS: tuple[str, ...] = ('aftc', 'pid', 'fuzzy', 'open_loop')
+from ptss_aftc.control.aftc import AftcController
+from ptss_aftc.control.aftc_gains import PRESETS, AftcGains, NominalModel
+from ptss_aftc.control.baselines import (FUZZY_PRESETS, PID_PRESETS, FuzzyController,
+                                         OpenLoop, PidController)
+from ptss_aftc.control.contract import Controller, LoopSettings
+from ptss_aftc.errors import PtssError
 
-__all__ = ['CONTROLLERS', 'INTERNAL_LABELS', 'ControlInput', 'ControllerInputError',
-           'make_controller']
+
+class RegistryError(PtssError, ValueError):
+    """An unknown controller or preset, or a name registered twice."""
 
 
-def make_controller(name: str, *, voltage_limit: float = 10.0, rate_hz: float = 2000.0,
-                    aftc_gains: AftcGains | str = 'default', model: NominalModel = NominalModel(),
-                    adapt: bool = True, pid_gains: PidGains | str = 'retuned',
-                    fuzzy_gains: FuzzyGains = FuzzyGains()):
-    """A controller by name: 'aftc', 'pid', 'fuzzy' or 'open_loop'.
+def _always(old: Any, new: Any) -> bool:
+    return True
 
-    ``aftc_gains`` and ``pid_gains`` take a gains object or a preset name.
+
+@dataclass(frozen=True, eq=False)
+class ControllerEntry:
+    """One control law of the registry.
+
+    ``presets`` maps preset names to gains (instances of one frozen dataclass whose
+    fields become the ``<name>.<field>`` parameters); the first is the default; empty
+    for a law without gains. ``build(gains, settings)`` makes a fresh controller.
+    ``keeps_state(old_gains, new_gains)`` says whether a controller built with
+    ``old_gains`` may take ``new_gains`` in place (``retune``), given the same rate and
+    plant model. ``preset_parameter``, if given, is the description of a
+    ``<name>.preset`` parameter that loads a preset's gains.
+    """
+
+    name: str
+    build: Callable[[Any, LoopSettings], Controller]
+    presets: Mapping[str, Any] = field(default_factory=dict)
+    keeps_state: Callable[[Any, Any], bool] = _always
+    preset_parameter: str = ''
+
+    @property
+    def default_gains(self) -> Any:
+        """The gains of the first preset (None for a law without gains)."""
+        return next(iter(self.presets.values()), None)
+
+    def gains(self, preset: str) -> Any:
+        """The gains of preset ``preset``.
+
+        Raises:
+            RegistryError: no such preset.
+        """
+        if preset not in self.presets:
+            known = ', '.join(sorted(self.presets)) or 'none'
+            raise RegistryError(f'unknown {self.name} preset {preset!r}; known: {known}')
+        return self.presets[preset]
+
+
+_REGISTRY: dict[str, ControllerEntry] = {}
+
+
+def register(entry: ControllerEntry) -> ControllerEntry:
+    """Add ``entry`` to the registry (after the ones there); returns it.
 
     Raises:
-        ValueError: unknown controller or preset name.
+        RegistryError: its name is taken, or not a parameter name part.
     """
-    if name == 'aftc':
-        if isinstance(aftc_gains, str):
-            if aftc_gains not in PRESETS:
-                raise ValueError(f'unknown AFTC preset {aftc_gains!r}; known: {sorted(PRESETS)}')
-            aftc_gains = PRESETS[aftc_gains]
-        return AftcController(aftc_gains, model, voltage_limit=voltage_limit, rate_hz=rate_hz,
-                              adapt=adapt)
-    if name == 'pid':
-        if isinstance(pid_gains, str):
-            if pid_gains not in PID_PRESETS:
-                raise ValueError(f'unknown PID preset {pid_gains!r}; known: {sorted(PID_PRESETS)}')
-            pid_gains = PID_PRESETS[pid_gains]
-        return PidController(pid_gains, voltage_limit=voltage_limit)
-    if name == 'fuzzy':
-        return FuzzyController(fuzzy_gains, voltage_limit=voltage_limit)
-    if name == 'open_loop':
-        return OpenLoop(voltage_limit=voltage_limit)
-    raise ValueError(f'unknown controller {name!r}; known: {", ".join(CONTROLLERS)}')
+    if entry.name in _REGISTRY:
+        raise RegistryError(f'controller {entry.name!r} is registered already')
+    if not entry.name.isidentifier():
+        raise RegistryError(f'controller name {entry.name!r} must be an identifier')
+    _REGISTRY[entry.name] = entry
+    return entry
+
+
+def unregister(name: str) -> None:
+    """Remove controller ``name`` from the registry.
+
+    Raises:
+        RegistryError: it is not registered.
+    """
+    controller_entry(name)
+    del _REGISTRY[name]
+
+
+def controller_names() -> tuple[str, ...]:
+    """The registered controllers' names, in registration order."""
+    return tuple(_REGISTRY)
+
+
+def controller_entries() -> tuple[ControllerEntry, ...]:
+    """The registered controllers, in registration order."""
+    return tuple(_REGISTRY.values())
+
+
+def controller_entry(name: str) -> ControllerEntry:
+    """The entry of controller ``name``.
+
+    Raises:
+        RegistryError: no such controller.
+    """
+    if name not in _REGISTRY:
+        raise RegistryError(f'unknown controller {name!r}; known: {", ".join(_REGISTRY)}')
+    return _REGISTRY[name]
+
+
+def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0,
+                    rate_hz: float = 2000.0, model: NominalModel = NominalModel(),
+                    adapt: bool = True) -> Controller:
+    """A fresh controller by name, with ``gains`` (a gains object, a preset name, or None:
+    the default preset) at ``rate_hz`` (Hz), clamped to ``voltage_limit`` (V), on the
+    identified plant ``model``, adaptive laws on unless ``adapt`` is false.
+
+    Raises:
+        RegistryError: unknown controller or preset name.
+        ValueError: the law refuses the gains or settings (its message says why).
+    """
+    entry = controller_entry(name)
+    if isinstance(gains, str):
+        gains = entry.gains(gains)
+    elif gains is None:
+        gains = entry.default_gains
+    return entry.build(gains, LoopSettings(rate_hz, voltage_limit, model, adapt))
+
+
+def _aftc_keeps_state(old: AftcGains, new: AftcGains) -> bool:
+    # The actuator-model observer is built for its bandwidth (D6).
+    return old.observer_bandwidth == new.observer_bandwidth
+
+
+register(ControllerEntry(
+    'aftc', lambda g, s: AftcController(g, s.model, voltage_limit=s.voltage_limit,
+                                        rate_hz=s.rate_hz, adapt=s.adapt),
+    PRESETS, _aftc_keeps_state,
+    'AFTC gain preset; setting it loads the preset into every aftc.* gain not set in the '
+    'same call'))
+register(ControllerEntry('pid', lambda g, s: PidController(g, voltage_limit=s.voltage_limit),
+                         PID_PRESETS))
+register(ControllerEntry('fuzzy', lambda g, s: FuzzyController(g, voltage_limit=s.voltage_limit),
+                         FUZZY_PRESETS))
+register(ControllerEntry('open_loop', lambda g, s: OpenLoop(voltage_limit=s.voltage_limit)))

@@ -38,7 +38,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
-from ptss_aftc.control.aftc import GA_DEN, GA_NUM
+from ptss_aftc.control.aftc_gains import GA_DEN, GA_NUM
 from ptss_aftc.loading.bagio import (FLOAT64, JOINT_STATE, BagData, BagError, TopicSeries,
                              jazzy_typestore, read_bag)
 from ptss_aftc.lab.identification import (FitQuality, FrequencyResponse, IdentificationError,

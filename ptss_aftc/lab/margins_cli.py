@@ -16,7 +16,7 @@ from pathlib import Path
 import sys
 from typing import Sequence
 
-from ptss_aftc.control.aftc import PRESETS, NominalModel
+from ptss_aftc.control.aftc_gains import PRESETS, NominalModel
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control.margins import (K1_GRID, K2_GRID, GainBounds, MarginError, design_bounds,
                                loop_margins)

@@ -5,7 +5,7 @@ on a node.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import Field, dataclass, fields, replace
 import math
 from typing import Any, Mapping, Sequence
 
@@ -116,21 +116,35 @@ POSITIVE = dict(low=0.0, low_open=True)
 NON_NEGATIVE = dict(low=0.0)
 
 
+def parameter_name(prefix: str, f: Field) -> str:
+    """The parameter of dataclass field ``f`` in group ``prefix``: ``prefix.<field>``, or
+    the name its metadata gives (``parameter``)."""
+    return f.metadata.get('parameter', f'{prefix}.{f.name}')
 
-def group(prefix: str, obj: Any, meta: Mapping[str, tuple[str, dict, str]],
-          skip: Sequence[str] = (), read_only: bool = False) -> list[ParamSpec]:
-    """One parameter ``prefix.<field>`` per field of the dataclass instance ``obj``
-    (default: its value), with unit, range and description from ``meta`` (a field
-    without an entry gets a generic description); fields in ``skip`` are left out."""
+
+def group(prefix: str, obj: Any, skip: Sequence[str] = (),
+          read_only: bool = False) -> list[ParamSpec]:
+    """One parameter per field of the dataclass instance ``obj`` (see
+    :func:`parameter_name`; default: the field's value), with the unit, range
+    (``low``, ``high``, ``low_open``) and description of the field's metadata (a field
+    without a description gets a generic one); fields in ``skip`` are left out."""
     specs = []
     for f in fields(obj):
         if f.name in skip:
             continue
-        unit, rng, desc = meta.get(
-            f.name, ('', {}, f'{type(obj).__name__}.{f.name} (see the core dataclass)'))
-        specs.append(ParamSpec(f'{prefix}.{f.name}', getattr(obj, f.name), unit, desc,
-                               read_only=read_only, **rng))
+        m = f.metadata
+        desc = m.get('description', f'{type(obj).__name__}.{f.name} (see the core dataclass)')
+        bounds = {k: m[k] for k in ('low', 'high', 'low_open') if k in m}
+        specs.append(ParamSpec(parameter_name(prefix, f), getattr(obj, f.name), m.get('unit', ''),
+                               desc, read_only=read_only, **bounds))
     return specs
+
+
+def from_group(prefix: str, obj: Any, values: Mapping[str, Any]) -> Any:
+    """The dataclass instance ``obj`` with every field whose parameter (see
+    :func:`group`) is in ``values`` set to that value."""
+    return replace(obj, **{f.name: values[parameter_name(prefix, f)] for f in fields(obj)
+                           if parameter_name(prefix, f) in values})
 
 
 def table(specs: Sequence[ParamSpec]) -> dict[str, ParamSpec]:
@@ -151,6 +165,8 @@ REALTIME_PARAMS: tuple[ParamSpec, ...] = (
               'no automatic collection (none inside a tick), collected from the 2 Hz timer; '
               'auto = Python\'s default', choices=('manual', 'auto'), read_only=True),
 )
+
+
 def defaults(table: Mapping[str, ParamSpec]) -> dict[str, Value]:
     """Every parameter's default, by name."""
     return {name: spec.default for name, spec in table.items()}

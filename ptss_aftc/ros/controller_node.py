@@ -57,12 +57,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
-from ptss_aftc.control.aftc import PRESETS
-from ptss_aftc.control.control_input import ControlInput
-from ptss_aftc.control.registry import INTERNAL_LABELS
+from ptss_aftc.control.aftc_gains import PRESETS
+from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
-from ptss_aftc.params.controller_params import (CONTROLLER_PARAMS, ControllerConfig, preset_values, retune)
+from ptss_aftc.params.controller_params import (ControllerConfig, controller_params, preset_values, retune)
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
@@ -103,9 +102,9 @@ class ControllerNode(LifecycleNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('aftc_controller', **kwargs)
-        preset_spec = {'aftc.preset': CONTROLLER_PARAMS['aftc.preset']}
-        preset = declare_table(self, preset_spec)['aftc.preset']
-        rest = {k: s for k, s in CONTROLLER_PARAMS.items() if k != 'aftc.preset'}
+        table = controller_params()
+        preset = declare_table(self, {'aftc.preset': table['aftc.preset']})['aftc.preset']
+        rest = {k: s for k, s in table.items() if k != 'aftc.preset'}
         self._values = {'aftc.preset': preset,
                         **declare_table(self, rest, preset_values(preset))}
         self._config = ControllerConfig.from_values(self._values)
@@ -308,9 +307,10 @@ class ControllerNode(LifecycleNode):
                         f'{self.get_fully_qualified_name()} deactivate)'))
         proposed = dict(self._values)
         try:
+            table = controller_params()
             for p in params:
-                if p.name in CONTROLLER_PARAMS:
-                    proposed[p.name] = CONTROLLER_PARAMS[p.name].check(p.value)
+                if p.name in table:
+                    proposed[p.name] = table[p.name].check(p.value)
             config = ControllerConfig.from_values(proposed)
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
@@ -589,9 +589,9 @@ class ControllerNode(LifecycleNode):
             problems.append(f'load/torque_reference stale: xd = 0 for {d[3]} ticks')
         if rate < LOOP_RATE_WARN * cfg.rate_hz:
             problems.append(f'loop rate {rate:.1f} Hz < {LOOP_RATE_WARN:g} · rate_hz')
-        if age_p99 > cfg.aftc_gains.loop_delay:
+        if age_p99 > cfg.gains['aftc'].loop_delay:
             problems.append(f'sample age p99 {age_p99:.2f} periods > aftc.loop_delay '
-                            f'{cfg.aftc_gains.loop_delay} the loop gains are designed for')
+                            f'{cfg.gains['aftc'].loop_delay} the loop gains are designed for')
         if self.realtime_refused:
             problems.append('real-time settings not applied: ' + '; '.join(self.realtime_refused))
         if not active:

@@ -24,7 +24,7 @@ import sys
 import time
 from typing import Sequence
 
-from ptss_aftc.control.aftc import PRESETS, NominalModel
+from ptss_aftc.control.aftc_gains import PRESETS, NominalModel
 from ptss_aftc.lab.bandwidth import bandwidth_report, stepped_sine_scenario, write_bandwidth_plot
 from ptss_aftc.lab.bandwidth_bag import (DEFAULT_AMPLITUDE, DEFAULT_FREQUENCIES, response_from_run)
 from ptss_aftc.control.registry import make_controller
@@ -152,7 +152,7 @@ def _aftc(tf: TransferFunction, observer: bool = True):
     """The AFTC, default preset (D6 observer off unless ``observer``), actuator model tf."""
     gains = PRESETS['default'] if observer else replace(PRESETS['default'],
                                                         observer_bandwidth=0.0)
-    return make_controller('aftc', aftc_gains=gains, model=NominalModel(
+    return make_controller('aftc', gains, model=NominalModel(
         actuator_num=tuple(tf.num), actuator_den=tuple(tf.den)))
 
 

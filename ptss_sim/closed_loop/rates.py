@@ -4,7 +4,7 @@ The printed law is a continuous-time design. In SI units its torque loop k1·Ks 
 rad/s is so fast that at the paper's 2 kHz (k1·Ks·T ≈ 1.08) the sampled loop is past
 the edge of stability (docs/deviations.md); as T → 0 the sampled law approaches the
 continuous one. This command runs the preset as printed (``make_controller('aftc',
-aftc_gains='paper', rate_hz=f)``, its actuator model discretized at f) on the paper's
+'paper', rate_hz=f)``, its actuator model discretized at f) on the paper's
 four experiments at several rates f through ``ptss_sim.batch.simulate(...,
 rate_hz=f)`` and prints a Markdown table: eM / eF, the extra torque removed (against
 the open loop run at the same rate) and the saturation share, the fraction of samples
@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from ptss_aftc.control.aftc import PRESETS
+from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.metrics import TrackingMetrics, extra_torque_removed
@@ -85,7 +85,7 @@ def run_at_rate(scenario: str, rate_hz: float, *, preset: str = 'paper',
         return simulate(make_controller(controller, rate_hz=rate_hz, **kw), sc,
                         plant_params=plant_params, rate_hz=rate_hz)
 
-    r = go('aftc', aftc_gains=preset)
+    r = go('aftc', gains=preset)
     ol_ef = removed = None
     if sc.moves_actuator and sc.gradient is None:
         ol_ef = go('open_loop').metrics.eF

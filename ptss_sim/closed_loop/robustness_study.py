@@ -40,9 +40,9 @@ import numpy as np
 import yaml
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.control.aftc import PRESETS, AftcGains
+from ptss_aftc.control.aftc_gains import PRESETS, AftcGains
 from ptss_aftc.control.baselines import PID_PRESETS, PidGains
-from ptss_aftc.control.registry import CONTROLLERS, make_controller
+from ptss_aftc.control.registry import controller_names, make_controller
 from ptss_aftc.loading.metrics import MetricsError, is_bounded
 from ptss_aftc.loading.scenarios import SCENARIOS, ScenarioError, get_scenario
 
@@ -145,8 +145,8 @@ def _controller(d: Any, path: str, i: int) -> ControllerSpec:
         d = {'controller': d}
     d = _check_keys(d, ('label', 'controller', 'preset', 'gains'), path, f)
     name = d.get('controller')
-    if name not in CONTROLLERS:
-        raise _fail(path, f'{f}.controller', f'unknown controller {name!r}; known: {", ".join(CONTROLLERS)}')
+    if name not in controller_names():
+        raise _fail(path, f'{f}.controller', f'unknown controller {name!r}; known: {", ".join(controller_names())}')
     preset = d.get('preset')
     presets, gain_type = {'aftc': (PRESETS, AftcGains), 'pid': (PID_PRESETS, PidGains)}.get(name, ({}, None))
     if preset is not None and preset not in presets:
@@ -326,9 +326,9 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     kw: dict[str, Any] = {}
     if spec['controller'] == 'aftc':
-        kw['aftc_gains'] = replace(PRESETS[spec['preset']], **spec['gains'])
+        kw['gains'] = replace(PRESETS[spec['preset']], **spec['gains'])
     elif spec['controller'] == 'pid':
-        kw['pid_gains'] = replace(PID_PRESETS[spec['preset']], **spec['gains'])
+        kw['gains'] = replace(PID_PRESETS[spec['preset']], **spec['gains'])
     cond = Condition('study', **{k: spec[k] for k in FACTORS}, noise=spec['noise'])
     sc = get_scenario(spec['scenario']).with_duration(spec['duration'])
     out: dict[str, Any] = {'eM': math.nan, 'eF': math.nan, 'rms': math.nan, 'eF_true': math.nan,

@@ -27,7 +27,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ptss_aftc.control.aftc import PRESETS, AftcController, AftcGains
+from ptss_aftc.control.aftc_gains import PRESETS, AftcGains
+from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed, is_bounded
 from ptss_aftc.loading.scenarios import get_scenario
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from ptss_aftc.control.aftc import DEFAULT_GAINS
+from ptss_aftc.control.aftc_gains import DEFAULT_GAINS
 from ptss_aftc.control.control_input import ControlInput
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import Scenario, get_scenario
@@ -81,6 +81,6 @@ def velocity_sync_runs(scenario: Scenario | None = None, *, rate_hz: float = 200
     controllers = {
         'on': make_controller('aftc', rate_hz=rate_hz),
         'command_withheld': CommandWithheld(make_controller('aftc', rate_hz=rate_hz)),
-        'off': CommandWithheld(make_controller('aftc', aftc_gains=no_observer, rate_hz=rate_hz)),
+        'off': CommandWithheld(make_controller('aftc', no_observer, rate_hz=rate_hz)),
     }
     return {c.key: simulate(controllers[c.key], sc, rate_hz=rate_hz) for c in CASES}

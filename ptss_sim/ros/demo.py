@@ -58,27 +58,24 @@ from ptss_sim.closed_loop.velocity_sync import CASES as SYNC_CASES, velocity_syn
 
 @dataclass(frozen=True)
 class Controller:
-    """A controller as the demo runs it: ROS parameters of the controller node and the
-    same controller's keyword arguments for the batch runner."""
+    """A controller as the demo runs it: the controller node's parameters, from which the
+    batch runner builds the same controller."""
 
     key: str
     label: str
-    name: str
-    ros_params: dict[str, Any]
-    batch_kw: dict[str, Any]
+    params: dict[str, Any]
 
 
 # The paper preset's row shows what the printed law does, unsupervised, as the batch
 # runner computes it: with the node's loss_of_control trip on, the run would stop at
 # 0 V 50 ms in (README.md, "Safety under faults and bad input").
 CONTROLLERS: dict[str, Controller] = {c.key: c for c in (
-    Controller('open_loop', 'open loop', 'open_loop', {'controller': 'open_loop'}, {}),
-    Controller('pid', 'PID (retuned)', 'pid', {'controller': 'pid'}, {}),
-    Controller('fuzzy', 'fuzzy', 'fuzzy', {'controller': 'fuzzy'}, {}),
-    Controller('aftc', 'AFTC (default preset)', 'aftc', {'controller': 'aftc'}, {}),
-    Controller('aftc_paper', 'AFTC (paper preset)', 'aftc',
-               {'controller': 'aftc', 'aftc.preset': 'paper', **LOSS_OF_CONTROL_OFF},
-               {'aftc_gains': 'paper'}),
+    Controller('open_loop', 'open loop', {'controller': 'open_loop'}),
+    Controller('pid', 'PID (retuned)', {'controller': 'pid'}),
+    Controller('fuzzy', 'fuzzy', {'controller': 'fuzzy'}),
+    Controller('aftc', 'AFTC (default preset)', {'controller': 'aftc'}),
+    Controller('aftc_paper', 'AFTC (paper preset)',
+               {'controller': 'aftc', 'aftc.preset': 'paper', **LOSS_OF_CONTROL_OFF}),
 )}
 TABLE2 = ('open_loop', 'pid', 'fuzzy', 'aftc', 'aftc_paper')
 LOADING = ('static_1hz', 'static_6hz', 'gradient')
@@ -143,12 +140,11 @@ def run_one(scenario: Scenario, controller: Controller, out: Path, *,
     """
     key = f'{scenario.name}_{controller.key}'
     t0 = time.perf_counter()
-    rec = record_lockstep(scenario, out / 'bags' / key, controller.ros_params,
+    rec = record_lockstep(scenario, out / 'bags' / key, controller.params,
                           open_loop=open_loop)
     wall_ros = time.perf_counter() - t0
     t0 = time.perf_counter()
-    batch = batch_run(controller.name, scenario.name, duration=scenario.duration,
-                      **controller.batch_kw).metrics
+    batch = batch_run(controller.params, scenario.name, duration=scenario.duration).metrics
     wall_batch = time.perf_counter() - t0
     fig_dir = out / 'figures' / key
     fig_dir.mkdir(parents=True)

@@ -28,11 +28,11 @@ from std_msgs.msg import Float64MultiArray
 
 from ptss_aftc.errors import PtssError
 from ptss_aftc.ros.controller_node import ControllerNode
-from ptss_aftc.control.registry import INTERNAL_LABELS
+from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import PUBLISHER_QOS
 from ptss_aftc.loading.metrics import TrackingMetrics, tracking_metrics
-from ptss_aftc.params.controller_params import CONTROLLER_PARAMS
+from ptss_aftc.params.controller_params import controller_params
 from ptss_aftc.params.spec import ParamSpec
 from ptss_aftc.ros.params import ros_value
 from ptss_aftc.ros.scenario_driver import ScenarioDriver
@@ -127,13 +127,14 @@ class LockstepGraph:
         from ptss_sim.ros.simulator_node import SimulatorNode
         cparams = dict(controller_params or {})
         sparams = dict(sim_params or {})
-        rate = CONTROLLER_PARAMS['rate_hz'].check(cparams.get('rate_hz', 2000.0))
+        ctable = controller_params()
+        rate = ctable['rate_hz'].check(cparams.get('rate_hz', 2000.0))
         if SIMULATOR_PARAMS['rate_hz'].check(sparams.setdefault('rate_hz', rate)) != rate:
             raise ValueError(f'simulator rate_hz {sparams["rate_hz"]} must equal the '
                              f'controller rate_hz {rate} in lockstep')
         sparams['lockstep'] = True
         sparams.setdefault('fixed_shaft', scenario.fixed_shaft)
-        c_over = _overrides(CONTROLLER_PARAMS, cparams)
+        c_over = _overrides(ctable, cparams)
         s_over = _overrides(SIMULATOR_PARAMS, sparams)
         sim_time = [Parameter('use_sim_time', value=True)]
 
