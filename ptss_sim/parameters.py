@@ -12,7 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from ptss_aftc.params.controller_params import NO_RT_PROFILE, controller_params, profile_values
+from ptss_aftc.params.controller_params import NO_RT_PROFILE, controller_table, profile_values
 from ptss_aftc.params.spec import (POSITIVE, REALTIME_PARAMS, ParameterError, ParamSpec, checked,
                                    from_group, group, markdown_table, ros_yaml)
 
@@ -70,7 +70,7 @@ def parameters_markdown() -> str:
     """docs/parameters.md: both nodes' parameter tables."""
     return ('# Parameters\n\nGenerated from the tables in code by `python -m ptss_sim.parameters` '
             '(which also writes `config/*.yaml`); a test holds all three equal.\n\n'
-            '## aftc_controller\n\n' + markdown_table(controller_params()) +
+            '## aftc_controller\n\n' + markdown_table(controller_table()) +
             '\n## els_simulator\n\n' + markdown_table(SIMULATOR_PARAMS))
 
 
@@ -78,7 +78,7 @@ def main() -> None:
     """Write config/aftc_controller.yaml, config/aftc_controller_no_rt.yaml,
     config/els_simulator.yaml and docs/parameters.md from the tables."""
     root = Path(__file__).resolve().parent.parent
-    params = controller_params()
+    params = controller_table()
     (root / 'config' / 'aftc_controller.yaml').write_text(ros_yaml('aftc_controller', params))
     (root / 'config' / 'aftc_controller_no_rt.yaml').write_text(ros_yaml(
         'aftc_controller', params, profile_values(NO_RT_PROFILE),

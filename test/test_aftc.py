@@ -254,3 +254,77 @@ def test_error_inside_the_dead_zone_does_not_drive_lambda1():
     for _ in range(200):
         c.step(ControlInput(0.5, 0.5 / NominalModel().Ks, 0.0, 0.0, 0.0, 0.0), DT)
     assert c.internals()['lambda1_hat'] == pytest.approx(BELOW_BOUND_GAINS.lambda10, rel=1e-12)
+
+
+# --- the law on single samples: saturation, adaptation, dead zone, synchronization ------
+
+def test_aftc_adaptive_estimates_freeze_while_saturated():
+    # Decision 8: a step whose computed voltage is beyond the limit moves no estimate.
+    for gains in (PAPER_GAINS, replace(DEFAULT_GAINS, loop_delay=0, lambda10=0.05)):
+        c = AftcController(gains, voltage_limit=0.01)
+        saturated = 0
+        for _ in range(100):
+            before = (c.state.lambda1_hat, c.state.lambda2_hat, c.state.Tc_hat,
+                      c.state.Jm_hat, c.state.Bm_hat, c.state.kappa_hat)
+            n = c.state.saturated_steps
+            c.step(ControlInput(50.0, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+            if c.state.saturated_steps > n:
+                saturated += 1
+                assert (c.state.lambda1_hat, c.state.lambda2_hat, c.state.Tc_hat,
+                        c.state.Jm_hat, c.state.Bm_hat, c.state.kappa_hat) == before
+        assert saturated >= 90
+
+
+def test_aftc_adaptive_estimate_grows_with_error_and_reset_restores_it():
+    c = AftcController(PAPER_GAINS)
+    lam0 = c.internals()['lambda1_hat']
+    for _ in range(200):
+        c.step(ControlInput(0.2, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+    assert c.internals()['lambda1_hat'] > lam0
+    c.reset()
+    assert c.internals()['lambda1_hat'] == lam0
+
+
+def _lambda1_after(gains, e1: float, steps: int = 200) -> float:
+    c = AftcController(gains)
+    for _ in range(steps):
+        c.step(ControlInput(e1, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+    return c.internals()['lambda1_hat']
+
+
+def test_default_lambda1_ignores_errors_inside_the_dead_zone_and_grows_outside_it():
+    # Below its bound (small λ10, the wide box of loop_delay 0), λ̂1 grows only with
+    # |e1| beyond dead_zone_e1 (the sensor-noise band).
+    g = replace(DEFAULT_GAINS, lambda10=0.05, loop_delay=0)
+    inside = 0.5 * g.dead_zone_e1
+    assert _lambda1_after(g, inside) <= g.lambda10
+    assert _lambda1_after(g, 3.0 * g.dead_zone_e1) > g.lambda10
+
+
+def test_default_lambda1_does_not_wind_up_while_its_loop_gain_is_on_the_bound():
+    # λ10 puts K1 on its delay-derived bound: a large error must not push λ̂1 further.
+    g = DEFAULT_GAINS
+    c = AftcController(g)
+    assert g.k1 + g.lambda10 * 0.8 > c.bounds.K1_max
+    assert _lambda1_after(g, 5.0) <= g.lambda10
+
+
+def test_aftc_voltage_opposes_a_torque_excess():
+    # Tl above xd at rest: e1 > 0, μ1 < 0, the motor is driven back (u below u2 = x1/Km).
+    c = AftcController()
+    u = c.step(ControlInput(5.0, 0.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
+    assert u < 5.0 / 37.7
+
+
+def test_aftc_velocity_synchronization_drives_the_motor_with_the_actuator():
+    # θd ramps: the actuator model's velocity makes μ2 > 0, so u > 0 with no torque error.
+    c = AftcController(PAPER_GAINS)
+    for k in range(200):
+        u = c.step(ControlInput(0.0, 0.0, 0.0, 0.001 * k, 0.0, 0.0), 5e-4)
+    assert c.internals()['omega_a_hat'] > 0.0
+    assert u > 0.0
+
+
+def test_aftc_refuses_an_unstable_actuator_model():
+    with pytest.raises(ValueError, match='unstable'):
+        AftcController(model=NominalModel(actuator_num=(1.0,), actuator_den=(1.0, -5.0)))

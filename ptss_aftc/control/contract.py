@@ -10,7 +10,7 @@ at least :data:`~ptss_aftc.control.control_input.INTERNAL_LABELS`), goes back to
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 from ptss_aftc.control.aftc_gains import NominalModel
 from ptss_aftc.control.control_input import ControlInput
@@ -28,6 +28,7 @@ class LoopSettings:
     adapt: bool = True
 
 
+@runtime_checkable
 class Controller(Protocol):
     """A control law on the common step interface."""
 

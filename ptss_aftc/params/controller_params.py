@@ -3,7 +3,7 @@ registry, and the :class:`ControllerConfig` the node, the batch runner and the d
 controllers from.
 
 Each :class:`ParamSpec` holds a parameter's name, default, unit, allowed range or
-choices, description and whether it is read-only. :func:`controller_params` is the
+choices, description and whether it is read-only. :func:`controller_table` is the
 table: the node's own parameters, then for each registered controller
 (``ptss_aftc.control.registry``) its ``<name>.preset`` (if it has one) and one
 ``<name>.<field>`` per field of its gains dataclass (unit, range and description from
@@ -82,7 +82,7 @@ _NODE_PARAMS: tuple[ParamSpec, ...] = (
 )
 
 
-def controller_params() -> dict[str, ParamSpec]:
+def controller_table() -> dict[str, ParamSpec]:
     """The controller node's parameter table, by name, for the controllers registered now
     (the first is the default ``controller``)."""
     specs = [ParamSpec('controller', controller_names()[0], '', 'control law',
@@ -167,7 +167,7 @@ class ControllerConfig:
             ParameterError: a bad name or value, or a nominal model / actuator model
                 the controller cannot be built with.
         """
-        v = checked(controller_params(), with_preset(values))
+        v = checked(controller_table(), with_preset(values))
         model = from_group('model', NominalModel(), v)
         if v['sensor_timeout'] < 2.0 / v['rate_hz']:
             raise ParameterError(
@@ -257,7 +257,7 @@ def profile_values(profile: Mapping[str, Value]) -> dict[str, Value]:
     Raises:
         ParameterError: a bad value or preset.
     """
-    params = controller_params()
+    params = controller_table()
     values = defaults(params)
     for entry in controller_entries():
         key = f'{entry.name}.preset'

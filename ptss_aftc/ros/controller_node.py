@@ -61,7 +61,7 @@ from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
-from ptss_aftc.params.controller_params import (ControllerConfig, controller_params, preset_values, retune)
+from ptss_aftc.params.controller_params import (ControllerConfig, controller_table, preset_values, retune)
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
@@ -102,7 +102,7 @@ class ControllerNode(LifecycleNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('aftc_controller', **kwargs)
-        table = controller_params()
+        table = controller_table()
         preset = declare_table(self, {'aftc.preset': table['aftc.preset']})['aftc.preset']
         rest = {k: s for k, s in table.items() if k != 'aftc.preset'}
         self._values = {'aftc.preset': preset,
@@ -307,7 +307,7 @@ class ControllerNode(LifecycleNode):
                         f'{self.get_fully_qualified_name()} deactivate)'))
         proposed = dict(self._values)
         try:
-            table = controller_params()
+            table = controller_table()
             for p in params:
                 if p.name in table:
                     proposed[p.name] = table[p.name].check(p.value)
@@ -591,7 +591,7 @@ class ControllerNode(LifecycleNode):
             problems.append(f'loop rate {rate:.1f} Hz < {LOOP_RATE_WARN:g} · rate_hz')
         if age_p99 > cfg.gains['aftc'].loop_delay:
             problems.append(f'sample age p99 {age_p99:.2f} periods > aftc.loop_delay '
-                            f'{cfg.gains['aftc'].loop_delay} the loop gains are designed for')
+                            f'{cfg.gains["aftc"].loop_delay} the loop gains are designed for')
         if self.realtime_refused:
             problems.append('real-time settings not applied: ' + '; '.join(self.realtime_refused))
         if not active:

@@ -32,7 +32,7 @@ from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import PUBLISHER_QOS
 from ptss_aftc.loading.metrics import TrackingMetrics, tracking_metrics
-from ptss_aftc.params.controller_params import controller_params
+from ptss_aftc.params.controller_params import controller_table
 from ptss_aftc.params.spec import ParamSpec
 from ptss_aftc.ros.params import ros_value
 from ptss_aftc.ros.scenario_driver import ScenarioDriver
@@ -127,7 +127,7 @@ class LockstepGraph:
         from ptss_sim.ros.simulator_node import SimulatorNode
         cparams = dict(controller_params or {})
         sparams = dict(sim_params or {})
-        ctable = controller_params()
+        ctable = controller_table()
         rate = ctable['rate_hz'].check(cparams.get('rate_hz', 2000.0))
         if SIMULATOR_PARAMS['rate_hz'].check(sparams.setdefault('rate_hz', rate)) != rate:
             raise ValueError(f'simulator rate_hz {sparams["rate_hz"]} must equal the '
