@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ptss_aftc.loading.metrics import extra_torque_removed
+from ptss_aftc.params.spec import ParameterError
 from ptss_sim.batch import run
 
 
@@ -49,7 +50,7 @@ def test_adapted_model_and_friction_beat_their_best_nominal_constants_on_a_misma
 def test_paper_preset_runs_to_the_end_with_bounded_voltage():
     # As printed, in SI units at 2 kHz, the law saturates the ±10 V card (reported in
     # docs/deviations.md); the implementation must still never leave the limits.
-    r = run('aftc', 'extra_torque', duration=2.0, aftc_gains='paper')
+    r = run({'controller': 'aftc', 'aftc.preset': 'paper'}, 'extra_torque', duration=2.0)
     assert np.all(np.isfinite(r.voltage)) and np.all(np.abs(r.voltage) <= 10.0)
 
 
@@ -59,15 +60,17 @@ def test_bad_run_arguments_are_rejected():
         run('aftc', 'no_such_scenario')
     with pytest.raises(ValueError):
         run('aftc', 'extra_torque', delay_samples=-1)
+    with pytest.raises(ParameterError, match='aftc.k1'):
+        run({'controller': 'aftc', 'aftc.k1': -1.0}, 'extra_torque')
 
 
 def test_default_aftc_with_a_higher_order_actuator_model_stays_stable(open_loop_ef):
     # The observer (D6) must not slow a model's fast poles: with the 5th-order model
     # itself as the identified actuator (poles down to -45688 rad/s) the loop must
     # work at least as well as with Ga.
-    from ptss_aftc.control.aftc_gains import NominalModel
     from ptss_sim.actuator import G5_DEN, G5_NUM
-    r = run('aftc', 'extra_torque', model=NominalModel(actuator_num=G5_NUM, actuator_den=G5_DEN))
+    r = run({'controller': 'aftc', 'actuator_model.num': G5_NUM, 'actuator_model.den': G5_DEN},
+            'extra_torque')
     assert extra_torque_removed(open_loop_ef, r.metrics.eF) >= 85.0
 
 
@@ -102,7 +105,8 @@ def test_command_line_preset_selects_the_pid_gains(capsys):
     assert main(['--controller', 'pid', '--preset', 'paper', '--scenario', 'static_6hz',
                  '--duration', '0.5']) == 0
     out = capsys.readouterr().out
-    m = run('pid', 'static_6hz', duration=0.5, pid_gains='paper').metrics
+    m = run({'controller': 'pid', 'pid.kp': 0.7, 'pid.ki': 0.1, 'pid.kd': 0.0001,
+             'pid.derivative_cutoff_hz': 200.0}, 'static_6hz', duration=0.5).metrics
     assert f'| pid (paper) | static_6hz | {m.eM:.3f} | {m.eF:.3f} |' in out
     assert main(['--controller', 'fuzzy', '--preset', 'paper']) == 2
-    assert '--preset applies to aftc and pid' in capsys.readouterr().err
+    assert "fuzzy preset = 'paper' rejected: allowed one of default" in capsys.readouterr().err

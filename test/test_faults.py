@@ -281,7 +281,7 @@ def test_sensor_silence_gives_0_V_within_timeout_plus_one_period_then_latches(ri
     before = [getattr(rig.ctl.core.state, n) for n in names]
     ok = rig.reset()
     assert ok.success and 'sensor_timeout' in ok.message
-    g, m = rig.ctl.config.aftc_gains, rig.ctl.config.model
+    g, m = rig.ctl.config.gains['aftc'], rig.ctl.config.model
     rest = [g.lambda10, g.lambda20, 0.0, m.Jm, m.Bm, 1.0]
     assert [getattr(rig.ctl.core.state, n) for n in names] == rest != before
     assert all(_ok(rig.step(10.0, reference=20.0)) for _ in range(5))

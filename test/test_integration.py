@@ -151,7 +151,7 @@ def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reas
         (r,) = _set(graph, client, [Parameter('aftc.k1', value=0.12)])
         assert r.successful
         graph.run(1)
-        assert graph.controller.config.aftc_gains.k1 == 0.12
+        assert graph.controller.config.gains['aftc'].k1 == 0.12
         assert abs(graph.controller.core.internals()['lambda1_hat'] - lam_before) < 0.01
 
         # Selecting a preset loads its values.
@@ -200,8 +200,8 @@ def test_params_file_loads_at_startup_and_bad_value_is_reported(tmp_path):
         try:
             node = ControllerNode(context=ctx)
             sim = SimulatorNode(context=ctx)
-            expected = ControllerConfig.from_values({}).aftc_gains.k1 if k1 is None else k1
-            assert node.config.aftc_gains.k1 == expected
+            expected = ControllerConfig.from_values({}).gains['aftc'].k1 if k1 is None else k1
+            assert node.config.gains['aftc'].k1 == expected
             assert sim.plant.p.Ks == 1964.7
             node.destroy_node()
             sim.destroy_node()
@@ -236,9 +236,9 @@ def test_a_namespaced_node_takes_its_params_file_and_whole_numbers_for_doubles(t
         node = ControllerNode(context=ctx)
         sim = SimulatorNode(context=ctx)
         assert node.get_namespace() == namespace
-        assert node.config.aftc_gains.k1 == 0.2  # from the file, under the namespace
+        assert node.config.gains['aftc'].k1 == 0.2  # from the file, under the namespace
         assert node.get_parameter('pid.ki').value == 7.0  # a whole number in the file
-        assert node.config.aftc_gains.k2 == 1.0  # and on the command line
+        assert node.config.gains['aftc'].k2 == 1.0  # and on the command line
         assert sim.plant.p.Ks == 1964.7  # each node takes its own key only
         node.destroy_node()
         sim.destroy_node()

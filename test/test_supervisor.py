@@ -11,12 +11,10 @@ import math
 import subprocess
 import sys
 
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.loading.scenarios import SCENARIOS
 from ptss_aftc.control.supervisor import (CAUSE, LossOfControlLimits, LossOfControlMonitor,
                                   SupervisorError, first_trip)
@@ -144,9 +142,10 @@ def test_the_monitor_imports_no_rclpy():
 
 # --- the defaults against the batch runner ------------------------------------------------
 
-# The shipped controllers that work: label -> (controller, keyword arguments of run).
+# The shipped controllers that work: label -> (controller name or parameters, keyword
+# arguments of run).
 WORKING = {'aftc': ('aftc', {}),
-           'aftc_latency_tolerant': ('aftc', {'aftc_gains': 'latency_tolerant'}),
+           'aftc_latency_tolerant': ({'controller': 'aftc', 'aftc.preset': 'latency_tolerant'}, {}),
            'pid': ('pid', {}), 'fuzzy': ('fuzzy', {})}
 
 
@@ -180,13 +179,12 @@ def test_defaults_never_trip_a_working_controller_and_keep_a_margin(controller, 
 # The default AFTC, designed for 3 samples of latency, holds up to 10 in the batch runner;
 # designed for none (loop_delay 0, its widest loop-gain box) and run with two samples it
 # falls into a saturated limit cycle of about 70 N·m, the kind of loop this trip is for.
-_NO_LATENCY_AFTC = replace(PRESETS['default'], loop_delay=0)
 LIMIT_CYCLES = [
-    ('aftc', 'extra_torque', {'delay_samples': 2, 'duration': 3.0,
-                              'aftc_gains': _NO_LATENCY_AFTC}),
+    ({'controller': 'aftc', 'aftc.loop_delay': 0}, 'extra_torque',
+     {'delay_samples': 2, 'duration': 3.0}),
     ('pid', 'extra_torque', {'delay_samples': 2, 'duration': 1.0}),
-    ('aftc', 'extra_torque', {'aftc_gains': 'paper', 'duration': 1.0}),
-    ('aftc', 'static_1hz', {'aftc_gains': 'paper', 'duration': 2.0}),
+    ({'controller': 'aftc', 'aftc.preset': 'paper'}, 'extra_torque', {'duration': 1.0}),
+    ({'controller': 'aftc', 'aftc.preset': 'paper'}, 'static_1hz', {'duration': 2.0}),
 ]
 
 

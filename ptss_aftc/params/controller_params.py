@@ -118,8 +118,9 @@ def preset_values(preset: str, controller: str = 'aftc') -> dict[str, Value]:
     except RegistryError as exc:
         raise ParameterError(str(exc)) from None
     if preset not in entry.presets:
-        raise ParameterError(f'parameter {controller}.preset = {preset!r} rejected: allowed one '
-                             f'of {", ".join(sorted(entry.presets)) or "none"}')
+        name = f'parameter {controller}.preset' if entry.preset_parameter else f'{controller} preset'
+        raise ParameterError(f'{name} = {preset!r} rejected: allowed one of '
+                             f'{", ".join(sorted(entry.presets)) or "none"}')
     return gain_values(controller, entry.presets[preset])
 
 
