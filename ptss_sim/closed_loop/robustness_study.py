@@ -64,6 +64,7 @@ CSV_COLUMNS = (
 _RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/baselines.py', 'ptss_aftc/control/fuzzy.py',
                    'ptss_aftc/control/lti.py', 'ptss_aftc/control/margins.py', 'ptss_aftc/control/registry.py',
                    'ptss_aftc/control/control_input.py', 'ptss_aftc/loading/metrics.py',
+                   'ptss_aftc/control/aftc_gains.py', 'ptss_aftc/params/controller_params.py',
                    'ptss_aftc/loading/scenarios.py', 'ptss_sim/batch.py', 'ptss_sim/plant.py',
                    'ptss_sim/actuator.py', 'ptss_sim/closed_loop/studies.py')
 # run_one's own definition of a row: bump it when run_one changes what it computes (this
