@@ -124,6 +124,7 @@ class AftcGains:
     friction_max: float = 10.0       # D7 bound of the Coulomb friction estimate (N·m)
     friction_smoothing: float = 0.05  # D7 ε_f (rad/s) of tanh(μ_ff/ε_f)
     # D8: the identified inertia, damping and torque constant of f2 (21) adapted online.
+    # Ĵm' = -Γ_J·μ_ff'·e2, B̂m' = -Γ_B·μ_ff·e2, κ̂' = -Γ_κ·x1·e2 (κ̂ scales u2 = κ̂·x1/Km_hat).
     adapt_rate_Jm: float = field(default=0.0, metadata=dict(
         low=0.0, description='adaptation rate of the motor inertia estimate Ĵm (D8)'))
     adapt_rate_Bm: float = field(default=0.0, metadata=dict(

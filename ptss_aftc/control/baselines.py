@@ -36,7 +36,7 @@ class _ErrorFeedback:
     def internals(self) -> dict[str, float]:
         return dict(self._internals)
 
-    def retune(self, gains, settings: LoopSettings) -> None:
+    def retune(self, gains: PidGains | FuzzyGains, settings: LoopSettings) -> None:
         """New gains and voltage limit in place; the filtered error rate (and PID's
         integral) carry over."""
         self.gains = gains
