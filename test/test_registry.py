@@ -4,7 +4,6 @@ by one registry entry runs in the batch runner and in the controller node on rea
 from __future__ import annotations
 
 import math
-import os
 
 import pytest
 
@@ -153,9 +152,10 @@ def test_example_runs_in_the_batch_runner_from_the_node_parameters(example):
     assert (direct.voltage == r.voltage).all()
 
 
-def test_example_runs_in_the_controller_node_on_real_dds_as_in_the_batch_runner(example):
+def test_example_runs_in_the_controller_node_on_real_dds_as_in_the_batch_runner(example,
+                                                                                monkeypatch):
     pytest.importorskip('rclpy')
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'  # in-process graph only
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')  # in-process graph only
     from ptss_sim.ros.graph import run_lockstep
     params = {'controller': 'example', 'example.kp': 0.1}
     scenario = get_scenario('static_6hz').with_duration(0.5)
