@@ -91,7 +91,7 @@ def test_colcon_build_installs_an_aftc_controller_that_starts_with_the_params_fi
 
 # Third-party modules imported by the package → their rosdep key (None: not in rosdep,
 # installed with pip as the README says).
-ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
+ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'rclpy': 'rclpy',
                'rcl_interfaces': 'rcl_interfaces', 'builtin_interfaces': 'builtin_interfaces',
                'std_msgs': 'std_msgs', 'sensor_msgs': 'sensor_msgs',

@@ -18,6 +18,9 @@ from operator import mul
 
 import numpy as np
 
+from scipy.linalg import expm
+from scipy.signal import place_poles
+
 from ptss_aftc.errors import PtssError
 
 
@@ -40,23 +43,15 @@ def _coefficients(values, what: str) -> np.ndarray:
     return arr[nz[0]:]
 
 
-def expm(m: np.ndarray) -> np.ndarray:
-    """Matrix exponential by scaling and squaring with a degree-16 Taylor series.
-
-    Accurate to double precision for the small, well-scaled matrices used here.
-    """
-    m = np.asarray(m, dtype=float)
-    norm = np.linalg.norm(m, ord=1)
-    squarings = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
-    a = m / (2.0 ** squarings)
-    result = np.eye(m.shape[0])
-    term = np.eye(m.shape[0])
-    for k in range(1, 17):
-        term = term @ a / k
-        result = result + term
-    for _ in range(squarings):
-        result = result @ result
-    return result
+def zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) of x' = a x + b u for u held over dt (s): exact, from the matrix
+    exponential of the augmented matrix [[a, b], [0, 0]]·dt (scipy.linalg.expm)."""
+    n = a.shape[0]
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n] = a * dt
+    m[:n, n] = b * dt
+    em = expm(m)
+    return em[:n, :n], em[:n, n]
 
 
 @dataclass(frozen=True)
@@ -87,10 +82,6 @@ class TransferFunction:
     @property
     def order(self) -> int:
         return len(self.den) - 1
-
-    @property
-    def relative_degree(self) -> int:
-        return len(self.den) - len(self.num)
 
     def poles(self) -> np.ndarray:
         return np.roots(self.den)
@@ -145,12 +136,7 @@ class DiscreteLti:
         self._b = b * self.w0
         self._c = c
         self._d = float(feed)  # a Python float: an np.float64 would make every sample numpy
-        m = np.zeros((n + 1, n + 1))
-        m[:n, :n] = self._a * self.dt
-        m[:n, n] = self._b * self.dt
-        em = expm(m)
-        self._ad = em[:n, :n]
-        self._bd = em[:n, n]
+        self._ad, self._bd = zoh(self._a, self._b, self.dt)
         # Rows giving y, y', y'' from [x, u]: y^(k) = C A^k x + C A^(k-1) B u (+ D u
         # for k = 0); C A^(k-1) B vanishes below the relative degree.
         rows = [(self._c.copy(), self._d)]
@@ -191,15 +177,10 @@ class DiscreteLti:
     def held_output_maps(self, taus) -> list[tuple[list[float], float]]:
         """For each τ in ``taus`` (0 <= τ <= dt), (C Φ(τ), C Γ(τ) + D): the output τ
         after the current instant is C Φ(τ) x + (C Γ(τ) + D) u for the input u held."""
-        n = self.tf.order
         maps = []
         for tau in taus:
-            m = np.zeros((n + 1, n + 1))
-            m[:n, :n] = self._a * tau
-            m[:n, n] = self._b * tau
-            em = expm(m)
-            maps.append((list(map(float, self._c @ em[:n, :n])),
-                         float(self._c @ em[:n, n]) + self._d))
+            phi, gamma = zoh(self._a, self._b, tau)
+            maps.append((list(map(float, self._c @ phi)), float(self._c @ gamma) + self._d))
         return maps
 
     def freqresp(self, omega) -> np.ndarray:
@@ -217,13 +198,21 @@ class DiscreteLti:
 class LtiObserver(DiscreteLti):
     """The model of ``DiscreteLti`` corrected by a measurement of its output.
 
-    x̂[k+1] = Ad x̂[k] + Bd u[k] + L (y_meas[k] - C x̂[k]), with L placed by Ackermann's
-    formula: each continuous pole p of the model with |p| < ``bandwidth`` (rad/s) is
-    moved to p·bandwidth/|p|, faster poles stay, and Ad - L C gets the images
-    exp(p·dt). Model error and offsets then decay at least at ``bandwidth``.
+    x̂[k+1] = Ad x̂[k] + Bd u[k] + L (y_meas[k] - C x̂[k]), with L placed by
+    scipy.signal.place_poles on the dual system (Adᵀ, Cᵀ): each continuous pole p of
+    the model with |p| < ``bandwidth`` (rad/s) is moved to p·bandwidth/|p|, faster poles
+    stay, and Ad - L C gets the images exp(p·dt). Model error and offsets then decay at
+    least at ``bandwidth``.
     """
 
     def __init__(self, tf: TransferFunction, dt: float, bandwidth: float):
+        """The model discretized for dt (s) and its gain L placed for ``bandwidth`` (rad/s).
+
+        Raises:
+            LtiError: a bad dt or bandwidth, a model with a feed-through, one not
+                observable from its output, or observer poles that cannot be placed
+                (a repeated pole: one output places each pole once).
+        """
         super().__init__(tf, dt)
         if not (np.isfinite(bandwidth) and bandwidth > 0.0):
             raise LtiError(f'observer bandwidth must be a finite number > 0 rad/s, got {bandwidth!r}')
@@ -237,11 +226,11 @@ class LtiObserver(DiscreteLti):
         # ones are kept (slowing them would make the estimate worse than the model's).
         cont = np.array([p if abs(p) >= bandwidth else p * (bandwidth / abs(p)) if p != 0
                          else -bandwidth for p in tf.poles()])
-        coeffs = np.real(np.poly(np.exp(cont * self.dt)))
-        p_ad = sum(c * np.linalg.matrix_power(self._ad, n - i) for i, c in enumerate(coeffs))
-        e_n = np.zeros(n)
-        e_n[-1] = 1.0
-        self._gain = p_ad @ np.linalg.solve(obs, e_n)
+        try:
+            placed = place_poles(self._ad.T, self._c[:, None], np.exp(cont * self.dt))
+        except ValueError as exc:
+            raise LtiError(f'observer poles {cont} cannot be placed: {exc}') from exc
+        self._gain = placed.gain_matrix[0]
         self._gain_list = list(map(float, self._gain))
         self._c_gain = float(self._c @ self._gain)
         self._ca_gain = float(self._c @ self._a @ self._gain)

@@ -39,7 +39,7 @@ import math
 import numpy as np
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.control.lti import expm
+from ptss_aftc.control.lti import zoh
 
 # Frequencies (rad/s) where the bounds are chosen to reject disturbances: the extra-
 # torque experiment (4 Hz) and the high-frequency static loading (6 Hz).
@@ -91,11 +91,7 @@ def _plant(Km: float, Ks: float, Jm: float, Bm: float, T: float) -> tuple[np.nda
     """u → θm of Eq. (15)-(16) with θa = 0, exact for a held u: (num, den) in z."""
     a = np.array([[0.0, 1.0], [-Ks / Jm, -Bm / Jm]])
     b = np.array([0.0, Km / Jm])
-    m = np.zeros((3, 3))
-    m[:2, :2] = a * T
-    m[:2, 2] = b * T
-    e = expm(m)
-    ad, bd = e[:2, :2], e[:2, 2]
+    ad, bd = zoh(a, b, T)
     den = np.poly(ad)
     num = np.array([bd[0], ad[0, 1] * bd[1] - ad[1, 1] * bd[0]])  # C adj(zI - Ad) Bd
     return num, den
