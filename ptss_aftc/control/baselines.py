@@ -8,13 +8,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from ptss_aftc.control.control_input import ControlInput, FilteredRate, check_step, clamp
+from ptss_aftc.control.control_input import (INTERNAL_LABELS, ControlInput, FilteredRate,
+                                             check_step, clamp)
 from ptss_aftc.control.fuzzy import CENTERS, memberships, scale
 
 
 def _internals(inp: ControlInput, u: float) -> dict[str, float]:
-    return {'xd': inp.xd, 'x1': inp.torque, 'e1': inp.torque - inp.xd, 'e2': 0.0, 'mu': 0.0,
-            'omega_a_hat': 0.0, 'lambda1_hat': 0.0, 'lambda2_hat': 0.0, 'u': u}
+    """INTERNAL_LABELS for a baseline: xd, x1 = Tl, e1 = x1 - xd (N·m) and u (V); the
+    AFTC's other quantities are 0."""
+    out = dict.fromkeys(INTERNAL_LABELS, 0.0)
+    out.update(xd=inp.xd, x1=inp.torque, e1=inp.torque - inp.xd, u=u)
+    return out
 
 
 _REST = ControlInput(0.0, 0.0, 0.0, 0.0, 0.0)

@@ -7,7 +7,14 @@ import math
 from ptss_aftc.errors import PtssError
 
 INTERNAL_LABELS: tuple[str, ...] = (
-    'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat', 'u')
+    'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat',
+    'K1', 'K2', 'psi1', 'psi2', 'Tc_hat', 'u')
+"""What every controller's ``internals()`` holds and the node publishes on aftc/internal,
+in this order (docs/interface.md): reference and torque xd, x1 (N·m); errors e1 (N·m), e2
+(rad/s); virtual velocity μ and actuator velocity estimate ω̂a (rad/s); the adaptive
+scalars λ̂1, λ̂2; the loop gains K1 = k1 + λ̂1ψ1 (rad/s per N·m) and K2 = k2 + λ̂2ψ2 (V per
+rad/s) after their D2 bounds; the robust terms ψ1, ψ2; the Coulomb friction estimate T̂c
+(N·m, D7); the voltage u (V). A controller without a quantity reports 0 for it."""
 
 
 class ControllerInputError(PtssError, ValueError):
