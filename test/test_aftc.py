@@ -253,3 +253,19 @@ def test_error_inside_the_dead_zone_does_not_drive_lambda1():
     for _ in range(200):
         c.step(ControlInput(0.5, 0.5 / NominalModel().Ks, 0.0, 0.0, 0.0, 0.0), DT)
     assert c.internals()['lambda1_hat'] == pytest.approx(BELOW_BOUND_GAINS.lambda10, rel=1e-12)
+
+
+def test_paper_preset_leaves_every_deviation_off():
+    # docs/deviations.md: preset `paper` is the printed law; each of D1-D10 is a switch or
+    # a gain at its neutral value there (D1: the printed k1, k2 of Section 5.1).
+    g = PAPER_GAINS
+    assert (g.k1, g.k2) == (1.1, 0.5)                                           # D1
+    assert not g.bound_gains                                                     # D2
+    assert (g.torque_scale, g.rate_scale, g.w2_scale, g.e1_scale, g.e2_scale) == (1, 1, 1, 1, 1)  # D3
+    assert not g.feedforward                                                     # D4
+    assert (g.dead_zone_e1, g.dead_zone_e2, g.lambda_max) == (0.0, 0.0, math.inf)  # D5
+    assert g.observer_bandwidth == 0.0                                           # D6
+    assert g.friction_rate == 0.0                                                # D7
+    assert g.adapt_rate_Jm == g.adapt_rate_Bm == g.adapt_rate_Km == 0.0          # D8
+    assert not g.reference_lead and g.align_samples == 0.0                       # D9, D10
+    assert g.velocity_sync and g.fuzzy_basis

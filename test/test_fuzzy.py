@@ -1,4 +1,5 @@
 """The T-S fuzzy basis (Eq. 8-12) against facts that do not depend on the code."""
+from itertools import product
 import math
 import random
 
@@ -6,6 +7,14 @@ import numpy as np
 import pytest
 
 from ptss_aftc.control import fuzzy
+
+
+def brute_force_basis(zs: list[float]) -> np.ndarray:
+    """ξ(z) of Eq. (8) over every rule of the full 7^n grid, from Eq. (12)'s Gaussians."""
+    mus = [[math.exp(-(z - b) ** 2 / (2 * fuzzy.H ** 2)) for b in fuzzy.CENTERS] for z in zs]
+    w = np.array([math.prod(m[i] for m, i in zip(mus, idx))
+                  for idx in product(range(7), repeat=len(zs))])
+    return w / w.sum()
 
 
 def test_memberships_peak_at_their_centres():
@@ -24,24 +33,13 @@ def test_neighbouring_memberships_cross_at_one_half():
         assert mu[i + 1] == pytest.approx(0.5, abs=1e-4)
 
 
-@pytest.mark.parametrize('n', [1, 2, 3])
-def test_basis_functions_sum_to_one(n):
-    rng = random.Random(n)
-    for _ in range(20):
-        z = [rng.uniform(-3.5, 3.5) for _ in range(n)]
-        xi = fuzzy.basis_vector(z)
-        assert xi.shape == (7 ** n,)
-        assert xi.sum() == pytest.approx(1.0, abs=1e-12)
-        assert np.all(xi >= 0.0)
-
-
 @pytest.mark.parametrize('n', [1, 2, 3, 4])
 def test_product_formula_equals_brute_force_grid(n):
     rng = random.Random(10 + n)
     for _ in range(10):
         z = [rng.uniform(-3.0, 3.0) for _ in range(n)]
-        brute = float(np.sum(fuzzy.basis_vector(z) ** 2))
-        assert fuzzy.xi_norm_sq(z) == pytest.approx(brute, rel=1e-12)
+        brute = float(np.sum(brute_force_basis(z) ** 2))
+        assert math.prod(fuzzy.norm_sq_1d(zj) for zj in z) == pytest.approx(brute, rel=1e-12)
 
 
 def test_norm_derivative_matches_finite_difference():
@@ -62,12 +60,6 @@ def test_scale_maps_span_onto_universe_and_clips():
 def test_width_gives_half_membership_halfway():
     assert math.exp(-0.25 / (2 * fuzzy.H ** 2)) == pytest.approx(0.5)
     assert fuzzy.H == pytest.approx(0.4247, abs=1e-4)
-
-
-def test_recursive_memberships_equal_direct_gaussians():
-    for z in np.linspace(-3.0, 3.0, 61):
-        direct = [math.exp(-(z - b) ** 2 / (2 * fuzzy.H ** 2)) for b in fuzzy.CENTERS]
-        assert fuzzy._chain(z) == pytest.approx(direct, rel=1e-12, abs=1e-300)
 
 
 def test_norm_factor_equals_direct_gaussian_sums_across_the_universe():

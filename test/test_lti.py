@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from ptss_aftc.control.lti import DiscreteLti, LtiError, LtiObserver, TransferFunction
+from ptss_aftc.control.lti import DiscreteLti, LtiError, LtiObserver, TransferFunction, zoh
 
 GA = ([7328.0], [1.0, 108.0, 7372.0])
 G5 = ([3.4e9, 2.0e13, 2.8e16], [1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16])
@@ -105,3 +105,40 @@ def test_samples_and_held_output_maps_are_python_floats():
     for row, feed in sys.held_output_maps([0.0, 2.5e-4, 5e-4]):
         values += row + [feed]
     assert all(type(v) is float for v in values)
+
+
+def test_zoh_of_a_first_order_lag_is_its_closed_form():
+    # x' = -p x + u, u held: x[k+1] = e^(-p dt) x[k] + (1 - e^(-p dt))/p u[k].
+    p = 300.0
+    ad, bd = zoh(np.array([[-p]]), np.array([1.0]), DT)
+    assert ad[0, 0] == pytest.approx(math.exp(-p * DT), rel=1e-14)
+    assert bd[0] == pytest.approx((1.0 - math.exp(-p * DT)) / p, rel=1e-14)
+
+
+def test_zoh_of_a_double_integrator_is_its_closed_form():
+    # x'' = u, u held: position gains dt²/2·u, velocity dt·u.
+    ad, bd = zoh(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([0.0, 1.0]), DT)
+    np.testing.assert_allclose(ad, [[1.0, DT], [0.0, 1.0]], rtol=0.0, atol=1e-18)
+    np.testing.assert_allclose(bd, [DT * DT / 2.0, DT], rtol=1e-14)
+
+
+def _placed(poles: np.ndarray, bandwidth: float) -> np.ndarray:
+    """The observer's design rule: poles slower than the bandwidth moved out radially."""
+    return np.array([p if abs(p) >= bandwidth else p * bandwidth / abs(p) for p in poles])
+
+
+@pytest.mark.parametrize('num, den', [GA, G5])
+def test_observer_error_dynamics_have_the_model_poles_moved_to_the_bandwidth(num, den):
+    obs = LtiObserver(TransferFunction.from_coefficients(num, den), DT, bandwidth=300.0)
+    c = np.asarray(obs._out_rows[0][0])
+    error_poles = np.linalg.eigvals(obs._ad - np.outer(obs._gain, c))
+    wanted = np.exp(_placed(np.roots(den), 300.0) * DT)
+    assert np.sort_complex(error_poles) == pytest.approx(np.sort_complex(wanted), abs=1e-9)
+
+
+def test_observer_refuses_a_model_whose_moved_poles_coincide():
+    # Two real poles below the bandwidth both move to -300 rad/s: one output cannot
+    # place a repeated pole.
+    tf = TransferFunction.from_coefficients([4000.0], np.poly([-50.0, -80.0]))
+    with pytest.raises(LtiError, match='cannot be placed'):
+        LtiObserver(tf, DT, bandwidth=300.0)

@@ -274,7 +274,7 @@ class AftcController:
         """
         check_step(inp, dt)
         g, m, st = self.gains, self.model, self.state
-        Ks_hat, Km_hat, Jm_hat = m.Ks, m.Km, m.Jm                   # Table 1
+        Ks_hat, Km_hat, Jm_hat = m.Ks, m.Km, m.Jm  # Table 1 (D8 adapts st.Jm_hat, st.Bm_hat)
         x1, x2, xd = inp.torque, inp.omega_m, inp.xd
         xd_dot, xd_ddot, x1_u2 = self._reference(inp, dt)           # decision 6; D4, D9
         omega_a_hat, alpha_a_hat = self._actuator_estimate(inp, dt)  # Eq. (71); D6
@@ -291,7 +291,7 @@ class AftcController:
         axd = abs(xd) / g.torque_scale                              # D3: |xd|/torque_scale
         q1 = (1.0 + axd) * xi1 + 1.0 + g.phi1 + abs(xd_dot) / g.rate_scale  # Eq. (35); D3
         psi1 = n1 / (4.0 * g.gamma1 ** 2) + q1 * q1 / (4.0 * g.rho1 ** 2)   # Eq. (36)
-        K1 = self._k1 + lam1 * psi1                                 # Eq. (36): k1 + λ̂1ψ1
+        K1 = self._k1 + lam1 * psi1                                 # Eq. (36): k1 (D1) + λ̂1ψ1
         capped1 = K1 > self._K1_max
         K1 = self._K1_max if capped1 else K1                        # D2
         mu1 = -K1 * e1                                              # Eq. (36)
@@ -339,7 +339,7 @@ class AftcController:
         q2 = ((math.sqrt(1.0 + dmu_dx1 * dmu_dx1 + xdn * xdn) + abs(mu)) * xi2
               + g.phi2 + 1.0 + abs(w2) / g.w2_scale)                # Eq. (54), decision 10; D3
         psi2 = n2 / (4.0 * g.gamma2 ** 2) + q2 * q2 / (4.0 * g.rho2 ** 2)   # Eq. (55)
-        K2 = self._k2 + lam2 * psi2                                 # Eq. (55): k2 + λ̂2ψ2
+        K2 = self._k2 + lam2 * psi2                                 # Eq. (55): k2 (D1) + λ̂2ψ2
         capped2 = K2 > self._K2_max
         K2 = self._K2_max if capped2 else K2                        # D2
         u1 = -K2 * e2                                               # Eq. (55)

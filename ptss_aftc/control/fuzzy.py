@@ -6,14 +6,12 @@ h = 1/(2·sqrt(2 ln 2)) so that neighbours cross at 0.5. For the full rule grid 
 
     ||ξ(z)||² = Π_j ( Σ_k μ_k(z_j)² / (Σ_k μ_k(z_j))² )
 
-so its cost is 7 exponentials per input, not 7^n. Plain Python (math); no ROS.
+so its cost is 7 exponentials per input, not 7^n; the AFTC multiplies the factors
+:func:`norm_sq_1d` of its inputs. Plain Python (math); no ROS.
 """
 from __future__ import annotations
 
-from itertools import product
 import math
-
-import numpy as np
 
 CENTERS: tuple[float, ...] = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
 LABELS: tuple[str, ...] = ('NB', 'NM', 'NS', 'ZE', 'PS', 'PM', 'PB')
@@ -38,26 +36,13 @@ _Q = math.exp(-_C)  # μ_k / μ_{k-1} = r · q^(2k-1) for unit-spaced centres
 _Q2 = _Q * _Q
 
 
-def _chain(z: float) -> list[float]:
-    """The seven μ_k(z) from two exponentials: with d = z - b_0, μ_k = μ_0 · r^k · q^(k²),
-    r = exp(2 c d), q = exp(-c), c = 1/(2h²) (the centres are unit-spaced)."""
-    d = z - CENTERS[0]
-    m = math.exp(-_C * d * d)
-    step = math.exp(2.0 * _C * d) * _Q
-    out = [m]
-    for _ in range(6):
-        m *= step
-        step *= _Q2
-        out.append(m)
-    return out
-
-
 def norm_sq_1d(z: float) -> float:
-    """Σμ²/(Σμ)² for one input: the factor of the product formula.
+    """Σμ²/(Σμ)² for one input z (scaled, dimensionless): the factor of the product formula.
 
-    The recursion of :func:`_chain`, summed as it goes instead of building the list
-    (the AFTC calls this five times a tick); the sums run in the same order, so the
-    result is bit-identical to summing ``_chain(z)``.
+    The seven μ_k(z) come from two exponentials, as the centres are unit-spaced: with
+    d = z - b_0 and c = 1/(2h²), μ_0 = exp(-c d²) and μ_k = μ_(k-1) · r_k, where
+    r_1 = exp(2 c d)·q and r_(k+1) = r_k·q², q = exp(-c) (the AFTC calls this five times
+    a tick).
     """
     d = z - CENTERS[0]
     m = math.exp(-_C * d * d)
@@ -74,7 +59,7 @@ def norm_sq_1d(z: float) -> float:
 def norm_sq_1d_with_derivative(z: float) -> tuple[float, float]:
     """(Σμ²/(Σμ)², its derivative d/dz), with dμ_k/dz = -(z - b_k)/h² · μ_k.
 
-    The memberships come from the recursion of :func:`_chain`, advanced in the loop.
+    The memberships come from the recursion of :func:`norm_sq_1d`, advanced in the loop.
     """
     d = z - CENTERS[0]
     m = math.exp(-_C * d * d)
@@ -90,19 +75,3 @@ def norm_sq_1d_with_derivative(z: float) -> tuple[float, float]:
         step *= _Q2
     inv = 1.0 / s1
     return s2 * inv * inv, (d2 * s1 - 2.0 * s2 * d1) * inv * inv * inv
-
-
-def xi_norm_sq(zs) -> float:
-    """||ξ(z)||² of the full 7^n rule grid by the product formula."""
-    out = 1.0
-    for z in zs:
-        out *= norm_sq_1d(z)
-    return out
-
-
-def basis_vector(zs) -> np.ndarray:
-    """The full basis vector ξ(z) of Eq. (8), all 7^n rules (brute force, for checks)."""
-    mus = [memberships(z) for z in zs]
-    w = np.array([math.prod(m[i] for m, i in zip(mus, idx))
-                  for idx in product(range(len(CENTERS)), repeat=len(mus))])
-    return w / w.sum()
