@@ -19,7 +19,6 @@ from operator import mul
 import numpy as np
 
 from scipy.linalg import expm
-from scipy.signal import place_poles
 
 from ptss_aftc.errors import PtssError
 
@@ -226,6 +225,7 @@ class LtiObserver(DiscreteLti):
         # ones are kept (slowing them would make the estimate worse than the model's).
         cont = np.array([p if abs(p) >= bandwidth else p * (bandwidth / abs(p)) if p != 0
                          else -bandwidth for p in tf.poles()])
+        from scipy.signal import place_poles  # ~1 s to import: only an observer needs it
         try:
             placed = place_poles(self._ad.T, self._c[:, None], np.exp(cont * self.dt))
         except ValueError as exc:
