@@ -9,13 +9,11 @@ Km_hat, Jm_hat, Bm_hat are the off-line identified values of Table 1 (``NominalM
 
 ``AftcController.step`` is the printed law, each line marked ``# Eq. (n)``, and the
 deviations D1-D10 of docs/deviations.md, each marked ``# D<n>`` and behind a switch or
-a gain that preset ``paper`` leaves off: ``paper`` is the law as printed (with the
-decisions 1-10 of docs/deviations.md only), ``default`` the law for a sampled loop
-with latency and a noisy sensor. ``velocity_sync`` (μ2) and ``fuzzy_basis`` (||ξi||)
-are switches for ablation studies. Discretization (decision 7): the actuator model is
-exact ZOH (lti.DiscreteLti); the λ̂ laws are integrated exactly for the sample-held
-ψ·e² (leakage makes them linear); while the voltage saturates the adaptive laws are
-frozen (decision 8). Plain Python; no ROS.
+a gain that preset ``paper`` leaves off: ``paper`` is the printed law (with decisions
+1-10 only), ``default`` the law for a sampled loop with latency and sensor noise.
+``velocity_sync`` (μ2) and ``fuzzy_basis`` (||ξi||) switch for ablation studies. The
+actuator model is exact ZOH, the λ̂ laws are integrated exactly for the sample-held
+ψ·e² (decision 7), and frozen while the voltage saturates (decision 8). Plain Python.
 """
 from __future__ import annotations
 
@@ -165,6 +163,7 @@ class AftcController:
         ValueError: a voltage_limit that is not a finite number > 0 V, or an unstable
             actuator model (ω̂a would diverge).
         MarginError: with D2, no loop gains have the margins asked for.
+        LtiError: with D6, no observer for the actuator model (lti.LtiObserver).
     """
 
     name = 'aftc'
@@ -246,7 +245,8 @@ class AftcController:
         return w, a
 
     def _reference(self, inp: ControlInput, dt: float) -> tuple[float, float, float]:
-        """(xd' in N·m/s, xd'' in N·m/s², the torque x1 + τ·xd' that u2 balances, N·m).
+        """(xd' in N·m/s, xd'' in N·m/s², the torque x1 + τ·xd' that u2 balances, N·m;
+        τ = loop_delay·dt with D9, else 0).
 
         xd' (decision 6): analytic if given, else a filtered difference; xd'' (D4): the same
         filter on xd'. D9: the filtered xd' lags by 1/(2π fc) + dt/2 and the voltage acts
