@@ -15,7 +15,7 @@ setup(
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
         (f'share/{PACKAGE}/config/studies', glob('config/studies/*.yaml')),
     ],
-    install_requires=['setuptools', 'numpy', 'rosbags', 'pyyaml', 'matplotlib', 'dask[distributed]'],
+    install_requires=['setuptools', 'numpy', 'rosbags>=0.11.9,<0.12', 'pyyaml', 'matplotlib', 'dask[distributed]'],
     zip_safe=True,
     maintainer='ptss_aftc developers',
     maintainer_email='ptss-aftc@example.org',

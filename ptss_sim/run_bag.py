@@ -18,7 +18,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ptss_aftc.loading.bagio import FLOAT64, JOINT_STATE, BagRecorder, float64_msg, joint_state_msg
+from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, float64_msg, joint_state_msg
+from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES,
                                  ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE,
                                  TORQUE_REFERENCE)
@@ -36,7 +37,7 @@ def write_run_bag(run: RunResult, path: str | os.PathLike[str],
     self-description with the run's scenario.
 
     Raises:
-        ptss_aftc.loading.bagio.BagError: the path exists or the bag cannot be written.
+        ptss_aftc.loading.bag_messages.BagError: the path exists or the bag cannot be written.
     """
     n = run.t.size
     period_ns = int(round((run.t[1] - run.t[0]) * 1e9))

@@ -22,7 +22,7 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 import pytest  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
-from ptss_aftc.loading.bagio import jazzy_typestore  # noqa: E402
+from ptss_aftc.loading.bag_messages import jazzy_typestore  # noqa: E402
 from ptss_sim.ros.demo import (  # noqa: E402
     CONTROLLERS,
     main,

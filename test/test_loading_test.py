@@ -19,7 +19,7 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 import pytest  # noqa: E402
 
 from ptss_aftc import __version__  # noqa: E402
-from ptss_aftc.loading.bagio import read_bag  # noqa: E402
+from ptss_aftc.loading.bag_reader import read_bag  # noqa: E402
 from ptss_aftc.ros.loading_test import RECORDED_TOPICS, main  # noqa: E402
 
 from ros_domains import next_domain  # noqa: E402

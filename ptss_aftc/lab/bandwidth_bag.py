@@ -16,7 +16,7 @@ import numpy as np
 from ptss_aftc.cli import CliError
 from ptss_aftc.lab.bandwidth import BandwidthError, SteppedSine, stepped_sine_response
 from ptss_aftc.lab.identification import FrequencyResponse, IdentificationError
-from ptss_aftc.loading.bagio import BagError
+from ptss_aftc.loading.bag_messages import BagError
 from ptss_aftc.loading.metrics import MetricsError
 from ptss_aftc.loading.report import ReportError, analyze_bag
 from ptss_aftc.loading.scenarios import Scenario

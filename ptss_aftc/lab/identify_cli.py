@@ -39,8 +39,8 @@ from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
 from ptss_aftc.control.aftc import GA_DEN, GA_NUM
-from ptss_aftc.loading.bagio import (FLOAT64, JOINT_STATE, BagData, BagError, TopicSeries,
-                             jazzy_typestore, read_bag)
+from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, BagError, jazzy_typestore
+from ptss_aftc.loading.bag_reader import BagData, TopicSeries, read_bag
 from ptss_aftc.lab.identification import (FitQuality, FrequencyResponse, IdentificationError,
                                       TfFit, fit_quality, fit_transfer_function,
                                       format_polynomial, tone_response, welch_response,

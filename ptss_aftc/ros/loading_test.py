@@ -2,7 +2,7 @@
 
 The test publishes θd on actuator/command and xd on load/torque_reference through a
 :class:`~ptss_aftc.ros.scenario_driver.ScenarioDriver`, records every interface topic
-(``bagio.TOPIC_TYPES``) into a rosbag2 bag while it runs and, at the end, prints the
+(``bag_messages.TOPIC_TYPES``) into a rosbag2 bag while it runs and, at the end, prints the
 tracking metrics of the finished bag (``report.analyze_bag``). It works against
 
 - the simulator in lockstep (``--mode lockstep``: the simulator owns /clock, this
@@ -10,7 +10,7 @@ tracking metrics of the finished bag (``report.analyze_bag``). It works against
 - the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock).
 
 Recording: :class:`BagTap` holds one ``raw=True`` subscription per topic and hands the
-CDR bytes from the wire to a :class:`~ptss_aftc.loading.bagio.BagRecorder`, stamped with the
+CDR bytes from the wire to a :class:`~ptss_aftc.loading.bag_writer.BagRecorder`, stamped with the
 receive time on the system wall clock (ns since the epoch, like ``ros2 bag record``
 without ``--use-sim-time``): receive order is what the report's zero-order hold of
 xd, u and the internals against each sample relies on, and sim time would stamp
@@ -25,7 +25,7 @@ voltage sat at the limit for longer than ``--max-saturation``, or when a second
 publisher of els/joint_states appeared during it; one is refused on a controller that
 is tripped (unless ``--reset``) or not active, and when els/joint_states has more than
 one publisher (another rig or simulator on the domain).
-SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bagio).
+SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bag_writer).
 
 :class:`BagTap` and :func:`fetch_parameters` also record the same test in one process,
 through the simulator's lockstep graph (``ptss_sim.ros.lockstep_test``).
@@ -60,8 +60,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.loading.bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
-                    TOPIC_TYPES, BagError, BagRecorder)
+from ptss_aftc.loading.bag_messages import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE,
+                                            METADATA_TOPIC, TOPIC_TYPES, BagError)
+from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK,
                         ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)

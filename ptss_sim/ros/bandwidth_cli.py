@@ -32,7 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ptss_aftc.loading.bagio import BagError
+from ptss_aftc.loading.bag_messages import BagError
 from ptss_aftc.lab.bandwidth import (BandwidthError, BandwidthReport, SteppedSine,
                                  bandwidth_report, stepped_sine_response,
                                  stepped_sine_scenario, write_bandwidth_plot)

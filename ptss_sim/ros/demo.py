@@ -37,7 +37,7 @@ import rclpy.logging
 from ptss_aftc import __version__
 from ptss_aftc.control import fuzzy
 from ptss_aftc.control.baselines import PID_PRESETS
-from ptss_aftc.loading.bagio import BagError
+from ptss_aftc.loading.bag_messages import BagError
 from ptss_sim.ros.graph import GraphError
 from ptss_aftc.ros.loading_test import LoadingTestError
 from ptss_sim.ros.lockstep_test import LockstepRecording, record_lockstep

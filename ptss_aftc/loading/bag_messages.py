@@ -1,0 +1,207 @@
+"""Message types of the loading-test bags: the Jazzy type store, the interface's topics
+and types, message builders, the bag's self-description and a tolerant CDR decoder.
+
+Messages are ``rosbags`` objects (no rclpy). :func:`deserialize_cdr` decodes tolerating
+up to 8 trailing bytes: ``rclpy.serialization.serialize_message`` pads a message that
+ends in an empty float64 sequence (a JointState with empty effort) with 4 bytes of
+garbage past the size rosbags' strict decoder accepts, so bytes from a tool that
+serialized with rclpy would not read. (The wire bytes of a ``raw=True`` subscription,
+which ``ros2 bag record`` stores, were the exact size in the same measurement: 64 bytes
+against serialize_message's 68.) The decoder calls the per-type ``deserialize_cdr_le`` /
+``deserialize_cdr_be`` functions of ``Typestore.get_msgdef``, which are not part of
+rosbags' documented API: :data:`ROSBAGS_TESTED` is the range of rosbags releases this
+was tested with, pinned in requirements.txt and setup.py.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from functools import cache
+import json
+import struct
+from typing import Any
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+from ptss_aftc import __version__
+from ptss_aftc.errors import PtssError
+from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL,
+                                 ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.loading.scenarios import Scenario, Sine
+
+ROSBAGS_TESTED = ('0.11.9', '0.12')
+"""rosbags releases the bag modules were tested with: from the first (included) to the
+second (excluded); the same range as requirements.txt and setup.py."""
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+FLOAT64 = 'std_msgs/msg/Float64'
+FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+STRING = 'std_msgs/msg/String'
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+
+METADATA_TOPIC = 'loading_test/metadata'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+TOPIC_TYPES: dict[str, str] = {
+    ELS_JOINT_STATES: JOINT_STATE,
+    ACTUATOR_COMMAND: FLOAT64,
+    TORQUE_REFERENCE: FLOAT64,
+    MOTOR_VOLTAGE: FLOAT64,
+    ACTUATOR_JOINT_STATES: JOINT_STATE,
+    AFTC_INTERNAL: FLOAT64_MULTI_ARRAY,
+    DIAGNOSTICS_TOPIC: DIAGNOSTIC_ARRAY,
+    METADATA_TOPIC: STRING,
+}
+"""The loading-test interface: name (relative unless it starts with '/') → type."""
+
+CUSTOM_DATA_PREFIX = 'ptss_aftc.'
+"""Prefix of the bag's self-description keys in metadata.yaml ``custom_data``."""
+
+MAX_TRAILING_BYTES = 8
+"""Bytes past a message's end that :func:`deserialize_cdr` accepts (rclpy's padding)."""
+
+
+class BagError(PtssError):
+    """A bag that cannot be written or read as asked; the message is one line."""
+
+
+@cache
+def jazzy_typestore() -> Typestore:
+    """The rosbags type store of the ROS 2 Jazzy message types."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def absolute_topic(topic: str) -> str:
+    """``topic`` with a leading '/' (the bag's names are absolute)."""
+    return topic if topic.startswith('/') else f'/{topic}'
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (its type name if it has none)."""
+    return ' '.join(str(exc).split()) or type(exc).__name__
+
+
+def is_cdr(data: bytes | bytearray | memoryview) -> bool:
+    """True if ``data`` starts with a plain CDR encapsulation header (big or little
+    endian) and is long enough to hold one."""
+    return len(data) >= 4 and bytes(data[:2]) in (b'\x00\x00', b'\x00\x01')
+
+
+# --- builders -------------------------------------------------------------------
+
+def _header(stamp_ns: int) -> object:
+    types = jazzy_typestore().types
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id='')
+
+
+def float64_msg(value: float) -> object:
+    """A std_msgs/Float64 rosbags message holding ``value`` (SI unit of the topic)."""
+    return jazzy_typestore().types[FLOAT64](data=float(value))
+
+
+def joint_state_msg(stamp_ns: int, name: str, position: float | None = None,
+                    velocity: float | None = None, effort: float | None = None) -> object:
+    """A one-joint sensor_msgs/JointState rosbags message.
+
+    ``stamp_ns`` is the sample time (ns); position (rad), velocity (rad/s) and effort
+    (N·m) left as ``None`` become empty sequences, as a publisher that does not
+    measure them sends.
+    """
+    def seq(v: float | None) -> np.ndarray:
+        return np.array([] if v is None else [float(v)], dtype=np.float64)
+
+    return jazzy_typestore().types[JOINT_STATE](
+        header=_header(stamp_ns), name=[name], position=seq(position), velocity=seq(velocity),
+        effort=seq(effort))
+
+
+def float64_multiarray_msg(labels: Iterable[str], values: Iterable[float]) -> object:
+    """A std_msgs/Float64MultiArray with ``layout.dim[0].label`` = comma-joined labels.
+
+    Raises:
+        BagError: a label holds a comma, or the counts of labels and values differ.
+    """
+    labels, data = list(labels), np.asarray(list(values), dtype=np.float64)
+    if any(',' in x for x in labels) or len(labels) != data.size:
+        raise BagError(f'need one comma-free label per value, got {len(labels)} labels '
+                       f'for {data.size} values')
+    types = jazzy_typestore().types
+    dim = types['std_msgs/msg/MultiArrayDimension'](
+        label=','.join(labels), size=data.size, stride=data.size)
+    layout = types['std_msgs/msg/MultiArrayLayout'](dim=[dim], data_offset=0)
+    return types[FLOAT64_MULTI_ARRAY](layout=layout, data=data)
+
+
+def string_msg(text: str) -> object:
+    """A std_msgs/String rosbags message."""
+    return jazzy_typestore().types[STRING](data=text)
+
+
+# --- self-description -------------------------------------------------------------
+
+def describe_scenario(scenario: Scenario) -> dict[str, Any]:
+    """The facts of a scenario a report needs, as plain data.
+
+    ``period`` is the t_p of eF (s); ``frequency`` (Hz) is present when the test signal
+    (the torque reference, or the actuator command if the reference follows it or is
+    zero) is a single sine.
+    """
+    out: dict[str, Any] = {
+        'name': scenario.name, 'description': scenario.description,
+        'duration': scenario.duration, 'period': scenario.period,
+        'fixed_shaft': scenario.fixed_shaft, 'gradient': scenario.gradient,
+    }
+    signal = scenario.reference if type(scenario.reference) is Sine else scenario.theta_d_signal
+    if type(signal) is Sine:
+        out['frequency'] = signal.frequency
+    return out
+
+
+def self_description(scenario: Scenario | Mapping[str, Any] | None,
+                     parameters: Mapping[str, Any] | None) -> dict[str, Any]:
+    """What a bag says about itself: package and version, the scenario
+    (:func:`describe_scenario`) and the controller parameters.
+
+    Raises:
+        BagError: the scenario or parameters are not finite JSON data.
+    """
+    if isinstance(scenario, Scenario):
+        scenario = describe_scenario(scenario)
+    doc = {'package': 'ptss_aftc', 'package_version': __version__,
+           'scenario': dict(scenario) if scenario is not None else None,
+           'controller_parameters': dict(parameters) if parameters is not None else None}
+    try:
+        json.dumps(doc, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise BagError(f'scenario and parameters must be finite JSON data: {exc}') from None
+    return doc
+
+
+# --- decoding ---------------------------------------------------------------------
+
+def deserialize_cdr(typestore: Typestore, raw: bytes | memoryview, msgtype: str,
+                    where: str) -> Any:
+    """Decode the CDR bytes of one ``msgtype`` message, tolerating up to
+    :data:`MAX_TRAILING_BYTES` of trailing padding (module docstring). ``where`` names
+    the message in errors (bag and topic).
+
+    Raises:
+        BagError: not CDR, bytes that do not decode as ``msgtype``, or more trailing
+            bytes than rclpy's padding.
+    """
+    if not is_cdr(raw):
+        raise BagError(f'{where}: a message is not CDR (bad encapsulation header)')
+    msgdef = typestore.get_msgdef(msgtype)
+    func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+    try:
+        msg, pos = func(memoryview(raw)[4:], 0, msgdef.cls, typestore)
+    except (struct.error, UnicodeDecodeError, ValueError, IndexError) as exc:
+        raise BagError(f'{where}: a message does not decode as {msgtype} '
+                       f'({one_line(exc)})') from None
+    if len(raw) - 4 - pos > MAX_TRAILING_BYTES:
+        raise BagError(f'{where}: a message is {len(raw) - 4 - pos} bytes longer '
+                       f'than a {msgtype}')
+    return msg
