@@ -16,7 +16,7 @@ import pytest
 from ptss_aftc.lab.bandwidth import (BandwidthError, SteppedSine, bandwidth_report, chirp_scenario,
                                  stepped_sine_response, stepped_sine_scenario,
                                  write_bandwidth_plot)
-from ptss_aftc.lab.identification import FrequencyResponse, welch_response
+from ptss_aftc.lab.frequency_response import FrequencyResponse, welch_response
 from ptss_aftc.control.lti import TransferFunction
 from zoh_sim import simulate_zoh, zoh
 

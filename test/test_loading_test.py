@@ -292,7 +292,7 @@ def test_two_lockstep_tests_in_a_row_both_measure_the_closed_loop_without_a_trip
 
 
 def test_metrics_window_ends_at_the_scenario_end_not_at_the_end_of_the_recording(tmp_path):
-    from ptss_aftc.loading.report import analyze_bag
+    from ptss_aftc.loading.analysis import analyze_bag
     domain = str(next_domain())
     procs = _start_loop(domain, lockstep=True)
     try:

@@ -1,7 +1,7 @@
 """Test helper: sample a linear system driven through a zero-order hold.
 
 y[k] is the output at t[k], the instant u[k] is applied and then held until t[k+1]
-(the convention of ptss_aftc.lab.identification). Against the continuous system this
+(the convention of ptss_aftc.lab.frequency_response). Against the continuous system this
 record carries exactly the hold's response, zoh(omega, dt), up to aliasing.
 """
 from __future__ import annotations

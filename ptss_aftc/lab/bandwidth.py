@@ -6,7 +6,7 @@ frequency up to which the amplitude error stays under 10 % and the phase error u
 10 degrees. This module builds the test (static loading, shaft fixed, with a stepped
 sine or a chirp reference at a chosen amplitude), turns the recorded xd and Tl into a
 frequency response (stepped sine: one tone estimate per step, from
-``identification.tone_response``; chirp: ``identification.welch_response``), and
+``frequency_response.tone_response``; chirp: ``frequency_response.welch_response``), and
 reports amplitude ratio, phase lag, the double-ten, -3 dB and -90 degree frequencies,
 as a Markdown table and a Bode plot.
 
@@ -25,8 +25,8 @@ from typing import Sequence
 import numpy as np
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.lab.identification import (FrequencyResponse, IdentificationError, tone_response,
-                                      write_bode_plot)
+from ptss_aftc.lab.frequency_response import FrequencyResponse, IdentificationError, tone_response
+from ptss_aftc.loading.figures import write_bode_plot
 from ptss_aftc.loading.scenarios import Chirp, Scenario, Signal
 
 AMPLITUDE_TOLERANCE = 0.10   # double ten: |amplitude ratio - 1| < 10 %
@@ -312,10 +312,12 @@ def bandwidth_report(fr: FrequencyResponse) -> BandwidthReport:
 
 def write_bandwidth_plot(path: str, report: BandwidthReport,
                          title: str = 'Torque-loop bandwidth (Tl against xd)') -> None:
-    """Bode plot of the report's data with its crossing frequencies marked, to PNG.
+    """Bode plot of the report's data with its crossing frequencies marked, to PNG
+    (``ptss_aftc.loading.figures.write_bode_plot``).
 
     Raises:
-        IdentificationError: the file cannot be written.
+        FigureError: the report holds no samples.
+        OSError: the file cannot be written.
     """
     fr = FrequencyResponse(report.omega,
                            report.amplitude_ratio * np.exp(-1j * np.radians(report.phase_lag_deg)),

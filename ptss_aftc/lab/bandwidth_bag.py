@@ -3,7 +3,7 @@ arrays (the batch loop) or from a bag of the stepped-sine static-loading scenari
 (the simulator's or the rig's).
 
 From a bag, Tl is ``els/joint_states`` effort at the header stamps and xd the
-reference held at each sample (``report.analyze_bag``: the last one received before
+reference held at each sample (``analysis.analyze_bag``: the last one received before
 the sample, what the controller used with it). The signal's t = 0 is the sample
 before the first non-zero xd (a step starts at a zero crossing).
 """
@@ -15,10 +15,10 @@ import numpy as np
 
 from ptss_aftc.cli import CliError
 from ptss_aftc.lab.bandwidth import BandwidthError, SteppedSine, stepped_sine_response
-from ptss_aftc.lab.identification import FrequencyResponse, IdentificationError
+from ptss_aftc.lab.frequency_response import FrequencyResponse, IdentificationError
 from ptss_aftc.loading.bag_messages import BagError
 from ptss_aftc.loading.metrics import MetricsError
-from ptss_aftc.loading.report import ReportError, analyze_bag
+from ptss_aftc.loading.analysis import ReportError, analyze_bag
 from ptss_aftc.loading.scenarios import Scenario
 
 DEFAULT_AMPLITUDE = 40.0  # N·m, the paper's 6 Hz static test

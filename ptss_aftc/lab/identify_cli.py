@@ -13,7 +13,7 @@ Timing (docs/lab-acceptance.md): a command is held by the actuator from its arri
 for one period T; a JointState sample stamped t_k is θa(t_k). The record is put on
 the grid of the output's header stamps (receive times for a Float64 output), and a
 command received after sample k (and before sample k+1) is u[k]: y[k] is measured at
-t[k], the instant u[k] is applied, the convention of ``identification``, whose
+t[k], the instant u[k] is applied, the convention of ``frequency_response``, whose
 ``without_hold(T)`` then removes the hold. Receive order is used, not receive times
 against stamps: ``loading_test`` stamps receive times with the wall clock, also in
 lockstep, where the header stamps are sim time.
@@ -41,10 +41,11 @@ from rosbags.serde import SerdeError
 from ptss_aftc.control.aftc import GA_DEN, GA_NUM
 from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, BagError, jazzy_typestore
 from ptss_aftc.loading.bag_reader import BagData, TopicSeries, read_bag
-from ptss_aftc.lab.identification import (FitQuality, FrequencyResponse, IdentificationError,
-                                      TfFit, fit_quality, fit_transfer_function,
-                                      format_polynomial, tone_response, welch_response,
-                                      write_actuator_yaml, write_bode_plot)
+from ptss_aftc.lab.frequency_response import (FrequencyResponse, IdentificationError,
+                                             tone_response, welch_response)
+from ptss_aftc.lab.tf_fit import (FitQuality, TfFit, fit_quality, fit_transfer_function,
+                                  format_polynomial, write_actuator_yaml)
+from ptss_aftc.loading.figures import FigureError, write_bode_plot
 from ptss_aftc.control.lti import TransferFunction
 from ptss_aftc.cli import CliError, OneLineParser
 
@@ -59,7 +60,7 @@ METHODS = ('auto', 'tones', 'welch')
 
 @dataclass(frozen=True)
 class IoRecord:
-    """Command and measured angle on one uniform grid (identification's convention).
+    """Command and measured angle on one uniform grid (frequency_response's convention).
 
     Attributes:
         t: s from the first kept sample, uniform step ``dt``.
@@ -363,7 +364,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                             'paper Ga, Eq. (71)': PAPER_GA},
                             title=f'actuator θa/θd: {Path(args.bag).name}')
             print(f'wrote {args.plot}')
-    except (CliError, IdentificationError) as exc:
+    except (CliError, IdentificationError, FigureError, OSError) as exc:
         print(f'{prog}: error: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     return 0

@@ -20,6 +20,7 @@ from ptss_aftc.control.aftc import PRESETS, NominalModel
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control.margins import (K1_GRID, K2_GRID, GainBounds, MarginError, design_bounds,
                                loop_margins)
+from ptss_aftc.loading.figures import FigureError, new_figure, save_figure
 
 PROG = 'aftc_margins'
 DEFAULT_DELAYS: tuple[int, ...] = (0, 1, 2, 3, 4, 6)
@@ -92,17 +93,20 @@ def format_table(rows: Sequence[GainBounds], model: Model, gain_margin_db: float
 
 def write_plot(path: Path, rows: Sequence[GainBounds], model: Model, gain_margin_db: float,
                phase_margin_deg: float) -> None:
-    """Per delay, the (K1, K2) grid points meeting the margins and the chosen box."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
+    """Per delay, the (K1, K2) grid points meeting the margins and the chosen box, as a
+    PNG at ``path`` (its directory is created).
 
+    Raises:
+        FigureError: matplotlib cannot be imported.
+        OSError: the file cannot be written.
+    """
     n = len(rows)
     cols = min(n, 3)
     nrows = math.ceil(n / cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.8 * nrows), squeeze=False)
-    for ax, b in zip(axes.flat, rows):
+    fig, axes = new_figure(4.2 * cols, 3.8 * nrows, nrows, cols, layout='tight')
+    from matplotlib.patches import Rectangle  # after new_figure: it checked matplotlib
+
+    for ax, b in zip(axes, rows):
         ok1, ok2, st1, st2 = [], [], [], []
         for K1 in K1_GRID:
             for K2 in K2_GRID:
@@ -122,15 +126,13 @@ def write_plot(path: Path, rows: Sequence[GainBounds], model: Model, gain_margin
         ax.set_ylabel('K2 (V per rad/s)')
         ax.set_xlim(0.0, K1_GRID[-1] * 1.02)
         ax.set_ylim(0.0, K2_GRID[-1] * 1.02)
-    for ax in list(axes.flat)[n:]:
+    for ax in axes[n:]:
         ax.set_visible(False)
-    axes.flat[0].legend(loc='upper right', fontsize=7)
+    axes[0].legend(loc='upper right', fontsize=7)
     fig.suptitle(f'Frozen AFTC loop at {rows[0].rate_hz:g} Hz: {gain_margin_db:g} dB, '
                  f'{phase_margin_deg:g}°')
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -149,7 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.plot is not None:
         try:
             write_plot(args.plot, rows, model, args.gain_margin, args.phase_margin)
-        except OSError as exc:
+        except (OSError, FigureError) as exc:
             print(f'{PROG}: error: cannot write {args.plot}: {exc}', file=sys.stderr)
             return 2
         print(f'\nplot: {args.plot}')

@@ -67,7 +67,7 @@ from ptss_aftc.cli import OneLineParser
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK,
                         ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.loading.metrics import MetricsError
-from ptss_aftc.loading.report import BagAnalysis, ReportError, analyze_bag
+from ptss_aftc.loading.analysis import BagAnalysis, ReportError, analyze_bag
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.loading.scenarios import SCENARIOS, Scenario, ScenarioError, get_scenario, load_csv_scenario
 

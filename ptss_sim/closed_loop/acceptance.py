@@ -28,7 +28,8 @@ from ptss_aftc.control.aftc import PRESETS, NominalModel
 from ptss_aftc.lab.bandwidth import bandwidth_report, stepped_sine_scenario, write_bandwidth_plot
 from ptss_aftc.lab.bandwidth_bag import (DEFAULT_AMPLITUDE, DEFAULT_FREQUENCIES, response_from_run)
 from ptss_aftc.control.registry import make_controller
-from ptss_aftc.lab.identification import fit_quality, write_bode_plot
+from ptss_aftc.lab.tf_fit import fit_quality
+from ptss_aftc.loading.figures import write_bode_plot
 from ptss_aftc.lab.identify_cli import PAPER_GA, identify, read_io, tf_text
 from ptss_aftc.control.lti import TransferFunction
 from ptss_aftc.loading.metrics import extra_torque_removed
@@ -144,7 +145,7 @@ def study(out: Path, progress=None) -> str:
 
 def _exact(tf: TransferFunction, fr):
     """``fr``'s frequencies with ``tf``'s exact response (to rate fits against truth)."""
-    from ptss_aftc.lab.identification import FrequencyResponse
+    from ptss_aftc.lab.frequency_response import FrequencyResponse
     return FrequencyResponse(fr.omega, tf.freqresp(fr.omega), fr.coherence)
 
 

@@ -3,7 +3,7 @@
 Worst cases, percentiles of eF and removal % per controller, heatmaps of a metric
 over two factors (the worst value over every other factor: a tolerance study asks
 what the controller does at its worst in each cell) and the CDF of eF per controller
-over the Monte Carlo set. matplotlib on the Agg backend; no display needed.
+over the Monte Carlo set. Figures set up by ``ptss_aftc.loading.figures`` (Agg; no display).
 """
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ptss_aftc.loading.figures import grid, new_figure, save_figure
 from ptss_sim.closed_loop.robustness_study import AXES, FACTORS, Study
 
 # For each metric, which way is worse: removal % worse when lower, errors when higher.
@@ -38,9 +39,6 @@ def _inputs(r: dict[str, Any], axes: list[str]) -> str:
 
 
 def _heatmap(runs, x, y, metric, path: Path, title: str) -> None:
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     xs = sorted({r[x] for r in runs})
     ys = sorted({r[y] for r in runs})
     worst = min if metric in _WORSE_LOW else max
@@ -55,7 +53,7 @@ def _heatmap(runs, x, y, metric, path: Path, title: str) -> None:
     for (cx, cy), vals in cells.items():
         z[ys.index(cy), xs.index(cx)] = worst(vals)
     shown = np.where(np.isfinite(z), z, np.nan)
-    fig, ax = plt.subplots(figsize=(1.2 + 0.9 * len(xs), 1.2 + 0.6 * len(ys)))
+    fig, (ax,) = new_figure(1.2 + 0.9 * len(xs), 1.2 + 0.6 * len(ys), layout='tight')
     cmap = 'viridis' if metric in _WORSE_LOW else 'viridis_r'
     im = ax.imshow(shown, origin='lower', aspect='auto', cmap=cmap)
     for i in range(len(ys)):
@@ -69,16 +67,11 @@ def _heatmap(runs, x, y, metric, path: Path, title: str) -> None:
     ax.set_ylabel(y + (' factor' if y in FACTORS else ' (samples)' if y == 'delay' else ' (N·m)' if y == 'noise' else ''))
     ax.set_title(title, fontsize=9)
     fig.colorbar(im, ax=ax, label=f'{metric} ({_UNITS[metric]})')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def _cdf(mc_by_ctl: dict[str, list[float]], path: Path, title: str) -> None:
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.0, 3.8))
+    fig, (ax,) = new_figure(6.0, 3.8, layout='tight')
     for label, vals in mc_by_ctl.items():
         v = np.sort(np.where(np.isfinite(vals), vals, np.inf))
         p = np.arange(1, v.size + 1) / v.size
@@ -87,11 +80,9 @@ def _cdf(mc_by_ctl: dict[str, list[float]], path: Path, title: str) -> None:
     ax.set_xlabel('eF (N·m)')
     ax.set_ylabel('share of Monte Carlo runs ≤ eF')
     ax.set_title(title, fontsize=9)
-    ax.grid(True, which='both', alpha=0.3)
+    grid(ax, 'both')
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def write_report(study: Study, rows: list[dict[str, Any]], out: Path, *, wall: float,

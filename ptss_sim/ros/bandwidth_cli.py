@@ -17,7 +17,7 @@ a Bode plot (``bode.png``) in the output directory.
   ``--settle`` given (checked against the scenario description the bag stores).
 
 From a bag, Tl is ``els/joint_states`` effort at the header stamps and xd the
-reference held at each sample (``report.analyze_bag``: the last one received before
+reference held at each sample (``analysis.analyze_bag``: the last one received before
 the sample, what the controller used with it). The signal's t = 0 is the sample
 before the first non-zero xd (a step starts at a zero crossing). No rclpy, except in
 lockstep mode.
@@ -36,10 +36,11 @@ from ptss_aftc.loading.bag_messages import BagError
 from ptss_aftc.lab.bandwidth import (BandwidthError, BandwidthReport, SteppedSine,
                                  bandwidth_report, stepped_sine_response,
                                  stepped_sine_scenario, write_bandwidth_plot)
-from ptss_aftc.lab.identification import FrequencyResponse, IdentificationError
+from ptss_aftc.lab.frequency_response import FrequencyResponse
 from ptss_aftc.loading.metrics import MetricsError
 from ptss_aftc.params.controller_params import LOSS_OF_CONTROL_OFF
-from ptss_aftc.loading.report import ReportError, analyze_bag
+from ptss_aftc.loading.analysis import ReportError, analyze_bag
+from ptss_aftc.loading.figures import FigureError
 from ptss_aftc.loading.scenarios import Scenario
 from ptss_aftc.cli import CliError, OneLineParser
 from ptss_aftc.lab.bandwidth_bag import (DEFAULT_AMPLITUDE, DEFAULT_FREQUENCIES, response_from_bag,
@@ -103,7 +104,7 @@ def write_outputs(report: BandwidthReport, out: Path, title: str, header: str) -
         md = out / 'report.md'
         md.write_text(f'{header}\n{report.markdown(title)}\n![Bode plot](bode.png)\n',
                       encoding='utf8')
-    except (OSError, IdentificationError) as exc:
+    except (OSError, FigureError) as exc:
         raise CliError(f'cannot write {out}: {exc}') from None
     return md
 

@@ -6,9 +6,9 @@ scenario driver and bag recorder on one executor), recorded into its own rosbag2
 ``<out>/bags/<scenario>_<controller>``. The runs: Table 2's extra-torque experiment for
 open loop, PID (retuned), fuzzy, AFTC (default preset) and AFTC (paper preset); the
 static 1 Hz and 6 Hz and the gradient experiments for PID, fuzzy and AFTC. The
-numbers in ``<out>/report.md`` are the bags' (``report.analyze_bag``), each beside
+numbers in ``<out>/report.md`` are the bags' (``analysis.analyze_bag``), each beside
 the batch runner's (``ptss_sim.batch.run``, no ROS, same core code, same scenario and
-duration) and, for Table 2, the paper's. Figures (``report.write_plots``) go to
+duration) and, for Table 2, the paper's. Figures (``figures.write_plots``) go to
 ``<out>/figures/<scenario>_<controller>/``; the paper's figures (``write_paper_figures``:
 Fig. 3, the membership functions; Figs. 4, 5, 7, 9, the controllers' errors overlaid
 from the bags; velocity synchronization on and off, from batch runs) to
@@ -43,13 +43,9 @@ from ptss_aftc.ros.loading_test import LoadingTestError
 from ptss_sim.ros.lockstep_test import LockstepRecording, record_lockstep
 from ptss_aftc.loading.metrics import MetricsError, TrackingMetrics, extra_torque_removed
 from ptss_aftc.params.controller_params import LOSS_OF_CONTROL_OFF
-from ptss_aftc.loading.report import (
-    ErrorTrace,
-    ReportError,
-    write_error_overlay,
-    write_membership_functions,
-    write_plots,
-)
+from ptss_aftc.loading.analysis import ReportError
+from ptss_aftc.loading.figures import (ErrorTrace, FigureError, write_error_overlay,
+                                       write_membership_functions, write_plots)
 from ptss_aftc.loading.scenarios import Scenario, ScenarioError, get_scenario
 from ptss_aftc.cli import OneLineParser
 from ptss_sim.batch import PAPER_TABLE2, run as batch_run
@@ -128,7 +124,7 @@ class DemoRun:
 
     @property
     def metrics(self) -> TrackingMetrics:
-        """The bag's metrics (report.analyze_bag)."""
+        """The bag's metrics (analysis.analyze_bag)."""
         return self.recording.analysis.metrics
 
 
@@ -187,7 +183,7 @@ def report_markdown(runs: Sequence[DemoRun], out: Path, wall: float,
         'same. Nominal plant, seed 0.', '',
         'Numbers: eM = max |e1| over the run, eF = max |e1| over the last two periods of the '
         'command (the paper\'s Table 2 definitions), e1 = Tl − xd in N·m, computed from each '
-        'bag by `report.analyze_bag`. "batch" is `ptss_sim.batch.run` on the same scenario, '
+        'bag by `analysis.analyze_bag`. "batch" is `ptss_sim.batch.run` on the same scenario, '
         'controller and duration, without ROS.', '',
         '## Table 2: extra torque, θd = 0.1 sin(8πt) rad, xd = 0 (N·m)', '',
         '| controller | eM | eF | removed (eF) | batch eM | batch eF | paper eM | paper eF '
@@ -267,7 +263,7 @@ def write_paper_figures(runs: Sequence[DemoRun], out: Path) -> PaperFigures:
     on and off (three batch runs of ptss_sim.closed_loop.velocity_sync on the same scenario).
 
     Raises:
-        ReportError: as report.write_error_overlay.
+        FigureError: as figures.write_error_overlay.
         ValueError: as ptss_sim.batch.simulate.
     """
     fig_dir = out / 'figures' / 'paper'
@@ -426,7 +422,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               end='', flush=True)
         figs = write_paper_figures(runs, out)
         print(f' {len(figs.paths)} figures', flush=True)
-    except (ReportError, ValueError) as exc:
+    except (FigureError, ValueError) as exc:
         print(f'\nptss_demo: error: {exc}', file=sys.stderr)
         return 1
     wall = time.perf_counter() - t_start

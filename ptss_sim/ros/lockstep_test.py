@@ -14,7 +14,7 @@ from typing import Any
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL,
                                  ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.loading.bag_writer import BagRecorder
-from ptss_aftc.loading.report import BagAnalysis, analyze_bag
+from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
 from ptss_aftc.loading.scenarios import Scenario
 from ptss_aftc.ros.loading_test import DRAIN_QUIET, RECORDED_TOPICS, BagTap, fetch_parameters
 from ptss_sim.ros.graph import GraphError, GraphRun, LockstepGraph
