@@ -1,9 +1,8 @@
-"""Tests of the bandwidth_test command.
+"""Tests of the bandwidth_test command (ptss_sim.ros.bandwidth_cli).
 
-The known-system test writes a bag whose torque is a known linear system's response to
-the stepped-sine reference (exact continuous response, computed independently of the
-analysis) and checks the analytic amplitude ratio and phase lag per frequency. The
-closed-loop tests run the controllers in the batch loop and through the ROS graph.
+The known-system bag (bandwidth_fixtures) checks the report the command writes from a
+bag; the analytic response itself is test_bandwidth_bag's. The closed-loop tests run
+the controllers in the batch loop and through the ROS graph.
 """
 from __future__ import annotations
 
@@ -12,60 +11,20 @@ from pathlib import Path
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from ptss_aftc.lab.bandwidth import bandwidth_report, stepped_sine_scenario  # noqa: E402
+from bandwidth_fixtures import ARGS, write_known_bag  # noqa: E402
 from ptss_sim.ros.bandwidth_cli import main  # noqa: E402
-from ptss_aftc.lab.bandwidth_bag import response_from_bag
-from ptss_aftc.control.lti import DiscreteLti, TransferFunction  # noqa: E402
-from ptss_sim.batch import RunResult  # noqa: E402
-from ptss_sim.run_bag import write_run_bag  # noqa: E402
-
-T = 1.0 / 2000.0
-WN, ZETA = 2.0 * np.pi * 40.0, 0.5  # known loop: wn²/(s² + 2ζ wn s + wn²), lag 90° at 40 Hz
-LOOP = TransferFunction.from_coefficients([WN ** 2], [1.0, 2.0 * ZETA * WN, WN ** 2])
-FREQS = ['2', '10', '20', '40', '60', '80']
-ARGS = ['--amplitude', '40', '--frequencies', *FREQS, '--periods', '5']
-
-
-def continuous_response(tf, signal, t, sub=10):
-    """y(t_k) of tf at rest driven by the continuous signal: ZOH sub-steps of T/sub with
-    the input taken at each sub-step's midpoint (the hold's lag cancels; the residual
-    amplitude error (w h / 2)² / 6 is below 3e-5 at 80 Hz)."""
-    h = T / sub
-    sim = DiscreteLti(tf, h)
-    y = np.empty(t.size)
-    mid = signal.value(t[0] + h * (np.arange(t.size * sub) + 0.5))
-    for k in range(t.size):
-        y[k] = sim.outputs(0.0)[0]
-        for j in range(sub):
-            sim.step(float(mid[k * sub + j]))
-    return y
 
 
 @pytest.fixture(scope='module')
 def known_bag(tmp_path_factory):
-    scenario = stepped_sine_scenario(40.0, [float(f) for f in FREQS], periods=5)
-    t = np.arange(int(round(scenario.duration / T))) * T
-    xd = scenario.xd(t)
-    xd[0] = 0.0  # no set-point before the first tick, as in the loop
-    tl = continuous_response(LOOP, scenario.reference, t)
-    zeros = np.zeros_like(t)
     path = tmp_path_factory.mktemp('known') / 'bag'
-    write_run_bag(RunResult(scenario, 'known', t, xd, tl, tl, zeros, zeros, zeros), path)
-    return path, scenario
+    return path, write_known_bag(path)
 
 
-def test_known_linear_system_reproduces_analytic_amplitude_and_phase(known_bag, tmp_path):
-    path, scenario = known_bag
-    report = bandwidth_report(response_from_bag(path, scenario))
-    g = LOOP.freqresp(report.omega)
-    np.testing.assert_allclose(report.amplitude_ratio, np.abs(g), rtol=0.01)
-    np.testing.assert_allclose(report.phase_lag_deg, -np.degrees(np.unwrap(np.angle(g))),
-                               atol=1.0)
-    # The lag is 90° exactly at wn, a test frequency.
-    assert report.minus_90deg == pytest.approx(WN, rel=0.01)
+def test_report_from_a_bag_of_a_known_linear_system(known_bag, tmp_path):
+    path, _ = known_bag
     out = tmp_path / 'r'
     assert main(['--from-bag', str(path), *ARGS, '--out', str(out)]) == 0
     assert '| 40 | 251.3 |' in (out / 'report.md').read_text()

@@ -1,5 +1,4 @@
-"""Sampled-data margins of the frozen AFTC loop (ptss_aftc.control.margins) and the
-``aftc_margins`` command.
+"""Sampled-data margins of the frozen AFTC loop (ptss_aftc.control.margins).
 
 The loop is rebuilt here without the module: the plant of Eq. (15)-(16) with θa = 0,
 ẋ = [[0, 1], [-Ks/Jm, -Bm/Jm]] x + [0, Km/Jm] u, x = [θm, ωm], discretized for a
@@ -16,7 +15,6 @@ import pytest
 
 from ptss_aftc.control.aftc import NominalModel
 from ptss_aftc.control.margins import MarginError, design_bounds, loop_margins
-from ptss_aftc.lab.margins_cli import main
 
 RATE = 2000.0
 T = 1.0 / RATE
@@ -136,29 +134,3 @@ def test_design_bounds_refuses_a_negative_delay_and_impossible_margins():
         design_bounds(-1, RATE, *MODEL, 0.05, 0.15)
     with pytest.raises(MarginError, match='40 dB'):
         design_bounds(3, RATE, *MODEL, 0.05, 0.15, 40.0, 30.0)
-
-
-def test_cli_prints_a_table_and_writes_a_png(tmp_path, capsys):
-    png = tmp_path / 'margins.png'
-    assert main(['--delay', '0', '3', '--plot', str(png)]) == 0
-    out = capsys.readouterr().out
-    rows = [line for line in out.splitlines() if line.startswith('| ') and line[2].isdigit()]
-    assert [r.split('|')[1].strip() for r in rows] == ['0', '3']
-    b3 = design_bounds(3, RATE, *MODEL, 0.05, 0.15)
-    cells = [c.strip() for c in rows[1].split('|')[1:-1]]
-    assert float(cells[3]) == b3.K1_max and float(cells[4]) == b3.K2_max
-    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-
-
-@pytest.mark.parametrize('argv, what', [
-    (['--delay', '-1'], '--delay'),
-    (['--rate', '0'], '--rate'),
-    (['--rate', 'fast'], '--rate'),
-    (['--delay', '3', '--gain-margin', '40'], 'no loop gains'),
-])
-def test_cli_bad_input_is_one_line_on_stderr_and_exit_2(argv, what, capsys):
-    with pytest.raises(SystemExit) as exc:
-        raise SystemExit(main(argv))
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count('\n') == 1 and what in err

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 import sys
-from typing import Sequence
+from typing import Any, Sequence
 
 from ptss_aftc.control.aftc import PRESETS, NominalModel
 from ptss_aftc.cli import OneLineParser
@@ -91,14 +91,13 @@ def format_table(rows: Sequence[GainBounds], model: Model, gain_margin_db: float
     return '\n'.join(lines) + '\n'
 
 
-def write_plot(path: Path, rows: Sequence[GainBounds], model: Model, gain_margin_db: float,
-               phase_margin_deg: float) -> None:
-    """Per delay, the (K1, K2) grid points meeting the margins and the chosen box, as a
-    PNG at ``path`` (its directory is created).
+def margins_figure(rows: Sequence[GainBounds], model: Model, gain_margin_db: float,
+                   phase_margin_deg: float) -> Any:
+    """Per delay, the (K1, K2) grid points whose frozen loop is stable, those meeting
+    the margins (dB, degrees), and the chosen box: one panel per row, three a line.
 
     Raises:
         FigureError: matplotlib cannot be imported.
-        OSError: the file cannot be written.
     """
     n = len(rows)
     cols = min(n, 3)
@@ -131,8 +130,20 @@ def write_plot(path: Path, rows: Sequence[GainBounds], model: Model, gain_margin
     axes[0].legend(loc='upper right', fontsize=7)
     fig.suptitle(f'Frozen AFTC loop at {rows[0].rate_hz:g} Hz: {gain_margin_db:g} dB, '
                  f'{phase_margin_deg:g}°')
+    return fig
+
+
+def write_plot(path: Path, rows: Sequence[GainBounds], model: Model, gain_margin_db: float,
+               phase_margin_deg: float) -> Path:
+    """:func:`margins_figure` as a PNG at ``path`` (its directory is created).
+
+    Raises:
+        FigureError: matplotlib cannot be imported.
+        OSError: the file cannot be written.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
-    save_figure(fig, path, dpi=110)
+    return save_figure(margins_figure(rows, model, gain_margin_db, phase_margin_deg), path,
+                       dpi=110)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

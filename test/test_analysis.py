@@ -1,0 +1,196 @@
+"""Tests of ptss_aftc.loading.analysis: numbers from bags of known sinusoids (see
+loading_fixtures), the sine fit, the tone response, the controller's trips."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from loading_fixtures import (DT, F, SCENARIO, T0_NS, A, TRIPS, error_amplitude,
+                              write_sine_test, write_tripped_test)
+from ptss_aftc.loading.analysis import ReportError, analyze_bag, sine_phasors, tone_response
+from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, float64_msg, joint_state_msg
+from ptss_aftc.loading.bag_writer import BagRecorder
+from ptss_aftc.loading.metrics import MetricsError
+from ptss_aftc.loading.scenarios import get_scenario
+
+def test_sine_phasors_recover_each_tone_of_each_signal_from_jittered_samples():
+    rng = np.random.default_rng(2)
+    t = np.sort(rng.uniform(0.0, 3.0, 4000))
+    w = np.array([2.0, 7.0, 11.5])
+    x = np.array([[1.5 + 0.5j, -2.0j, 0.25], [3.0, 1.0 - 1.0j, 0.0]])  # signal × tone
+    data = np.column_stack([4.0 + sum((x[s, i] * np.exp(1j * w[i] * t)).real
+                                      for i in range(w.size)) for s in range(2)])
+    np.testing.assert_allclose(sine_phasors(t, data, w), x.T, atol=1e-12)
+    np.testing.assert_allclose(sine_phasors(t, data[:, 0], w), x[0], atol=1e-12)
+
+
+@pytest.mark.parametrize('ratio, lag', [(0.9, 10.0), (1.2, -30.0), (0.5, 170.0)])
+def test_tone_response_recovers_ratio_and_lag_from_jittered_samples(ratio, lag):
+    rng = np.random.default_rng(0)
+    t = np.sort(rng.uniform(0.0, 2.0, 3000))
+    w = 2 * math.pi * 3.0
+    xd = 5.0 * np.sin(w * t + 0.3) + 1.0  # an offset must not leak into the tone
+    tl = ratio * 5.0 * np.sin(w * t + 0.3 - math.radians(lag)) - 2.0
+    r = tone_response(t, xd, tl, 3.0)
+    assert r.reference_amplitude == pytest.approx(5.0, rel=1e-9)
+    assert r.measured_amplitude == pytest.approx(5.0 * ratio, rel=1e-9)
+    assert r.amplitude_ratio == pytest.approx(ratio, rel=1e-9)
+    assert r.phase_lag_deg == pytest.approx(lag, abs=1e-7)
+    assert r.error_amplitude == pytest.approx(error_amplitude(ratio, lag, 5.0), rel=1e-9)
+    whole = math.floor((t[-1] - t[0]) * 3.0)
+    assert r.periods == whole - 1  # the first period is left out
+    assert r.t_end == t[-1] and r.t_start >= t[-1] - r.periods / 3.0
+
+
+def test_tone_response_without_reference_tone_has_no_ratio():
+    t = np.arange(0.0, 1.0, DT)
+    r = tone_response(t, np.zeros_like(t), 12.0 * np.sin(2 * math.pi * 4 * t), 4.0)
+    assert r.amplitude_ratio is None and r.phase_lag_deg is None
+    assert r.measured_amplitude == pytest.approx(12.0, rel=1e-9)
+
+
+@pytest.mark.parametrize('frequency, match', [(0.0, 'finite number > 0'),
+                                              (float('nan'), 'finite number > 0'),
+                                              (0.5, 'shorter than one period')])
+def test_tone_response_rejects_bad_frequency(frequency, match):
+    t = np.arange(0.0, 1.0, DT)
+    with pytest.raises(ReportError, match=match):
+        tone_response(t, np.sin(t), np.sin(t), frequency)
+
+
+def test_analysis_of_a_known_sinusoid_matches_the_signal_written(tmp_path):
+    ratio, lag, spike = 0.9, 10.0, (0.1, 100.0)
+    sig = write_sine_test(tmp_path / 'run', ratio=ratio, lag_deg=lag, spike=spike,
+                          jitter=5e-5)
+    a = analyze_bag(tmp_path / 'run')
+    ae = error_amplitude(ratio, lag)
+    # The spike sample: e1 = R A sin(ωt − φ) − A sin(ωt) + B at its stamp.
+    ts = sig['stamp'][int(round(spike[0] / DT))]
+    w = 2 * math.pi * F
+    e_spike = ratio * A * math.sin(w * ts - math.radians(lag)) - A * math.sin(w * ts) + spike[1]
+    assert a.metrics.eM == pytest.approx(e_spike, rel=1e-12)
+    assert a.metrics.eF == pytest.approx(ae, rel=1e-4)  # max of a 1000-sample sinusoid
+    assert a.metrics.rms_final == pytest.approx(ae / math.sqrt(2), rel=2e-3)
+    assert a.period == 0.5 and a.frequency == F
+    assert a.time_base == 'header stamps'
+    np.testing.assert_allclose(a.t, sig['stamp'] - sig['stamp'][0], atol=1e-9)
+    r = a.response
+    assert r is not None
+    assert r.amplitude_ratio == pytest.approx(ratio, rel=1e-9)
+    assert r.phase_lag_deg == pytest.approx(lag, abs=1e-6)
+    assert r.reference_amplitude == pytest.approx(A, rel=1e-9)
+    assert r.error_amplitude == pytest.approx(ae, rel=1e-9)
+    span = sig['stamp'][-1] - sig['stamp'][0]  # just under 3 s with the jitter
+    assert r.periods == math.floor(span * F) - 1  # whole periods, the first one left out
+    np.testing.assert_array_equal(a.internals['lambda2_hat'], 2e-3 * np.arange(a.t.size))
+    np.testing.assert_array_equal(a.voltage, 0.01 * np.arange(a.t.size))
+
+
+def test_extra_torque_removed_against_an_open_loop_bag(tmp_path):
+    write_sine_test(tmp_path / 'closed', ratio=0.95, lag_deg=3.0)
+    write_sine_test(tmp_path / 'open', ratio=0.6, lag_deg=40.0)
+    a = analyze_bag(tmp_path / 'closed', open_loop=tmp_path / 'open')
+    expected = 100.0 * (1.0 - error_amplitude(0.95, 3.0) / error_amplitude(0.6, 40.0))
+    assert a.extra_torque_removed == pytest.approx(expected, abs=0.01)
+    assert a.open_loop is not None
+    assert a.open_loop.metrics.eF == pytest.approx(error_amplitude(0.6, 40.0), rel=1e-4)
+
+
+def test_extra_torque_test_with_zero_reference(tmp_path):
+    scenario = {'name': 'extra_torque', 'period': 0.25, 'frequency': 4.0}
+    write_sine_test(tmp_path / 'run', ratio=1.0, lag_deg=0.0, amplitude=12.0, frequency=4.0,
+                    scenario=scenario, duration=1.0, extras=False)
+    bag = tmp_path / 'zero'
+    with BagRecorder(bag, scenario=scenario) as rec:  # same Tl, xd = 0
+        rec.add_topic('els/joint_states', JOINT_STATE)
+        rec.add_topic('load/torque_reference', FLOAT64)
+        for i in range(2001):
+            t = T0_NS + i * 500_000
+            tl = 12.0 * math.sin(2 * math.pi * 4.0 * i * DT)
+            rec.write('els/joint_states', t, joint_state_msg(t, 'load_motor', effort=tl))
+            rec.write('load/torque_reference', t, float64_msg(0.0))
+    a = analyze_bag(bag)
+    assert a.metrics.eF == pytest.approx(12.0, rel=1e-4)
+    assert a.response is not None and a.response.amplitude_ratio is None
+    assert a.response.measured_amplitude == pytest.approx(12.0, rel=1e-9)
+
+
+def test_reference_is_held_at_the_samples(tmp_path):
+    sig = write_sine_test(tmp_path / 'run', xd_every=2, extras=False)
+    a = analyze_bag(tmp_path / 'run')
+    k = np.arange(sig['xd'].size)
+    np.testing.assert_array_equal(a.xd, sig['xd'][k - k % 2])
+    np.testing.assert_array_equal(a.error, sig['tl'] - sig['xd'][k - k % 2])
+
+
+def test_samples_before_the_first_reference_are_dropped(tmp_path):
+    path = tmp_path / 'run'
+    with BagRecorder(path, scenario=SCENARIO) as rec:
+        rec.add_topic('els/joint_states', JOINT_STATE)
+        rec.add_topic('load/torque_reference', FLOAT64)
+        for i in range(3000):
+            t = T0_NS + i * 500_000
+            rec.write('els/joint_states', t, joint_state_msg(t, 'load_motor', effort=1.0))
+            if i >= 10:
+                rec.write('load/torque_reference', t, float64_msg(0.5))
+    a = analyze_bag(path)
+    assert a.t.size == 2990 and a.t[0] == 0.0
+    np.testing.assert_array_equal(a.error, 0.5)
+    assert any('10 of 3000 samples dropped' in w for w in a.warnings)
+
+
+def test_period_and_frequency_default_from_the_stored_scenario(tmp_path):
+    scenario = get_scenario('static_6hz')
+    write_sine_test(tmp_path / 'run', frequency=6.0, duration=1.0, scenario=scenario,
+                    extras=False)
+    a = analyze_bag(tmp_path / 'run')
+    assert a.period == pytest.approx(1 / 6) and a.frequency == 6.0
+    assert 'static_6hz' in a.period_source and 'static_6hz' in a.frequency_source
+    b = analyze_bag(tmp_path / 'run', period=0.25, frequency=3.0)
+    assert (b.period, b.frequency) == (0.25, 3.0)
+    assert b.period_source == b.frequency_source == 'command line'
+
+
+def test_a_bag_without_scenario_needs_a_period(tmp_path):
+    write_sine_test(tmp_path / 'run', scenario=None, extras=False)
+    with pytest.raises(ReportError, match='pass --period'):
+        analyze_bag(tmp_path / 'run')
+    a = analyze_bag(tmp_path / 'run', period=0.5)
+    assert a.frequency == 2.0 and a.frequency_source == '1 / period'
+    assert a.response is not None and a.response.amplitude_ratio == pytest.approx(0.9)
+
+
+def test_a_stored_multitone_scenario_gets_no_tone_response(tmp_path):
+    write_sine_test(tmp_path / 'run', scenario={'name': 'chirp', 'period': 1.0}, extras=False)
+    a = analyze_bag(tmp_path / 'run')
+    assert a.response is None and a.frequency is None
+
+
+def test_a_record_shorter_than_two_periods_is_refused(tmp_path):
+    write_sine_test(tmp_path / 'run', duration=0.8, extras=False)
+    with pytest.raises(MetricsError, match='shorter than two periods'):
+        analyze_bag(tmp_path / 'run')
+
+
+def test_joint_states_without_effort_is_refused(tmp_path):
+    path = tmp_path / 'run'
+    with BagRecorder(path, scenario=SCENARIO) as rec:
+        rec.add_topic('els/joint_states', JOINT_STATE)
+        rec.add_topic('load/torque_reference', FLOAT64)
+        for i in range(10):
+            rec.write('els/joint_states', T0_NS + i, joint_state_msg(T0_NS + i, 'load_motor', 0.0))
+            rec.write('load/torque_reference', T0_NS + i, float64_msg(0.0))
+    with pytest.raises(ReportError, match='no effort'):
+        analyze_bag(path)
+
+
+def test_trip_onsets_from_diagnostics_are_at_the_tick_of_the_trip(tmp_path):
+    # The statuses report each trip after its tripped ticks (loading_fixtures).
+    a = analyze_bag(write_tripped_test(tmp_path / 'tripped'))
+    assert [(round(tr.t, 6), tr.cause) for tr in a.trips] == list(TRIPS)
+    assert [tr.detail for tr in a.trips] == ['torque_limit detail', 'command_timeout detail']
+    plain = tmp_path / 'plain'
+    write_sine_test(plain)
+    assert analyze_bag(plain).trips == ()
