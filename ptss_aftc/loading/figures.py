@@ -3,7 +3,7 @@
 Set-up: :func:`new_figure` (a bare matplotlib Figure on its own Agg canvas, so
 pyplot's global backend is left alone and no display is needed), :func:`save_figure`
 (PNG) and :func:`grid` (the axes style). Figures: a bag's report plots like the
-paper's Figs. 6 and 8 (:func:`plot_figures`: torque, error, voltage, adaptive
+paper's Figs. 4-9 (:func:`plot_figures`: torque, error, voltage, adaptive
 estimates, the controller's trips marked), the overlay of several controllers' errors
 on one axis (:func:`error_overlay`, Figs. 4, 5, 7, 9), the membership functions
 (:func:`membership_figure`, Fig. 3) and the Bode diagram of a measured frequency
@@ -119,7 +119,11 @@ def plot_figures(analysis: BagAnalysis) -> dict[str, Any]:
     """The report's figures by file name: torque.png (xd and Tl, whole run and last two
     periods), error.png (e1, with the open-loop e1 when given), voltage.png (u) and
     adaptive.png (λ̂1, λ̂2) when the bag has them. Every time axis marks the
-    controller's trips that fall in its span (:func:`mark_trips`)."""
+    controller's trips that fall in its span (:func:`mark_trips`).
+
+    Raises:
+        FigureError: matplotlib cannot be imported.
+    """
     a = analysis
     title = f'{a.path.name} ({a.scenario_name})'
     fin = _final_window(a)
@@ -237,7 +241,11 @@ def write_error_overlay(traces: Sequence[ErrorTrace], path: str | os.PathLike[st
 
 def membership_figure():
     """The paper's Fig. 3: the seven Gaussian membership functions NB … PB of
-    ``ptss_aftc.control.fuzzy`` (Eq. 12) over the universe [−3, 3]."""
+    ``ptss_aftc.control.fuzzy`` (Eq. 12) over the universe [−3, 3].
+
+    Raises:
+        FigureError: matplotlib cannot be imported.
+    """
     from ptss_aftc.control import fuzzy
 
     z = np.linspace(-fuzzy.UNIVERSE, fuzzy.UNIVERSE, 601)
