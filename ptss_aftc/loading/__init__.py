@@ -1,2 +1,2 @@
-"""Loading tests without ROS: scenarios, metrics, rosbag2 bags (rosbags), analysis and
-reports."""
+"""Loading tests without ROS: scenarios, metrics, rosbag2 bags (rosbags), analysis,
+figures and reports."""

@@ -1,8 +1,9 @@
-"""Analysis of a loading-test bag: the samples aligned, eM, eF, RMS, the extra torque
-removed, Tl against xd at the test frequency (:func:`tone_response`, on the package's
-one least-squares sine fit :func:`sine_phasors`) and the controller's trips. Numbers
-only; :mod:`ptss_aftc.loading.figures` draws them and :mod:`ptss_aftc.loading.report`
-writes them. No rclpy.
+"""Analysis of a loading-test bag: eM, eF, RMS, extra torque removed, the response at
+the test frequency, the controller's trips.
+
+Numbers only (:mod:`ptss_aftc.loading.figures` draws them, :mod:`ptss_aftc.loading.report`
+writes them); no rclpy. :func:`tone_response` rests on :func:`sine_phasors`, the
+package's one least-squares sine fit (actuator identification uses it too).
 
 Alignment: the samples are those of ``els/joint_states`` (Tl = effort[0]) at their
 header stamps (the sample time; receive times if the stamps are missing). The torque

@@ -1,7 +1,7 @@
-"""Loading-test report of a bag: the Markdown summary, the report directory (report.md
-and the plots of :mod:`ptss_aftc.loading.figures`) and the ``bag_report`` command.
+"""Loading-test report of a bag: the Markdown summary, report.md with its plots, and
+the ``bag_report`` command.
 
-The numbers come from :func:`ptss_aftc.loading.analysis.analyze_bag`. No rclpy.
+The plots are :mod:`ptss_aftc.loading.figures`'; the numbers come from :func:`ptss_aftc.loading.analysis.analyze_bag`. No rclpy.
 """
 from __future__ import annotations
 
