@@ -1,7 +1,8 @@
 """Loading-test report of a bag: the Markdown summary, report.md with its plots, and
 the ``bag_report`` command.
 
-The plots are :mod:`ptss_aftc.loading.figures`'; the numbers come from :func:`ptss_aftc.loading.analysis.analyze_bag`. No rclpy.
+The plots come from :mod:`ptss_aftc.loading.figures`, the numbers from
+:func:`ptss_aftc.loading.analysis.analyze_bag`. No rclpy.
 """
 from __future__ import annotations
 
