@@ -105,9 +105,10 @@ def read_bag(path: str | os.PathLike[str], required: Iterable[str] = (),
     ``required`` lists names of it that must be present with messages.
 
     Raises:
-        BagError: an interface type without a series form, no such path, not a bag, an unfinished or corrupt bag, no messages,
-            a required topic missing or empty, an interface topic of another type, an
-            ambiguous topic name, or a message that does not decode.
+        BagError: an interface type without a series form, no such path, not a bag,
+            an unfinished or corrupt bag, no messages, a required topic missing or
+            empty, an interface topic of another type, an ambiguous topic name, or a
+            message that does not decode.
     """
     path = Path(path)
     unknown = sorted({t for t in topics.values() if t not in SERIES_TYPES})
@@ -143,10 +144,6 @@ def read_bag(path: str | os.PathLike[str], required: Iterable[str] = (),
     start = min(int(s.receive_ns[0]) for s in series.values()) if series else 0
     return BagData(path, series, metadata, other, sum(len(s) for s in series.values()),
                    start, tuple(warnings))
-
-
-def one_line(exc: BaseException) -> str:
-    return ' '.join(str(exc).split()) or type(exc).__name__
 
 
 def _inspect_directory(path: Path) -> tuple[dict[str, Any], list[str]]:
