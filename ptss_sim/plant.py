@@ -22,6 +22,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from math import exp, tanh
+
 import numpy as np
 
 from ptss_aftc.errors import PtssError
@@ -38,9 +40,17 @@ class FrictionParams:
     omega_s: float = 0.05
     epsilon: float = 0.01
 
-    def torque(self, omega: float) -> float:
-        return ((self.Tc + (self.Ts - self.Tc) * math.exp(-(omega / self.omega_s) ** 2))
-                * math.tanh(omega / self.epsilon))
+
+def stribeck_torque(omega: float, tc: float, ts_minus_tc: float, omega_s: float,
+                    epsilon: float) -> float:
+    """Friction Tf(ω) = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε) in N·m at the motor
+    velocity ω (rad/s); Tc and Ts - Tc in N·m, ωs and ε in rad/s (FrictionParams).
+
+    Plain arguments, not a FrictionParams, because the RK4 loop calls it four times a
+    sub-step: an attribute lookup per term would cost more than the formula.
+    """
+    w = omega / omega_s
+    return (tc + ts_minus_tc * exp(-w * w)) * tanh(omega / epsilon)
 
 
 @dataclass(frozen=True)
@@ -151,32 +161,24 @@ class ElsPlant:
         ks, jm, bm = p.Ks, p.Jm, p.Bm
         f = p.friction
         tc, dts, ws, eps = f.Tc, f.Ts - f.Tc, f.omega_s, f.epsilon
-        exp, tanh = math.exp, math.tanh
+        tf = stribeck_torque
         # θa at every RK4 stage instant (sub-step ends and midpoints), exact.
         path, _, _ = self.actuator.advance(theta_d, dt, 2 * n + 1)
         th, om = self.theta_m, self.omega_m
-        # Classic RK4 with the acceleration of Eq. (15) written out at each stage
-        # (no call per stage): Jm ω' = Tm - Bm ω - Ks (θm - θa) - Tf(ω), Tf as in
-        # FrictionParams.torque. Same operations in the same order as a function would.
+        # Classic RK4 with the acceleration of Eq. (15) written out at each stage:
+        # Jm ω' = Tm - Bm ω - Ks (θm - θa) - Tf(ω).
         half = 0.5 * h
         stages = iter(path)
         a0 = next(stages)
         for am in stages:
             a1 = next(stages)
-            w = om / ws
-            k1w = (tm - bm * om - ks * (th - a0) - (tc + dts * exp(-w * w)) * tanh(om / eps)) / jm
+            k1w = (tm - bm * om - ks * (th - a0) - tf(om, tc, dts, ws, eps)) / jm
             k2t = om + half * k1w
-            w = k2t / ws
-            k2w = (tm - bm * k2t - ks * (th + half * om - am)
-                   - (tc + dts * exp(-w * w)) * tanh(k2t / eps)) / jm
+            k2w = (tm - bm * k2t - ks * (th + half * om - am) - tf(k2t, tc, dts, ws, eps)) / jm
             k3t = om + half * k2w
-            w = k3t / ws
-            k3w = (tm - bm * k3t - ks * (th + half * k2t - am)
-                   - (tc + dts * exp(-w * w)) * tanh(k3t / eps)) / jm
+            k3w = (tm - bm * k3t - ks * (th + half * k2t - am) - tf(k3t, tc, dts, ws, eps)) / jm
             k4t = om + h * k3w
-            w = k4t / ws
-            k4w = (tm - bm * k4t - ks * (th + h * k3t - a1)
-                   - (tc + dts * exp(-w * w)) * tanh(k4t / eps)) / jm
+            k4w = (tm - bm * k4t - ks * (th + h * k3t - a1) - tf(k4t, tc, dts, ws, eps)) / jm
             th += h * (om + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0
             om += h * (k1w + 2.0 * k2w + 2.0 * k3w + k4w) / 6.0
             a0 = a1

@@ -7,7 +7,7 @@ import pytest
 from ptss_aftc.loading.metrics import tracking_metrics
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.actuator import Actuator
-from ptss_sim.plant import ElsPlant, FrictionParams, PlantError, PlantParams
+from ptss_sim.plant import ElsPlant, PlantError, PlantParams
 
 DT = 5e-4
 IDEAL = dict(torque_bits=0, encoder_counts=0)
@@ -56,12 +56,22 @@ def test_unforced_shaft_energy_never_increases():
     assert energy[-1] < 1e-3 * energy[0]
 
 
-def test_friction_opposes_motion_and_is_stribeck_shaped():
-    f = FrictionParams()
-    assert f.torque(1.0) == pytest.approx(f.Tc, rel=1e-3)
-    assert f.torque(-1.0) == pytest.approx(-f.Tc, rel=1e-3)
-    assert max(f.torque(w) for w in np.linspace(0.001, 0.2, 200)) > f.Tc
-    assert f.torque(0.0) == 0.0
+@pytest.mark.parametrize('omega', [-1.0, -0.005, 0.005, 0.01, 0.015, 0.2])
+def test_steady_sliding_torque_follows_the_stribeck_law(omega):
+    # The actuator drives the unpowered motor at a constant ω (θd a ramp over the 7/6 DC
+    # gain of G5). At steady sliding Eq. (15) with ωm' = 0, u = 0 leaves
+    # Tl = -(Bm ω + Tf(ω)), Tf(ω) = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε). Speeds where
+    # the Stribeck slope beats Bm (stick-slip, 0.02-0.1 rad/s) have no steady state.
+    p = PlantParams(**IDEAL)
+    plant = ElsPlant(p, Actuator.fifth_order())
+    for k in range(3000):
+        m = plant.step(0.0, omega * 6.0 / 7.0 * (k + 1) * DT, DT)
+    w, f = m.omega_m_true, p.friction
+    tf = (f.Tc + (f.Ts - f.Tc) * math.exp(-(w / f.omega_s) ** 2)) * math.tanh(w / f.epsilon)
+    assert w == pytest.approx(omega, rel=1e-3)
+    # 1e-3 N·m: Jm ωm' left of the settled ramp is far below it; a 1 % error in any
+    # friction constant moves Tl by more at one of these speeds.
+    assert m.torque_true == pytest.approx(-(p.Bm * w + tf), abs=1e-3)
 
 
 def test_voltage_beyond_the_card_range_is_clipped():
