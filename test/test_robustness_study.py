@@ -1,8 +1,8 @@
 """robustness_study: a study on a 2-worker LocalCluster against direct batch runs, the
-cache, study-file validation before any run, and a worker dying mid-study."""
+cache, a bad study file stopping the command before any run, and a worker dying
+mid-study. (The study file itself: test_study_spec.py.)"""
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -11,6 +11,7 @@ import pytest
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.closed_loop import robustness_study as rs
+from ptss_sim.closed_loop.study_spec import expand, load_study
 from ptss_sim.batch import simulate
 from ptss_sim.closed_loop.studies import Condition
 
@@ -60,7 +61,7 @@ def _direct(spec: dict) -> tuple[float, float, float]:
 
 
 def test_2x2_study_on_two_workers_gives_exactly_the_direct_batch_results(tmp_path, client):
-    specs = rs.expand(rs.load_study(_study(tmp_path, STUDY_2X2)))
+    specs = expand(load_study(_study(tmp_path, STUDY_2X2)))
     runs = [s for s in specs if s['role'] == 'run']
     assert len(runs) == 4 and len(specs) == 6  # 2 controllers × 2 plants + 2 open-loop references
     rows, counts = rs.execute(specs, tmp_path / 'cache', client=client, progress=False)
@@ -88,7 +89,7 @@ def _fails_on_jm_13(spec):
 
 
 def test_resuming_an_interrupted_study_reuses_the_cache_and_runs_only_the_rest(tmp_path, client):
-    specs = rs.expand(rs.load_study(_study(tmp_path, STUDY_2X2)))
+    specs = expand(load_study(_study(tmp_path, STUDY_2X2)))
     cache = tmp_path / 'cache'
     first, c1 = rs.execute(specs, cache, client=client, task=_fails_on_jm_13, progress=False,
                            retries=0)
@@ -122,7 +123,7 @@ def test_a_worker_dying_mid_study_loses_and_duplicates_no_result(tmp_path, clien
     marker = tmp_path / 'died'
     os.environ['PTSS_TEST_MARKER'] = str(marker)
     client.run(lambda p=str(marker): os.environ.__setitem__('PTSS_TEST_MARKER', p))
-    specs = rs.expand(rs.load_study(_study(tmp_path, STUDY_2X2)))
+    specs = expand(load_study(_study(tmp_path, STUDY_2X2)))
     rows, counts = rs.execute(specs, tmp_path / 'cache', client=client, task=_dies_once,
                               progress=False)
     assert marker.exists()  # a worker did die
@@ -140,19 +141,6 @@ BAD = {
     'unknown factor': (
         STUDY_2X2.replace('grid: {Jm: [0.7, 1.3]}', 'grid: {Jx: [0.7, 1.3]}'),
         'plant.grid.Jx: unknown key; known: Jm, Bm, Km, Ks, friction'),
-    'negative duration': (
-        STUDY_2X2.replace(f'duration: {DURATION}', 'duration: -2'),
-        'scenarios[0].duration: must be > 0, got -2'),
-    'distribution without a seed': (
-        STUDY_2X2.replace('grid: {Jm: [0.7, 1.3]}',
-                          'monte_carlo: {samples: 5, factors: {Km: {uniform: [0.8, 1.2]}}}'),
-        'plant.monte_carlo.factors.Km.seed: a distribution needs a seed'),
-    'unknown controller': (
-        STUDY_2X2.replace('controller: pid', 'controller: lqr'),
-        "controllers[1].controller: unknown controller 'lqr'; known: aftc, pid, fuzzy, open_loop"),
-    'unknown gain': (
-        STUDY_2X2.replace('preset: retuned}', 'preset: retuned, gains: {kq: 1}}'),
-        'controllers[1].gains.kq: unknown key'),
     'negative delay': (STUDY_2X2.replace('delay: [1]', 'delay: [1, -1]'), 'delay: must be >= 0'),
 }
 
@@ -172,26 +160,3 @@ def test_bad_study_file_fails_before_any_run_with_one_line_naming_the_field(
     assert err.count('\n') == 1, err
     assert err.startswith(f'robustness_study: {path}: ') and expected in err, err
     assert not (tmp_path / 'out').exists()
-
-
-def test_shipped_study_files_are_valid_and_the_default_fits_the_5_minute_budget():
-    root = Path(__file__).resolve().parent.parent / 'config' / 'studies'
-    default = rs.load_study(root / 'default.yaml')
-    integrity = rs.load_study(root / 'control_integrity.yaml')
-    assert [c.label for c in default.controllers] == [
-        'AFTC default', 'AFTC latency_tolerant', 'PID retuned']
-    assert default.monte_carlo and len(default.grid) > 1
-    assert integrity.delays == tuple(range(7)) and integrity.noises == (0.2,)
-    # Simulated seconds: at ≥ 10× real time per core on 2 cores, well inside 300 s.
-    assert sum(s['duration'] for s in rs.expand(default)) <= 2 * 10 * 300 / 3
-
-
-def test_monte_carlo_draws_are_reproducible_from_their_seeds(tmp_path):
-    text = STUDY_2X2.replace('grid: {Jm: [0.7, 1.3]}', 'monte_carlo: {samples: 4, factors: '
-                             '{Km: {normal: [1.0, 0.05], seed: 9}, Jm: {uniform: [0.7, 1.3], seed: 2}}}')
-    a = rs.load_study(_study(tmp_path, text)).monte_carlo
-    b = rs.load_study(_study(tmp_path, text)).monte_carlo
-    assert a == b and len(a) == 4 and len({p['Km'] for p in a}) == 4
-    keys = [rs.run_key(rs._inputs(s), 'x') for s in rs.expand(rs.load_study(_study(tmp_path, text)))]
-    assert len(set(keys)) == len(keys)
-    assert json.loads(json.dumps(a)) == list(a)

@@ -27,10 +27,6 @@ class TrackingMetrics:
     rms_final: float
     samples: int
 
-    def as_dict(self) -> dict[str, float]:
-        return {'eM': self.eM, 'eF': self.eF, 'rms': self.rms,
-                'rms_final': self.rms_final, 'samples': self.samples}
-
 
 def tracking_metrics(t, error, period: float, t_start: float | None = None) -> TrackingMetrics:
     """eM, eF and RMS of a torque error e1 = Tl - xd sampled at times t (s).

@@ -147,9 +147,6 @@ class Scenario:
     def theta_d(self, t):
         return self.theta_d_signal.value(t)
 
-    def theta_d_dot(self, t):
-        return self.theta_d_signal.derivative(t)
-
     def xd(self, t):
         if self.gradient is not None:
             return self.gradient * self.theta_d_signal.value(t)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ptss_sim.closed_loop.robustness_study import AXES, FACTORS, Study
+from ptss_sim.closed_loop.study_spec import AXES, FACTORS, Study
 
 # For each metric, which way is worse: removal % worse when lower, errors when higher.
 _WORSE_LOW = {'removal_pct'}
