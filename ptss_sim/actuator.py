@@ -12,19 +12,31 @@ import math
 from typing import Callable
 
 from ptss_aftc.control.lti import DiscreteLti, TransferFunction
+from ptss_aftc.errors import PtssError
 
 G5_NUM: tuple[float, ...] = (3.4e9, 2.0e13, 2.8e16)
 G5_DEN: tuple[float, ...] = (1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16)
+
+
+class ActuatorError(PtssError, ValueError):
+    """An actuator model that cannot be simulated (unstable, or not finite once
+    discretized)."""
 
 
 class Actuator:
     """θa, ωa from the command θd, advanced exactly for a command held over each step."""
 
     def __init__(self, num=G5_NUM, den=G5_DEN, fixed_shaft: bool = False):
+        """G(s) = num(s)/den(s), coefficients highest power first; ``fixed_shaft`` holds
+        θa = 0 whatever the command.
+
+        Raises:
+            ActuatorError: an unstable G(s).
+        """
         self.fixed_shaft = fixed_shaft
         self.tf = TransferFunction.from_coefficients(num, den)
         if not self.tf.is_stable():
-            raise ValueError(f'actuator model {num}/{den} is unstable: poles {self.tf.poles()}')
+            raise ActuatorError(f'actuator model {num}/{den} is unstable: poles {self.tf.poles()}')
         self._sys: DiscreteLti | None = None
         self._maps: list[tuple[list[float], float]] = []
         self._advance: Callable[[list[float], float], tuple] | None = None
@@ -61,7 +73,11 @@ class Actuator:
 
     def advance(self, theta_d: float, dt: float, points: int) -> tuple[list[float], float, float]:
         """Advance dt holding θd; return θa at ``points`` instants evenly spaced over
-        [t, t + dt] (exact, for an integrator's stages), and (θa, ωa) at t + dt."""
+        [t, t + dt] (exact, for an integrator's stages), and (θa, ωa) at t + dt.
+
+        Raises:
+            ActuatorError: the model's discretization at this dt is not finite.
+        """
         if self.fixed_shaft:
             return [0.0] * points, 0.0, 0.0
         sys = self._system(dt, points)
@@ -86,7 +102,7 @@ def _compile_advance(maps: list[tuple[list[float], float]], sys: DiscreteLti
     coeffs += [c for row in sys._ad_rows for c in row] + list(sys._bd_list)
     coeffs += [c for row, cu in sys._out_rows[:2] for c in (*row, cu)]
     if not all(math.isfinite(c) for c in coeffs):
-        raise ValueError('actuator discretization is not finite')
+        raise ActuatorError('actuator discretization is not finite')
     xs = [f'x{j}' for j in range(n)]
     zs = [f'z{j}' for j in range(n)]
 

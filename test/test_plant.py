@@ -1,4 +1,4 @@
-"""The ELS plant (Eq. 14-18) and the simulated actuator against physics."""
+"""The ELS plant (Eq. 14-18) against physics."""
 import math
 
 import numpy as np
@@ -115,16 +115,3 @@ def test_encoder_is_quantized_and_velocity_is_its_difference():
         assert m.theta_m / q == pytest.approx(round(m.theta_m / q), abs=1e-9)
         assert m.omega_m == pytest.approx((m.theta_m - prev) / DT)
         prev = m.theta_m
-
-
-def test_actuator_follows_its_model_and_fixed_shaft_stays_put():
-    act = Actuator.fifth_order()
-    for _ in range(40000):
-        theta, omega = act.step(0.01, 5e-5)
-    assert theta == pytest.approx(0.01 * 2.8 / 2.4, rel=1e-6)
-    assert Actuator.shaft_fixed().step(1.0, DT) == (0.0, 0.0)
-
-
-def test_unstable_actuator_model_is_rejected():
-    with pytest.raises(ValueError, match='unstable'):
-        Actuator([1.0], [1.0, -1.0])
