@@ -159,7 +159,8 @@ def _removed(ef: float) -> str:
 
 def evidence(duration: float = 120.0, delays=(0, 1, 2, 3, 4, 6), noise: float = 0.2,
              workers: int | None = None) -> str:
-    """Item-5 table: delays × (loop_delay = d, loop_delay = d - 1)."""
+    """The evidence table: delays × (loop_delay = d, loop_delay = d - 1), eF of the
+    noise-free torque (N·m) on the extra-torque and 6 Hz static tests."""
     base = PRESETS['default']
     cond = Condition(f'noise {noise}', noise=noise)
     jobs, keys = [], []
@@ -210,7 +211,8 @@ def _frozen_best(gains: AftcGains, duration: float, delay: int, workers) -> tupl
 
 def adaptation(duration: float = 30.0, delay: int = 3, workers: int | None = None,
                gains: AftcGains | None = None) -> tuple[str, float, float]:
-    """Item-3 table; also returns (mean reduction over the mismatch set, nominal change)."""
+    """The adaptive-vs-frozen table; also returns (mean eF reduction over the mismatch
+    set, change on the nominal plant), both in %."""
     g = gains or PRESETS['default']
     g = replace(g, loop_delay=delay)
     best, text = _frozen_best(g, duration, delay, workers)
@@ -252,7 +254,8 @@ ABLATIONS: tuple[tuple[str, Callable[[AftcGains], AftcGains] | None, bool], ...]
 
 
 def ablation(duration: float = 30.0, delay: int = 3, workers: int | None = None) -> str:
-    """Item-6 table: each part off alone, nominal and mean over the mismatch set."""
+    """The ablation table: each part of the law off alone, eF (N·m) on the nominal plant
+    and its mean over the mismatch set."""
     base = replace(PRESETS['default'], loop_delay=delay)
     conds = (NOMINAL,) + MISMATCH_SET
     jobs = []

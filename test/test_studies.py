@@ -1,0 +1,92 @@
+"""ptss_sim.closed_loop.studies: plant conditions as factors on Table 1, the heating
+ramp, a frozen AFTC holding its estimates, jobs equal to direct batch runs, and the
+studies' claims in miniature (adaptive beats frozen on a mismatched plant; bounded
+with delay and noise for a minute)."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from ptss_aftc.control.aftc import PRESETS, AftcController
+from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed
+from ptss_aftc.loading.scenarios import get_scenario
+from ptss_sim.batch import simulate
+from ptss_sim.closed_loop.studies import (NOMINAL, Condition, Job, evidence, run_all, run_job)
+
+
+def test_condition_multiplies_table_1s_values_and_both_friction_torques():
+    p = Condition('x', Jm=2.0, Bm=0.5, Km=0.8, Ks=1.1, friction=2.0, noise=0.3).params()
+    assert p.Jm == pytest.approx(2.0 * 0.045) and p.Bm == pytest.approx(0.5 * 2.16)
+    assert p.Km == pytest.approx(0.8 * 37.7) and p.Ks == pytest.approx(1.1 * 1964.7)
+    assert p.friction.Tc == pytest.approx(2.0 * 3.3) and p.friction.Ts == pytest.approx(2.0 * 4.6)
+    assert p.torque_noise_std == 0.3
+    assert NOMINAL.params() == Condition('nominal').params() and NOMINAL.schedule() is None
+
+
+def test_heating_ramp_goes_linearly_from_the_nominal_plant_to_its_end_factors():
+    c = Condition('heating', ramp=(10.0, 20.0), ramp_Km=0.8, ramp_friction=1.5)
+    at = c.schedule()
+    assert at(0.0).Km == pytest.approx(37.7) and at(10.0).friction.Tc == pytest.approx(3.3)
+    assert at(15.0).Km == pytest.approx(37.7 * 0.9) and at(15.0).friction.Ts == pytest.approx(4.6 * 1.25)
+    assert at(20.0).Km == pytest.approx(37.7 * 0.8) and at(99.0).friction.Tc == pytest.approx(3.3 * 1.5)
+
+
+def test_a_job_gives_the_numbers_of_the_same_direct_batch_run():
+    g = replace(PRESETS['default'], loop_delay=1)
+    cond = Condition('noise', Jm=1.2, noise=0.2)
+    r = run_job(Job(g, 'extra_torque', 1.0, cond, delay=1, seed=3))
+    direct = simulate(AftcController(g), get_scenario('extra_torque').with_duration(1.0),
+                      plant_params=cond.params(), seed=3, delay_samples=1)
+    assert (r['eF'], r['eM'], r['rms']) == (direct.metrics_true.eF, direct.metrics_true.eM,
+                                            direct.metrics_true.rms)
+    assert r['state']['Tc_hat'] == direct.internals['Tc_hat'][-1]
+
+
+def test_a_frozen_aftc_holds_its_estimates_through_the_run():
+    values = {'lambda1_hat': 0.4, 'lambda2_hat': 0.2, 'Tc_hat': 2.0}
+    r = run_job(Job(PRESETS['default'], 'extra_torque', 0.6, frozen=tuple(sorted(values.items()))))
+    for k, v in values.items():
+        assert r['state'][k] == v
+    adaptive = run_job(Job(PRESETS['default'], 'extra_torque', 0.6))
+    assert adaptive['state']['Tc_hat'] != 0.0  # the same run adapting moves them
+
+
+def test_a_process_pool_returns_the_serial_results_in_job_order():
+    jobs = [Job(PRESETS['default'], 'extra_torque', 0.6, Condition(f'Jm {f}', Jm=f))
+            for f in (0.7, 1.0, 1.3)]
+    assert run_all(jobs, workers=2) == [run_job(j) for j in jobs]
+
+
+def test_evidence_table_has_a_row_per_delay_and_design_with_the_jobs_numbers():
+    text = evidence(duration=1.0, delays=(0, 1), noise=0.2, workers=1)
+    rows = [ln for ln in text.splitlines()[2:] if ln]
+    assert [tuple(r.split('|')[1:3]) for r in rows] == [(' 0 ', ' 0 '), (' 1 ', ' 1 '), (' 1 ', ' 0 ')]
+    g = replace(PRESETS['default'], loop_delay=0)
+    ef = run_job(Job(g, 'extra_torque', 1.0, Condition('n', noise=0.2), delay=1))['eF']
+    assert rows[2].split('|')[3].strip() == f'{ef:.3f}'
+
+
+def test_adapted_model_and_friction_beat_their_best_nominal_constants_on_a_mismatched_plant():
+    # Friction twice the nominal: the adaptive estimates (T̂c, Ĵm, B̂m, κ̂; D7, D8) follow
+    # the plant, the same law frozen at the values it converges to on the nominal plant
+    # cannot (the adaptation study: -65 %).
+    g = PRESETS['default']
+    nominal = run_job(Job(g, 'extra_torque', 15.0, NOMINAL, delay=3))['state']
+    plant = Condition('friction x2', friction=2.0)
+    adaptive = run_job(Job(g, 'extra_torque', 15.0, plant, delay=3))['eF']
+    frozen = run_job(Job(g, 'extra_torque', 15.0, plant, delay=3,
+                         frozen=tuple(sorted(nominal.items()))))['eF']
+    assert adaptive < 0.6 * frozen, (adaptive, frozen)
+
+
+@pytest.mark.parametrize('designed, actual', [(3, 3), (3, 4), (6, 6)])
+def test_default_aftc_stays_bounded_for_a_minute_with_delay_and_noise(designed, actual):
+    # The delay the loop gains are designed for (loop_delay) and one sample more, with
+    # 0.2 N·m sensor noise, judged on the noise-free torque after 60 s: long enough for
+    # a slow drift into a ±10 V limit cycle to show (gains designed for no delay do
+    # within 40 s at 2 samples). 85 %: Table 2's 82 % with a margin.
+    g = replace(PRESETS['default'], loop_delay=designed)
+    r = run_job(Job(g, 'extra_torque', 60.0, Condition('noise', noise=0.2), delay=actual))
+    assert r['bounded'] and r['saturated'] == 0.0
+    assert extra_torque_removed(OPEN_LOOP_EF, r['eF']) >= 85.0, r['eF']
