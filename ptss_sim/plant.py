@@ -9,9 +9,9 @@ The motor state (θm, ωm) is integrated by classic RK4 at a fixed sub-step (def
 smoothing, slope Tc/ε/Jm ≈ 7300 1/s, giving h·λ ≈ 0.37, far inside RK4's stability
 limit of 2.78, and the shaft mode at sqrt(Ks/Jm) ≈ 209 rad/s, h·ω ≈ 0.01). The
 voltage is held over each control period (zero-order hold, the DA card) and clipped
-to its range. The actuator angle θa enters through the elastic shaft; it is advanced
-exactly per sub-step (actuator.Actuator) and Hermite-interpolated inside the RK4
-stages. The sensor adds Gaussian noise dn (seeded) and 16-bit quantization over
+to its range. The actuator angle θa enters through the elastic shaft; the actuator
+(actuator.Actuator) gives it exactly at every RK4 stage instant, the held command's
+response, not an interpolation. The sensor adds Gaussian noise dn (seeded) and 16-bit quantization over
 ±300 N·m; the encoder is quantized and differenced to give ωm, as on the rig.
 
 Friction (decision 1): Tf = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε), a Stribeck

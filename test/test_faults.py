@@ -686,7 +686,7 @@ def test_simulator_takes_nan_and_absent_voltage_as_0_V():
         _close(ctx, executor)
 
 
-# --- issue 13: an orderly end of a test, loop parameters, shutdown ---------------------
+# --- an orderly end of a test, loop parameters, shutdown -------------------------------
 
 def test_orderly_end_disarms_the_command_watchdog_and_a_silent_source_mid_test_trips():
     r = Rig({'command_timeout': 0.01})

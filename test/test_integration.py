@@ -110,7 +110,7 @@ def test_lockstep_gradient_mode_tracks_ktg_times_theta_d():
     expected = K_TG * scenario.theta_d(run.t[1:])
     assert np.allclose(run.internals['xd'][1:], expected, rtol=0.0, atol=1e-9)
     amplitude = K_TG * 0.2
-    # Issue 2's bound for gradient loading: eF <= 15 % of the 20 N·m amplitude.
+    # The gradient-loading bound of test_batch: eF <= 15 % of the 20 N·m amplitude.
     assert run.metrics.eF <= 0.15 * amplitude
 
 

@@ -203,7 +203,7 @@ def test_missing_controller_is_a_one_line_error_and_exit_1(tmp_path):
     assert not (tmp_path / 'b').exists()
 
 
-# --- issue 13: loading tests that cannot lie ----------------------------------------------
+# --- loading tests that cannot lie --------------------------------------------------------
 
 OPEN_LOOP_EF = 12.433  # N·m, Table 2's open-loop eF reproduced by the simulator (README)
 
@@ -283,7 +283,7 @@ def test_two_lockstep_tests_in_a_row_both_measure_the_closed_loop_without_a_trip
     finally:
         stop(procs)
     for ef, bag in results:
-        # Closed loop: well below the open loop's extra torque (which run 2 used to be).
+        # Closed loop: well below the open loop's extra torque.
         assert ef < 0.5 * OPEN_LOOP_EF, ef
         assert bag.metadata['validity'] == {'valid': True, 'reasons': [],
                                             'warnings': bag.metadata['validity']['warnings']}
@@ -382,7 +382,7 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
     assert 'INVALID' in (tmp_path / 'rep' / 'report.md').read_text()
 
 
-# --- issue 13: a second publisher of els/joint_states; sustained saturation ---------------
+# --- a second publisher of els/joint_states; sustained saturation -------------------------
 
 class _RoguePublisher:
     """A plain rclpy node publishing on els/joint_states (another rig or simulator on

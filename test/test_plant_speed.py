@@ -1,9 +1,10 @@
-"""The fast plant step (fused RK4, generated actuator maps) against the step it replaced.
+"""The fast plant step (RK4 stages written out, generated actuator maps) against the
+same step written plainly.
 
-``_ReferencePlant`` below is a frozen copy of ``ElsPlant.step`` and
-``Actuator.advance`` as they were before the speed work (commit 71804fa); the fast
-code must give the same numbers to 1e-12 N·m (it is written to give the same bits:
-the same operations in the same order).
+``_ReferencePlant`` below is ``ElsPlant.step`` and ``Actuator.advance`` in their plain
+form (an acceleration function per RK4 stage, the actuator's stage values as sums
+over lists); the fast code must give the same numbers to 1e-12 N·m (it is written to
+give the same bits: the same operations in the same order).
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ TOL = 1e-12  # N·m, rad
 
 
 def _reference_advance(act: Actuator, theta_d: float, dt: float, points: int):
-    """Actuator.advance before the speed work."""
+    """Actuator.advance in its plain form: a sum over each stage map's row."""
     if act.fixed_shaft:
         return [0.0] * points, 0.0, 0.0
     sys = act._system(dt, points)
@@ -35,7 +36,7 @@ def _reference_advance(act: Actuator, theta_d: float, dt: float, points: int):
 
 
 class _ReferencePlant(ElsPlant):
-    """ElsPlant with the step as it was before the speed work."""
+    """ElsPlant with the step in its plain form."""
 
     def step(self, volts: float, theta_d: float, dt: float):
         p = self.p

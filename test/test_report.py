@@ -455,7 +455,7 @@ def test_a_bag_marked_invalid_gets_no_numbers_without_allow_invalid(tmp_path, ca
     assert '**INVALID: controller tripped' in (tmp_path / 'r' / 'report.md').read_text()
 
 
-# --- the trip on the plots (issue 13) --------------------------------------------
+# --- the trip on the plots -------------------------------------------------------
 
 def _controller_diagnostics(stamp_ns: int, cause: str, trips: int, tripped_ticks: int):
     """A /diagnostics message as the controller publishes it (the keys report reads)."""
