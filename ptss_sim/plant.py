@@ -12,7 +12,8 @@ voltage is held over each control period (zero-order hold, the DA card) and clip
 to its range. The actuator angle θa enters through the elastic shaft; the actuator
 (actuator.Actuator) gives it exactly at every RK4 stage instant, the held command's
 response, not an interpolation. The sensor adds Gaussian noise dn (seeded) and
-16-bit quantization over ±300 N·m; the encoder is quantized and differenced to give ωm, as on the rig.
+16-bit quantization over ±300 N·m; the encoder is quantized and differenced to give
+ωm, as on the rig.
 
 Friction (decision 1): Tf = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε), a Stribeck
 curve smoothed at zero velocity. Calibrated against Table 2's open-loop row
