@@ -254,7 +254,8 @@ def load_study(path: str | os.PathLike) -> Study:
 # ----------------------------------------------------------------------------- runs and their keys
 
 def code_digest(root: Path | None = None) -> str:
-    """Hash of the source of every module that decides a run's numbers."""
+    """Hash of the source of every module that decides a run's numbers, read under
+    ``root`` (the repository; default: the one this module is in)."""
     root = root or Path(__file__).resolve().parents[2]
     h = hashlib.sha256(f'run_one v{RUN_VERSION}'.encode())
     for rel in _RESULT_MODULES:
