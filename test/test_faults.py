@@ -42,7 +42,8 @@ from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
 from ptss_sim.ros.graph import LockstepGraph  # noqa: E402
 from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.ros.qos import CLOCK_QOS, LATCHED_QOS, PUBLISHER_QOS
-from ptss_aftc.control.registry import INTERNAL_LABELS, make_controller  # noqa: E402
+from ptss_aftc.control.control_input import INTERNAL_LABELS  # noqa: E402
+from ptss_aftc.control.registry import make_controller  # noqa: E402
 from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_aftc.control.supervisor import LossOfControlLimits, first_trip  # noqa: E402
 from ptss_sim.batch import simulate  # noqa: E402
@@ -280,7 +281,7 @@ def test_sensor_silence_gives_0_V_within_timeout_plus_one_period_then_latches(ri
     before = [getattr(rig.ctl.core.state, n) for n in names]
     ok = rig.reset()
     assert ok.success and 'sensor_timeout' in ok.message
-    g, m = rig.ctl.config.aftc_gains, rig.ctl.config.model
+    g, m = rig.ctl.config.gains['aftc'], rig.ctl.config.model
     rest = [g.lambda10, g.lambda20, 0.0, m.Jm, m.Bm, 1.0]
     assert [getattr(rig.ctl.core.state, n) for n in names] == rest != before
     assert all(_ok(rig.step(10.0, reference=20.0)) for _ in range(5))

@@ -8,7 +8,8 @@ from dataclasses import replace
 
 import pytest
 
-from ptss_aftc.control.aftc import PRESETS, AftcController
+from ptss_aftc.control.aftc import AftcController
+from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.batch import simulate

@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ptss_aftc.control.aftc import PRESETS
+from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.control.baselines import PID_PRESETS
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.metrics import MetricsError, is_bounded
@@ -58,9 +58,9 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     kw: dict[str, Any] = {}
     if spec['controller'] == 'aftc':
-        kw['aftc_gains'] = replace(PRESETS[spec['preset']], **spec['gains'])
+        kw['gains'] = replace(PRESETS[spec['preset']], **spec['gains'])
     elif spec['controller'] == 'pid':
-        kw['pid_gains'] = replace(PID_PRESETS[spec['preset']], **spec['gains'])
+        kw['gains'] = replace(PID_PRESETS[spec['preset']], **spec['gains'])
     cond = Condition('study', **{k: spec[k] for k in FACTORS}, noise=spec['noise'])
     sc = get_scenario(spec['scenario']).with_duration(spec['duration'])
     out: dict[str, Any] = {'eM': math.nan, 'eF': math.nan, 'rms': math.nan, 'eF_true': math.nan,

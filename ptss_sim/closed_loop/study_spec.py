@@ -24,9 +24,9 @@ import numpy as np
 import yaml
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.control.aftc import PRESETS, AftcGains
+from ptss_aftc.control.aftc_gains import PRESETS, AftcGains
 from ptss_aftc.control.baselines import PID_PRESETS, PidGains
-from ptss_aftc.control.registry import CONTROLLERS
+from ptss_aftc.control.registry import controller_names
 from ptss_aftc.loading.scenarios import SCENARIOS, ScenarioError, get_scenario
 
 FACTORS: tuple[str, ...] = ('Jm', 'Bm', 'Km', 'Ks', 'friction')
@@ -36,11 +36,15 @@ DISTRIBUTIONS = ('uniform', 'normal')
 METRICS = ('eF', 'eM', 'rms', 'removal_pct', 'eF_true', 'saturated')
 AXES = FACTORS + ('delay', 'noise', 'seed')
 # Modules whose source decides a run's numbers: their hash is part of every cache key.
-_RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/baselines.py', 'ptss_aftc/control/fuzzy.py',
-                   'ptss_aftc/control/lti.py', 'ptss_aftc/control/margins.py', 'ptss_aftc/control/registry.py',
-                   'ptss_aftc/control/control_input.py', 'ptss_aftc/loading/metrics.py',
-                   'ptss_aftc/loading/scenarios.py', 'ptss_sim/batch.py', 'ptss_sim/plant.py',
-                   'ptss_sim/actuator.py', 'ptss_sim/closed_loop/studies.py', 'ptss_aftc/errors.py')
+_RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/aftc_gains.py',
+                   'ptss_aftc/control/baselines.py', 'ptss_aftc/control/contract.py',
+                   'ptss_aftc/control/control_input.py', 'ptss_aftc/control/fuzzy.py',
+                   'ptss_aftc/control/lti.py', 'ptss_aftc/control/margins.py',
+                   'ptss_aftc/control/registry.py', 'ptss_aftc/control/supervisor.py',
+                   'ptss_aftc/errors.py', 'ptss_aftc/loading/metrics.py',
+                   'ptss_aftc/loading/scenarios.py', 'ptss_aftc/params/controller_params.py',
+                   'ptss_aftc/params/spec.py', 'ptss_sim/actuator.py', 'ptss_sim/batch.py',
+                   'ptss_sim/closed_loop/studies.py', 'ptss_sim/plant.py')
 # robustness_study.run_one's definition of a row: bump it when run_one changes what it
 # computes (the report and the engine may change without invalidating the cache).
 RUN_VERSION = 1
@@ -120,8 +124,8 @@ def _controller(d: Any, path: str, i: int) -> ControllerSpec:
         d = {'controller': d}
     d = _check_keys(d, ('label', 'controller', 'preset', 'gains'), path, f)
     name = d.get('controller')
-    if name not in CONTROLLERS:
-        raise _fail(path, f'{f}.controller', f'unknown controller {name!r}; known: {", ".join(CONTROLLERS)}')
+    if name not in controller_names():
+        raise _fail(path, f'{f}.controller', f'unknown controller {name!r}; known: {", ".join(controller_names())}')
     preset = d.get('preset')
     presets, gain_type = {'aftc': (PRESETS, AftcGains), 'pid': (PID_PRESETS, PidGains)}.get(name, ({}, None))
     if preset is not None and preset not in presets:
