@@ -9,10 +9,11 @@ The motor state (θm, ωm) is integrated by classic RK4 at a fixed sub-step (def
 smoothing, slope Tc/ε/Jm ≈ 7300 1/s, giving h·λ ≈ 0.37, far inside RK4's stability
 limit of 2.78, and the shaft mode at sqrt(Ks/Jm) ≈ 209 rad/s, h·ω ≈ 0.01). The
 voltage is held over each control period (zero-order hold, the DA card) and clipped
-to its range. The actuator angle θa enters through the elastic shaft; it is advanced
-exactly per sub-step (actuator.Actuator) and Hermite-interpolated inside the RK4
-stages. The sensor adds Gaussian noise dn (seeded) and 16-bit quantization over
-±300 N·m; the encoder is quantized and differenced to give ωm, as on the rig.
+to its range. The actuator angle θa enters through the elastic shaft; the actuator
+(actuator.Actuator) gives it exactly at every RK4 stage instant, the held command's
+response, not an interpolation. The sensor adds Gaussian noise dn (seeded) and
+16-bit quantization over ±300 N·m; the encoder is quantized and differenced to give
+ωm, as on the rig.
 
 Friction (decision 1): Tf = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε), a Stribeck
 curve smoothed at zero velocity. Calibrated against Table 2's open-loop row
@@ -22,6 +23,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+from math import exp, tanh
+
 import numpy as np
 
 from ptss_aftc.errors import PtssError
@@ -42,9 +45,17 @@ class FrictionParams:
     epsilon: float = field(default=0.01, metadata=dict(
         unit='rad/s', low=0.0, low_open=True, description='smoothing velocity ε of tanh(ω/ε)'))
 
-    def torque(self, omega: float) -> float:
-        return ((self.Tc + (self.Ts - self.Tc) * math.exp(-(omega / self.omega_s) ** 2))
-                * math.tanh(omega / self.epsilon))
+
+def stribeck_torque(omega: float, tc: float, ts_minus_tc: float, omega_s: float,
+                    epsilon: float) -> float:
+    """Friction Tf(ω) = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε) in N·m at the motor
+    velocity ω (rad/s); Tc and Ts - Tc in N·m, ωs and ε in rad/s (FrictionParams).
+
+    Plain arguments, not a FrictionParams, because the RK4 loop calls it four times a
+    sub-step: an attribute lookup per term would cost more than the formula.
+    """
+    w = omega / omega_s
+    return (tc + ts_minus_tc * exp(-w * w)) * tanh(omega / epsilon)
 
 
 @dataclass(frozen=True)
@@ -167,32 +178,24 @@ class ElsPlant:
         ks, jm, bm = p.Ks, p.Jm, p.Bm
         f = p.friction
         tc, dts, ws, eps = f.Tc, f.Ts - f.Tc, f.omega_s, f.epsilon
-        exp, tanh = math.exp, math.tanh
+        tf = stribeck_torque
         # θa at every RK4 stage instant (sub-step ends and midpoints), exact.
         path, _, _ = self.actuator.advance(theta_d, dt, 2 * n + 1)
         th, om = self.theta_m, self.omega_m
-        # Classic RK4 with the acceleration of Eq. (15) written out at each stage
-        # (no call per stage): Jm ω' = Tm - Bm ω - Ks (θm - θa) - Tf(ω), Tf as in
-        # FrictionParams.torque. Same operations in the same order as a function would.
+        # Classic RK4 with the acceleration of Eq. (15) written out at each stage:
+        # Jm ω' = Tm - Bm ω - Ks (θm - θa) - Tf(ω).
         half = 0.5 * h
         stages = iter(path)
         a0 = next(stages)
         for am in stages:
             a1 = next(stages)
-            w = om / ws
-            k1w = (tm - bm * om - ks * (th - a0) - (tc + dts * exp(-w * w)) * tanh(om / eps)) / jm
+            k1w = (tm - bm * om - ks * (th - a0) - tf(om, tc, dts, ws, eps)) / jm
             k2t = om + half * k1w
-            w = k2t / ws
-            k2w = (tm - bm * k2t - ks * (th + half * om - am)
-                   - (tc + dts * exp(-w * w)) * tanh(k2t / eps)) / jm
+            k2w = (tm - bm * k2t - ks * (th + half * om - am) - tf(k2t, tc, dts, ws, eps)) / jm
             k3t = om + half * k2w
-            w = k3t / ws
-            k3w = (tm - bm * k3t - ks * (th + half * k2t - am)
-                   - (tc + dts * exp(-w * w)) * tanh(k3t / eps)) / jm
+            k3w = (tm - bm * k3t - ks * (th + half * k2t - am) - tf(k3t, tc, dts, ws, eps)) / jm
             k4t = om + h * k3w
-            w = k4t / ws
-            k4w = (tm - bm * k4t - ks * (th + h * k3t - a1)
-                   - (tc + dts * exp(-w * w)) * tanh(k4t / eps)) / jm
+            k4w = (tm - bm * k4t - ks * (th + h * k3t - a1) - tf(k4t, tc, dts, ws, eps)) / jm
             th += h * (om + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0
             om += h * (k1w + 2.0 * k2w + 2.0 * k3w + k4w) / 6.0
             a0 = a1
