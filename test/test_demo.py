@@ -23,14 +23,8 @@ import pytest  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from ptss_aftc.loading.bagio import jazzy_typestore  # noqa: E402
-from ptss_sim.ros.demo import (  # noqa: E402
-    CONTROLLERS,
-    main,
-    paper_figures_markdown,
-    plan,
-    run_one,
-    write_paper_figures,
-)
+from ptss_sim.ros.demo import main, paper_figures_markdown, write_paper_figures  # noqa: E402
+from ptss_sim.ros.demo_runs import CONTROLLERS, plan, run_one  # noqa: E402
 from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_sim.batch import run as batch_run  # noqa: E402
 
@@ -59,9 +53,7 @@ def test_bag_numbers_equal_the_batch_runner_to_one_torque_lsb(runs, key):
     assert abs(m.eF - batch.eF) <= TORQUE_LSB
     assert m.rms == pytest.approx(batch.rms, rel=1.0 / m.samples + 1e-9)
     assert m.samples == batch.samples - 1
-    # The graph's own recording, tick by tick, is the batch runner's to the LSB too.
-    assert abs(r.recording.run.metrics.eF - batch.eF) <= TORQUE_LSB
-    assert r.recording.run.timeouts == 0 and r.recording.run.stale_ticks == 0
+    assert r.recording.timeouts == 0 and r.recording.stale_ticks == 0
 
 
 def test_extra_torque_is_removed_and_the_overlay_is_plotted(runs):

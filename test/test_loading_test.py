@@ -20,7 +20,8 @@ import pytest  # noqa: E402
 
 from ptss_aftc import __version__  # noqa: E402
 from ptss_aftc.loading.bagio import read_bag  # noqa: E402
-from ptss_aftc.ros.loading_test import RECORDED_TOPICS, main  # noqa: E402
+from ptss_aftc.ros.bag_tap import RECORDED_TOPICS  # noqa: E402
+from ptss_aftc.ros.loading_test import main  # noqa: E402
 
 from ros_domains import next_domain  # noqa: E402
 from node_procs import clean_env, stop  # noqa: E402

@@ -66,7 +66,7 @@ from ptss_aftc.params.controller_params import (CONTROLLER_PARAMS, ControllerCon
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
-from ptss_aftc.ros.spinning import spin, stop_on_signals
+from ptss_aftc.ros.spinning import StopSignals, spin
 from ptss_aftc.control.supervisor import LossOfControlMonitor
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
@@ -660,25 +660,25 @@ def main(args: list[str] | None = None) -> int:
     (0 V once, if active) before the context shuts down.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stopped = stop_on_signals()
-    try:
-        node = ControllerNode()
-    except (ParameterException, ParameterError) as exc:
-        print(f'aftc_controller: bad parameter: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    try:
-        # ros2 lifecycle set ... shutdown: the process ends once finalized (0 V went out
-        # in on_shutdown); spin a little longer so the service answer reaches the caller.
-        spin(node, until=lambda: stopped() or node.lifecycle_state == 'finalized')
-        if node.lifecycle_state == 'finalized':
-            deadline = time.monotonic() + FINALIZED_LINGER
-            spin(node, until=lambda: stopped() or time.monotonic() > deadline)
-    finally:
-        if node.lifecycle_state in ('unconfigured', 'inactive', 'active'):
-            node.trigger_shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        try:
+            node = ControllerNode()
+        except (ParameterException, ParameterError) as exc:
+            print(f'aftc_controller: bad parameter: {exc}', file=sys.stderr)
+            rclpy.try_shutdown()
+            return 1
+        try:
+            # ros2 lifecycle set ... shutdown: the process ends once finalized (0 V went
+            # out in on_shutdown); spin a little longer so the answer reaches the caller.
+            spin(node, stop, until=lambda: node.lifecycle_state == 'finalized')
+            if node.lifecycle_state == 'finalized':
+                deadline = time.monotonic() + FINALIZED_LINGER
+                spin(node, stop, until=lambda: time.monotonic() > deadline)
+        finally:
+            if node.lifecycle_state in ('unconfigured', 'inactive', 'active'):
+                node.trigger_shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

@@ -2,342 +2,72 @@
 
 The test publishes θd on actuator/command and xd on load/torque_reference through a
 :class:`~ptss_aftc.ros.scenario_driver.ScenarioDriver`, records every interface topic
-(``bagio.TOPIC_TYPES``) into a rosbag2 bag while it runs and, at the end, prints the
-tracking metrics of the finished bag (``report.analyze_bag``). It works against
+(``bagio.TOPIC_TYPES``) into a rosbag2 bag while it runs (``ptss_aftc.ros.bag_tap``)
+and, at the end, prints the tracking metrics of the finished bag
+(``report.analyze_bag``). It works against
 
 - the simulator in lockstep (``--mode lockstep``: the simulator owns /clock, this
   process follows it with ``use_sim_time``, scenario time starts at its first tick);
 - the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock).
 
-Recording: :class:`BagTap` holds one ``raw=True`` subscription per topic and hands the
-CDR bytes from the wire to a :class:`~ptss_aftc.loading.bagio.BagRecorder`, stamped with the
-receive time on the system wall clock (ns since the epoch, like ``ros2 bag record``
-without ``--use-sim-time``): receive order is what the report's zero-order hold of
-xd, u and the internals against each sample relies on, and sim time would stamp
-messages of one lockstep step alike. The bag also stores the scenario, the controller
-node's parameters (fetched from it with a parameter client) and the package version.
+The bag also stores the scenario, the controller node's parameters (fetched from it
+with a parameter client) and the package version.
 
 Ctrl-C and SIGTERM stop the test: the driver ends it orderly from where it is (the
 end phase: set-points ramped to 0, held, actuator/command_active false), the bag is
 closed cleanly, the exit status is 128 + the signal number. A test is INVALID (exit
 3, bag ``validity``) when the controller tripped or was not active during it, when its
 voltage sat at the limit for longer than ``--max-saturation``, or when a second
-publisher of els/joint_states appeared during it; one is refused on a controller that
-is tripped (unless ``--reset``) or not active, and when els/joint_states has more than
-one publisher (another rig or simulator on the domain).
+publisher of els/joint_states appeared during it (``ptss_aftc.ros.watch``); one is
+refused on a controller that is tripped (unless ``--reset``) or not active, and when
+els/joint_states has more than one publisher (another rig or simulator on the domain).
 SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bagio).
-
-:class:`BagTap` and :func:`fetch_parameters` also record the same test in one process,
-through the simulator's lockstep graph (``ptss_sim.ros.lockstep_test``).
 """
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 import math
-import os
 from pathlib import Path
 import signal
-import struct
 import sys
 import time
-from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from ptss_aftc.errors import PtssError
-from ptss_aftc.loading.bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
-                    TOPIC_TYPES, BagError, BagRecorder)
 from ptss_aftc.cli import OneLineParser
-from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK,
-                        ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.interface import CLOCK, ELS_JOINT_STATES
+from ptss_aftc.loading.bagio import BagError, BagRecorder
 from ptss_aftc.loading.metrics import MetricsError
 from ptss_aftc.loading.report import BagAnalysis, ReportError, analyze_bag
+from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
+                                         load_csv_scenario)
+from ptss_aftc.ros.bag_tap import DRAIN_QUIET, BagTap, LoadingTestError, fetch_parameters
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
-from ptss_aftc.loading.scenarios import SCENARIOS, Scenario, ScenarioError, get_scenario, load_csv_scenario
+from ptss_aftc.ros.spinning import StopSignals, spin_until
+from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerStatus, ControllerWatch,
+                                 PublisherWatch, SaturationCounter, controller_problems, named,
+                                 publishers_of)
 
-RECORDED_TOPICS: dict[str, str] = {k: v for k, v in TOPIC_TYPES.items() if k != METADATA_TOPIC}
-"""The topics a loading test records (interface name → type); the bag adds its own
-/loading_test/metadata."""
-
-_MESSAGE_CLASSES = {JOINT_STATE: JointState, FLOAT64: Float64,
-                    FLOAT64_MULTI_ARRAY: Float64MultiArray, DIAGNOSTIC_ARRAY: DiagnosticArray}
-# Reliable, so a reliable publisher never drops for us; deep, so a burst of a 2 kHz
-# topic waiting for the executor (0.5 s worth) is kept.
-RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-DRAIN_QUIET = 0.05
-"""Wall time (s) without a new message after which a finished test stops recording."""
 EXIT_INVALID = 3
 """Exit status of a test that ran but whose result must not be used (the controller
 tripped, was not active or saturated for longer than --max-saturation during it, or a
 second publisher of els/joint_states appeared)."""
 RESET_RETRY = 0.2
 """Wall time (s) between two --reset requests that the controller refused."""
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-SATURATION_FRACTION = 0.999
-"""A voltage with |u| >= this fraction of the controller's voltage_limit is saturated."""
 MAX_SATURATION = 0.05
 """Default --max-saturation (s): a test whose voltage sat at the limit for a longer
 unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
 50 ms too, but it can be disabled or raised)."""
-PUBLISHER_POLL = 0.1
-"""Wall time (s) between two counts of the els/joint_states publishers during a test."""
 
-
-class SaturationCounter:
-    """The voltages of one test against ``limit`` (V): ticks seen, saturated ticks
-    (|u| >= SATURATION_FRACTION·limit) and the longest unbroken run of them."""
-
-    def __init__(self, limit: float) -> None:
-        self.limit = float(limit)
-        self.threshold = SATURATION_FRACTION * abs(self.limit)
-        self.ticks = self.saturated = self.longest = self._run = 0
-
-    def update(self, u: float) -> None:
-        self.ticks += 1
-        if abs(u) >= self.threshold:  # NaN is not saturated (the controller trips on it)
-            self.saturated += 1
-            self._run += 1
-            self.longest = max(self.longest, self._run)
-        else:
-            self._run = 0
-
-    def update_raw(self, data: bytes) -> None:
-        """One std_msgs/Float64 as CDR bytes (4-byte encapsulation header, then the
-        double in the byte order it names)."""
-        if len(data) >= 12:
-            self.update(struct.unpack_from('<d' if data[1] else '>d', data, 4)[0])
-
-    def problem(self, rate_hz: float, max_seconds: float) -> str | None:
-        """Why the test is INVALID for saturation (longest run, in control periods of
-        1/rate_hz, over ``max_seconds``), or None."""
-        longest_s = self.longest / rate_hz
-        if longest_s <= max_seconds + 1e-12:
-            return None
-        return (f'voltage saturated (|u| >= {SATURATION_FRACTION:g}·voltage_limit '
-                f'{self.limit:g} V) for {longest_s:.3f} s on end ({self.longest} ticks) > '
-                f'--max-saturation {max_seconds:g} s; {self.saturated} of {self.ticks} '
-                'ticks saturated')
-
-
-UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
-"""What rmw reports as the node name of an endpoint discovered before its node."""
-
-
-def publishers_of(node: Node, topic: str) -> list[str]:
-    """The fully qualified node names of the publishers of ``topic`` (a resolved name)
-    that ``node`` has discovered, sorted (one per publisher; a publisher discovered
-    before its node is named ``.../_NODE_NAME_UNKNOWN_`` for a moment)."""
-    return sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
-                  for i in node.get_publishers_info_by_topic(topic))
-
-
-def _named(names: Sequence[str]) -> bool:
-    return not any(UNKNOWN_NODE in n for n in names)
-
-
-class PublisherWatch:
-    """Counts the publishers of ``topic`` on ``node`` (at most every PUBLISHER_POLL s of
-    wall time through :meth:`poll`); ``extra`` holds the publishers' names and the wall
-    time (s since the start of watching) when more than one was first seen."""
-
-    def __init__(self, node: Node, topic: str) -> None:
-        self.node, self.topic = node, topic
-        self.extra: tuple[float, list[str]] | None = None
-        self._t0 = self._last = time.monotonic()
-
-    def poll(self, force: bool = False) -> None:
-        now = time.monotonic()
-        if self.extra is not None and _named(self.extra[1]):
-            return
-        if not force and now - self._last < PUBLISHER_POLL:
-            return
-        self._last = now
-        names = publishers_of(self.node, self.topic)
-        if self.extra is not None:  # seen before its node: keep the time, learn the names
-            if len(names) >= len(self.extra[1]):
-                self.extra = (self.extra[0], names)
-        elif len(names) > 1:
-            self.extra = (now - self._t0, names)
-
-    def problem(self) -> str | None:
-        if self.extra is None:
-            return None
-        at, names = self.extra
-        return (f'{len(names)} publishers on {self.topic} during the test (from '
-                f'{at:.2f} s of wall time): {", ".join(names)}; another rig or simulator '
-                'on this ROS domain?')
-
-
-@dataclass(frozen=True)
-class ControllerStatus:
-    """One /diagnostics status of the controller node: its node-clock stamp (ns), the
-    lifecycle state, the trip cause ('none' when not tripped) and detail, and the
-    cumulative trip count."""
-
-    stamp_ns: int
-    state: str
-    trip_cause: str
-    trip_detail: str
-    trips: int
-    message: str
-
-    @property
-    def tripped(self) -> bool:
-        return self.trip_cause != 'none'
-
-    def problem(self) -> str | None:
-        """Why a result recorded now could not be trusted, or None."""
-        if self.state != 'active':
-            return f'controller {self.state}, not active'
-        if self.tripped:
-            return f'controller tripped by {self.trip_cause}: {self.trip_detail}'
-        return None
-
-
-class ControllerWatch:
-    """The controller's /diagnostics as :class:`ControllerStatus` es, on ``node``:
-    ``latest`` (None before the first), and every one received while :attr:`watching`.
-    ``controller_node`` is the node name (a namespace before it is ignored)."""
-
-    def __init__(self, node: Node, controller_node: str) -> None:
-        self.name = f'{controller_node.rsplit("/", 1)[-1]}: torque loop'
-        self.latest: ControllerStatus | None = None
-        self.seen: list[ControllerStatus] = []
-        self.watching = False
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
-                                 DIAGNOSTICS_QOS)
-
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for st in msg.status:
-            if st.name != self.name:
-                continue
-            v = {kv.key: kv.value for kv in st.values}
-            try:
-                trips = int(v.get('trips', '0'))
-            except ValueError:
-                trips = 0
-            self.latest = ControllerStatus(
-                msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                v.get('state', '?'), v.get('trip_cause', 'none'), v.get('trip_detail', ''),
-                trips, st.message)
-            if self.watching:
-                self.seen.append(self.latest)
-
-
-class LoadingTestError(PtssError, RuntimeError):
-    """The loading test cannot run as asked; the message is one line."""
-
-
-class BagTap(Node):
-    """Raw subscriptions of :data:`RECORDED_TOPICS` feeding a BagRecorder.
-
-    Messages arriving while no bag is attached are counted in :attr:`ignored` only.
-    ``counts`` holds the messages written per interface name. ``**kwargs`` go to
-    rclpy's Node.
-    """
-
-    def __init__(self, name: str = 'loading_test', **kwargs) -> None:
-        super().__init__(name, **kwargs)
-        self.bag: BagRecorder | None = None
-        self.names = {topic: self.resolve_topic_name(topic) for topic in RECORDED_TOPICS}
-        self.counts = dict.fromkeys(RECORDED_TOPICS, 0)
-        self.ignored = 0
-        self.last_message = time.monotonic()
-        self.saturation: SaturationCounter | None = None
-        """When set, every recorded els/motor_voltage is counted into it."""
-        self._subs = {
-            topic: self.create_subscription(_MESSAGE_CLASSES[msgtype], topic,
-                                            self._callback(topic), RECORDER_QOS, raw=True)
-            for topic, msgtype in RECORDED_TOPICS.items()}
-
-    def _callback(self, topic: str) -> Callable[[bytes], None]:
-        name = self.names[topic]
-
-        def on_message(data: bytes) -> None:
-            self.last_message = time.monotonic()
-            if self.bag is None:
-                self.ignored += 1
-                return
-            self.bag.write_raw(name, time.time_ns(), data)
-            self.counts[topic] += 1
-            if topic == MOTOR_VOLTAGE and self.saturation is not None:
-                self.saturation.update_raw(data)
-        return on_message
-
-    def attach(self, bag: BagRecorder) -> None:
-        """Declare every topic in ``bag`` and record into it from now on.
-
-        Raises:
-            BagError: the bag is not open.
-        """
-        for topic, msgtype in RECORDED_TOPICS.items():
-            bag.add_topic(self.names[topic], msgtype)
-        self.bag = bag
-
-    def detach(self) -> None:
-        """Stop recording (the bag stays open for its owner to close)."""
-        self.bag = None
-
-    def unmatched(self, topics: Sequence[str]) -> list[str]:
-        """Those of ``topics`` (interface names) that no publisher serves yet."""
-        return [t for t in topics if self._subs[t].get_publisher_count() == 0]
-
-
-def _json_value(value: Any) -> Any:
-    """A parameter value as finite JSON data (arrays → lists, ±inf/NaN → strings)."""
-    if isinstance(value, (str, bool, int)) or value is None:
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else str(value)
-    if isinstance(value, bytes):
-        return list(value)
-    return [_json_value(v) for v in value]
-
-
-def fetch_parameters(node: Node, spin_until: Callable[[Callable[[], bool], float], bool],
-                     target: str, timeout: float) -> dict[str, Any]:
-    """Every parameter of node ``target`` (name → value), through a parameter client
-    on ``node``; ``spin_until(done, timeout_s)`` spins the executor ``node`` is on.
-
-    Raises:
-        LoadingTestError: the node's parameter services do not answer within ``timeout`` s.
-    """
-    client = AsyncParameterClient(node, target)
-    if not client.wait_for_services(timeout_sec=timeout):
-        raise LoadingTestError(f'controller node {target!r} not found (no parameter '
-                               f'services within {timeout:g} s); start it or pass '
-                               '--controller-node')
-    listed = client.list_parameters()
-    if not spin_until(listed.done, timeout) or listed.result() is None:
-        raise LoadingTestError(f'controller node {target!r} did not list its parameters')
-    names = sorted(listed.result().result.names)
-    got = client.get_parameters(names)
-    if not spin_until(got.done, timeout) or got.result() is None:
-        raise LoadingTestError(f'controller node {target!r} did not return its parameters')
-    return {n: _json_value(parameter_value_to_python(v))
-            for n, v in zip(names, got.result().values)}
-
-
-# --- the executable -----------------------------------------------------------------------
 
 def _parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog='loading_test', description='Play a loading-test scenario into the ELS '
@@ -404,40 +134,6 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return scenario
 
 
-class _Stop:
-    """Within ``with``: SIGINT and SIGTERM set :attr:`signum`, which the spin loop checks;
-    the previous handlers come back on exit."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> _Stop:
-        for sig in self.SIGNALS:
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-    def _handle(self, signum: int, frame: object) -> None:
-        self.signum = signum
-
-
-def _spin_until(executor: EventsExecutor, stop: _Stop, done: Callable[[], bool],
-                timeout: float) -> bool:
-    """Spin until ``done()`` (True), ``timeout`` s or a stop signal (False)."""
-    deadline = time.monotonic() + timeout
-    while not done():
-        if stop.signum is not None or time.monotonic() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
-
-
 def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int,
                    reasons: Sequence[str] = ()) -> None:
     m = analysis.metrics
@@ -448,7 +144,7 @@ def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int,
           f'({rec.message_count} messages)', flush=True)
 
 
-def _preflight(args: argparse.Namespace, tap: Node, watch: ControllerWatch,
+def _preflight(args: argparse.Namespace, tap: BagTap, watch: ControllerWatch,
                spin: Callable[[Callable[[], bool], float], bool]) -> ControllerStatus:
     """The controller's status once it is fit to be measured: active and not tripped
     (a latched trip cleared through its ~/reset with ``--reset``).
@@ -497,25 +193,6 @@ def _preflight(args: argparse.Namespace, tap: Node, watch: ControllerWatch,
     return watch.latest
 
 
-def _verdict(before: ControllerStatus, seen: Sequence[ControllerStatus],
-             final: ControllerStatus | None) -> list[str]:
-    """Why the result of a test is INVALID (empty: valid), from the controller's status
-    before it, every status during it and the first one after its end."""
-    reasons = []
-    for st in seen:
-        problem = st.problem()
-        if problem is not None:
-            reasons.append(f'{problem} (diagnostics at {st.stamp_ns * 1e-9:.3f} s)')
-            break
-    if final is None:
-        reasons.append('no /diagnostics from the controller after the test: cannot tell '
-                       'whether it tripped')
-    elif final.trips > before.trips:
-        reasons.append(f'the controller tripped {final.trips - before.trips} time(s) during '
-                       'the test')
-    return reasons
-
-
 RATE_WARN = 0.9
 """A test whose set-points or samples came at less than this fraction of rate_hz is
 reported with a warning (a starved real-time loop: the result is degraded)."""
@@ -539,7 +216,7 @@ def _rate_warnings(scenario: Scenario, rate: float, ticks: int, samples: int,
 
 
 def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
-         stop: _Stop) -> int:
+         stop: StopSignals) -> int:
     lockstep = args.mode == 'lockstep'
     context = Context()
     rclpy.init(args=ros_args, context=context, signal_handler_options=SignalHandlerOptions.NO)
@@ -551,9 +228,9 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
     driver: ScenarioDriver | None = None
     try:
         def spin(done: Callable[[], bool], timeout: float) -> bool:
-            return _spin_until(executor, stop, done, timeout)
+            return spin_until(executor, done, timeout=timeout, stop=stop)
 
-        parameters = fetch_parameters(tap, spin, args.controller_node, args.wait)
+        parameters = fetch_parameters(tap, executor, args.controller_node, args.wait, stop)
         if stop.signum is None and not spin(lambda: not tap.unmatched([ELS_JOINT_STATES]),
                                             args.wait):
             if stop.signum is None:
@@ -564,7 +241,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
         publishers = publishers_of(tap, js_topic)
         if len(publishers) > 1:
             # A publisher discovered before its node has no name yet: wait for it a little.
-            spin(lambda: _named(publishers_of(tap, js_topic)), 1.0)
+            spin(lambda: named(publishers_of(tap, js_topic)), 1.0)
             publishers = publishers_of(tap, js_topic) or publishers
             raise LoadingTestError(
                 f'refused: {len(publishers)} publishers on {js_topic}: '
@@ -597,9 +274,8 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 # Stopped early: still unload orderly (ramp from where it is, hold,
                 # actuator/command_active false), not leave the rig loaded and tripping.
                 driver.end_now()
-                deadline = time.monotonic() + 10.0 * (args.end_ramp + args.end_hold) + 1.0
-                while not driver.finished and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.02)
+                spin_until(executor, lambda: driver.finished,
+                           timeout=10.0 * (args.end_ramp + args.end_hold) + 1.0)
             driver.stop()  # publish nothing more
             finished_ns = driver.get_clock().now().nanoseconds
             ticks, start_ns, end_ns = driver.ticks, driver.start_ns, driver.end_ns
@@ -618,9 +294,9 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
             tap.detach()
             pubs.poll(force=True)
-            if pubs.extra is not None and not _named(pubs.extra[1]):
-                spin(lambda: (pubs.poll(force=True), _named(pubs.extra[1]))[1], 1.0)
-            reasons = _verdict(before, watch.seen, final)
+            if pubs.extra is not None and not named(pubs.extra[1]):
+                spin(lambda: (pubs.poll(force=True), named(pubs.extra[1]))[1], 1.0)
+            reasons = controller_problems(before, watch.seen, final)
             sat = tap.saturation
             for problem in (sat.problem(rate, args.max_saturation), pubs.problem()):
                 if problem is not None:
@@ -696,7 +372,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'loading_test: error: {bag_path} exists already; not overwriting',
               file=sys.stderr)
         return 2
-    with _Stop() as stop:
+    with StopSignals() as stop:
         try:
             return _run(args, scenario, bag_path, ['loading_test', *argv], stop)
         except (LoadingTestError, BagError, ReportError, MetricsError) as exc:

@@ -1,39 +1,81 @@
-"""Spinning nodes with the EventsExecutor in a ``spin_once`` loop.
+"""The one spin loop of the package: an executor's ``spin_once`` until a condition, a
+timeout, a stop signal or the end of its context.
 
 ``EventsExecutor.spin()`` does not work in the rclpy 7.1.6 wheels (its timers never
 fire); ``spin_once`` does, and the EventsExecutor is the only executor here that
-holds a 2 kHz loop (docs in /work/shared/notes/ros-environment.md).
+holds a 2 kHz loop. Every process of the package (the controller and simulator
+nodes, the loading test, the benchmark's nodes) handles SIGINT and SIGTERM the same
+way: ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)`` and a
+:class:`StopSignals` that only records the signal, so the context stays valid after
+it and a node can still publish (0 V, the end of a test) while it shuts down.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 import signal
-from typing import Callable
+import time
+from typing import Any
 
-import rclpy
+from rclpy.executors import Executor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
+SPIN_STEP = 0.02
+"""Longest wait (s) of one ``spin_once``: how often the loop's checks run when idle."""
 
-def spin(node: Node, until: Callable[[], bool] | None = None) -> None:
-    """Spin ``node`` until the context shuts down, Ctrl-C, or ``until()`` is true
-    (checked at least every 0.1 s)."""
+
+class StopSignals:
+    """Within ``with``: SIGINT and SIGTERM set :attr:`signum` (the first one received
+    is kept) instead of raising or shutting rclpy down; the previous handlers come
+    back on exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    @property
+    def stopped(self) -> bool:
+        """Whether a stop signal arrived."""
+        return self.signum is not None
+
+    def __enter__(self) -> StopSignals:
+        for sig in self.SIGNALS:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+
+def spin_until(executor: Executor | EventsExecutor, done: Callable[[], bool], *,
+               timeout: float | None = None, stop: StopSignals | None = None) -> bool:
+    """Spin ``executor`` until ``done()`` (True), or (False) ``timeout`` s of wall time,
+    a signal caught by ``stop``, or the executor's context shut down. ``done`` is
+    checked after every callback, and at least every :data:`SPIN_STEP` s."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    context = executor.context
+    while not done():
+        if ((stop is not None and stop.stopped) or not context.ok()
+                or (deadline is not None and time.monotonic() > deadline)):
+            return False
+        executor.spin_once(timeout_sec=SPIN_STEP)
+    return True
+
+
+def spin(node: Node, stop: StopSignals, until: Callable[[], bool] | None = None) -> None:
+    """Spin ``node`` on its own EventsExecutor until a signal caught by ``stop``, its
+    context shuts down, or ``until()`` is true."""
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while rclpy.ok(context=node.context) and not (until is not None and until()):
-            executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
+        spin_until(executor, until or (lambda: False), stop=stop)
     finally:
         executor.remove_node(node)
-
-
-def stop_on_signals() -> Callable[[], bool]:
-    """Install SIGINT and SIGTERM handlers that only record the signal; returns a
-    predicate for :func:`spin`'s ``until``. For ``rclpy.init(signal_handler_options=
-    SignalHandlerOptions.NO)``: the context stays valid after the signal, so the node
-    can still publish (0 V) while it shuts down."""
-    received: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda signum, frame: received.append(signum))
-    return lambda: bool(received)

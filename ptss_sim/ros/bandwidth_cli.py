@@ -25,21 +25,17 @@ lockstep mode.
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 import sys
 from typing import Sequence
 
-import numpy as np
-
 from ptss_aftc.loading.bagio import BagError
-from ptss_aftc.lab.bandwidth import (BandwidthError, BandwidthReport, SteppedSine,
-                                 bandwidth_report, stepped_sine_response,
-                                 stepped_sine_scenario, write_bandwidth_plot)
+from ptss_aftc.lab.bandwidth import (BandwidthError, BandwidthReport, bandwidth_report,
+                                     stepped_sine_scenario, write_bandwidth_plot)
 from ptss_aftc.lab.identification import FrequencyResponse, IdentificationError
 from ptss_aftc.loading.metrics import MetricsError
 from ptss_aftc.params.controller_params import LOSS_OF_CONTROL_OFF
-from ptss_aftc.loading.report import ReportError, analyze_bag
+from ptss_aftc.loading.report import ReportError
 from ptss_aftc.loading.scenarios import Scenario
 from ptss_aftc.cli import CliError, OneLineParser
 from ptss_aftc.lab.bandwidth_bag import (DEFAULT_AMPLITUDE, DEFAULT_FREQUENCIES, response_from_bag,
@@ -75,7 +71,7 @@ def run_lockstep(controller: str, scenario: Scenario, bag: Path) -> FrequencyRes
         CliError: the graph or the recording failed, or unusable data.
     """
     from ptss_sim.ros.graph import GraphError
-    from ptss_aftc.ros.loading_test import LoadingTestError
+    from ptss_aftc.ros.bag_tap import LoadingTestError
     from ptss_sim.ros.lockstep_test import record_lockstep
 
     # A sweep drives the loop past its bandwidth on purpose (the AFTC at 40 N·m: |e1|

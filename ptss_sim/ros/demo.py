@@ -1,18 +1,16 @@
 """``ptss_demo`` (``make demo``): the paper's experiments through the ROS graph, a report.
 
-Every run is a loading test in one process, in lockstep
-(:func:`ptss_sim.ros.lockstep_test.record_lockstep`: controller node, simulator node,
-scenario driver and bag recorder on one executor), recorded into its own rosbag2 bag
-``<out>/bags/<scenario>_<controller>``. The runs: Table 2's extra-torque experiment for
-open loop, PID (retuned), fuzzy, AFTC (default preset) and AFTC (paper preset); the
-static 1 Hz and 6 Hz and the gradient experiments for PID, fuzzy and AFTC. The
-numbers in ``<out>/report.md`` are the bags' (``report.analyze_bag``), each beside
-the batch runner's (``ptss_sim.batch.run``, no ROS, same core code, same scenario and
-duration) and, for Table 2, the paper's. Figures (``report.write_plots``) go to
-``<out>/figures/<scenario>_<controller>/``; the paper's figures (``write_paper_figures``:
-Fig. 3, the membership functions; Figs. 4, 5, 7, 9, the controllers' errors overlaid
-from the bags; velocity synchronization on and off, from batch runs) to
-``<out>/figures/paper/``.
+The runs (``ptss_sim.ros.demo_runs``: one loading test per run in one process, in
+lockstep, recorded into its own rosbag2 bag ``<out>/bags/<scenario>_<controller>``):
+Table 2's extra-torque experiment for open loop, PID (retuned), fuzzy, AFTC (default
+preset) and AFTC (paper preset); the static 1 Hz and 6 Hz and the gradient experiments
+for PID, fuzzy and AFTC. The numbers in ``<out>/report.md`` are the bags'
+(``report.analyze_bag``), each beside the batch runner's (``ptss_sim.batch.run``, no
+ROS, same core code, same scenario and duration) and, for Table 2, the paper's.
+Figures (``report.write_plots``) go to ``<out>/figures/<scenario>_<controller>/``; the
+paper's figures (``write_paper_figures``: Fig. 3, the membership functions; Figs. 4,
+5, 7, 9, the controllers' errors overlaid from the bags; velocity synchronization on
+and off, from batch runs) to ``<out>/figures/paper/``.
 
 The graph runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``: nodes in one process still
 connect, and nothing reaches or leaves other processes on the host, whatever their
@@ -29,65 +27,32 @@ from pathlib import Path
 import shutil
 import sys
 import time
-from typing import Any
 
 from rclpy.executors import ExternalShutdownException
 import rclpy.logging
 
 from ptss_aftc import __version__
+from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control import fuzzy
 from ptss_aftc.control.baselines import PID_PRESETS
 from ptss_aftc.loading.bagio import BagError
-from ptss_sim.ros.graph import GraphError
-from ptss_aftc.ros.loading_test import LoadingTestError
-from ptss_sim.ros.lockstep_test import LockstepRecording, record_lockstep
 from ptss_aftc.loading.metrics import MetricsError, TrackingMetrics, extra_torque_removed
-from ptss_aftc.params.controller_params import LOSS_OF_CONTROL_OFF
 from ptss_aftc.loading.report import (
     ErrorTrace,
     ReportError,
     write_error_overlay,
     write_membership_functions,
-    write_plots,
 )
-from ptss_aftc.loading.scenarios import Scenario, ScenarioError, get_scenario
-from ptss_aftc.cli import OneLineParser
-from ptss_sim.batch import PAPER_TABLE2, run as batch_run
+from ptss_aftc.loading.scenarios import ScenarioError, get_scenario
+from ptss_aftc.ros.bag_tap import LoadingTestError
+from ptss_sim.batch import PAPER_TABLE2
 from ptss_sim.closed_loop.velocity_sync import CASES as SYNC_CASES, velocity_sync_runs
+from ptss_sim.ros.demo_runs import (CONTROLLERS, DEFAULT_DURATION, LOADING, LOADING_CONTROLLERS,
+                                    TABLE2, DemoRun, plan, run_one)
+from ptss_sim.ros.graph import GraphError
 
-
-@dataclass(frozen=True)
-class Controller:
-    """A controller as the demo runs it: ROS parameters of the controller node and the
-    same controller's keyword arguments for the batch runner."""
-
-    key: str
-    label: str
-    name: str
-    ros_params: dict[str, Any]
-    batch_kw: dict[str, Any]
-
-
-# The paper preset's row shows what the printed law does, unsupervised, as the batch
-# runner computes it: with the node's loss_of_control trip on, the run would stop at
-# 0 V 50 ms in (README.md, "Safety under faults and bad input").
-CONTROLLERS: dict[str, Controller] = {c.key: c for c in (
-    Controller('open_loop', 'open loop', 'open_loop', {'controller': 'open_loop'}, {}),
-    Controller('pid', 'PID (retuned)', 'pid', {'controller': 'pid'}, {}),
-    Controller('fuzzy', 'fuzzy', 'fuzzy', {'controller': 'fuzzy'}, {}),
-    Controller('aftc', 'AFTC (default preset)', 'aftc', {'controller': 'aftc'}, {}),
-    Controller('aftc_paper', 'AFTC (paper preset)', 'aftc',
-               {'controller': 'aftc', 'aftc.preset': 'paper', **LOSS_OF_CONTROL_OFF},
-               {'aftc_gains': 'paper'}),
-)}
-TABLE2 = ('open_loop', 'pid', 'fuzzy', 'aftc', 'aftc_paper')
-LOADING = ('static_1hz', 'static_6hz', 'gradient')
-LOADING_CONTROLLERS = ('pid', 'fuzzy', 'aftc')
 AMPLITUDE = {'static_1hz': 80.0, 'static_6hz': 40.0, 'gradient': 20.0}
 """Torque amplitude of each loading experiment (N·m), for eF as a percentage."""
-DEFAULT_DURATION = 5.0
-"""Length of every run (s). The scenarios' own 10 s would take about 5 min here (the
-recorded graph runs at 0.65-1 simulated s per wall s on this 2-core machine)."""
 PAPER_KEY = {'open_loop': 'open_loop', 'fuzzy': 'fuzzy', 'aftc': 'aftc'}
 PAPER_FIGURES: tuple[tuple[int, str, str], ...] = (
     (4, 'static_1hz', 'static loading, 80 N·m at 1 Hz, shaft fixed'),
@@ -102,58 +67,6 @@ OVERLAY: tuple[tuple[str, str], ...] = (
 The paper preset is left out: saturated, its ±50 N·m error would flatten the others."""
 SYNC_STYLE = {'on': ('tab:red', '-'), 'command_withheld': ('tab:purple', '--'),
               'off': ('0.3', '-')}
-
-
-def plan() -> list[tuple[str, str]]:
-    """(scenario, controller key) of every run, open loop first (the others' overlay)."""
-    return ([('extra_torque', c) for c in TABLE2]
-            + [(s, c) for s in LOADING for c in LOADING_CONTROLLERS])
-
-
-@dataclass(frozen=True)
-class DemoRun:
-    """One run: the ROS recording, the batch runner's metrics and timings (s)."""
-
-    scenario: Scenario
-    controller: Controller
-    recording: LockstepRecording
-    batch: TrackingMetrics
-    wall_ros: float
-    wall_batch: float
-    plots: tuple[Path, ...]
-
-    @property
-    def key(self) -> str:
-        return f'{self.scenario.name}_{self.controller.key}'
-
-    @property
-    def metrics(self) -> TrackingMetrics:
-        """The bag's metrics (report.analyze_bag)."""
-        return self.recording.analysis.metrics
-
-
-def run_one(scenario: Scenario, controller: Controller, out: Path, *,
-            open_loop: Path | None = None) -> DemoRun:
-    """Record one run through the ROS graph, analyse and plot it, and run the batch
-    runner on the same scenario, controller and duration.
-
-    Raises:
-        GraphError, BagError, LoadingTestError, ReportError, MetricsError: as
-            record_lockstep and the report.
-    """
-    key = f'{scenario.name}_{controller.key}'
-    t0 = time.perf_counter()
-    rec = record_lockstep(scenario, out / 'bags' / key, controller.ros_params,
-                          open_loop=open_loop)
-    wall_ros = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    batch = batch_run(controller.name, scenario.name, duration=scenario.duration,
-                      **controller.batch_kw).metrics
-    wall_batch = time.perf_counter() - t0
-    fig_dir = out / 'figures' / key
-    fig_dir.mkdir(parents=True)
-    plots = tuple(write_plots(rec.analysis, fig_dir))
-    return DemoRun(scenario, controller, rec, batch, wall_ros, wall_batch, plots)
 
 
 # --- the report ---------------------------------------------------------------------------

@@ -1,10 +1,12 @@
 """A whole loading test through the ROS graph, in one process, in lockstep.
 
-:func:`run_lockstep` builds the controller node, the simulator node (``lockstep:
-true``, owning /clock), a :class:`~ptss_aftc.ros.scenario_driver.ScenarioDriver` and a
-recorder in one EventsExecutor on a fresh rclpy context, runs the scenario to its end
-and returns what the recorder got from the topics. :class:`LockstepGraph` is the
-same with the steps exposed, for tests that act on the graph mid-run.
+:class:`LockstepGraph` builds the controller node, the simulator node (``lockstep:
+true``, owning /clock) and a :class:`~ptss_aftc.ros.scenario_driver.ScenarioDriver` in
+one EventsExecutor on a fresh rclpy context, with the steps exposed, for tests that
+act on the graph mid-run. Its in-memory :class:`TickRecorder` keeps what the topics
+carried, tick by tick, while the graph runs: what :func:`run_lockstep` returns and
+what tests read between steps. A loading test recorded into a bag
+(``ptss_sim.ros.lockstep_test``) runs the graph without it: the bag is its one record.
 
 Timing (see the simulator and driver modules): tick k of the controller runs at
 scenario time sk = k·T on the sample taken at sk, with xd(sk) and θd(sk) (zero at
@@ -35,6 +37,7 @@ from ptss_aftc.loading.metrics import TrackingMetrics, tracking_metrics
 from ptss_aftc.params.controller_params import CONTROLLER_PARAMS
 from ptss_aftc.params.spec import ParamSpec
 from ptss_aftc.ros.params import ros_value
+from ptss_aftc.ros import spinning
 from ptss_aftc.ros.scenario_driver import ScenarioDriver
 from ptss_aftc.loading.scenarios import Scenario
 
@@ -75,8 +78,11 @@ class GraphRun:
         return float(self.t[-1] + (self.t[1] - self.t[0])) / self.wall_time
 
 
-class _Recorder(Node):
-    """Keeps every aftc/internal, els/joint_states and actuator/joint_states message."""
+class TickRecorder(Node):
+    """Keeps every aftc/internal (``internals``: one tuple of INTERNAL_LABELS values per
+    controller tick), els/joint_states (``els``: stamp ns, torque N·m, θm rad, ωm rad/s)
+    and actuator/joint_states (``act``: stamp ns, θa rad, ωa rad/s, noise-free shaft
+    torque N·m) message, in memory."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('graph_recorder', **kwargs)
@@ -110,7 +116,8 @@ def _overrides(table: Mapping[str, ParamSpec], values: Mapping[str, Any]) -> lis
 
 
 class LockstepGraph:
-    """Controller, simulator, driver and recorder on one executor and a private context.
+    """Controller, simulator and driver on one executor and a private context, and with
+    ``record`` a :class:`TickRecorder` (:attr:`recorder`, else None).
 
     Use as a context manager; :meth:`start`, then :meth:`run` (repeatedly, if a test
     acts in between), then :meth:`result`. ``domain_id`` defaults to ROS_DOMAIN_ID.
@@ -122,7 +129,7 @@ class LockstepGraph:
 
     def __init__(self, scenario: Scenario, controller_params: Mapping[str, Any] | None = None,
                  sim_params: Mapping[str, Any] | None = None, *,
-                 domain_id: int | None = None) -> None:
+                 domain_id: int | None = None, record: bool = True) -> None:
         from ptss_sim.parameters import SIMULATOR_PARAMS  # ptss_sim imports this package
         from ptss_sim.ros.simulator_node import SimulatorNode
         cparams = dict(controller_params or {})
@@ -150,7 +157,8 @@ class LockstepGraph:
                 context=self.context, parameter_overrides=c_over + sim_time))
             self.driver = self.add_node(ScenarioDriver(
                 scenario, rate, context=self.context, parameter_overrides=sim_time))
-            self.recorder = self.add_node(_Recorder(context=self.context))
+            self.recorder: TickRecorder | None = (
+                self.add_node(TickRecorder(context=self.context)) if record else None)
         except Exception:
             self.close()
             raise
@@ -164,12 +172,15 @@ class LockstepGraph:
 
     def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Spin until ``done()`` or ``timeout`` wall seconds; whether it got done."""
-        deadline = time.monotonic() + timeout
-        while not done():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
+        return spinning.spin_until(self.executor, done, timeout=timeout)
+
+    @property
+    def ticks(self) -> int:
+        """Controller ticks so far: as recorded (their aftc/internal delivered) with the
+        recorder, else as the controller counts them."""
+        if self.recorder is not None:
+            return len(self.recorder.internals)
+        return self.controller.ticks
 
     def _matched(self, node: Node, topic: str) -> int:
         name = node.resolve_topic_name(topic)
@@ -198,23 +209,26 @@ class LockstepGraph:
             GraphError: not done within ``timeout`` wall seconds (default: 10 s plus
                 5 ms per tick).
         """
-        target = len(self.recorder.internals) + ticks
+        target = self.ticks + ticks
         limit = 10.0 + 0.005 * ticks if timeout is None else timeout
         t0 = time.monotonic()
-        ok = self.spin_until(lambda: len(self.recorder.internals) >= target, limit)
+        ok = self.spin_until(lambda: self.ticks >= target, limit)
         self._wall += time.monotonic() - t0
         if not ok:
-            raise GraphError(f'lockstep run stalled: {len(self.recorder.internals)} of '
-                             f'{target} ticks after {limit:.1f} s')
+            raise GraphError(f'lockstep run stalled: {self.ticks} of {target} ticks after '
+                             f'{limit:.1f} s')
 
     def result(self, ticks: int | None = None) -> GraphRun:
         """The first ``ticks`` ticks recorded (default all), with their samples and metrics
         over the scenario's last two periods.
 
         Raises:
+            GraphError: the graph runs without its recorder.
             ptss_aftc.loading.metrics.MetricsError: a record shorter than two periods.
         """
         rec = self.recorder
+        if rec is None:
+            raise GraphError('this lockstep graph runs without its recorder (record=False)')
         n = len(rec.internals) if ticks is None else ticks
         data = np.asarray(rec.internals[:n], dtype=float)
         t = np.arange(n) * self.period

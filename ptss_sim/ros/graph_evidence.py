@@ -68,8 +68,8 @@ def main(argv: list[str] | None = None) -> int:
         print('graph_evidence: --cases takes DELAY:LOOP_DELAY pairs of whole numbers',
               file=sys.stderr)
         return 2
-    lines = [f'| voltage_delay | aftc.loop_delay | eF (true torque) | removed | eM | bounded '
-             f'| saturated | wall |', '|---|---|---|---|---|---|---|---|']
+    lines = ['| voltage_delay | aftc.loop_delay | eF (true torque) | removed | eM | bounded '
+             '| saturated | wall |', '|---|---|---|---|---|---|---|---|']
     for delay, loop_delay in cases:
         try:
             r = run_case(delay, loop_delay, args.duration, args.noise)

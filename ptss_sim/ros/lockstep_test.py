@@ -1,6 +1,7 @@
 """A loading test through the lockstep graph in one process, recorded into a bag (the
-demo's and ``bandwidth_test --mode lockstep``'s runs): the graph's own recorder and the
-bag, measured from the bag.
+demo's and ``bandwidth_test --mode lockstep``'s runs): recorded once, by the loading
+test's :class:`~ptss_aftc.ros.bag_tap.BagTap`, and measured once, from the bag
+(``report.analyze_bag``).
 """
 from __future__ import annotations
 
@@ -16,29 +17,33 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_I
 from ptss_aftc.loading.bagio import BagRecorder
 from ptss_aftc.loading.report import BagAnalysis, analyze_bag
 from ptss_aftc.loading.scenarios import Scenario
-from ptss_aftc.ros.loading_test import DRAIN_QUIET, RECORDED_TOPICS, BagTap, fetch_parameters
-from ptss_sim.ros.graph import GraphError, GraphRun, LockstepGraph
+from ptss_aftc.ros.bag_tap import DRAIN_QUIET, RECORDED_TOPICS, BagTap, fetch_parameters
+from ptss_sim.ros.graph import GraphError, LockstepGraph
 
 
 @dataclass(frozen=True)
 class LockstepRecording:
-    """A loading test through the lockstep graph: what the graph's own recorder got
-    (``run``, the ticks of the scenario), the bag and its analysis, and per interface
-    topic the messages the nodes published (from their counters) and the bag holds."""
+    """A loading test through the lockstep graph: the bag and its analysis; per
+    interface topic the messages the nodes published (from their counters) and the bag
+    holds; the controller's parameters; ``ticks`` controller ticks of ``period`` s; the
+    simulator's lockstep timeouts and the controller's stale ticks over the run."""
 
-    run: GraphRun
     bag: Path
     analysis: BagAnalysis
     published: Mapping[str, int]
     recorded: Mapping[str, int]
     parameters: Mapping[str, Any]
+    ticks: int
+    period: float
+    timeouts: int
+    stale_ticks: int
     wall_time: float
     """Wall time of the run from the clock's start to the last message recorded (s)."""
 
     @property
     def sim_per_wall(self) -> float:
         """Simulated seconds per wall-clock second while running."""
-        return self.run.t.size * self.run.t[1] / self.wall_time if self.run.t.size > 1 else 0.0
+        return self.ticks * self.period / self.wall_time if self.ticks > 1 else 0.0
 
 
 def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
@@ -61,9 +66,10 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
             the recorder missed messages. BagError: the bag exists or cannot be
             written. LoadingTestError: the controller's parameters could not be fetched.
     """
-    with LockstepGraph(scenario, controller_params, sim_params, domain_id=domain_id) as graph:
+    with LockstepGraph(scenario, controller_params, sim_params, domain_id=domain_id,
+                       record=False) as graph:
         tap = graph.add_node(BagTap(context=graph.context))
-        parameters = fetch_parameters(tap, graph.spin_until, graph.controller.get_name(),
+        parameters = fetch_parameters(tap, graph.executor, graph.controller.get_name(),
                                       timeout)
         if not graph.spin_until(lambda: not tap.unmatched(list(RECORDED_TOPICS)), timeout):
             raise GraphError(f'recorder not connected after {timeout} s: '
@@ -82,7 +88,7 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
                                  f'{n - 1} after {limit:.1f} s')
             for timer in driver.timers:
                 timer.cancel()
-            graph.run(n - len(graph.recorder.internals))
+            graph.run(n - graph.ticks)
             published = {ELS_JOINT_STATES: sim.steps + 1, ACTUATOR_JOINT_STATES: sim.steps + 1,
                          MOTOR_VOLTAGE: ctl.ticks, AFTC_INTERNAL: ctl.ticks,
                          ACTUATOR_COMMAND: driver.ticks, TORQUE_REFERENCE: driver.ticks}
@@ -95,7 +101,7 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
                 raise GraphError('the bag does not hold what was published: ' + ', '.join(
                     f'{t} {tap.counts[t]} of {k}' for t, k in published.items()
                     if tap.counts[t] != k))
-        run = graph.result(n)
+        timeouts, stale_ticks = sim.timeouts, ctl.stale_ticks
     analysis = analyze_bag(bag, open_loop=open_loop)
-    return LockstepRecording(run, Path(bag), analysis, published, dict(tap.counts), parameters,
-                             wall)
+    return LockstepRecording(Path(bag), analysis, published, dict(tap.counts), parameters, n,
+                             graph.period, timeouts, stale_ticks, wall)

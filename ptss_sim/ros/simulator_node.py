@@ -44,7 +44,7 @@ from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table
-from ptss_aftc.ros.spinning import spin, stop_on_signals
+from ptss_aftc.ros.spinning import StopSignals, spin
 from ptss_sim.plant import Measurement
 
 from ptss_sim.parameters import SIMULATOR_PARAMS, plant_from_values
@@ -248,18 +248,18 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``els_simulator``; exit code 1 on a bad startup parameter; SIGINT
     and SIGTERM end it cleanly."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stopped = stop_on_signals()
-    try:
-        node = SimulatorNode()
-    except (ParameterException, ParameterError) as exc:
-        print(f'els_simulator: bad parameter: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    try:
-        spin(node, until=stopped)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        try:
+            node = SimulatorNode()
+        except (ParameterException, ParameterError) as exc:
+            print(f'els_simulator: bad parameter: {exc}', file=sys.stderr)
+            rclpy.try_shutdown()
+            return 1
+        try:
+            spin(node, stop)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

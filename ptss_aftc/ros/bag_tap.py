@@ -1,0 +1,145 @@
+"""Recording a loading test: :class:`BagTap`, raw subscriptions of every interface
+topic feeding a :class:`~ptss_aftc.loading.bagio.BagRecorder`, and
+:func:`fetch_parameters`, the controller node's parameters for the bag.
+
+The tap hands the CDR bytes from the wire to the bag, stamped with the receive time on
+the system wall clock (ns since the epoch, like ``ros2 bag record`` without
+``--use-sim-time``): receive order is what the report's zero-order hold of xd, u and
+the internals against each sample relies on, and sim time would stamp messages of one
+lockstep step alike. The ``loading_test`` command records through it, and so does the
+simulator's one-process lockstep test (``ptss_sim.ros.lockstep_test``).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import math
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import Executor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from ptss_aftc.errors import PtssError
+from ptss_aftc.interface import MOTOR_VOLTAGE
+from ptss_aftc.loading.bagio import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE,
+                                     METADATA_TOPIC, TOPIC_TYPES, BagRecorder)
+from ptss_aftc.ros.spinning import StopSignals, spin_until
+from ptss_aftc.ros.watch import SaturationCounter
+
+RECORDED_TOPICS: dict[str, str] = {k: v for k, v in TOPIC_TYPES.items() if k != METADATA_TOPIC}
+"""The topics a loading test records (interface name → type); the bag adds its own
+/loading_test/metadata."""
+
+_MESSAGE_CLASSES = {JOINT_STATE: JointState, FLOAT64: Float64,
+                    FLOAT64_MULTI_ARRAY: Float64MultiArray, DIAGNOSTIC_ARRAY: DiagnosticArray}
+# Reliable, so a reliable publisher never drops for us; deep, so a burst of a 2 kHz
+# topic waiting for the executor (0.5 s worth) is kept.
+RECORDER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+DRAIN_QUIET = 0.05
+"""Wall time (s) without a new message after which a finished test stops recording."""
+
+
+class LoadingTestError(PtssError, RuntimeError):
+    """The loading test cannot run as asked; the message is one line."""
+
+
+class BagTap(Node):
+    """Raw subscriptions of :data:`RECORDED_TOPICS` feeding a BagRecorder.
+
+    Messages arriving while no bag is attached are counted in :attr:`ignored` only.
+    ``counts`` holds the messages written per interface name. ``**kwargs`` go to
+    rclpy's Node.
+    """
+
+    def __init__(self, name: str = 'loading_test', **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.bag: BagRecorder | None = None
+        self.names = {topic: self.resolve_topic_name(topic) for topic in RECORDED_TOPICS}
+        self.counts = dict.fromkeys(RECORDED_TOPICS, 0)
+        self.ignored = 0
+        self.last_message = time.monotonic()
+        self.saturation: SaturationCounter | None = None
+        """When set, every recorded els/motor_voltage is counted into it."""
+        self._subs = {
+            topic: self.create_subscription(_MESSAGE_CLASSES[msgtype], topic,
+                                            self._callback(topic), RECORDER_QOS, raw=True)
+            for topic, msgtype in RECORDED_TOPICS.items()}
+
+    def _callback(self, topic: str) -> Callable[[bytes], None]:
+        name = self.names[topic]
+
+        def on_message(data: bytes) -> None:
+            self.last_message = time.monotonic()
+            if self.bag is None:
+                self.ignored += 1
+                return
+            self.bag.write_raw(name, time.time_ns(), data)
+            self.counts[topic] += 1
+            if topic == MOTOR_VOLTAGE and self.saturation is not None:
+                self.saturation.update_raw(data)
+        return on_message
+
+    def attach(self, bag: BagRecorder) -> None:
+        """Declare every topic in ``bag`` and record into it from now on.
+
+        Raises:
+            BagError: the bag is not open.
+        """
+        for topic, msgtype in RECORDED_TOPICS.items():
+            bag.add_topic(self.names[topic], msgtype)
+        self.bag = bag
+
+    def detach(self) -> None:
+        """Stop recording (the bag stays open for its owner to close)."""
+        self.bag = None
+
+    def unmatched(self, topics: Sequence[str]) -> list[str]:
+        """Those of ``topics`` (interface names) that no publisher serves yet."""
+        return [t for t in topics if self._subs[t].get_publisher_count() == 0]
+
+
+def _json_value(value: Any) -> Any:
+    """A parameter value as finite JSON data (arrays → lists, ±inf/NaN → strings)."""
+    if isinstance(value, (str, bool, int)) or value is None:
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    if isinstance(value, bytes):
+        return list(value)
+    return [_json_value(v) for v in value]
+
+
+def fetch_parameters(node: Node, executor: Executor | EventsExecutor, target: str,
+                     timeout: float, stop: StopSignals | None = None) -> dict[str, Any]:
+    """Every parameter of node ``target`` (name → value), through a parameter client
+    on ``node``, which ``executor`` spins; a signal caught by ``stop`` cuts the waits short.
+
+    Raises:
+        LoadingTestError: the node's parameter services do not answer within ``timeout``
+            s (or a signal came first).
+    """
+    client = AsyncParameterClient(node, target)
+    if not client.wait_for_services(timeout_sec=timeout):
+        raise LoadingTestError(f'controller node {target!r} not found (no parameter '
+                               f'services within {timeout:g} s); start it or pass '
+                               '--controller-node')
+    listed = client.list_parameters()
+    done = spin_until(executor, listed.done, timeout=timeout, stop=stop)
+    if not done or listed.result() is None:
+        raise LoadingTestError(f'controller node {target!r} did not list its parameters')
+    names = sorted(listed.result().result.names)
+    got = client.get_parameters(names)
+    done = spin_until(executor, got.done, timeout=timeout, stop=stop)
+    if not done or got.result() is None:
+        raise LoadingTestError(f'controller node {target!r} did not return its parameters')
+    return {n: _json_value(parameter_value_to_python(v))
+            for n, v in zip(names, got.result().values)}
