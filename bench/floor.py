@@ -20,10 +20,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 
 from ptss_aftc.control.registry import INTERNAL_LABELS
-from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES,
+                                 MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.params.spec import REALTIME_PARAMS, table
+from ptss_aftc.ros.params import declare_table
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
-from ptss_aftc.ros.spinning import spin, stop_on_signals
+from ptss_aftc.ros.spinning import StopSignals, spin
 
 IX1 = INTERNAL_LABELS.index('x1')
 KP = 0.1  # V/(N·m): below the retuned PID's 0.15 with no integral, stable on the fixed shaft
@@ -35,11 +38,7 @@ class FloorNode(Node):
     def __init__(self) -> None:
         super().__init__('aftc_floor')
         trigger = self.declare_parameter('trigger', 'timer').value
-        values = {'realtime.priority': self.declare_parameter('realtime.priority', 0).value,
-                  'realtime.cpus': self.declare_parameter('realtime.cpus', '').value,
-                  'realtime.lock_memory': self.declare_parameter('realtime.lock_memory',
-                                                                 False).value,
-                  'realtime.gc': self.declare_parameter('realtime.gc', 'manual').value}
+        values = declare_table(self, table(REALTIME_PARAMS))
         self._tl = self._xd = 0.0
         self._voltage_pub = self.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
         self._internal_pub = self.create_publisher(Float64MultiArray, AFTC_INTERNAL,
@@ -86,13 +85,13 @@ class FloorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stopped = stop_on_signals()
-    node = FloorNode()
-    try:
-        spin(node, until=stopped)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        node = FloorNode()
+        try:
+            spin(node, stop)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

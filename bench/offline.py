@@ -143,19 +143,16 @@ class LockstepResult:
 
 
 def _bare_lockstep(scenario: Scenario) -> float:
-    """Wall s per simulated s of the lockstep loop with the graph's recorder taken off
-    the executor (its subscriptions stay, so publishers still serve it)."""
+    """Wall s per simulated s of the lockstep loop without the graph's recorder."""
     from ptss_sim.ros.graph import GraphError, LockstepGraph  # rclpy only when this runs
 
-    with LockstepGraph(scenario) as graph:
+    with LockstepGraph(scenario, record=False) as graph:
         graph.start()
-        graph.executor.remove_node(graph.recorder)
         sim = graph.simulator
         target = sim.steps + int(round(scenario.duration / graph.period))
         t0 = time.monotonic()
         done = graph.spin_until(lambda: sim.steps >= target, 10.0 + 0.005 * target)
         wall = time.monotonic() - t0
-        graph.executor.add_node(graph.recorder)  # close() removes every node it made
         if not done:
             raise GraphError(f'bare lockstep run stalled at step {sim.steps} of {target}')
     return wall / scenario.duration

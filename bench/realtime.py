@@ -70,8 +70,8 @@ SCENARIO = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
 # would time a loop that does not compute. The benchmark relaxes it so stalls are
 # measured, not fatal; trips are still detected and reported. The controller runs the
 # latency_tolerant preset, the one the README gives for loops without a real-time OS:
-# with the default preset the latency measured here exceeds its delay margin and the
-# run ends in a torque_limit trip (measured at 08:49, README).
+# with the default preset the latency of such a loop exceeds its delay margin and the
+# run ends in a torque_limit trip (README).
 TIMEOUT_ARGS: tuple[str, ...] = ('-p', 'sensor_timeout:=0.05', '-p', 'aftc.preset:=latency_tolerant')
 
 
@@ -84,6 +84,40 @@ def clean_env() -> dict[str, str]:
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONPATH=str(ROOT),
                PYTHONUNBUFFERED='1')
     return env
+
+
+def start_children(cmds: list[list[str]]) -> tuple[list[subprocess.Popen], list]:
+    """Start each command line as a child in :func:`clean_env`, at the repository root,
+    its output into a temporary file; the processes and the files."""
+    logs = [tempfile.TemporaryFile('w+') for _ in cmds]
+    procs = [subprocess.Popen(c, env=clean_env(), cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                              text=True) for c, log in zip(cmds, logs)]
+    return procs, logs
+
+
+def check_children(procs: list[subprocess.Popen], logs: list) -> None:
+    """Raises:
+        RuntimeError: a child has exited (with the end of its output).
+    """
+    for p, log in zip(procs, logs):
+        if p.poll() is not None:
+            log.seek(0)
+            raise RuntimeError(f'{" ".join(p.args[1:4])} exited with {p.returncode}: '
+                               f'{log.read()[-2000:]}')
+
+
+def stop_children(procs: list[subprocess.Popen], timeout: float = 10.0) -> None:
+    """SIGINT to every child still running, then wait ``timeout`` s for each before
+    killing it."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def cpu_seconds(pid: int) -> float:
@@ -317,9 +351,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
 
     cmds = commands(mode, executor, ctl_extra, sim_extra)
     cmds.append([sys.executable, '-m', 'bench.realtime', 'drive'])
-    logs = [tempfile.TemporaryFile('w+') for _ in cmds]
-    procs = [subprocess.Popen(c, env=clean_env(), cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
-                              text=True) for c, log in zip(cmds, logs)]
+    procs, logs = start_children(cmds)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     internals: list = []
@@ -340,11 +372,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
             deadline = time.monotonic() + duration
             while time.monotonic() < deadline and not done():
                 _poll(subs, (internals, samples, diagnostics), heard, (record, record, True))
-                for p, log in zip(procs, logs):
-                    if p.poll() is not None:
-                        log.seek(0)
-                        raise RuntimeError(f'{" ".join(p.args[1:4])} exited with {p.returncode}: '
-                                           f'{log.read()[-2000:]}')
+                check_children(procs, logs)
                 time.sleep(0.001)
             return done()
 
@@ -363,15 +391,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
         cpu = tuple((cpu_seconds(pid) - c) / wall for pid, c in zip(pids, cpu0))
     finally:
         rclpy.try_shutdown(context=ctx)
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_children(procs)
         for log in logs:
             log.close()
     result = _analyse(mode, executor, seconds, internals, samples, diagnostics, cpu[:-2])
@@ -379,52 +399,56 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
 
 
 def drive() -> int:
-    """The set-points of :data:`SCENARIO` at 2 kHz (EventsExecutor) until SIGINT."""
+    """The set-points of :data:`SCENARIO` at 2 kHz (EventsExecutor) until SIGINT or
+    SIGTERM."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
     from ptss_aftc.ros.scenario_driver import ScenarioDriver
-    from ptss_aftc.ros.spinning import spin
+    from ptss_aftc.ros.spinning import StopSignals, spin
 
-    rclpy.init()
-    node = ScenarioDriver(SCENARIO)
-    try:
-        spin(node)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    with StopSignals() as stop:
+        node = ScenarioDriver(SCENARIO)
+        try:
+            spin(node, stop)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 
 def host(executor: str, args: list[str] | None = None) -> int:
     """Both nodes, configured from config/*.yaml (shaft fixed, TIMEOUT_ARGS), on one
-    ``executor`` in a ``spin_once`` loop until SIGINT."""
+    ``executor`` in the package's spin loop until SIGINT or SIGTERM."""
     import rclpy
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from ptss_aftc.ros.controller_node import ControllerNode
+    from ptss_aftc.ros.spinning import StopSignals, spin_until
     from ptss_sim.ros.simulator_node import SimulatorNode
 
     rclpy.init(args=['--ros-args', '--params-file', str(CONTROLLER_YAML),
-                     '--params-file', str(SIMULATOR_YAML), *TIMEOUT_ARGS, *(args or [])])
+                     '--params-file', str(SIMULATOR_YAML), *TIMEOUT_ARGS, *(args or [])],
+               signal_handler_options=SignalHandlerOptions.NO)
     kinds = {'events': EventsExecutor, 'single_threaded': SingleThreadedExecutor,
              'multi_threaded': MultiThreadedExecutor}
-    ex = kinds[executor]()
-    nodes = [ControllerNode(),
-             SimulatorNode(parameter_overrides=[Parameter('fixed_shaft', value=True)])]
-    for node in nodes:
-        ex.add_node(node)
-    try:
-        while rclpy.ok():
-            ex.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        pass
-    finally:
+    with StopSignals() as stop:
+        ex = kinds[executor]()
+        nodes = [ControllerNode(),
+                 SimulatorNode(parameter_overrides=[Parameter('fixed_shaft', value=True)])]
         for node in nodes:
-            ex.remove_node(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
+            ex.add_node(node)
+        try:
+            spin_until(ex, lambda: False, stop=stop)
+        finally:
+            for node in nodes:
+                ex.remove_node(node)
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

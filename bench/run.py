@@ -23,11 +23,11 @@ import math
 import os
 from pathlib import Path
 import platform
-import random
 import sys
 import time
 
 from bench import study as study_bench
+from bench.output import load_average, private_domain, publish, table_head
 from bench.offline import PERIOD, STEP_CONTROLLERS, batch_runs, lockstep_runs, step_costs
 from bench.realtime import CONFIGS, EXECUTORS, RealtimeResult, run_realtime
 
@@ -49,7 +49,7 @@ def machine() -> str:
         rclpy_version = version('ros-jazzy-rclpy')
     except Exception:  # the package name differs between wheel builds
         rclpy_version = 'unknown'
-    load = ' / '.join(f'{x:.2f}' for x in os.getloadavg())
+    load = load_average()
     return (f'{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, '
             f'Python {platform.python_version()} ({platform.python_implementation()}), '
             f'rclpy wheels {rclpy_version}; load average (1/5/15 min) {load}')
@@ -113,9 +113,9 @@ def floor_table(results: dict[str, RealtimeResult | str], seconds: float) -> lis
              f'the floor', '',
              'CPU per tick: the controller (or floor) process\'s CPU time over its ticks. '
              'Ratios: to the floor run with the same trigger and priority (target ≤ 1.2×).', '',
-             '| run | rate | period p50 | period p99 | > 1.5 T | latency p50 | latency p99 '
-             '| CPU per tick | × floor (CPU, p99) | load avg | targets |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+             *table_head('run', 'rate', 'period p50', 'period p99', '> 1.5 T', 'latency p50',
+                         'latency p99', 'CPU per tick', '× floor (CPU, p99)', 'load avg',
+                         'targets')]
     for label, r in results.items():
         if isinstance(r, str):
             lines.append(f'| {label} | failed: {r} | | | | | | | | | |')
@@ -183,8 +183,7 @@ def bench(quick: bool) -> str:
     lines = [f'## Benchmark: Python stack vs the 2 kHz loop (T = {PERIOD_US:.0f} µs)', '',
              f'Run {started:%Y-%m-%d %H:%M} UTC on {header}.'
              + (' **Quick mode** (short runs): not for the record.' if quick else ''), '',
-             '| # | figure | median | p99 | target | verdict / ratio |',
-             '|---|---|---|---|---|---|']
+             *table_head('#', 'figure', 'median', 'p99', 'target', 'verdict / ratio')]
     for label, _, _ in STEP_CONTROLLERS:
         s = steps[label]
         target = 'median ≤ 15 µs' if label.startswith('AFTC, default') else '—'
@@ -217,8 +216,8 @@ def bench(quick: bool) -> str:
     lines += study_bench.rows(quick)
     lines += floor_table(floors, rt_seconds)
     lines += ['', f'### Executor, both nodes in one process, {exec_seconds:.0f} s each', '',
-              '| executor | rate | period p50 | period p99 | periods > 1.5 T | CPU |',
-              '|---|---|---|---|---|---|']
+              *table_head('executor', 'rate', 'period p50', 'period p99', 'periods > 1.5 T',
+                          'CPU')]
     for ex, r in execs.items():
         if isinstance(r, str):
             lines.append(f'| {ex} | failed: {r} | | | | |')
@@ -226,7 +225,7 @@ def bench(quick: bool) -> str:
             lines.append(f'| {ex} | {r.rate_hz:.0f} Hz | {_us(r.period.median)} | '
                          f'{_us(r.period.p99)} | {r.late_share * 100:.2f} % | '
                          f'{r.cpu[0] * 100:.0f} % |')
-    lines += ['', f'Load average at the end: {" / ".join(f"{x:.2f}" for x in os.getloadavg())}; '
+    lines += ['', f'Load average at the end: {load_average()}; '
               f'total {time.monotonic() - t0:.0f} s.']
     return '\n'.join(lines) + '\n'
 
@@ -237,14 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--quick', action='store_true', help='short runs, for development')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'bench.md')
     args = parser.parse_args(argv)
-    # A private DDS domain on loopback: nothing leaves the host or meets other tests.
-    os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 230))
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    text = bench(args.quick)
-    print(text)
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(text, encoding='utf-8')
-    print(f'(written to {args.output})', file=sys.stderr)
+    private_domain()
+    publish(bench(args.quick), args.output)
     return 0
 
 

@@ -15,17 +15,16 @@ from __future__ import annotations
 
 import argparse
 from collections import defaultdict
-import os
 from pathlib import Path
-import random
 import re
-import signal
 import subprocess
 import sys
 import tempfile
 import time
 
-from bench.realtime import CONTROLLER_YAML, ROOT, SIMULATOR_YAML, clean_env
+from bench.output import load_average, private_domain, publish, table_head
+from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, check_children, clean_env,
+                            start_children, stop_children)
 
 RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
 RSS_EVERY = 10.0
@@ -47,13 +46,11 @@ def soak(minutes: float) -> str:
     from ptss_aftc.ros.qos import PUBLISHER_QOS
 
     env = clean_env()
-    logs = [tempfile.TemporaryFile('w+') for _ in range(2)]
-    nodes = [subprocess.Popen([sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-                               '--params-file', str(CONTROLLER_YAML), *RT],
-                              env=env, cwd=ROOT, stdout=logs[0], stderr=subprocess.STDOUT),
-             subprocess.Popen([sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-                               '--params-file', str(SIMULATOR_YAML), *RT],
-                              env=env, cwd=ROOT, stdout=logs[1], stderr=subprocess.STDOUT)]
+    nodes, logs = start_children([
+        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
+         '--params-file', str(CONTROLLER_YAML), *RT],
+        [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
+         '--params-file', str(SIMULATOR_YAML), *RT]])
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     executor = EventsExecutor(context=ctx)
@@ -97,43 +94,32 @@ def soak(minutes: float) -> str:
             if time.monotonic() - t0 >= next_rss:
                 rss.append((time.monotonic() - t0, rss_kb(nodes[0].pid), rss_kb(nodes[1].pid)))
                 next_rss += RSS_EVERY
-            for p, log in zip(nodes, logs):
-                if p.poll() is not None:
-                    log.seek(0)
-                    raise RuntimeError(f'{p.args[2]} exited: {log.read()[-2000:]}')
+            check_children(nodes, logs)
             executor.spin_once(timeout_sec=0.05)
     finally:
-        if test is not None and test.poll() is None:
-            test.send_signal(signal.SIGINT)
-            try:
-                test.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                test.kill()
+        if test is not None:
+            stop_children([test])
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
-        for p in nodes:
-            p.send_signal(signal.SIGINT)
-        for p in nodes:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_children(nodes)
         logs[0].seek(0)
         ctl_log = logs[0].read()
+        for log in logs:
+            log.close()
     return report(minutes, per_min, rss, tests, ctl_log)
 
 
 def report(minutes: float, per_min, rss, tests: int, ctl_log: str) -> str:
-    load = ' / '.join(f'{x:.2f}' for x in os.getloadavg())
+    load = load_average()
     lines = [f'# Soak: {minutes:g} min, two processes, real-time settings, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
              f'{load}; {tests} loading tests started.', '',
-             '| minute | windows | late windows (< 0.95 · rate) | trips | sample age p50 / p99 / '
-             'max (periods, worst window) | tests: eM / eF (N·m) | RSS controller / simulator |',
-             '|---|---|---|---|---|---|---|']
+             *table_head('minute', 'windows', 'late windows (< 0.95 · rate)', 'trips',
+                         'sample age p50 / p99 / max (periods, worst window)',
+                         'tests: eM / eF (N·m)', 'RSS controller / simulator')]
     for k in sorted(per_min):
         m = per_min[k]
         ws = m['windows']
@@ -168,12 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--minutes', type=float, default=10.0)
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'soak.md')
     args = parser.parse_args(argv)
-    os.environ['ROS_DOMAIN_ID'] = str(random.randint(200, 230))
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    text = soak(args.minutes)
-    print(text)
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(text, encoding='utf-8')
+    private_domain()
+    publish(soak(args.minutes), args.output)
     return 0
 
 

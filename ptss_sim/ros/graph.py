@@ -193,9 +193,10 @@ class LockstepGraph:
             GraphError: not matched within ``timeout`` s.
         """
         sim, ctl, drv = self.simulator, self.controller, self.driver
-        needed = [(sim, CLOCK, 2), (sim, ELS_JOINT_STATES, 2), (sim, ACTUATOR_JOINT_STATES, 1),
-                  (ctl, MOTOR_VOLTAGE, 1), (ctl, AFTC_INTERNAL, 1),
-                  (drv, ACTUATOR_COMMAND, 2), (drv, TORQUE_REFERENCE, 1)]
+        rec = 0 if self.recorder is None else 1  # its subscriptions, where it runs
+        needed = [(sim, CLOCK, 2), (sim, ELS_JOINT_STATES, 1 + rec),
+                  (sim, ACTUATOR_JOINT_STATES, rec), (ctl, MOTOR_VOLTAGE, 1),
+                  (ctl, AFTC_INTERNAL, rec), (drv, ACTUATOR_COMMAND, 2), (drv, TORQUE_REFERENCE, 1)]
         if not self.spin_until(lambda: all(self._matched(n, t) >= k for n, t, k in needed),
                                timeout):
             missing = [(n.get_name(), t) for n, t, k in needed if self._matched(n, t) < k]
