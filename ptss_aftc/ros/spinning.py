@@ -58,8 +58,13 @@ class StopSignals:
 def spin_until(executor: Executor | EventsExecutor, done: Callable[[], bool], *,
                timeout: float | None = None, stop: StopSignals | None = None) -> bool:
     """Spin ``executor`` until ``done()`` (True), or (False) ``timeout`` s of wall time,
-    a signal caught by ``stop``, or the executor's context shut down. ``done`` is
-    checked after every callback, and at least every :data:`SPIN_STEP` s."""
+    a signal caught by ``stop``, or the executor's context found shut down. ``done`` is
+    checked after every callback, and at least every :data:`SPIN_STEP` s.
+
+    Raises:
+        rclpy.executors.ExternalShutdownException: the context was shut down while the
+            executor waited (from a callback or another thread).
+    """
     deadline = None if timeout is None else time.monotonic() + timeout
     context = executor.context
     while not done():
@@ -72,7 +77,11 @@ def spin_until(executor: Executor | EventsExecutor, done: Callable[[], bool], *,
 
 def spin(node: Node, stop: StopSignals, until: Callable[[], bool] | None = None) -> None:
     """Spin ``node`` on its own EventsExecutor until a signal caught by ``stop``, its
-    context shuts down, or ``until()`` is true."""
+    context is found shut down, or ``until()`` is true.
+
+    Raises:
+        rclpy.executors.ExternalShutdownException: as :func:`spin_until`.
+    """
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     try:

@@ -1,0 +1,98 @@
+"""ptss_aftc.ros.spinning: the one spin loop stops on its condition, on a stop signal,
+on a timeout and when its context shuts down; SIGINT and SIGTERM are only recorded,
+and the previous handlers come back. Real nodes and timers on real DDS.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from ptss_aftc.ros.spinning import SPIN_STEP, StopSignals, spin, spin_until
+
+
+@pytest.fixture
+def node():
+    ctx = Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    n = Node('spinning_test', context=ctx)
+    yield n
+    n.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def _executor(node: Node) -> EventsExecutor:
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    return executor
+
+
+def test_spin_until_runs_the_timers_until_the_condition_holds(node):
+    ticks: list[int] = []
+    node.create_timer(0.001, lambda: ticks.append(1))
+    assert spin_until(_executor(node), lambda: len(ticks) >= 20, timeout=10.0)
+    assert len(ticks) == 20  # checked after every callback: not one tick more
+
+
+def test_spin_until_gives_up_after_its_timeout(node):
+    t0 = time.monotonic()
+    assert not spin_until(_executor(node), lambda: False, timeout=0.2)
+    assert time.monotonic() - t0 >= 0.2
+
+
+def test_a_signal_stops_the_loop_and_is_recorded_not_raised(node):
+    def send() -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+    node.create_timer(0.05, send)
+    with StopSignals() as stop:
+        assert not spin_until(_executor(node), lambda: False, timeout=10.0, stop=stop)
+        assert stop.stopped and stop.signum == signal.SIGTERM
+        os.kill(os.getpid(), signal.SIGINT)  # a second signal: still no KeyboardInterrupt
+        assert stop.signum == signal.SIGTERM  # the first one is kept
+        assert node.context.ok()  # the node can still publish while it shuts down
+
+
+def test_stop_signals_restores_the_previous_handlers():
+    def mine(signum, frame):
+        raise AssertionError('not called in this test')
+    previous = signal.signal(signal.SIGTERM, mine)
+    try:
+        with StopSignals():
+            assert signal.getsignal(signal.SIGTERM) is not mine
+            assert signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+        assert signal.getsignal(signal.SIGTERM) is mine
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_context_shut_down_ends_the_loop(node):
+    executor = _executor(node)
+    node.create_timer(0.05, lambda: rclpy.try_shutdown(context=node.context))
+    with pytest.raises(ExternalShutdownException):  # while it waited
+        spin_until(executor, lambda: False, timeout=10.0)
+    t0 = time.monotonic()
+    assert not spin_until(executor, lambda: False, timeout=10.0)  # found shut down
+    assert time.monotonic() - t0 < 1.0
+
+
+def test_spin_ends_on_until_and_leaves_the_node_spinnable_again(node):
+    ticks: list[int] = []
+    node.create_timer(0.001, lambda: ticks.append(1))
+    with StopSignals() as stop:
+        spin(node, stop, until=lambda: len(ticks) >= 5)
+        assert len(ticks) == 5
+        spin(node, stop, until=lambda: len(ticks) >= 10)  # the node was removed: re-added
+        assert len(ticks) == 10
+        node.create_timer(0.01, lambda: os.kill(os.getpid(), signal.SIGINT))
+        t0 = time.monotonic()
+        spin(node, stop)  # no condition: only the signal ends it
+        assert stop.signum == signal.SIGINT and time.monotonic() - t0 < 5.0 + SPIN_STEP
