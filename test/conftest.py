@@ -15,3 +15,19 @@ def ros_domain():
         mp.setenv('ROS_DOMAIN_ID', str(domain))
         mp.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         yield domain
+
+
+@pytest.fixture(scope='session')
+def demo_runs(tmp_path_factory):
+    """Two short runs of the demo (ptss_sim.ros.demo_runs.run_one), for test_demo_runs.py
+    and test_demo.py: the extra-torque test in open loop and with the AFTC
+    (whose error plot overlays the open loop), and static loading at 6 Hz with PID."""
+    from ptss_aftc.loading.scenarios import get_scenario
+    from ptss_sim.ros.demo_runs import CONTROLLERS, run_one
+
+    out = tmp_path_factory.mktemp('demo')
+    et = get_scenario('extra_torque').with_duration(1.0)
+    ol = run_one(et, CONTROLLERS['open_loop'], out)
+    aftc = run_one(et, CONTROLLERS['aftc'], out, open_loop=ol.recording.bag)
+    pid = run_one(get_scenario('static_6hz').with_duration(0.5), CONTROLLERS['pid'], out)
+    return {'open_loop': ol, 'aftc': aftc, 'pid': pid}
