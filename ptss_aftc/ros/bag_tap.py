@@ -1,13 +1,14 @@
-"""Recording a loading test: :class:`BagTap`, raw subscriptions of every interface
-topic feeding a :class:`~ptss_aftc.loading.bagio.BagRecorder`, and
-:func:`fetch_parameters`, the controller node's parameters for the bag.
+"""Recording a loading test: :class:`BagTap` feeds every interface topic's raw messages
+to a bag, :func:`fetch_parameters` gets the controller node's parameters for it.
 
-The tap hands the CDR bytes from the wire to the bag, stamped with the receive time on
-the system wall clock (ns since the epoch, like ``ros2 bag record`` without
-``--use-sim-time``): receive order is what the report's zero-order hold of xd, u and
-the internals against each sample relies on, and sim time would stamp messages of one
-lockstep step alike. The ``loading_test`` command records through it, and so does the
-simulator's one-process lockstep test (``ptss_sim.ros.lockstep_test``).
+The tap holds one ``raw=True`` subscription per topic (:data:`RECORDED_TOPICS`) and
+hands the CDR bytes from the wire to a :class:`~ptss_aftc.loading.bagio.BagRecorder`,
+stamped with the receive time on the system wall clock (ns since the epoch, like
+``ros2 bag record`` without ``--use-sim-time``): receive order is what the report's
+zero-order hold of xd, u and the internals against each sample relies on, and sim
+time would stamp messages of one lockstep step alike. The ``loading_test`` command
+records through it, and so does the simulator's one-process lockstep test
+(``ptss_sim.ros.lockstep_test``).
 """
 from __future__ import annotations
 

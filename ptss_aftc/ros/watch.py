@@ -1,9 +1,10 @@
-"""What a loading test watches besides the bag: the controller's /diagnostics
-(:class:`ControllerWatch`, :class:`ControllerStatus`), the publishers of
-els/joint_states (:class:`PublisherWatch`: another rig or simulator on the domain) and
-the voltage at its limit (:class:`SaturationCounter`).
+"""What a loading test watches besides the bag: the controller's /diagnostics, the
+publishers of els/joint_states and the voltage at its limit.
 
-Each turns into a reason why a test is INVALID (``problem()``), which the
+:class:`ControllerWatch` keeps the controller's statuses (:class:`ControllerStatus`),
+:class:`PublisherWatch` notices a second els/joint_states publisher (another rig or
+simulator on the domain), :class:`SaturationCounter` the longest run of voltages at
+the limit. Each turns into a reason why a test is INVALID (``problem()``), which the
 ``loading_test`` command prints and stores in the bag's ``validity``.
 """
 from __future__ import annotations

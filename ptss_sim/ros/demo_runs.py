@@ -1,6 +1,5 @@
-"""The demo's runs: the controllers and experiments it runs (:func:`plan`), and one run
-(:func:`run_one`), a loading test through the lockstep graph recorded into its own bag
-beside the batch runner on the same scenario, controller and duration.
+"""The demo's runs: what it runs (:func:`plan`) and one run (:func:`run_one`), a lockstep
+loading test recorded into its own bag beside the batch runner.
 
 Each run is :func:`ptss_sim.ros.lockstep_test.record_lockstep` (controller node,
 simulator node, scenario driver and bag recorder on one executor) into

@@ -1,7 +1,9 @@
-"""A loading test through the lockstep graph in one process, recorded into a bag (the
-demo's and ``bandwidth_test --mode lockstep``'s runs): recorded once, by the loading
-test's :class:`~ptss_aftc.ros.bag_tap.BagTap`, and measured once, from the bag
-(``report.analyze_bag``).
+"""A loading test through the lockstep graph in one process (the demo's and
+``bandwidth_test --mode lockstep``'s runs), recorded once, into a bag, and measured
+once, from it.
+
+The recorder is the loading test's own :class:`~ptss_aftc.ros.bag_tap.BagTap`; the
+graph runs without its in-memory recorder; the numbers are ``report.analyze_bag``'s.
 """
 from __future__ import annotations
 
