@@ -42,8 +42,10 @@ def soak(minutes: float) -> str:
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
 
     from ptss_aftc.ros.qos import PUBLISHER_QOS
+    from ptss_aftc.ros.spinning import StopSignals, spin_until
 
     env = clean_env()
     nodes, logs = start_children([
@@ -52,7 +54,7 @@ def soak(minutes: float) -> str:
         [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
          '--params-file', str(SIMULATOR_YAML), *RT]])
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     executor = EventsExecutor(context=ctx)
     node = Node('soak_observer', context=ctx)
     per_min: dict[int, dict] = defaultdict(lambda: defaultdict(list))
@@ -75,27 +77,34 @@ def soak(minutes: float) -> str:
     tests = 0
     next_rss = 0.0
     rss: list[tuple[float, int, int]] = []
+
+    def supervise() -> bool:
+        """Between callbacks: start the next loading test when one ended (keeping its
+        numbers), read the RSS when due, check the nodes still run. Never done."""
+        nonlocal test, tests, next_rss
+        if test is None or test.poll() is not None:
+            if test is not None:
+                hit = METRICS.search(test.stdout.read())
+                per_min[minute()]['tests'].append((test.returncode,
+                                                   float(hit[1]) if hit else None,
+                                                   float(hit[2]) if hit else None))
+            tests += 1
+            test = subprocess.Popen(
+                [sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque',
+                 '--duration', str(TEST_SECONDS), '--reset', '--wait', '30',
+                 '--bag', str(Path(tempfile.mkdtemp()) / 'bag')],
+                env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                text=True)
+        if time.monotonic() - t0 >= next_rss:
+            rss.append((time.monotonic() - t0, rss_kb(nodes[0].pid), rss_kb(nodes[1].pid)))
+            next_rss += RSS_EVERY
+        check_children(nodes, logs)
+        return False
+
     try:
-        while time.monotonic() - t0 < minutes * 60.0:
-            if test is None or test.poll() is not None:
-                if test is not None:
-                    out = test.stdout.read()
-                    hit = METRICS.search(out)
-                    m = per_min[minute()]
-                    m['tests'].append((test.returncode, float(hit[1]) if hit else None,
-                                       float(hit[2]) if hit else None))
-                tests += 1
-                test = subprocess.Popen(
-                    [sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque',
-                     '--duration', str(TEST_SECONDS), '--reset', '--wait', '30',
-                     '--bag', str(Path(tempfile.mkdtemp()) / 'bag')],
-                    env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                    text=True)
-            if time.monotonic() - t0 >= next_rss:
-                rss.append((time.monotonic() - t0, rss_kb(nodes[0].pid), rss_kb(nodes[1].pid)))
-                next_rss += RSS_EVERY
-            check_children(nodes, logs)
-            executor.spin_once(timeout_sec=0.05)
+        # SIGINT or SIGTERM ends the soak early, with its report.
+        with StopSignals() as stop:
+            spin_until(executor, supervise, timeout=minutes * 60.0, stop=stop)
     finally:
         if test is not None:
             stop_children([test])

@@ -103,6 +103,10 @@ class BagTap(Node):
         """Stop recording (the bag stays open for its owner to close)."""
         self.bag = None
 
+    def quiet(self) -> bool:
+        """Whether no message came for DRAIN_QUIET s: a finished test's last ones are in."""
+        return time.monotonic() - self.last_message > DRAIN_QUIET
+
     def unmatched(self, topics: Sequence[str]) -> list[str]:
         """Those of ``topics`` (interface names) that no publisher serves yet."""
         return [t for t in topics if self._subs[t].get_publisher_count() == 0]

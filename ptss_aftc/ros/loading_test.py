@@ -50,7 +50,7 @@ from ptss_aftc.loading.metrics import MetricsError
 from ptss_aftc.loading.report import BagAnalysis, ReportError, analyze_bag
 from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
                                          load_csv_scenario)
-from ptss_aftc.ros.bag_tap import DRAIN_QUIET, BagTap, LoadingTestError, fetch_parameters
+from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.ros.spinning import StopSignals, spin_until
 from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerStatus, ControllerWatch,
@@ -291,7 +291,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                      args.wait)
             final = watch.latest if watch.latest.stamp_ns >= finished_ns else None
             watch.watching = False
-            spin(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 1.0)
+            spin(tap.quiet, 1.0)
             tap.detach()
             pubs.poll(force=True)
             if pubs.extra is not None and not named(pubs.extra[1]):

@@ -19,7 +19,7 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_I
 from ptss_aftc.loading.bagio import BagRecorder
 from ptss_aftc.loading.report import BagAnalysis, analyze_bag
 from ptss_aftc.loading.scenarios import Scenario
-from ptss_aftc.ros.bag_tap import DRAIN_QUIET, RECORDED_TOPICS, BagTap, fetch_parameters
+from ptss_aftc.ros.bag_tap import RECORDED_TOPICS, BagTap, fetch_parameters
 from ptss_sim.ros.graph import GraphError, LockstepGraph
 
 
@@ -96,7 +96,7 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
                          ACTUATOR_COMMAND: driver.ticks, TORQUE_REFERENCE: driver.ticks}
             got_all = graph.spin_until(
                 lambda: all(tap.counts[t] >= k for t, k in published.items()), 0.5)
-            graph.spin_until(lambda: time.monotonic() - tap.last_message > DRAIN_QUIET, 0.5)
+            graph.spin_until(tap.quiet, 0.5)
             tap.detach()
             wall = time.monotonic() - t0
             if not got_all or any(tap.counts[t] != k for t, k in published.items()):
