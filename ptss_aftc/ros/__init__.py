@@ -1,2 +1,3 @@
 """The ROS adapters of the controller side: the controller node, the scenario driver,
-``loading_test``, QoS, parameter declaration, spinning, real-time settings."""
+``loading_test`` (its bag tap and watches), QoS, parameter declaration, the spin loop,
+real-time settings."""
