@@ -33,8 +33,7 @@ TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m
 @pytest.mark.parametrize('key', ['open_loop', 'aftc', 'pid'])
 def test_bag_numbers_equal_the_batch_runner_to_one_torque_lsb(demo_runs, key):
     r = demo_runs[key]
-    batch = batch_run(r.controller.name, r.scenario.name, duration=r.scenario.duration,
-                      **r.controller.batch_kw).metrics
+    batch = batch_run(r.controller.params, r.scenario.name, duration=r.scenario.duration).metrics
     m = r.metrics
     assert abs(m.eM - batch.eM) <= TORQUE_LSB
     assert abs(m.eF - batch.eF) <= TORQUE_LSB

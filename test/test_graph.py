@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ptss_aftc.control.registry import INTERNAL_LABELS
+from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.ros.graph import GraphError, LockstepGraph, run_lockstep
 
