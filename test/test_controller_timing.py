@@ -8,26 +8,20 @@ from __future__ import annotations
 
 import math
 import os
-import subprocess
-import sys
-import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.experimental import EventsExecutor  # noqa: E402
-from rclpy.node import Node  # noqa: E402
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
 
-from node_procs import ROOT, clean_env, stop  # noqa: E402
+from fake_rig import (T_NS, Probe, Rig, controller_process, feed, sample,  # noqa: E402
+                      stamp)
+from node_procs import stop  # noqa: E402
+from ptss_aftc.control.control_input import ControlInput  # noqa: E402
 from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
-from ptss_aftc.ros.qos import PUBLISHER_QOS
-from test_faults import Rig, _close, _sample, _stamp  # noqa: E402
+from ptss_aftc.params.controller_params import ControllerConfig  # noqa: E402
 
 
 def _diag_values(status) -> dict[str, str]:
@@ -40,15 +34,13 @@ def test_a_valid_sample_followed_at_once_by_a_bad_one_is_the_one_the_tick_uses()
         used = 0
         for _ in range(100):
             r.k += 1
-            r.joint_pub.publish(_sample(r.now_ns, 10.0))               # valid
-            r.joint_pub.publish(_sample(r.now_ns, 10.0, velocity=[-math.inf]))  # bad, same wake-up
-            n = len(r.volts)
-            r.clock_pub.publish(Clock(clock=_stamp(r.now_ns)))
-            assert r.spin_until(lambda: len(r.volts) > n)
-            used += r.ctl._sample is not None and r.ctl._sample[0] == r.now_ns
+            r.joint_pub.publish(sample(r.now_ns, 10.0))                         # valid
+            r.joint_pub.publish(sample(r.now_ns, 10.0, velocity=[-math.inf]))  # bad, same wake-up
+            r.tick_at(r.now_ns)
+            used += r.sup.sample is not None and r.sup.sample[0] == r.now_ns
         assert used == 100
-        assert r.ctl.rejected['joint_states.non_finite'] == 100
-        assert r.ctl.trip is None and r.ctl.waiting_ticks == 0
+        assert r.sup.rejected['joint_states.non_finite'] == 100
+        assert r.sup.trip is None and r.sup.waiting_ticks == 0
     finally:
         r.close()
 
@@ -57,51 +49,25 @@ def _feed_controller(params: list[str], seconds: float, bad_after_each: bool):
     """Run a real-time controller process fed a valid sample (Tl = 0, at rest) every
     millisecond, each followed at once by one with -Inf velocity when ``bad_after_each``;
     returns (voltages received, /diagnostics statuses, process output)."""
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', *params],
-        env=clean_env(), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-    executor = EventsExecutor(context=ctx)
+    proc = controller_process(*params)
     try:
-        node = Node('bad_feeder', context=ctx)
-        volts: list[float] = []
-        diags = []
-        node.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
-                                 PUBLISHER_QOS)
-        node.create_subscription(DiagnosticArray, '/diagnostics',
-                                 lambda m: diags.extend(m.status), PUBLISHER_QOS)
-        joint = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-
-        def feed():
-            ns = node.get_clock().now().nanoseconds
-            joint.publish(_sample(ns, 0.0))
-            if bad_after_each:
-                joint.publish(_sample(ns, 0.0, velocity=[-math.inf]))
-
-        executor.add_node(node)
-
-        def spin_for(done, timeout):
-            deadline = time.monotonic() + timeout
-            while not done() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.01)
-            return done()
-
-        assert spin_for(lambda: joint.get_subscription_count() >= 1
-                        and node.count_publishers(MOTOR_VOLTAGE) >= 1, 30.0), proc.poll()
-        node.create_timer(0.001, feed)
-        spin_for(lambda: False, seconds)
-        return volts, diags, proc
+        with Probe('bad_feeder') as probe:
+            volts = probe.record(MOTOR_VOLTAGE)
+            diags = probe.record('/diagnostics', DiagnosticArray)
+            assert probe.spin_until(lambda: probe.node.count_subscribers(ELS_JOINT_STATES) >= 1
+                                    and probe.node.count_publishers(MOTOR_VOLTAGE) >= 1,
+                                    30.0), proc.poll()
+            feed(probe, 0.001, bad_after_each=bad_after_each)
+            probe.spin_until(lambda: False, seconds)
     finally:
-        _close(ctx, executor)
         stop([proc])
+    return volts, diags, proc.stdout.read()
 
 
 def test_interleaved_inf_velocity_samples_in_real_time_never_trip_sensor_timeout():
     # sensor_timeout 50 ms: what is tested is masking (with it every valid sample was
     # lost, and the trip came within 50 ms), not this shared machine's stalls.
-    volts, diags, proc = _feed_controller(['-p', 'sensor_timeout:=0.05'], 4.0, True)
-    out = proc.stdout.read()
+    volts, diags, out = _feed_controller(['-p', 'sensor_timeout:=0.05'], 4.0, True)
     running = [d for d in diags if _diag_values(d).get('state') == 'active']
     assert len(running) >= 4, out
     assert all(_diag_values(d)['trip_cause'] == 'none' for d in running), \
@@ -120,18 +86,16 @@ def _publish_and_wait(r: Rig, msg, until) -> None:
 def _clock_step(r: Rig, sample_age_periods: int) -> None:
     """One period on the rig's /clock with a sample ``sample_age_periods`` old at the tick."""
     r.k += 1
-    stamp = r.now_ns - sample_age_periods * 500_000
-    _publish_and_wait(r, _sample(stamp, 10.0),
-                      lambda: r.ctl._sample is not None and r.ctl._sample[0] == stamp)
-    n = len(r.volts)
-    r.clock_pub.publish(Clock(clock=_stamp(r.now_ns)))
-    assert r.spin_until(lambda: len(r.volts) > n)
+    ns = r.now_ns - sample_age_periods * T_NS
+    _publish_and_wait(r, sample(ns, 10.0),
+                      lambda: r.sup.sample is not None and r.sup.sample[0] == ns)
+    r.tick_at(r.now_ns)
 
 
 def test_diagnostics_give_the_sample_age_in_periods_and_warn_above_loop_delay():
     r = Rig()
     try:
-        assert r.ctl.config.aftc_gains.loop_delay == 3
+        assert r.sup.config.aftc_gains.loop_delay == 3
         r.k = 10  # stamps 2 and 5 periods back stay positive
         while not r.diagnostics and r.k < 1100:  # 2 Hz of node time: 1000 steps
             _clock_step(r, 2)
@@ -155,25 +119,22 @@ def test_diagnostics_give_the_sample_age_in_periods_and_warn_above_loop_delay():
 
 
 def test_trigger_sample_publishes_the_laws_voltage_in_the_sample_callback():
-    from ptss_aftc.control.control_input import ControlInput
-    from ptss_aftc.params.controller_params import ControllerConfig
-
     r = Rig({'trigger': 'sample'})
     try:
         core = ControllerConfig.from_values({}).build()
         for k in range(1, 201):  # /clock only keeps the stamps from being ahead of it
-            r.clock_pub.publish(Clock(clock=_stamp(k * 500_000)))
+            r.clock_pub.publish(Clock(clock=stamp(k * 500_000)))
             assert r.spin_until(lambda: r.ctl.get_clock().now().nanoseconds == k * 500_000)
             n = len(r.volts)
             torque = 10.0 + 0.01 * k
-            _publish_and_wait(r, _sample(k * 500_000, torque), lambda: len(r.volts) > n)
+            _publish_and_wait(r, sample(k * 500_000, torque), lambda: len(r.volts) > n)
             assert len(r.volts) == n + 1
             assert r.volts[-1] == core.step(ControlInput(torque, 0.0, 0.0, 0.0, 0.0), 5e-4)
             if k % 20 == 0:  # a bad sample gives no tick
-                r.joint_pub.publish(_sample((k + 1) * 500_000, 1.0, velocity=[math.inf]))
+                r.joint_pub.publish(sample((k + 1) * 500_000, 1.0, velocity=[math.inf]))
                 r.spin_until(lambda: False, 0.02)
                 assert len(r.volts) == n + 1
-        assert r.ctl.trip is None and r.ctl.ticks == 200
+        assert r.sup.trip is None and r.sup.ticks == 200
     finally:
         r.close()
 
@@ -183,15 +144,15 @@ def test_trigger_sample_trips_a_silent_sensor_within_sensor_timeout_and_a_half()
     try:
         for k in range(1, 11):
             r.k = k
-            r.clock_pub.publish(Clock(clock=_stamp(r.now_ns)))
+            r.clock_pub.publish(Clock(clock=stamp(r.now_ns)))
             n = len(r.volts)
-            _publish_and_wait(r, _sample(r.now_ns, 10.0), lambda: len(r.volts) > n)
+            _publish_and_wait(r, sample(r.now_ns, 10.0), lambda: len(r.volts) > n)
         last_sample = r.k
-        while r.ctl.trip is None and r.k < last_sample + 40:
+        while r.sup.trip is None and r.k < last_sample + 40:
             r.k += 1
-            r.clock_pub.publish(Clock(clock=_stamp(r.now_ns)))
+            r.clock_pub.publish(Clock(clock=stamp(r.now_ns)))
             r.spin_until(lambda: False, 0.005)
-        assert r.ctl.trip is not None and r.ctl.trip[0] == 'sensor_timeout'
+        assert r.sup.trip is not None and r.sup.trip[0] == 'sensor_timeout'
         assert (r.k - last_sample) * 5e-4 <= 1.5 * 0.005 + 1e-3  # timeout, watchdog, a period
         assert r.volts[-1] == 0.0
     finally:
@@ -199,22 +160,18 @@ def test_trigger_sample_trips_a_silent_sensor_within_sensor_timeout_and_a_half()
 
 
 def test_trigger_is_refused_while_active_and_taken_at_the_next_activation():
-    from lifecycle_msgs.msg import Transition
-    from rclpy.parameter import Parameter
-    from test_faults import _set
-
     r = Rig()
     try:
-        (res,) = _set(r, [Parameter('trigger', value='sample')])
+        (res,) = r.set_parameters([Parameter('trigger', value='sample')])
         assert not res.successful and 'trigger' in res.reason and 'active' in res.reason
         assert r.transition(Transition.TRANSITION_DEACTIVATE)
-        (res,) = _set(r, [Parameter('trigger', value='sample')])
+        (res,) = r.set_parameters([Parameter('trigger', value='sample')])
         assert res.successful, res.reason
         assert r.transition(Transition.TRANSITION_ACTIVATE)
         r.wait_inputs_matched()
         n = len(r.volts)
-        _publish_and_wait(r, _sample(500_000, 10.0), lambda: len(r.volts) > n)
-        (res,) = _set(r, [Parameter('trigger', value='bogus')])
+        _publish_and_wait(r, sample(500_000, 10.0), lambda: len(r.volts) > n)
+        (res,) = r.set_parameters([Parameter('trigger', value='bogus')])
         assert not res.successful
     finally:
         r.close()

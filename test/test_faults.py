@@ -10,178 +10,37 @@ with localhost-only discovery; every wait is bounded.
 """
 from __future__ import annotations
 
-import itertools
 import math
 import os
-from pathlib import Path
 import signal
-import subprocess
-import sys
-import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
-from builtin_interfaces.msg import Time  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from lifecycle_msgs.msg import Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Bool, Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
-from ptss_sim.ros.graph import LockstepGraph  # noqa: E402
-from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
-from ptss_aftc.ros.qos import CLOCK_QOS, LATCHED_QOS, PUBLISHER_QOS
+from fake_rig import (T, T_NS, Probe, Rig, controller_process, feed, sample)  # noqa: E402
+from node_procs import stop  # noqa: E402
+from ptss_aftc.control.loss_of_control import LossOfControlLimits, first_trip  # noqa: E402
 from ptss_aftc.control.registry import INTERNAL_LABELS, make_controller  # noqa: E402
+from ptss_aftc.interface import ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, MOTOR_VOLTAGE  # noqa: E402
 from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
-from ptss_aftc.control.supervisor import LossOfControlLimits, first_trip  # noqa: E402
+from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
+from ptss_aftc.ros.qos import LATCHED_QOS, PUBLISHER_QOS  # noqa: E402
 from ptss_sim.batch import simulate  # noqa: E402
+from ptss_sim.ros.graph import LockstepGraph  # noqa: E402
 from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
-T_NS = 500_000  # 2 kHz
-T = T_NS * 1e-9
 LIMIT = 10.0  # V, the default voltage_limit
 SENSOR_TIMEOUT = 0.005  # s, the default
-_RIGS = itertools.count()
-
-
-def _stamp(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def _sample(ns: int, torque: float = 10.0, name=('load_motor',), position=(0.0,),
-            velocity=(0.0,), effort=None) -> JointState:
-    msg = JointState(name=list(name), position=list(position), velocity=list(velocity),
-                     effort=[torque] if effort is None else list(effort))
-    msg.header.stamp = _stamp(ns)
-    return msg
-
-
-class Rig:
-    """The controller on a test-owned /clock; this node publishes what a rig driver would.
-
-    ``params`` are controller parameters; the controller runs on ``use_sim_time``. Each
-    rig has its own namespace, so endpoints of an earlier test's (closed) participants
-    that discovery still lists do not count here.
-    """
-
-    def __init__(self, params: dict | None = None) -> None:
-        self.namespace = f'/rig{next(_RIGS)}'
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-        self.executor = EventsExecutor(context=self.context)
-        over = [Parameter(k, value=v) for k, v in (params or {}).items()]
-        over.append(Parameter('use_sim_time', value=True))
-        self.ctl = ControllerNode(context=self.context, namespace=self.namespace,
-                                  parameter_overrides=over)
-        self.node = Node('rig', context=self.context, namespace=self.namespace)
-        n = self.node
-        self.joint_pub = n.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-        self.command_pub = n.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
-        self.reference_pub = n.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
-        self.clock_pub = n.create_publisher(Clock, CLOCK, CLOCK_QOS)
-        self.volts: list[float] = []
-        self.diagnostics: list[DiagnosticStatus] = []
-        n.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: self.volts.append(m.data),
-                              PUBLISHER_QOS)
-        n.create_subscription(DiagnosticArray, '/diagnostics',
-                              lambda m: self.diagnostics.extend(m.status), PUBLISHER_QOS)
-        self.reset_client = n.create_client(Trigger, 'aftc_controller/reset')
-        self.lifecycle_client = n.create_client(ChangeState, 'aftc_controller/change_state')
-        for node in (self.ctl, self.node):
-            self.executor.add_node(node)
-        self.k = 0
-        assert self.spin_until(lambda: self.clock_pub.get_subscription_count() >= 1
-                               and self.reset_client.service_is_ready()
-                               and self.lifecycle_client.service_is_ready(), 10.0)
-        if self.ctl.lifecycle_state == 'active':
-            self.wait_inputs_matched()
-
-    def wait_inputs_matched(self) -> None:
-        """Until the controller's subscriptions (made at configure) match this rig."""
-        assert self.spin_until(lambda: self.joint_pub.get_subscription_count() >= 1
-                               and self.command_pub.get_subscription_count() >= 1
-                               and self.reference_pub.get_subscription_count() >= 1, 10.0)
-
-    @property
-    def now_ns(self) -> int:
-        return self.k * T_NS
-
-    def spin_until(self, done, timeout: float = 5.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while not done():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.005)
-        return True
-
-    def wait_voltage_matched(self) -> None:
-        assert self.spin_until(lambda: self.node.count_publishers(MOTOR_VOLTAGE) >= 1, 5.0)
-
-    def step(self, torque: float | None = 10.0, *, bad=(), command: float | None = None,
-             reference: float | None = None, voltage: bool = True) -> float | None:
-        """One control period: the sample stamped with the new clock time (None: no
-        sample), then ``bad`` (pairs of publisher and message, each to be rejected),
-        then the /clock; returns the voltage of the tick (None if ``voltage`` is false)."""
-        self.k += 1
-        ctl = self.ctl
-        if command is not None:
-            self.command_pub.publish(Float64(data=command))
-            assert self.spin_until(lambda: ctl._theta_d == command)
-        if reference is not None:
-            self.reference_pub.publish(Float64(data=reference))
-            assert self.spin_until(lambda: ctl._xd == reference)
-        if torque is not None:
-            self.joint_pub.publish(_sample(self.now_ns, torque))
-            assert self.spin_until(lambda: ctl._sample is not None
-                                   and ctl._sample[0] == self.now_ns)
-        rejected = sum(ctl.rejected.values()) + len(bad)
-        for pub, msg in bad:
-            pub.publish(msg)
-        assert self.spin_until(lambda: sum(ctl.rejected.values()) == rejected)
-        n = len(self.volts)
-        self.clock_pub.publish(Clock(clock=_stamp(self.now_ns)))
-        if not voltage:
-            self.spin_until(lambda: False, 0.02)
-            return None
-        assert self.spin_until(lambda: len(self.volts) > n), f'no voltage at step {self.k}'
-        return self.volts[-1]
-
-    def reset(self) -> Trigger.Response:
-        future = self.reset_client.call_async(Trigger.Request())
-        assert self.spin_until(future.done)
-        return future.result()
-
-    def transition(self, transition_id: int) -> bool:
-        future = self.lifecycle_client.call_async(
-            ChangeState.Request(transition=Transition(id=transition_id)))
-        assert self.spin_until(future.done)
-        return future.result().success
-
-    def close(self) -> None:
-        _close(self.context, self.executor)
-
-
-def _close(context: Context, executor: EventsExecutor) -> None:
-    """Destroy the executor's nodes and the executor itself (its timer thread would keep
-    firing a wall-clock timer of a node left behind, loading the machine for the tests
-    that follow), then shut the context down."""
-    for node in list(executor.get_nodes()):
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.try_shutdown(context=context)
 
 
 @pytest.fixture
@@ -197,21 +56,21 @@ def _ok(u: float | None) -> bool:
 
 # Bad messages: (reason counted, topic, message maker(now_ns)).
 BAD = {
-    'nan_torque': ('joint_states.non_finite', 'joint', lambda ns: _sample(ns, math.nan)),
+    'nan_torque': ('joint_states.non_finite', 'joint', lambda ns: sample(ns, math.nan)),
     'inf_position': ('joint_states.non_finite', 'joint',
-                     lambda ns: _sample(ns, position=[math.inf])),
+                     lambda ns: sample(ns, position=[math.inf])),
     'neg_inf_velocity': ('joint_states.non_finite', 'joint',
-                         lambda ns: _sample(ns, velocity=[-math.inf])),
-    'missing_effort': ('joint_states.array_length', 'joint', lambda ns: _sample(ns, effort=[])),
+                         lambda ns: sample(ns, velocity=[-math.inf])),
+    'missing_effort': ('joint_states.array_length', 'joint', lambda ns: sample(ns, effort=[])),
     'long_position': ('joint_states.array_length', 'joint',
-                      lambda ns: _sample(ns, 99.0, position=[0.0, 0.0])),
+                      lambda ns: sample(ns, 99.0, position=[0.0, 0.0])),
     'wrong_joint': ('joint_states.wrong_joint', 'joint',
-                    lambda ns: _sample(ns, 99.0, name=['actuator'])),
-    'no_name': ('joint_states.wrong_joint', 'joint', lambda ns: _sample(ns, 99.0, name=[])),
+                    lambda ns: sample(ns, 99.0, name=['actuator'])),
+    'no_name': ('joint_states.wrong_joint', 'joint', lambda ns: sample(ns, 99.0, name=[])),
     'stamp_backwards': ('joint_states.stamp_backwards', 'joint',
-                        lambda ns: _sample(ns - 2 * T_NS, 99.0)),
+                        lambda ns: sample(ns - 2 * T_NS, 99.0)),
     'stamp_future': ('joint_states.stamp_future', 'joint',
-                     lambda ns: _sample(ns + 1_000_000_000, 99.0)),
+                     lambda ns: sample(ns + 1_000_000_000, 99.0)),
     'nan_command': ('command.non_finite', 'command', lambda ns: Float64(data=math.nan)),
     'inf_reference': ('reference.non_finite', 'reference', lambda ns: Float64(data=math.inf)),
     'huge_reference': ('reference.out_of_range', 'reference', lambda ns: Float64(data=1e4)),
@@ -232,12 +91,12 @@ def test_bad_message_is_rejected_counted_and_never_reaches_the_law(rig, kind):
     reason, bad = _bad(rig, kind)
     u = rig.step(10.0, bad=[bad])  # the bad message comes after the good sample
     assert _ok(u)
-    assert rig.ctl.rejected[reason] == 1
-    assert sum(rig.ctl.rejected.values()) == 1
-    internals = rig.ctl.core.internals()
+    assert rig.sup.rejected[reason] == 1
+    assert sum(rig.sup.rejected.values()) == 1
+    internals = rig.sup.core.internals()
     assert internals['x1'] == 10.0 and internals['xd'] == 20.0  # the law saw the good input
-    assert rig.ctl._theta_d == 0.01
-    assert rig.ctl.trip is None
+    assert rig.sup.theta_d == 0.01
+    assert rig.sup.trip is None
     assert all(_ok(rig.step(10.0)) for _ in range(3))
 
 
@@ -263,10 +122,10 @@ def test_sensor_silence_gives_0_V_within_timeout_plus_one_period_then_latches(ri
     assert rig.volts[-1] != 0.0
     last = rig.now_ns
     silent = []
-    while rig.ctl.trip is None and rig.k < 200:
+    while rig.sup.trip is None and rig.k < 200:
         silent.append((rig.now_ns + T_NS - last, rig.step(None, reference=20.0)))
     latency = silent[-1][0] * 1e-9
-    assert rig.ctl.trip[0] == 'sensor_timeout'
+    assert rig.sup.trip[0] == 'sensor_timeout'
     assert latency <= SENSOR_TIMEOUT + T + 1e-12
     assert silent[-1][1] == 0.0 and all(_ok(u) for _, u in silent)
     print(f'sensor silence: 0 V and trip {latency * 1e3:.2f} ms after the last sample '
@@ -277,12 +136,12 @@ def test_sensor_silence_gives_0_V_within_timeout_plus_one_period_then_latches(ri
     assert all(rig.step(10.0, reference=20.0) == 0.0 for _ in range(20))
     # The adaptive state (λ̂, T̂c, Ĵm, B̂m, κ̂) moved while tracking; the reset restarts it.
     names = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat', 'kappa_hat')
-    before = [getattr(rig.ctl.core.state, n) for n in names]
+    before = [getattr(rig.sup.core.state, n) for n in names]
     ok = rig.reset()
     assert ok.success and 'sensor_timeout' in ok.message
-    g, m = rig.ctl.config.aftc_gains, rig.ctl.config.model
+    g, m = rig.sup.config.aftc_gains, rig.sup.config.model
     rest = [g.lambda10, g.lambda20, 0.0, m.Jm, m.Bm, 1.0]
-    assert [getattr(rig.ctl.core.state, n) for n in names] == rest != before
+    assert [getattr(rig.sup.core.state, n) for n in names] == rest != before
     assert all(_ok(rig.step(10.0, reference=20.0)) for _ in range(5))
     assert rig.volts[-1] != 0.0
 
@@ -291,7 +150,7 @@ def test_torque_above_limit_trips_and_latches_until_reset(rig):
     for _ in range(10):
         rig.step(10.0, reference=20.0)
     assert rig.step(260.0, reference=20.0) == 0.0
-    assert rig.ctl.trip[0] == 'torque_limit'
+    assert rig.sup.trip[0] == 'torque_limit'
     assert not rig.reset().success  # the newest sample is still above the limit
     assert all(rig.step(10.0, reference=20.0) == 0.0 for _ in range(20))  # latched
     assert rig.reset().success
@@ -306,10 +165,10 @@ def test_torque_driven_beyond_the_limit_by_the_simulator_trips_and_latches():
                        domain_id=int(os.environ['ROS_DOMAIN_ID'])) as graph:
         graph.start()
         graph.run(200)
-        ctl = graph.controller
-        assert ctl.trip is not None and ctl.trip[0] == 'torque_limit', ctl.trip
+        sup = graph.controller.supervisor
+        assert sup.trip is not None and sup.trip[0] == 'torque_limit', sup.trip
         u = np.asarray(graph.recorder.internals)[:, -1]
-        trip_tick = ctl.ticks - ctl.tripped_ticks - 1
+        trip_tick = sup.ticks - sup.tripped_ticks - 1
         assert np.all(np.abs(u) <= LIMIT) and np.any(u[:trip_tick] != 0.0)
         assert np.all(u[trip_tick:] == 0.0)  # latched at 0 V from the trip on
         client = graph.add_node(Node('resetter', context=graph.context)).create_client(
@@ -330,16 +189,16 @@ def _at_limit(u: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize('name', ['static_1hz', 'static_6hz', 'extra_torque', 'gradient'])
 def test_loss_of_control_defaults_never_trip_the_default_aftc_in_the_papers_experiments(name):
-    # Whole 10 s runs. The margins (test_supervisor.py): these loops never reach the
+    # Whole 10 s runs. The margins (test_loss_of_control.py): these loops never reach the
     # voltage limit, and their largest |e1| is under half of error_limit.
     scenario = get_scenario(name)
     with LockstepGraph(scenario, {}, {}, domain_id=int(os.environ['ROS_DOMAIN_ID'])) as graph:
         graph.start()
         ticks = int(round(scenario.duration / graph.period))
         graph.run(ticks)
-        ctl = graph.controller
-        assert ctl.trip is None, ctl.trip
-        assert ctl.ticks >= ticks and ctl.tripped_ticks == 0 and ctl.stale_ticks == 0
+        sup = graph.controller.supervisor
+        assert sup.trip is None, sup.trip
+        assert sup.ticks >= ticks and sup.tripped_ticks == 0 and sup.stale_ticks == 0
         data = np.asarray(graph.recorder.internals[:ticks])
         assert not np.any(_at_limit(data[:, -1]))
         assert np.max(np.abs(data[:, E1])) < 0.5 * LOSS.error_limit
@@ -361,15 +220,15 @@ def test_saturated_limit_cycle_trips_loss_of_control_within_a_tenth_of_a_second(
         graph.start()
         graph.run(800)
         assert graph.spin_until(lambda: len(volts) >= 800, 5.0)
-        ctl = graph.controller
-        assert ctl.trip is not None and ctl.trip[0] == 'loss_of_control', ctl.trip
+        sup = graph.controller.supervisor
+        assert sup.trip is not None and sup.trip[0] == 'loss_of_control', sup.trip
         u = np.asarray(volts[:800])
         e1 = np.asarray(graph.recorder.internals[:800])[:, E1]
-        k = ctl.ticks - ctl.tripped_ticks - 1  # the tick that tripped
+        k = sup.ticks - sup.tripped_ticks - 1  # the tick that tripped
         onset = int(np.flatnonzero(_at_limit(u))[0])
         assert 0.0 < (k - onset) * T <= 0.1, (onset, k)
         assert np.max(np.abs(e1[onset:k])) > LOSS.error_limit  # a large error, not a burst
-        assert np.max(np.abs(e1)) < ctl.config.torque_limit    # invisible to torque_limit
+        assert np.max(np.abs(e1)) < sup.config.torque_limit    # invisible to torque_limit
         assert np.all(u[k:] == 0.0) and np.count_nonzero(u[:k]) > 0.9 * k
         # The batch runner with the same latency, replayed through the same monitor,
         # trips on the same tick (the graph and the batch loop agree to a torque LSB).
@@ -377,7 +236,7 @@ def test_saturated_limit_cycle_trips_loss_of_control_within_a_tenth_of_a_second(
         batch_k, _ = first_trip(LOSS, r.internals['u'], r.error, T)
         assert abs(k - batch_k) <= 1, (k, batch_k)
         print(f'limit cycle from {onset * T:.4f} s, loss_of_control at {k * T:.4f} s '
-              f'({(k - onset) * T * 1e3:.1f} ms later; batch tick {batch_k}): {ctl.trip[1]}')
+              f'({(k - onset) * T * 1e3:.1f} ms later; batch tick {batch_k}): {sup.trip[1]}')
 
 
 def test_paper_preset_trips_loss_of_control_on_diagnostics_and_reset_restarts_from_rest():
@@ -395,10 +254,10 @@ def test_paper_preset_trips_loss_of_control_on_diagnostics_and_reset_restarts_fr
         assert graph.spin_until(reset.service_is_ready, 5.0)
         graph.start()
         graph.run(1100)  # past the first /diagnostics (2 Hz of node time)
-        ctl = graph.controller
-        assert ctl.trip is not None and ctl.trip[0] == 'loss_of_control', ctl.trip
+        sup = graph.controller.supervisor
+        assert sup.trip is not None and sup.trip[0] == 'loss_of_control', sup.trip
         u = np.asarray(graph.recorder.internals)[:, -1]
-        k = ctl.ticks - ctl.tripped_ticks - 1
+        k = sup.ticks - sup.tripped_ticks - 1
         onset = int(np.flatnonzero(_at_limit(u))[0])
         assert 0.0 < (k - onset) * T <= 0.1 and np.all(u[k:] == 0.0)
         assert graph.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR
@@ -413,10 +272,10 @@ def test_paper_preset_trips_loss_of_control_on_diagnostics_and_reset_restarts_fr
         assert graph.spin_until(future.done, 5.0)
         answer = future.result()
         assert answer.success and 'loss_of_control' in answer.message, answer.message
-        assert ctl.trip is None
+        assert sup.trip is None
         start = len(graph.recorder.internals)
         graph.run(600)
-        assert ctl.trip is not None and ctl.trip[0] == 'loss_of_control'
+        assert sup.trip is not None and sup.trip[0] == 'loss_of_control'
         u = np.asarray(graph.recorder.internals[start:])[:, -1]
         onset = int(np.flatnonzero(_at_limit(u))[0])
         k = int(np.flatnonzero(u != 0.0)[-1]) + 1  # 0 V from the second trip on
@@ -431,19 +290,19 @@ def test_stale_reference_unloads_and_stale_command_trips():
         # Reference stops: after 10 ms xd = 0 (unload), no trip; it resumes when it returns.
         for _ in range(25):
             assert _ok(r.step(10.0, command=0.01))
-        assert r.ctl.core.internals()['xd'] == 0.0 and r.ctl.trip is None
+        assert r.sup.core.internals()['xd'] == 0.0 and r.sup.trip is None
         # Arrival is timed by the node clock at reception, the previous step's clock
         # (the sample of a step comes before its /clock): stale from step 10 + 20 on.
-        assert r.ctl.reference_stale_ticks == 25 - 19
+        assert r.sup.reference_stale_ticks == 25 - 19
         r.step(10.0, command=0.01, reference=20.0)
-        assert r.ctl.core.internals()['xd'] == 20.0
+        assert r.sup.core.internals()['xd'] == 20.0
         # Command stops while its publisher is still there: trip, and reset refuses.
         steps = 0
-        while r.ctl.trip is None and steps < 40:
+        while r.sup.trip is None and steps < 40:
             r.step(10.0, reference=20.0)
             steps += 1
-        assert r.ctl.trip[0] == 'command_timeout' and r.volts[-1] == 0.0
-        age = (r.now_ns - r.ctl._command_ns) * 1e-9
+        assert r.sup.trip[0] == 'command_timeout' and r.volts[-1] == 0.0
+        age = (r.now_ns - r.sup.command_ns) * 1e-9
         assert age - T <= 0.01 < age  # the first tick with the command older than 10 ms
         refused = r.reset()
         assert not refused.success and 'command_timeout' in refused.message
@@ -451,7 +310,7 @@ def test_stale_reference_unloads_and_stale_command_trips():
         r.node.destroy_publisher(r.command_pub)
         assert r.spin_until(lambda: r.ctl.count_publishers(ACTUATOR_COMMAND) == 0, 5.0)
         assert r.reset().success
-        assert r.step(10.0, reference=20.0) != 0.0 and r.ctl.trip is None
+        assert r.step(10.0, reference=20.0) != 0.0 and r.sup.trip is None
     finally:
         r.close()
 
@@ -460,7 +319,7 @@ def test_stale_reference_unloads_and_stale_command_trips():
 def test_core_failure_trips_to_0_V_without_escaping_the_executor(rig, fault):
     for _ in range(5):
         rig.step(10.0, reference=20.0)
-    core = rig.ctl.core
+    core = rig.sup.core
     step = core.step
 
     def broken(inp, dt):
@@ -470,7 +329,7 @@ def test_core_failure_trips_to_0_V_without_escaping_the_executor(rig, fault):
 
     core.step = broken
     assert rig.step(10.0, reference=20.0) == 0.0  # spin_once raised nothing
-    assert rig.ctl.trip[0] == 'controller_fault' and rig.ctl.core_errors == 1
+    assert rig.sup.trip[0] == 'controller_fault' and rig.sup.core_errors == 1
     assert all(rig.step(10.0, reference=20.0) == 0.0 for _ in range(5))
     core.step = step
     assert rig.reset().success
@@ -478,7 +337,7 @@ def test_core_failure_trips_to_0_V_without_escaping_the_executor(rig, fault):
 
 
 def test_burst_of_parameter_updates_applies_whole_sets_and_refuses_bad_ones(rig):
-    core = rig.ctl.core
+    core = rig.sup.core
     step = core.step
     seen = []
 
@@ -513,7 +372,7 @@ def test_burst_of_parameter_updates_applies_whole_sets_and_refuses_bad_ones(rig)
     assert len(seen) >= 24 and all(p == first or p[1] == 5.0 * p[0] for p in seen), seen
     assert any(p[1] == 5.0 * p[0] for p in seen)
     last_good = [p for valid, p, _ in requests if valid][-1]
-    assert core.gains.k1 == last_good[0].value and rig.ctl.trip is None
+    assert core.gains.k1 == last_good[0].value and rig.sup.trip is None
 
 
 def test_lifecycle_autostart_false_inactive_silent_deactivate_and_shutdown_send_0_V():
@@ -566,13 +425,13 @@ def test_simulator_destroyed_mid_run_trips_and_reset_brings_back_tracking():
         for _ in range(600):
             u = r.step(None, reference=20.0)
             assert _ok(u)
-        assert abs(r.ctl.core.internals()['e1']) < 1.0
+        assert abs(r.sup.core.internals()['e1']) < 1.0
         r.executor.remove_node(sim)
         sim.destroy_node()
-        while r.ctl.trip is None and r.k < 800:
+        while r.sup.trip is None and r.k < 800:
             r.step(None, reference=20.0)
-        latency = (r.now_ns - r.ctl._sample[0]) * 1e-9  # from the simulator's last sample
-        assert r.ctl.trip[0] == 'sensor_timeout' and r.volts[-1] == 0.0
+        latency = (r.now_ns - r.sup.sample[0]) * 1e-9  # from the simulator's last sample
+        assert r.sup.trip[0] == 'sensor_timeout' and r.volts[-1] == 0.0
         assert latency <= SENSOR_TIMEOUT + T + 1e-12
         print(f'simulator destroyed: 0 V and trip {latency * 1e3:.2f} ms after its last sample')
         while not any(s.level == DiagnosticStatus.ERROR for s in r.diagnostics) and r.k < 2000:
@@ -591,99 +450,52 @@ def test_simulator_destroyed_mid_run_trips_and_reset_brings_back_tracking():
         e1 = []
         for _ in range(600):
             assert _ok(r.step(None, reference=20.0))
-            e1.append(r.ctl.core.internals()['e1'])
+            e1.append(r.sup.core.internals()['e1'])
         assert np.max(np.abs(e1[-100:])) < 1.0  # tracking 20 N·m again
     finally:
         r.close()
 
 
-def _clean_env() -> dict[str, str]:
-    env = {k: os.environ[k] for k in ('PATH', 'HOME', 'LANG', 'TMPDIR') if k in os.environ}
-    env.update(ROS_DOMAIN_ID=os.environ['ROS_DOMAIN_ID'], ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONPATH=str(ROOT), PYTHONUNBUFFERED='1')
-    return env
-
-
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_makes_the_controller_process_publish_0_V_before_exit(sig):
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-         '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True)
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-    executor = EventsExecutor(context=ctx)
+    proc = controller_process('-p', 'sensor_timeout:=0.5')
     try:
-        node = Node('signal_probe', context=ctx)
-        volts: list[float] = []
-        node.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
-                                 PUBLISHER_QOS)
-        joint = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-        reference = node.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
-
-        def feed():  # Tl = 0 against xd = 20 N·m: the controller drives a voltage (an error
-            # below loss_of_control.error_limit, so it keeps driving it)
-            joint.publish(_sample(node.get_clock().now().nanoseconds, 0.0))
-            reference.publish(Float64(data=20.0))
-
-        node.create_timer(0.002, feed)
-        executor.add_node(node)
-
-        def spin_until(done, timeout):
-            deadline = time.monotonic() + timeout
-            while not done() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.01)
-            return done()
-
-        assert spin_until(lambda: volts and volts[-1] != 0.0, 30.0), proc.poll()
-        proc.send_signal(sig)
-        assert spin_until(lambda: proc.poll() is not None, 10.0)
-        spin_until(lambda: False, 0.3)
-        out = proc.stdout.read()
-        assert proc.returncode == 0 and 'Traceback' not in out, out
-        assert volts[-1] == 0.0
+        with Probe('signal_probe') as probe:
+            volts = probe.record(MOTOR_VOLTAGE)
+            # Tl = 0 against xd = 20 N·m: the controller drives a voltage (an error below
+            # loss_of_control.error_limit, so it keeps driving it).
+            feed(probe, 0.002, reference=20.0)
+            assert probe.spin_until(lambda: volts and volts[-1] != 0.0, 30.0), proc.poll()
+            proc.send_signal(sig)
+            assert probe.spin_until(lambda: proc.poll() is not None, 10.0)
+            probe.spin_until(lambda: False, 0.3)
+            out = proc.stdout.read()
+            assert proc.returncode == 0 and 'Traceback' not in out, out
+            assert volts[-1] == 0.0
     finally:
-        _close(ctx, executor)
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop([proc])
 
 
 def test_simulator_takes_nan_and_absent_voltage_as_0_V():
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-    executor = EventsExecutor(context=ctx)
-    try:
+    with Probe('voltage_source', '/nan_voltage') as probe:
         params = [Parameter('lockstep', value=True), Parameter('lockstep_timeout', value=0.5),
                   Parameter('fixed_shaft', value=True)]
-        sim = SimulatorNode(autostart=False, context=ctx, namespace='/nan_voltage',
-                            parameter_overrides=params)
-        node = Node('voltage_source', context=ctx, namespace='/nan_voltage')
-        pub = node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-        executor.add_node(sim)
-        executor.add_node(node)
-
-        def spin_until(done, timeout=5.0):
-            deadline = time.monotonic() + timeout
-            while not done() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.005)
-            return done()
-
-        assert spin_until(lambda: pub.get_subscription_count() >= 1)
+        sim = probe.add(SimulatorNode(autostart=False, context=probe.context,
+                                      namespace='/nan_voltage', parameter_overrides=params))
+        pub = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+        assert probe.spin_until(lambda: pub.get_subscription_count() >= 1)
         sim.start()
         pub.publish(Float64(data=math.nan))
-        assert spin_until(lambda: sim.steps == 1)
+        assert probe.spin_until(lambda: sim.steps == 1)
         assert sim.nan_voltages == 1 and sim.plant.theta_m == 0.0  # held at 0 V: at rest
         pub.publish(Float64(data=5.0))
-        assert spin_until(lambda: sim.steps == 2)
+        assert probe.spin_until(lambda: sim.steps == 2)
         assert sim.plant.theta_m != 0.0
         # No voltage in the next step: after lockstep_timeout it advances at 0 V.
-        assert spin_until(lambda: sim.steps == 3)
+        assert probe.spin_until(lambda: sim.steps == 3)
         assert sim.timeouts == 1 and sim.absent_voltages == 1 and sim._u == 0.0
         m = sim.plant.measurement
         assert all(math.isfinite(v) for v in (m.torque, m.theta_m, m.omega_m))
-    finally:
-        _close(ctx, executor)
 
 
 # --- issue 13: an orderly end of a test, loop parameters, shutdown ---------------------
@@ -699,22 +511,22 @@ def test_orderly_end_disarms_the_command_watchdog_and_a_silent_source_mid_test_t
         # The test ends orderly: set-points at 0, then actuator/command_active false.
         r.step(10.0, command=0.0, reference=0.0)
         active.publish(Bool(data=False))
-        assert r.spin_until(lambda: not r.ctl._command_armed, 5.0)
+        assert r.spin_until(lambda: not r.sup.command_armed, 5.0)
         # The pause after it, 10 times command_timeout: no trip, the loop keeps control.
         for _ in range(200):
             assert _ok(r.step(10.0))
-        assert r.ctl.trip is None and r.ctl.reference_stale_ticks == 0
+        assert r.sup.trip is None and r.sup.reference_stale_ticks == 0
         # The next test starts without a reset; a command source silent during it trips.
         active.publish(Bool(data=True))
-        assert r.spin_until(lambda: r.ctl._command_armed, 5.0)
+        assert r.spin_until(lambda: r.sup.command_armed, 5.0)
         for _ in range(5):
             r.step(10.0, command=0.0, reference=10.0)
-        assert r.ctl.trip is None
+        assert r.sup.trip is None
         steps = 0
-        while r.ctl.trip is None and steps < 40:
+        while r.sup.trip is None and steps < 40:
             r.step(10.0, reference=10.0)
             steps += 1
-        assert r.ctl.trip[0] == 'command_timeout' and r.volts[-1] == 0.0
+        assert r.sup.trip[0] == 'command_timeout' and r.volts[-1] == 0.0
         assert 0.01 / T <= steps <= 0.01 / T + 2
     finally:
         r.close()
@@ -728,73 +540,53 @@ def test_a_command_long_after_an_orderly_end_rearms_the_watchdog():
         assert r.spin_until(lambda: active.get_subscription_count() >= 1, 5.0)
         r.step(10.0, command=0.0)
         active.publish(Bool(data=False))
-        assert r.spin_until(lambda: not r.ctl._command_armed, 5.0)
+        assert r.spin_until(lambda: not r.sup.command_armed, 5.0)
         for _ in range(40):
             r.step(10.0)
         r.step(10.0, command=0.01)  # 20 ms after the end > command_timeout: armed again
-        assert r.ctl._command_armed
+        assert r.sup.command_armed
         for _ in range(40):
             r.step(10.0)
-        assert r.ctl.trip is not None and r.ctl.trip[0] == 'command_timeout'
+        assert r.sup.trip is not None and r.sup.trip[0] == 'command_timeout'
     finally:
         r.close()
 
 
-def _set(rig: Rig, params: list[Parameter]):
-    client = AsyncParameterClient(rig.node, f'{rig.namespace}/aftc_controller')
-    assert client.wait_for_services(5.0)
-    future = client.set_parameters(params)
-    assert rig.spin_until(future.done, 5.0)
-    return future.result().results
-
-
 def test_use_sim_time_and_rate_hz_are_refused_while_active_with_the_reason(rig):
     rig.step(10.0, reference=20.0)
-    (res,) = _set(rig, [Parameter('use_sim_time', value=False)])
+    (res,) = rig.set_parameters([Parameter('use_sim_time', value=False)])
     assert not res.successful and 'use_sim_time' in res.reason
     assert 'while the controller is active' in res.reason and 'deactivate' in res.reason
     assert rig.ctl.get_parameter('use_sim_time').value is True
     assert rig.ctl.get_clock().ros_time_is_active  # still on the rig's /clock
     assert _ok(rig.step(10.0, reference=20.0)) and rig.volts[-1] != 0.0
-    (res,) = _set(rig, [Parameter('rate_hz', value=1000.0)])
+    (res,) = rig.set_parameters([Parameter('rate_hz', value=1000.0)])
     assert not res.successful and 'rate_hz' in res.reason
     # Inactive, the clock may change: the loop is stopped anyway.
     assert rig.transition(Transition.TRANSITION_DEACTIVATE)
-    (res,) = _set(rig, [Parameter('use_sim_time', value=True)])
+    (res,) = rig.set_parameters([Parameter('use_sim_time', value=True)])
     assert res.successful, res.reason
 
 
 def test_use_sim_time_refused_on_an_active_real_time_controller_which_keeps_ticking():
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-    executor = EventsExecutor(context=ctx)
-    try:
-        ctl = ControllerNode(context=ctx, namespace='/rt_sim_time')
-        probe = Node('probe', context=ctx, namespace='/rt_sim_time')
-        for n in (ctl, probe):
-            executor.add_node(n)
-        client = AsyncParameterClient(probe, '/rt_sim_time/aftc_controller')
+    with Probe('probe', '/rt_sim_time') as probe:
+        sup = probe.add(ControllerNode(context=probe.context, namespace='/rt_sim_time')).supervisor
+        client = AsyncParameterClient(probe.node, '/rt_sim_time/aftc_controller')
         assert client.wait_for_services(5.0)
         future = client.set_parameters([Parameter('use_sim_time', value=True)])
-        deadline = time.monotonic() + 5.0
-        while not future.done() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
+        probe.spin_until(future.done)
         (res,) = future.result().results
         assert not res.successful and 'use_sim_time' in res.reason
-        ticks = ctl.ticks
-        deadline = time.monotonic() + 5.0
-        while ctl.ticks < ticks + 50 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.01)
-        assert ctl.ticks >= ticks + 50  # on the wall clock, as before
-    finally:
-        _close(ctx, executor)
+        ticks = sup.ticks
+        probe.spin_until(lambda: sup.ticks >= ticks + 50)
+        assert sup.ticks >= ticks + 50  # on the wall clock, as before
 
 
 @pytest.mark.parametrize('name, value, stored', [
     ('pid.ki', 10, 10.0), ('aftc.k1', 0, 0.0), ('voltage_limit', 5, 5.0),
     ('actuator_model.num', [7328], [7328.0])])
 def test_a_whole_number_is_accepted_for_a_double_parameter(rig, name, value, stored):
-    (res,) = _set(rig, [Parameter(name, value=value)])
+    (res,) = rig.set_parameters([Parameter(name, value=value)])
     assert res.successful, res.reason
     got = rig.ctl.get_parameter(name)
     assert got.type_ in (Parameter.Type.DOUBLE, Parameter.Type.DOUBLE_ARRAY)
@@ -802,56 +594,29 @@ def test_a_whole_number_is_accepted_for_a_double_parameter(rig, name, value, sto
 
 
 def test_a_whole_number_out_of_range_gets_the_range_message_not_a_type_error(rig):
-    (res,) = _set(rig, [Parameter('aftc.k1', value=-1)])
+    (res,) = rig.set_parameters([Parameter('aftc.k1', value=-1)])
     assert not res.successful
     assert 'Wrong parameter type' not in res.reason and 'aftc.k1' in res.reason
     assert 'range' in res.reason, res.reason
-    (res,) = _set(rig, [Parameter('rate_hz', value=2000)])  # read-only stays read-only
+    (res,) = rig.set_parameters([Parameter('rate_hz', value=2000)])  # read-only stays read-only
     assert not res.successful and 'read-only' in res.reason
 
 
 def test_lifecycle_shutdown_sends_0_V_and_the_process_exits():
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-         '-p', 'sensor_timeout:=0.5'], env=_clean_env(), cwd=ROOT, stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True)
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
-    executor = EventsExecutor(context=ctx)
+    proc = controller_process('-p', 'sensor_timeout:=0.5')
     try:
-        node = Node('shutdown_probe', context=ctx)
-        volts: list[float] = []
-        node.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
-                                 PUBLISHER_QOS)
-        joint = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-        reference = node.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
-        change = node.create_client(ChangeState, 'aftc_controller/change_state')
-
-        def feed():  # Tl = 0 against xd = 20 N·m: the controller drives a voltage (an error
-            # below loss_of_control.error_limit, so it keeps driving it)
-            joint.publish(_sample(node.get_clock().now().nanoseconds, 0.0))
-            reference.publish(Float64(data=20.0))
-
-        node.create_timer(0.002, feed)
-        executor.add_node(node)
-
-        def spin_until(done, timeout):
-            deadline = time.monotonic() + timeout
-            while not done() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.01)
-            return done()
-
-        assert spin_until(lambda: volts and volts[-1] != 0.0, 30.0), proc.poll()
-        future = change.call_async(ChangeState.Request(
-            transition=Transition(id=Transition.TRANSITION_ACTIVE_SHUTDOWN)))
-        assert spin_until(future.done, 10.0) and future.result().success
-        assert spin_until(lambda: proc.poll() is not None, 10.0), 'still running'
-        spin_until(lambda: False, 0.3)
-        out = proc.stdout.read()
-        assert proc.returncode == 0 and 'Traceback' not in out, out
-        assert volts[-1] == 0.0
+        with Probe('shutdown_probe') as probe:
+            volts = probe.record(MOTOR_VOLTAGE)
+            change = probe.node.create_client(ChangeState, 'aftc_controller/change_state')
+            feed(probe, 0.002, reference=20.0)  # Tl = 0 against xd = 20 N·m, as above
+            assert probe.spin_until(lambda: volts and volts[-1] != 0.0, 30.0), proc.poll()
+            future = change.call_async(ChangeState.Request(
+                transition=Transition(id=Transition.TRANSITION_ACTIVE_SHUTDOWN)))
+            assert probe.spin_until(future.done, 10.0) and future.result().success
+            assert probe.spin_until(lambda: proc.poll() is not None, 10.0), 'still running'
+            probe.spin_until(lambda: False, 0.3)
+            out = proc.stdout.read()
+            assert proc.returncode == 0 and 'Traceback' not in out, out
+            assert volts[-1] == 0.0
     finally:
-        _close(ctx, executor)
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop([proc])

@@ -1,171 +1,348 @@
-"""Loss-of-control supervision: a saturated limit cycle or a lasting large torque error.
+"""The torque loop's supervisor: every trip condition, the input checks, latching and reset, ROS-free.
 
-The node's other trips watch the inputs (stale samples, |Tl| beyond the sensor range);
-none of them sees a loop that has diverged into a ±voltage_limit limit cycle with a
-large torque error still below ``torque_limit``. :class:`LossOfControlMonitor`, fed
-once per controller tick with the voltage u (V) the law gave and e1 = Tl − xd (N·m),
-reports ``loss_of_control`` when
+:class:`Supervisor` stands between a node's inputs and the core controller. Its
+inputs are plain numbers with nanosecond stamps of the node clock; its output each
+tick is the voltage (V) to publish: the law's when every input can be trusted, else
+0 V. README.md, "Safety under faults and bad input", is the specification:
 
-* |u| has stayed at the voltage limit (|u| >= 0.999 · voltage_limit) for longer than
-  ``saturation_time``, or
-* |e1| has stayed above ``error_limit`` for longer than ``error_time``.
+* an input is checked on arrival (finite, arrays of the length of ``name``, the
+  ``load_motor`` joint, stamps not going backwards nor ahead of the clock by more than
+  ``sensor_timeout``, |xd| within ``torque_limit``); a bad one is counted by reason
+  (``REJECT_REASONS``) and dropped;
+* a trip (``TRIP_CAUSES``) latches 0 V until :meth:`Supervisor.reset`, which is
+  refused while its cause persists: no valid sample newer than ``sensor_timeout``
+  (stamp against the clock), |Tl| above ``torque_limit``, θd older than
+  ``command_timeout`` while the command watchdog is armed (a command arms it,
+  :meth:`Supervisor.command_active` disarms it at an orderly end), an exception,
+  non-finite output or non-finite internal of the core, and loss of control
+  (ptss_aftc.control.loss_of_control, not checked by a reset: the law restarts from rest);
+* a reference older than ``reference_timeout`` gives xd = 0 without a trip; before
+  the first sample the output is 0 V (waiting).
 
-"Stayed" bridges lapses of up to ``gap_time``: a condition's episode starts at its
-first true tick and ends only when it has been false for longer than ``gap_time``. A
-±10 V limit cycle swings from rail to rail through the linear range in 1-7 ticks
-(0.5-3.5 ms at 2 kHz, measured in the batch runner: default preset with two or three
-samples of delay, PID with two, the paper presets), so counting only consecutive
-ticks at the limit gives at most 9-16 ticks (4.5-8 ms) in such a cycle however long
-it lasts.
-
-A ``saturation_time`` or an ``error_limit`` of 0 disables that condition. Times are
-sums of the ``dt`` passed in, compared with a 1 ns tolerance for float rounding.
-Plain Python; no ROS. The defaults and their measured margins: README.md, "Safety
-under faults and bad input".
+Plain Python; no ROS.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
-from typing import Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
-from ptss_aftc.errors import PtssError
+from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
+from ptss_aftc.control.loop_window import LoopWindow
+from ptss_aftc.control.loss_of_control import CAUSE, LossOfControlLimits, LossOfControlMonitor
+from ptss_aftc.interface import LOAD_MOTOR_JOINT
 
-CAUSE = 'loss_of_control'
-SATURATION_SHARE = 0.999  # |u| >= this · voltage_limit counts as at the limit
-_TIME_TOLERANCE = 1e-9    # s: "longer than" despite the rounding of a sum of dt
+# What latches the output at 0 V until a reset.
+TRIP_CAUSES: tuple[str, ...] = ('sensor_timeout', 'torque_limit', 'command_timeout',
+                                'controller_fault', CAUSE)
+# Why an input was dropped, by topic.
+REJECT_REASONS: tuple[str, ...] = (
+    'joint_states.wrong_joint', 'joint_states.array_length', 'joint_states.non_finite',
+    'joint_states.stamp_backwards', 'joint_states.stamp_future',
+    'command.non_finite', 'reference.non_finite', 'reference.out_of_range')
 
 
-class SupervisorError(PtssError, ValueError):
-    """Invalid limits, time step or input of the loss-of-control monitor."""
+class LoopConfig(Protocol):
+    """What the supervisor reads of a controller configuration
+    (ptss_aftc.params.controller_params.ControllerConfig); times in s, N·m, V."""
+
+    controller: str
+    rate_hz: float
+    sensor_timeout: float
+    command_timeout: float
+    reference_timeout: float
+    torque_limit: float
+    voltage_limit: float
+    reference_mode: str
+    reference_gradient: float
+    loss_of_control: LossOfControlLimits
 
 
-@dataclass(frozen=True)
-class LossOfControlLimits:
-    """What the monitor trips on.
+class Core(Protocol):
+    """A core controller (ptss_aftc.control.registry.make_controller's object)."""
 
-    voltage_limit: the controller's output clamp (V), > 0.
-    saturation_time: s at the limit before a trip, >= 0; 0 disables.
-    error_limit: |e1| (N·m) that must not last, >= 0; 0 disables.
-    error_time: s above ``error_limit`` before a trip, >= 0.
-    gap_time: longest lapse (s) that does not end an episode, >= 0.
+    def step(self, inp: ControlInput, dt: float) -> float: ...
+    def internals(self) -> Mapping[str, float]: ...
+    def reset(self) -> None: ...
 
-    Raises:
-        SupervisorError: a value that is not a finite number in its range.
+
+def _age(stamp_ns: int, now_ns: int) -> float:
+    return (now_ns - stamp_ns) * 1e-9
+
+
+class Supervisor:
+    """The loop's inputs, trips and counts around ``core`` (module docstring).
+
+    ``report_period`` (s) sizes the sample-age buffer of :attr:`window`. The counts
+    (``ticks``, ``waiting_ticks``, ``stale_ticks``, ``tripped_ticks``,
+    ``saturated_ticks``, ``reference_stale_ticks``, ``core_errors``, ``trips``,
+    ``rejected`` by reason) are cumulative. ``trip`` is None or (cause, detail).
     """
 
-    voltage_limit: float = 10.0
-    saturation_time: float = 0.05
-    error_limit: float = 40.0
-    error_time: float = 0.05
-    gap_time: float = 0.01
+    def __init__(self, config: LoopConfig, core: Core, report_period: float) -> None:
+        self.config, self.core = config, core
+        self._dt = 1.0 / config.rate_hz
+        self._monitor = LossOfControlMonitor(config.loss_of_control)
+        self.window = LoopWindow(int(config.rate_hz * report_period) * 4 + 64)
+        self.sample: tuple[int, float, float, float] | None = None  # stamp ns, Tl, θm, ωm
+        self._last_stamp_ns: int | None = None
+        self.theta_d = self.xd = 0.0
+        self.command_ns: int | None = None
+        self.reference_ns: int | None = None
+        # The command watchdog: armed by a command, or by command_active(True); disarmed
+        # by command_active(False) (the source ended the test orderly). A command later
+        # than command_timeout after that re-arms it (a source that does not announce
+        # its end); one queued before does not.
+        self.command_armed = True
+        self._command_ended_ns: int | None = None
+        self.ticks = self.waiting_ticks = self.stale_ticks = self.tripped_ticks = 0
+        self.saturated_ticks = self.reference_stale_ticks = self.core_errors = self.trips = 0
+        self.rejected: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)
+        self.max_sample_age = 0.0
+        self.trip: tuple[str, str] | None = None
+        self.running = False
+        self._last_tick_ns: int | None = None
+        self.internals = [0.0] * len(INTERNAL_LABELS)  # this tick's, in INTERNAL_LABELS order
+        self._pending: tuple[LoopConfig, Callable[[Core, LoopConfig, LoopConfig], Core]] | None = None
 
-    def __post_init__(self) -> None:
-        for name in ('voltage_limit', 'saturation_time', 'error_limit', 'error_time',
-                     'gap_time'):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
-                    and math.isfinite(v) and v >= 0.0):
-                raise SupervisorError(f'{name} must be a finite number >= 0, got {v!r}')
-        if self.voltage_limit == 0.0:
-            raise SupervisorError('voltage_limit must be > 0, got 0')
+    def retune(self, config: LoopConfig,
+               move: Callable[[Core, LoopConfig, LoopConfig], Core]) -> None:
+        """Run with ``config`` from the next :meth:`apply_retune` on, the core moved to it
+        by ``move(core, old, new)`` (ptss_aftc.params.controller_params.retune)."""
+        self._pending = (config, move)
 
+    def apply_retune(self) -> None:
+        """Swap in a pending configuration (at the start of a tick, so that no tick sees
+        half a set); ``move`` raising trips ``controller_fault``."""
+        if self._pending is None:
+            return
+        (config, move), self._pending = self._pending, None
+        try:
+            self.core = move(self.core, self.config, config)
+        except Exception as exc:  # noqa: BLE001 - the loop must outlive any core failure
+            self.core_errors += 1
+            self._trip('controller_fault', f'{type(exc).__name__}: {exc}')
+            return
+        self.config = config
+        self._monitor.limits = config.loss_of_control
 
-class _Episode:
-    """How long a condition has held, bridging lapses of up to ``gap_time``."""
+    def counts(self) -> dict[str, int]:
+        """The cumulative counts by name (``rejected.<reason>`` for rejections)."""
+        return {'ticks': self.ticks, 'stale_ticks': self.stale_ticks,
+                'saturated_ticks': self.saturated_ticks,
+                'reference_stale_ticks': self.reference_stale_ticks,
+                'core_errors': self.core_errors, 'trips': self.trips,
+                **{f'rejected.{k}': v for k, v in self.rejected.items()}}
 
-    def __init__(self) -> None:
-        self.reset()
+    # Inputs: a bad one is counted and dropped ----------------------------------------------
 
-    def reset(self) -> None:
-        self.elapsed: float | None = None  # s since the episode's first tick, or None
-        self.lapse = 0.0                   # s since the condition was last true
+    def _reject(self, reason: str) -> bool:
+        self.rejected[reason] += 1
+        return False
 
-    def update(self, active: bool, dt: float, gap_time: float) -> float:
-        """The episode's length (s) through this tick if ``active``, else 0."""
+    def joint_states(self, names: Sequence[str], position: Sequence[float],
+                     velocity: Sequence[float], effort: Sequence[float], stamp_ns: int,
+                     now_ns: int) -> bool:
+        """An els/joint_states sample (rad, rad/s, N·m; header stamp ns): whether it was
+        kept as the newest valid one."""
+        if LOAD_MOTOR_JOINT not in names:
+            return self._reject('joint_states.wrong_joint')
+        n = len(names)
+        if len(position) != n or len(velocity) != n or len(effort) != n:
+            return self._reject('joint_states.array_length')
+        i = names.index(LOAD_MOTOR_JOINT)
+        tl, theta, omega = effort[i], position[i], velocity[i]
+        if not (math.isfinite(tl) and math.isfinite(theta) and math.isfinite(omega)):
+            return self._reject('joint_states.non_finite')
+        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns:
+            return self._reject('joint_states.stamp_backwards')
+        if _age(now_ns, stamp_ns) > self.config.sensor_timeout:
+            # Ahead of the clock: accepting it would make every true sample after it
+            # "go backwards" until the clock caught up.
+            return self._reject('joint_states.stamp_future')
+        self._last_stamp_ns = stamp_ns
+        self.sample = (stamp_ns, tl, theta, omega)
+        return True
+
+    def command(self, theta_d: float, now_ns: int) -> bool:
+        """An actuator/command θd (rad) received at ``now_ns``: whether it was kept."""
+        if not math.isfinite(theta_d):
+            return self._reject('command.non_finite')
+        self.theta_d, self.command_ns = theta_d, now_ns
+        if not self.command_armed and _age(self._command_ended_ns, now_ns) > \
+                self.config.command_timeout:
+            self.command_armed = True
+        return True
+
+    def command_active(self, active: bool, now_ns: int) -> None:
+        """actuator/command_active: true arms the command watchdog (from the first command
+        of the new test on), false disarms it."""
+        self.command_armed = active
         if active:
-            self.elapsed = (0.0 if self.elapsed is None else self.elapsed + self.lapse) + dt
-            self.lapse = 0.0
-            return self.elapsed
-        if self.elapsed is not None:
-            self.lapse += dt
-            if self.lapse > gap_time + _TIME_TOLERANCE:
-                self.reset()
-        return 0.0
+            self.command_ns = self._command_ended_ns = None
+        else:
+            self._command_ended_ns = now_ns
 
+    def reference(self, xd: float, now_ns: int) -> bool:
+        """A load/torque_reference xd (N·m) received at ``now_ns``: whether it was kept."""
+        if not math.isfinite(xd):
+            return self._reject('reference.non_finite')
+        if abs(xd) > self.config.torque_limit:
+            return self._reject('reference.out_of_range')
+        self.xd, self.reference_ns = xd, now_ns
+        return True
 
-class LossOfControlMonitor:
-    """Watches a running loop for loss of control (module docstring).
+    # Trip conditions, each written once ---------------------------------------------------
 
-    ``limits`` may be replaced between ticks (a parameter update); the episodes
-    carry over. :meth:`reset` when the loop restarts from rest.
-    """
-
-    def __init__(self, limits: LossOfControlLimits = LossOfControlLimits()) -> None:
-        self.limits = limits
-        self._saturation = _Episode()
-        self._error = _Episode()
-
-    def reset(self) -> None:
-        """Forget both episodes."""
-        self._saturation.reset()
-        self._error.reset()
-
-    @property
-    def saturated_for(self) -> float:
-        """Length (s) of the current saturation episode, 0 if none."""
-        return self._saturation.elapsed or 0.0
-
-    @property
-    def error_for(self) -> float:
-        """Length (s) of the current large-error episode, 0 if none."""
-        return self._error.elapsed or 0.0
-
-    def step(self, u: float, e1: float, dt: float) -> tuple[str, str] | None:
-        """One tick: u (V) as the law gave it, e1 = Tl − xd (N·m), dt (s).
-
-        Returns (``CAUSE``, detail) while a condition holds for longer than its time,
-        else None.
-
-        Raises:
-            SupervisorError: dt not a finite number > 0, u or e1 not finite; the
-                episodes are left as they were.
-        """
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
-            raise SupervisorError(f'time step dt must be a finite number > 0 s, got {dt!r}')
-        if not (math.isfinite(u) and math.isfinite(e1)):
-            raise SupervisorError(f'u and e1 must be finite, got u = {u!r} V, e1 = {e1!r} N·m')
-        lim = self.limits
-        saturated = lim.saturation_time > 0.0 and abs(u) >= SATURATION_SHARE * lim.voltage_limit
-        large = lim.error_limit > 0.0 and abs(e1) > lim.error_limit
-        t_sat = self._saturation.update(saturated, dt, lim.gap_time)
-        t_err = self._error.update(large, dt, lim.gap_time)
-        if saturated and t_sat > lim.saturation_time + _TIME_TOLERANCE:
-            return CAUSE, (f'|u| at the ±{lim.voltage_limit:g} V limit for {t_sat:.4f} s > '
-                           f'saturation_time {lim.saturation_time:g} s (lapses up to '
-                           f'gap_time {lim.gap_time:g} s bridged); e1 = {e1:.3f} N·m')
-        if large and t_err > lim.error_time + _TIME_TOLERANCE:
-            return CAUSE, (f'|e1| above error_limit {lim.error_limit:g} N·m for {t_err:.4f} s '
-                           f'> error_time {lim.error_time:g} s (lapses up to gap_time '
-                           f'{lim.gap_time:g} s bridged); e1 = {e1:.3f} N·m')
+    def _sensor_timeout(self, now_ns: int) -> str | None:
+        if self.sample is None:
+            return 'no valid els/joint_states sample since the start'
+        age, limit = _age(self.sample[0], now_ns), self.config.sensor_timeout
+        if age > limit:
+            return f'newest valid els/joint_states sample {age:.6f} s old > sensor_timeout {limit:g} s'
         return None
 
+    def _torque_limit(self) -> str | None:
+        tl, limit = abs(self.sample[1]), self.config.torque_limit
+        return f'|Tl| = {tl:.3f} N·m > torque_limit {limit:g} N·m' if tl > limit else None
 
-def first_trip(limits: LossOfControlLimits, u: Sequence[float], e1: Sequence[float],
-               dt: float) -> tuple[int, str] | None:
-    """Replay a recorded run (u in V and e1 in N·m per tick, e.g. a batch run's
-    ``internals['u']`` and ``error``) through a fresh monitor: (tick index, detail)
-    of the first trip, or None.
+    def _command_timeout(self, now_ns: int) -> str | None:
+        if not self.command_armed or self.command_ns is None:
+            return None
+        age, limit = _age(self.command_ns, now_ns), self.config.command_timeout
+        return f'actuator/command {age:.6f} s old > command_timeout {limit:g} s' \
+            if age > limit else None
 
-    Raises:
-        SupervisorError: as :meth:`LossOfControlMonitor.step`, or u and e1 of
-            different lengths.
-    """
-    if len(u) != len(e1):
-        raise SupervisorError(f'u and e1 must have the same length, got {len(u)} and {len(e1)}')
-    monitor = LossOfControlMonitor(limits)
-    for k, (uk, ek) in enumerate(zip(u, e1)):
-        trip = monitor.step(float(uk), float(ek), dt)
+    def _trip(self, cause: str, detail: str) -> float:
+        """Latch 0 V with ``cause`` (the first cause is kept until a reset); 0 V."""
+        if self.trip is None:
+            self.trip = (cause, detail)
+            self.trips += 1
+        return 0.0
+
+    # Start, stop, reset -------------------------------------------------------------------
+
+    def start(self, now_ns: int) -> None:
+        """The loop starts from rest: core reset, no trip, fresh inputs needed."""
+        self._restart(now_ns)
+        self.sample = self._last_stamp_ns = self.command_ns = self.reference_ns = None
+        self.xd = 0.0
+        self._last_tick_ns = None
+        self.window.restart()
+        self.running = True
+
+    def stop(self) -> None:
+        """The loop stops (the window's span ends at the next report)."""
+        self.running = False
+
+    def persisting_causes(self, now_ns: int, command_has_publisher: bool) -> list[str]:
+        """'cause: detail' of each trip that would come back at once (a command timeout
+        only while actuator/command still has a publisher); empty: a reset may go ahead."""
+        detail = self._sensor_timeout(now_ns)
+        causes = [f'sensor_timeout: {detail}'] if detail is not None else []
+        if detail is None and (detail := self._torque_limit()) is not None:
+            causes.append(f'torque_limit: {detail}')
+        if command_has_publisher and (detail := self._command_timeout(now_ns)) is not None:
+            causes.append(f'command_timeout: {detail}; actuator/command still has a publisher')
+        return causes
+
+    def reset(self, now_ns: int, command_has_publisher: bool) -> tuple[bool, str]:
+        """Clear a trip and reset the core, unless a cause persists: (done, what happened)."""
+        causes = self.persisting_causes(now_ns, command_has_publisher)
+        if causes:
+            return False, 'refused, cause persists: ' + '; '.join(causes)
+        was = self.trip
+        self._restart(now_ns)
+        return True, 'reset; was tripped by ' + ': '.join(was) if was else 'reset (was not tripped)'
+
+    def _restart(self, now_ns: int) -> None:
+        """Core back to rest, trip cleared; a command watchdog whose source is gone
+        (stale, no publisher) is disarmed until the next command."""
+        self.core.reset()
+        self._monitor.reset()
+        self.trip = None
+        if self.command_ns is not None and _age(self.command_ns, now_ns) > \
+                self.config.command_timeout:
+            self.command_ns = None
+
+    # The loop -----------------------------------------------------------------------------
+
+    def sample_stale(self, now_ns: int) -> bool:
+        """No sample, or the newest valid one older than sensor_timeout (a tick is due
+        when the loop is triggered by samples)."""
+        return self.sample is None or _age(self.sample[0], now_ns) > self.config.sensor_timeout
+
+    def tick(self, now_ns: int) -> float:
+        """One control period at ``now_ns``: the voltage (V, finite, within
+        ±voltage_limit) and :attr:`internals`. Never raises: a core failure trips."""
+        self.ticks += 1
+        if self.window.start_ns is None:  # the loop-rate window opens at the first tick
+            self.window.open(now_ns, self.counts())
+        # The loop itself was held up (the executor, the machine): the samples that came
+        # meanwhile may still be queued behind this tick. This tick gives 0 V on a stale
+        # sample but does not trip; the next one does if the sample is still stale.
+        stalled = self._last_tick_ns is not None and (
+            _age(self._last_tick_ns, now_ns) > 0.5 * self.config.sensor_timeout)
+        self._last_tick_ns = now_ns
+        try:
+            u, internals = self._checked_step(now_ns, stalled)
+            if internals is None:  # not stepped: the core's last internals, with this u
+                internals = self._core_internals()
+                internals[-1] = u
+            self.internals = internals
+        except Exception as exc:  # noqa: BLE001 - the loop must outlive any core failure
+            self.core_errors += 1
+            u = self._trip('controller_fault', f'{type(exc).__name__}: {exc}')
+            self.internals[-1] = u
+        return u
+
+    def _checked_step(self, now_ns: int, stalled: bool) -> tuple[float, list[float] | None]:
+        """The core's voltage and internals when every input can be trusted; else 0 V
+        and None (and a trip when the cause is a fault)."""
+        cfg = self.config
+        if self.trip is not None:
+            self.tripped_ticks += 1
+            return 0.0, None
+        sample = self.sample
+        if sample is None:
+            self.waiting_ticks += 1
+            return 0.0, None
+        detail = self._sensor_timeout(now_ns)
+        if detail is not None:
+            self.stale_ticks += 1
+            return (0.0 if stalled else self._trip('sensor_timeout', detail)), None
+        age = _age(sample[0], now_ns)
+        self.max_sample_age = max(self.max_sample_age, age)
+        self.window.add_age(age * cfg.rate_hz if age > 0.0 else 0.0)  # ahead: 0 periods
+        detail = self._torque_limit()
+        if detail is not None:
+            return self._trip('torque_limit', detail), None
+        detail = self._command_timeout(now_ns)
+        if detail is not None:
+            return self._trip('command_timeout', detail), None
+        theta_d = self.theta_d
+        if cfg.reference_mode == 'gradient':
+            xd = cfg.reference_gradient * theta_d
+        elif self.reference_ns is not None and _age(self.reference_ns, now_ns) > \
+                cfg.reference_timeout:
+            if self.command_armed:  # after an orderly end xd = 0 is the plan, not a fault
+                self.reference_stale_ticks += 1
+            xd = 0.0
+        else:
+            xd = self.xd
+        u = self.core.step(ControlInput(sample[1], sample[2], sample[3], theta_d, xd), self._dt)
+        internals = self._core_internals()
+        if not (-cfg.voltage_limit <= u <= cfg.voltage_limit) or not math.isfinite(sum(internals)):
+            self.core_errors += 1
+            return self._trip('controller_fault', f'core output u = {u!r} V or an internal '
+                              f'not finite or beyond ±voltage_limit'), None
+        # Not among the causes a reset checks: after a reset the law starts from rest.
+        trip = self._monitor.step(u, sample[1] - xd, self._dt)
         if trip is not None:
-            return k, trip[1]
-    return None
+            return self._trip(*trip), None
+        if abs(u) >= cfg.voltage_limit:
+            self.saturated_ticks += 1
+        return u, internals
+
+    def _core_internals(self) -> list[float]:
+        values = self.core.internals()
+        return [float(values[k]) for k in INTERNAL_LABELS]

@@ -1,4 +1,4 @@
-"""Declaring ROS parameters from a parameter table (ptss_aftc.params.controller_params.ParamSpec).
+"""Declaring ROS parameters from a parameter table (ptss_aftc.params.spec.ParamSpec).
 
 Shared by the controller and the simulator node; this module is where the table
 meets rclpy.
@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ptss_aftc.params.spec import ParamSpec, Value
+from ptss_aftc.ros.rclpy_shim import parameter_overrides
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
@@ -48,8 +49,7 @@ def integers_as_doubles(node: Node, params: list[Parameter]) -> list[Parameter]:
     would refuse as the wrong type before the range check. For a pre-set callback."""
     out = []
     for p in params:
-        declared = node._descriptors.get(p.name)  # noqa: SLF001 - rclpy keeps no public map
-        want = declared.type if declared is not None else None
+        want = node.describe_parameter(p.name).type if node.has_parameter(p.name) else None
         if want == ParameterType.PARAMETER_DOUBLE and p.type_ == Parameter.Type.INTEGER:
             p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
         elif (want == ParameterType.PARAMETER_DOUBLE_ARRAY
@@ -63,7 +63,7 @@ def _override_as_double(node: Node, name: str, spec: ParamSpec) -> None:
     """A startup override (``-p k1:=1``, a params file's ``1``) that is a whole number
     for a double parameter becomes that double before it is declared (and for a string
     parameter, its text)."""
-    overrides = node._parameter_overrides  # noqa: SLF001 - no public access in rclpy
+    overrides = parameter_overrides(node)
     given = overrides.get(name)
     if given is None:
         return

@@ -228,7 +228,7 @@ class LockstepGraph:
             theta_a=act[:, 1], omega_a=act[:, 2], torque_true=act[:, 3],
             metrics=tracking_metrics(t, internals['e1'], self.scenario.period),
             steps=self.simulator.steps, timeouts=self.simulator.timeouts,
-            stale_ticks=self.controller.stale_ticks, nan_voltages=self.simulator.nan_voltages,
+            stale_ticks=self.controller.supervisor.stale_ticks, nan_voltages=self.simulator.nan_voltages,
             wall_time=self._wall)
 
     def close(self) -> None:

@@ -84,7 +84,7 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
                 timer.cancel()
             graph.run(n - len(graph.recorder.internals))
             published = {ELS_JOINT_STATES: sim.steps + 1, ACTUATOR_JOINT_STATES: sim.steps + 1,
-                         MOTOR_VOLTAGE: ctl.ticks, AFTC_INTERNAL: ctl.ticks,
+                         MOTOR_VOLTAGE: ctl.supervisor.ticks, AFTC_INTERNAL: ctl.supervisor.ticks,
                          ACTUATOR_COMMAND: driver.ticks, TORQUE_REFERENCE: driver.ticks}
             got_all = graph.spin_until(
                 lambda: all(tap.counts[t] >= k for t, k in published.items()), 0.5)

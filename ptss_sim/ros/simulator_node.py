@@ -30,7 +30,7 @@ import sys
 import time
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -40,6 +40,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES, CLOCK, ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE)
+from ptss_aftc.ros.diagnostics import publish, realtime_problems, realtime_value, status
 from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
@@ -110,9 +111,8 @@ class SimulatorNode(Node):
         # Real-time settings (ptss_aftc.ros.realtime): a refusal is logged once and kept on
         # /diagnostics as a WARN.
         self.realtime_refused = apply_realtime(RealtimeSettings.from_values(v))
-        if self.realtime_refused:
-            self.get_logger().warning('real-time settings not applied: '
-                                      + '; '.join(self.realtime_refused))
+        for problem in realtime_problems(self.realtime_refused):
+            self.get_logger().warning(problem)
         self._gc = GcControl(v['realtime.gc'])
         self._gc.start()
 
@@ -227,20 +227,15 @@ class SimulatorNode(Node):
                 f'{d[1]} held voltages dropped to 0 V for want of a newer one, {d[2]} lockstep '
                 f'timeouts (no voltage or command within {self._timeout} s); totals {counts}')
             self._reported = counts
-        message = 'running' if self.running or not self.lockstep else 'waiting to start'
-        level = DiagnosticStatus.OK
-        if self.realtime_refused:
-            level = DiagnosticStatus.WARN
-            message += '; real-time settings not applied: ' + '; '.join(self.realtime_refused)
+        problems = realtime_problems(self.realtime_refused)
+        message = '; '.join(['running' if self.running or not self.lockstep
+                             else 'waiting to start', *problems])
         values = {'steps': self.steps, 'nan_voltages': self.nan_voltages,
                   'absent_voltages': self.absent_voltages, 'lockstep_timeouts': self.timeouts,
-                  'realtime': '; '.join(self.realtime_refused) or 'applied'}
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: simulated rig',
-                                  hardware_id='els_sim', message=message,
-                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
+                  'realtime': realtime_value(self.realtime_refused)}
+        publish(self._diag_pub, self.get_clock(), status(
+            DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
+            f'{self.get_name()}: simulated rig', 'els_sim', message, values))
         self._gc.collect()  # realtime.gc manual: between samples, never inside one
 
 

@@ -18,8 +18,8 @@ import pytest
 
 from ptss_aftc.control.aftc import PRESETS
 from ptss_aftc.loading.scenarios import SCENARIOS
-from ptss_aftc.control.supervisor import (CAUSE, LossOfControlLimits, LossOfControlMonitor,
-                                  SupervisorError, first_trip)
+from ptss_aftc.control.loss_of_control import (CAUSE, LossOfControlLimits,
+                                               LossOfControlMonitor, SupervisorError, first_trip)
 from ptss_sim.batch import run
 
 T = 0.0005  # s, 2 kHz
@@ -50,7 +50,7 @@ def test_saturation_threshold_is_999_per_mille_of_the_limit():
 
 def test_rail_to_rail_limit_cycle_is_one_episode():
     # The measured shape of a ±10 V limit cycle: a few ticks at each rail, 1-7 ticks
-    # through the linear range in between (module docstring of ptss_aftc.control.supervisor).
+    # through the linear range in between (module docstring of ptss_aftc.control.loss_of_control).
     cycle = [10.0] * 6 + [6.0, 1.0, -4.0] + [-10.0] * 6 + [-6.0, -1.0, 4.0]
     m = LossOfControlMonitor(SATURATION_ONLY)
     answers = [m.step(u, 0.0, T) for u in cycle * 10]
@@ -138,7 +138,7 @@ def test_first_trip_replays_a_record_and_checks_lengths():
 
 
 def test_the_monitor_imports_no_rclpy():
-    code = 'import sys, ptss_aftc.control.supervisor; sys.exit(1 if "rclpy" in sys.modules else 0)'
+    code = 'import sys, ptss_aftc.control.loss_of_control; sys.exit(1 if "rclpy" in sys.modules else 0)'
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
 
 

@@ -1,0 +1,135 @@
+"""/diagnostics of both nodes: the controller's torque-loop status built from its supervisor, and the message both publish.
+
+:class:`LoopReport` turns the supervisor's state and one closed window
+(ptss_aftc.control.loop_window) into the controller's DiagnosticStatus: level OK /
+WARN / ERROR, a message giving the reason, and the keys docs/interface.md lists
+(lifecycle state, trip cause and detail, loop rate, input ages, sample-age
+percentiles in periods, counts, λ̂1, λ̂2). :func:`status` and :func:`publish` are the
+parts the simulator's status shares.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock
+from rclpy.publisher import Publisher
+
+from ptss_aftc.control.supervisor import REJECT_REASONS, Supervisor
+from ptss_aftc.params.controller_params import ControllerConfig
+
+LOOP_RATE_WARN = 0.95  # the status warns below this fraction of rate_hz
+
+
+def realtime_problems(refused: Sequence[str]) -> list[str]:
+    """The WARN reason for real-time settings the OS refused (none if all applied)."""
+    return ['real-time settings not applied: ' + '; '.join(refused)] if refused else []
+
+
+def realtime_value(refused: Sequence[str]) -> str:
+    """The ``realtime`` key: 'applied', or what the OS refused."""
+    return '; '.join(refused) or 'applied'
+
+
+def status(level: bytes, name: str, hardware_id: str, message: str,
+           values: Mapping[str, Any]) -> DiagnosticStatus:
+    """A DiagnosticStatus with ``values`` as key-value strings."""
+    return DiagnosticStatus(level=level, name=name, hardware_id=hardware_id, message=message,
+                            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+
+def publish(publisher: Publisher, clock: Clock, one: DiagnosticStatus) -> None:
+    """Publish ``one`` as a DiagnosticArray stamped with ``clock``'s time."""
+    msg = DiagnosticArray(status=[one])
+    msg.header.stamp = clock.now().to_msg()
+    publisher.publish(msg)
+
+
+def _age(stamp_ns: int | None, now_ns: int) -> str:
+    return 'never' if stamp_ns is None else f'{(now_ns - stamp_ns) * 1e-9:.6f}'
+
+
+def _fixed(value: float, digits: int) -> str:
+    return f'{value:.{digits}f}' if math.isfinite(value) else 'n/a'
+
+
+class LoopReport:
+    """The controller's status, one per report: :meth:`build` closes the supervisor's
+    window. ``name`` is the status name."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._reported_trips = 0
+
+    def build(self, sup: Supervisor, now_ns: int, state: str, trigger: str,
+              realtime_refused: Sequence[str]) -> tuple[DiagnosticStatus, str | None]:
+        """The status at ``now_ns`` (ns) in lifecycle ``state``, the loop triggered by
+        ``trigger`` ('timer' or 'sample'), and the line to log
+        (None unless inputs were rejected, the reference went stale or a trip came
+        since the last report). The sample-age p99 warns above aftc.loop_delay, the
+        periods of latency the gains are designed for."""
+        cfg: ControllerConfig = sup.config
+        loop_delay = cfg.aftc_gains.loop_delay
+        w = sup.window.close(now_ns, sup.counts(), sup.running)
+        d = w.increases
+        rejected_now = {k: d[f'rejected.{k}'] for k in REJECT_REASONS if d[f'rejected.{k}']}
+        problems = []
+        if rejected_now:
+            problems.append('rejected inputs '
+                            + ', '.join(f'{k} {v}' for k, v in rejected_now.items()))
+        if d['saturated_ticks']:
+            problems.append(f'saturated {d["saturated_ticks"]} of {d["ticks"]} ticks')
+        if d['reference_stale_ticks']:
+            problems.append(f'load/torque_reference stale: xd = 0 for '
+                            f'{d["reference_stale_ticks"]} ticks')
+        if w.rate < LOOP_RATE_WARN * cfg.rate_hz:
+            problems.append(f'loop rate {w.rate:.1f} Hz < {LOOP_RATE_WARN:g} · rate_hz')
+        if w.age_p99 > loop_delay:
+            problems.append(f'sample age p99 {w.age_p99:.2f} periods > aftc.loop_delay '
+                            f'{loop_delay} the loop gains are designed for')
+        problems += realtime_problems(realtime_refused)
+        if not sup.running:
+            level, message = DiagnosticStatus.OK, f'{state}: not publishing'
+        elif sup.trip is not None:
+            level = DiagnosticStatus.ERROR
+            message = f'TRIPPED at 0 V by {sup.trip[0]}: {sup.trip[1]}; call ~/reset'
+        elif sup.sample is None:
+            level, message = DiagnosticStatus.WARN, 'waiting for els/joint_states (0 V)'
+        else:
+            level, message = (DiagnosticStatus.WARN if problems else DiagnosticStatus.OK), 'running'
+        if problems:
+            message += '; ' + '; '.join(problems)
+        log = None
+        if rejected_now or d['reference_stale_ticks'] or sup.trips != self._reported_trips:
+            log = f'last {w.span:.2f} s: {message}'
+        self._reported_trips = sup.trips
+        sample_age = (now_ns - sup.sample[0]) * 1e-9 if sup.sample else math.inf
+        internals = sup.core.internals()
+        values = {
+            'state': state, 'controller': cfg.controller,
+            'trip_cause': sup.trip[0] if sup.trip else 'none',
+            'trip_detail': sup.trip[1] if sup.trip else '',
+            'trips': sup.trips,
+            'loop_rate_hz': f'{w.rate:.1f}' if w.span > 0.0 else 'n/a',
+            'joint_states_age_s': f'{sample_age:.6f}',
+            'max_joint_states_age_s': f'{sup.max_sample_age:.6f}',
+            'trigger': trigger,
+            'sample_age_count': len(w.ages),
+            'sample_age_p50_periods': _fixed(w.age_p50, 3),
+            'sample_age_p99_periods': _fixed(w.age_p99, 3),
+            'sample_age_max_periods': _fixed(w.age_max, 3),
+            'realtime': realtime_value(realtime_refused),
+            'command_age_s': _age(sup.command_ns, now_ns),
+            'command_watchdog': 'armed' if sup.command_armed else 'disarmed (test ended)',
+            'reference_age_s': _age(sup.reference_ns, now_ns),
+            'ticks': sup.ticks, 'waiting_ticks': sup.waiting_ticks,
+            'stale_ticks': sup.stale_ticks, 'tripped_ticks': sup.tripped_ticks,
+            'saturated_ticks': sup.saturated_ticks,
+            'reference_stale_ticks': sup.reference_stale_ticks,
+            'core_errors': sup.core_errors,
+            **{f'rejected.{k}': v for k, v in sup.rejected.items()},
+            'lambda1_hat': f'{internals["lambda1_hat"]:.6g}',
+            'lambda2_hat': f'{internals["lambda2_hat"]:.6g}',
+        }
+        return status(level, self.name, 'els', message, values), log
