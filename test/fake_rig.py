@@ -216,13 +216,16 @@ class Rig(Probe):
         assert self.spin_until(future.done)
         return future.result().success
 
-    def set_parameters(self, params: list[Parameter]):
-        """Set ``params`` on the controller through its parameter service; the results."""
+    def set_parameters(self, params: list[Parameter], atomically: bool = False):
+        """Set ``params`` on the controller through its parameter service, one by one
+        (a result each) or ``atomically`` (one result)."""
         client = AsyncParameterClient(self.node, f'{self.namespace}/aftc_controller')
         assert client.wait_for_services(5.0)
-        future = client.set_parameters(params)
+        future = (client.set_parameters_atomically if atomically else client.set_parameters)(
+            params)
         assert self.spin_until(future.done, 5.0)
-        return future.result().results
+        result = future.result()
+        return result.result if atomically else result.results
 
 
 def feed(probe: Probe, period: float, *, reference: float | None = None,

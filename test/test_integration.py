@@ -145,14 +145,14 @@ def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reas
         values = {kv.key: kv.value for kv in controller_status()[-1].values}
         assert abs(float(values['loop_rate_hz']) - 2000.0) <= 2.0
         assert values['stale_ticks'] == '0' and 'lambda1_hat' in values
-        lam_before = graph.controller.core.internals()['lambda1_hat']
+        lam_before = graph.controller.supervisor.core.internals()['lambda1_hat']
 
         # A gains-only change is swapped in at the next tick and keeps λ̂.
         (r,) = _set(graph, client, [Parameter('aftc.k1', value=0.12)])
         assert r.successful
         graph.run(1)
-        assert graph.controller.config.aftc_gains.k1 == 0.12
-        assert abs(graph.controller.core.internals()['lambda1_hat'] - lam_before) < 0.01
+        assert graph.controller.supervisor.config.aftc_gains.k1 == 0.12
+        assert abs(graph.controller.supervisor.core.internals()['lambda1_hat'] - lam_before) < 0.01
 
         # Selecting a preset loads its values.
         (r,) = _set(graph, client, [Parameter('aftc.preset', value='paper')])
@@ -201,7 +201,7 @@ def test_params_file_loads_at_startup_and_bad_value_is_reported(tmp_path):
             node = ControllerNode(context=ctx)
             sim = SimulatorNode(context=ctx)
             expected = ControllerConfig.from_values({}).aftc_gains.k1 if k1 is None else k1
-            assert node.config.aftc_gains.k1 == expected
+            assert node.supervisor.config.aftc_gains.k1 == expected
             assert sim.plant.p.Ks == 1964.7
             node.destroy_node()
             sim.destroy_node()
@@ -236,9 +236,9 @@ def test_a_namespaced_node_takes_its_params_file_and_whole_numbers_for_doubles(t
         node = ControllerNode(context=ctx)
         sim = SimulatorNode(context=ctx)
         assert node.get_namespace() == namespace
-        assert node.config.aftc_gains.k1 == 0.2  # from the file, under the namespace
+        assert node.supervisor.config.aftc_gains.k1 == 0.2  # from the file, under the namespace
         assert node.get_parameter('pid.ki').value == 7.0  # a whole number in the file
-        assert node.config.aftc_gains.k2 == 1.0  # and on the command line
+        assert node.supervisor.config.aftc_gains.k2 == 1.0  # and on the command line
         assert sim.plant.p.Ks == 1964.7  # each node takes its own key only
         node.destroy_node()
         sim.destroy_node()
@@ -256,7 +256,7 @@ def test_the_no_real_time_profile_starts_a_controller_with_its_values():
                                   str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')])
     try:
         node = ControllerNode(context=ctx)
-        assert node.config.sensor_timeout == 0.05
+        assert node.supervisor.config.sensor_timeout == 0.05
         assert node.get_parameter('aftc.preset').value == 'latency_tolerant'
         assert node.get_parameter('aftc.loop_delay').value == \
             preset_values('latency_tolerant')['aftc.loop_delay']
