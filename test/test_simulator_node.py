@@ -1,0 +1,98 @@
+"""The simulator node's own behaviour on real DDS: in lockstep it steps once per voltage
+(and per command while actuator/command has a publisher), publishing the sample stamped
+with its /clock time; its plant parameters are read-only; /diagnostics says how it runs."""
+from __future__ import annotations
+
+import os
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+import pytest  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+
+from fake_rig import Probe  # noqa: E402
+from ptss_aftc.interface import ACTUATOR_COMMAND, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
+from ptss_aftc.ros.qos import PUBLISHER_QOS  # noqa: E402
+from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
+
+NS = '/sim_node'
+PERIOD_NS = 500_000
+
+
+@pytest.fixture
+def probe():
+    with Probe('sim_probe', NS) as p:
+        yield p
+
+
+def _simulator(probe: Probe, **params) -> SimulatorNode:
+    over = [Parameter(k, value=v) for k, v in params.items()]
+    return probe.add(SimulatorNode(autostart=False, context=probe.context, namespace=NS,
+                                   parameter_overrides=over))
+
+
+def test_lockstep_steps_once_per_voltage_and_command_with_stamps_on_its_clock(probe):
+    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
+    node = probe.node
+    voltage = node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+    command = node.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
+    clocks = probe.record(CLOCK, Clock, 'clock')
+    stamps = probe.record(ELS_JOINT_STATES, JointState, 'header')
+    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1
+                            and command.get_subscription_count() >= 1
+                            and sim.count_publishers(ACTUATOR_COMMAND) >= 1)
+    sim.start()
+    assert probe.spin_until(lambda: clocks and stamps)
+    for k in range(1, 4):
+        voltage.publish(Float64(data=2.0))
+        probe.spin_until(lambda: False, 0.05)
+        assert sim.steps == k - 1  # a voltage alone does not step while a command source is up
+        command.publish(Float64(data=0.01))
+        assert probe.spin_until(lambda: sim.steps == k)
+        assert probe.spin_until(lambda: len(clocks) == k + 1 and len(stamps) == k + 1)
+        ns = (k + 1) * PERIOD_NS  # sample k is valid at (k + 1)·T
+        assert clocks[-1].sec * 10 ** 9 + clocks[-1].nanosec == ns
+        assert stamps[-1].stamp.sec * 10 ** 9 + stamps[-1].stamp.nanosec == ns
+    assert sim.timeouts == 0 and sim.plant.theta_m != 0.0
+
+
+def test_without_a_command_source_a_voltage_alone_steps(probe):
+    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
+    voltage = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1)
+    sim.start()
+    for k in range(1, 4):
+        voltage.publish(Float64(data=1.0))
+        assert probe.spin_until(lambda: sim.steps == k)
+
+
+@pytest.mark.parametrize('name, value', [('rate_hz', 1000.0), ('plant.Ks', 1.0),
+                                         ('lockstep', True), ('plant.voltage_delay', 2)])
+def test_the_rig_parameters_are_read_only(probe, name, value):
+    sim = _simulator(probe)
+    (result,) = sim.set_parameters([Parameter(name, value=value)])
+    assert not result.successful and 'read-only' in result.reason
+
+
+def test_diagnostics_say_waiting_then_running_with_the_counts(probe):
+    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
+    statuses = probe.record('/diagnostics', DiagnosticArray)
+    voltage = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+    assert probe.spin_until(lambda: statuses, 5.0)
+    first = statuses[-1]
+    assert first.name == f'{sim.get_name()}: simulated rig' and first.hardware_id == 'els_sim'
+    assert first.level == DiagnosticStatus.OK and first.message == 'waiting to start'
+    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1)
+    sim.start()
+    voltage.publish(Float64(data=float('nan')))
+    assert probe.spin_until(lambda: sim.steps == 1)
+    n = len(statuses)
+    assert probe.spin_until(lambda: len(statuses) > n, 5.0)
+    values = {kv.key: kv.value for kv in statuses[-1].values}
+    assert statuses[-1].message == 'running'
+    assert values['steps'] == '1' and values['nan_voltages'] == '1'
+    assert values['lockstep_timeouts'] == '0' and values['realtime'] == 'applied'
