@@ -16,7 +16,7 @@ import sys
 import pytest
 
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
-from ptss_aftc.control.supervisor import REJECT_REASONS, TRIP_CAUSES, Supervisor
+from ptss_aftc.control.supervisor import Supervisor
 from ptss_aftc.params.controller_params import ControllerConfig, retune
 
 T_NS = 500_000
@@ -194,12 +194,6 @@ def test_a_bad_reference_is_dropped_and_xd_kept(value, reason):
     assert not sup.reference(value, T_NS)
     assert sup.rejected[reason] == 1 and sup.xd == 20.0
     assert sup.reference(-250.0, T_NS)
-
-
-def test_every_reject_reason_and_trip_cause_is_reachable_by_name():
-    assert len(set(REJECT_REASONS)) == len(REJECT_REASONS) == 8
-    assert TRIP_CAUSES == ('sensor_timeout', 'torque_limit', 'command_timeout',
-                           'controller_fault', 'loss_of_control')
 
 
 def test_a_stale_reference_unloads_to_xd_0_without_a_trip_and_returns():

@@ -9,13 +9,14 @@ tick is the voltage (V) to publish: the law's when every input can be trusted, e
   ``load_motor`` joint, stamps not going backwards nor ahead of the clock by more than
   ``sensor_timeout``, |xd| within ``torque_limit``); a bad one is counted by reason
   (``REJECT_REASONS``) and dropped;
-* a trip (``TRIP_CAUSES``) latches 0 V until :meth:`Supervisor.reset`, which is
-  refused while its cause persists: no valid sample newer than ``sensor_timeout``
-  (stamp against the clock), |Tl| above ``torque_limit``, θd older than
-  ``command_timeout`` while the command watchdog is armed (a command arms it,
-  :meth:`Supervisor.command_active` disarms it at an orderly end), an exception,
-  non-finite output or non-finite internal of the core, and loss of control
-  (ptss_aftc.control.loss_of_control, not checked by a reset: the law restarts from rest);
+* a trip latches 0 V until :meth:`Supervisor.reset`, which is refused while its
+  cause persists: ``sensor_timeout`` (no valid sample newer than it, by stamp against
+  the clock), ``torque_limit`` (|Tl| above it), ``command_timeout`` (θd older than it
+  while the command watchdog is armed: a command arms it,
+  :meth:`Supervisor.command_active` disarms it at an orderly end),
+  ``controller_fault`` (an exception, non-finite output or non-finite internal of the
+  core) and ``loss_of_control`` (ptss_aftc.control.loss_of_control; a reset does not
+  check it: the law restarts from rest);
 * a reference older than ``reference_timeout`` gives xd = 0 without a trip; before
   the first sample the output is 0 V (waiting).
 
@@ -28,12 +29,9 @@ from typing import Callable, Mapping, Protocol, Sequence
 
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
 from ptss_aftc.control.loop_window import LoopWindow
-from ptss_aftc.control.loss_of_control import CAUSE, LossOfControlLimits, LossOfControlMonitor
+from ptss_aftc.control.loss_of_control import LossOfControlLimits, LossOfControlMonitor
 from ptss_aftc.interface import LOAD_MOTOR_JOINT
 
-# What latches the output at 0 V until a reset.
-TRIP_CAUSES: tuple[str, ...] = ('sensor_timeout', 'torque_limit', 'command_timeout',
-                                'controller_fault', CAUSE)
 # Why an input was dropped, by topic.
 REJECT_REASONS: tuple[str, ...] = (
     'joint_states.wrong_joint', 'joint_states.array_length', 'joint_states.non_finite',

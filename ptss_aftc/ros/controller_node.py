@@ -1,13 +1,13 @@
 """``aftc_controller``: the torque controller as a managed (lifecycle) ROS node over the core.
 
-The node adapts messages to ptss_aftc.control.supervisor, which checks every input,
-holds the trips and calls the core (README.md, "Safety under faults and bad input").
-Each tick of a timer at ``rate_hz`` (node clock, so ``use_sim_time`` works; only while
-active), or each valid sample with ``trigger: sample``, publishes the supervisor's
-voltage on els/motor_voltage (V, always finite and within ±voltage_limit) and the
-core's internals on aftc/internal; ``~/reset`` (std_srvs/Trigger) asks the supervisor
-to clear a trip. /diagnostics (ptss_aftc.ros.diagnostics) and the log lines of counts
-and trips come from a 2 Hz timer of the node clock, never from the tick.
+The node only adapts messages: ptss_aftc.control.supervisor checks every input, holds
+the trips and calls the core (README.md, "Safety under faults and bad input"). Each
+tick of a timer at ``rate_hz`` (node clock, so ``use_sim_time`` works), or each valid
+sample with ``trigger: sample``, publishes the supervisor's voltage on
+els/motor_voltage and the core's internals on aftc/internal; ``~/reset``
+(std_srvs/Trigger) asks the supervisor to clear a trip; /diagnostics
+(ptss_aftc.ros.diagnostics) and the log lines come from a 2 Hz timer, never the tick.
+Parameter updates (ptss_aftc.ros.param_updates) run from the next tick.
 
 Lifecycle: unconfigured → (configure: publishers, subscriptions, /diagnostics) →
 inactive (publishes nothing on els/motor_voltage) → (activate: supervisor started from
@@ -15,13 +15,9 @@ rest, tick timer) → active. Deactivate and shutdown from active publish 0 V on
 ``autostart`` (default true) configures and activates at start-up. ``main`` turns
 Ctrl-C and SIGTERM into the shutdown transition, so 0 V goes out before the exit;
 once finalized (a shutdown requested through ~/change_state too) the process exits.
-While active, parameters that would stop the loop (LOOP_PARAMS) are refused with the
-reason; a whole number is taken for a double parameter. Parameter updates are checked
-as a whole set and swapped in at the start of the next tick (parameters.retune).
 """
 from __future__ import annotations
 
-import struct
 import sys
 import time
 
@@ -32,13 +28,11 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
-from ptss_aftc.control.aftc import PRESETS
 from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.control.supervisor import Supervisor
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE,
@@ -46,7 +40,9 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE
 from ptss_aftc.params.controller_params import (CONTROLLER_PARAMS, ControllerConfig,
                                                 preset_values, retune)
 from ptss_aftc.params.spec import ParameterError
+from ptss_aftc.ros.cdr import PreparedDoubles
 from ptss_aftc.ros.diagnostics import LoopReport, publish, realtime_problems
+from ptss_aftc.ros.param_updates import checked_update, refused_while_active, with_preset
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.rclpy_shim import lifecycle_state, refuse_invalid_transitions
@@ -55,15 +51,6 @@ from ptss_aftc.ros.spinning import spin, stop_on_signals
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
 FINALIZED_LINGER = 0.3    # s of wall time spun after the shutdown transition, before exit
-# Parameters that would stop or break the running loop, refused while active (why).
-LOOP_PARAMS: dict[str, str] = {
-    'use_sim_time': 'the loop timer runs on the node clock, and switching clocks stops it '
-                    '(no tick, no 0 V, no /diagnostics) until the other clock runs',
-    'trigger': 'the loop is built for one trigger at activation (a timer or the sample '
-               'callback)',
-}
-
-_pack_double = struct.Struct('<d').pack_into
 
 
 class ControllerNode(LifecycleNode):
@@ -88,17 +75,12 @@ class ControllerNode(LifecycleNode):
         self._input_subs: list = []
         self._tick_timer = self._report_timer = None
         self._report = LoopReport(f'{self.get_name()}: torque loop')
-        self._voltage = Float64()
         internal = Float64MultiArray(data=[0.0] * len(INTERNAL_LABELS))
         internal.layout.dim = [MultiArrayDimension(
             label=','.join(INTERNAL_LABELS), size=len(INTERNAL_LABELS),
             stride=len(INTERNAL_LABELS))]
-        # The tick publishes CDR bytes prepared here (rclpy's message conversion costs
-        # more than the law): the doubles are written at fixed offsets each tick.
-        self._voltage_cdr = bytearray(serialize_message(self._voltage))
-        self._internal_cdr = bytearray(serialize_message(internal))
-        self._internal_at = len(self._internal_cdr) - 8 * len(INTERNAL_LABELS)
-        self._internal_pack = struct.Struct(f'<{len(INTERNAL_LABELS)}d').pack_into
+        self._voltage_cdr = PreparedDoubles(Float64(), 1)
+        self._internal_cdr = PreparedDoubles(internal, len(INTERNAL_LABELS))
         self.create_service(Trigger, '~/reset', self._on_reset)
         refuse_invalid_transitions(self, self._log_refused_transition)
         # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
@@ -190,8 +172,7 @@ class ControllerNode(LifecycleNode):
     def _stop_loop(self) -> None:
         self._sample_triggered = False
         self.supervisor.stop()
-        self._voltage.data = 0.0
-        self._voltage_pub.publish(self._voltage)
+        self._voltage_pub.publish(self._voltage_cdr.pack(0.0))
         if self._tick_timer is not None:
             self.destroy_timer(self._tick_timer)
             self._tick_timer = None
@@ -214,34 +195,21 @@ class ControllerNode(LifecycleNode):
     def _load_preset(self, params: list[Parameter]) -> list[Parameter]:
         """Pre-set: a whole number for a double becomes that double (then range-checked as
         any double); setting aftc.preset also sets every aftc gain not in the same call."""
-        params = integers_as_doubles(self, params)
-        names = {p.name for p in params}
-        preset = next((p.value for p in params if p.name == 'aftc.preset'), None)
-        if preset not in PRESETS:
-            return params  # nothing to load; the check rejects an unknown preset
-        extra = [Parameter(n, value=v) for n, v in preset_values(preset).items() if n not in names]
-        return params + extra
+        return with_preset(integers_as_doubles(self, params))
 
     def _check_update(self, params: list[Parameter]) -> SetParametersResult:
-        """On-set: check every value and the resulting whole set; keep it for the next tick."""
+        """On-set: check every value and the resulting whole set; it runs from the next tick."""
+        reason = None
         if self.lifecycle_state == 'active':
-            for p in params:
-                if p.name in LOOP_PARAMS and p.value != self.get_parameter(p.name).value:
-                    return SetParametersResult(successful=False, reason=(
-                        f'parameter {p.name} cannot change while the controller is active: '
-                        f'{LOOP_PARAMS[p.name]}; deactivate it first (ros2 lifecycle set '
-                        f'{self.get_fully_qualified_name()} deactivate)'))
-        proposed = dict(self._values)
-        try:
-            for p in params:
-                if p.name in CONTROLLER_PARAMS:
-                    proposed[p.name] = CONTROLLER_PARAMS[p.name].check(p.value)
-            config = ControllerConfig.from_values(proposed)
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        self._values = proposed
-        self.supervisor.retune(config, retune)
-        return SetParametersResult(successful=True)
+            reason = refused_while_active(params, lambda n: self.get_parameter(n).value,
+                                          self.get_fully_qualified_name())
+        if reason is None:
+            try:
+                self._values, config = checked_update(self._values, params)
+                self.supervisor.retune(config, retune)
+            except ParameterError as exc:
+                reason = str(exc)
+        return SetParametersResult(successful=reason is None, reason=reason or '')
 
     # Inputs and the loop ------------------------------------------------------------------
 
@@ -261,11 +229,9 @@ class ControllerNode(LifecycleNode):
         sup = self.supervisor
         sup.apply_retune()
         u = sup.tick(self._now())
-        _pack_double(self._voltage_cdr, 4, u)  # after the 4-byte CDR header
-        self._voltage_pub.publish(bytes(self._voltage_cdr))
+        self._voltage_pub.publish(self._voltage_cdr.pack(u))
         if sup.ticks % self._values['internal_decimation'] == 0:
-            self._internal_pack(self._internal_cdr, self._internal_at, *sup.internals)
-            self._internal_pub.publish(bytes(self._internal_cdr))
+            self._internal_pub.publish(self._internal_cdr.pack(*sup.internals))
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """~/reset: clear a trip and reset the controller state, unless the cause persists."""
