@@ -138,7 +138,8 @@ def test_first_trip_replays_a_record_and_checks_lengths():
 
 
 def test_the_monitor_imports_no_rclpy():
-    code = 'import sys, ptss_aftc.control.loss_of_control; sys.exit(1 if "rclpy" in sys.modules else 0)'
+    code = ('import sys, ptss_aftc.control.loss_of_control; '
+            'sys.exit(1 if "rclpy" in sys.modules else 0)')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
 
 

@@ -46,7 +46,8 @@ def test_every_entry_is_declared_with_its_default_and_a_described_range(probe):
     assert values == {k: s.default for k, s in TABLE.items()}
     gain = node.describe_parameter('gain')
     assert gain.type == ParameterType.PARAMETER_DOUBLE
-    assert (gain.floating_point_range[0].from_value, gain.floating_point_range[0].to_value) == (0.0, 2.0)
+    (fp,) = gain.floating_point_range
+    assert (fp.from_value, fp.to_value) == (0.0, 2.0)
     assert '[1/s]' in gain.description and 'allowed: [0, 2]' in gain.description
     count = node.describe_parameter('count')
     assert (count.integer_range[0].from_value, count.integer_range[0].to_value) == (1, 10)

@@ -15,7 +15,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from fake_rig import Probe  # noqa: E402
-from ptss_aftc.interface import ACTUATOR_COMMAND, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
+from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, ELS_JOINT_STATES,  # noqa: E402
+                                 MOTOR_VOLTAGE)
 from ptss_aftc.ros.qos import PUBLISHER_QOS  # noqa: E402
 from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
 

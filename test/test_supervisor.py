@@ -79,7 +79,8 @@ def test_a_trusted_tick_gives_the_laws_voltage_for_the_newest_inputs():
     feed(sup, 1, torque=12.0)
     assert sup.tick(T_NS) == 2.5
     inp, dt = core.inputs[-1]
-    assert (inp.torque, inp.theta_m, inp.omega_m, inp.theta_d, inp.xd) == (12.0, 0.1, 0.2, 0.01, 20.0)
+    assert (inp.torque, inp.theta_m, inp.omega_m, inp.theta_d, inp.xd) == (
+        12.0, 0.1, 0.2, 0.01, 20.0)
     assert dt == pytest.approx(1.0 / DEFAULTS.rate_hz)
     assert sup.internals[-1] == 2.5
 

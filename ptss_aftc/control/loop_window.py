@@ -1,4 +1,5 @@
-"""The control loop over one /diagnostics window: its counts' increase, its span, and the age of the sample each tick used.
+"""The control loop over one /diagnostics window: how its counts grew, its span, and the
+age of the sample each tick used.
 
 :class:`LoopWindow` is fed by the supervisor: opened at the first tick after a start,
 one age per tick that ran the law, closed by each report, which gets a

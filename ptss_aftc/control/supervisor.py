@@ -1,4 +1,5 @@
-"""The torque loop's supervisor: every trip condition, the input checks, latching and reset, ROS-free.
+"""The torque loop's supervisor: every trip condition, the input checks, latching and
+reset, ROS-free.
 
 :class:`Supervisor` stands between a node's inputs and the core controller. Its
 inputs are plain numbers with nanosecond stamps of the node clock; its output each
@@ -43,7 +44,6 @@ class LoopConfig(Protocol):
     """What the supervisor reads of a controller configuration
     (ptss_aftc.params.controller_params.ControllerConfig); times in s, N·m, V."""
 
-    controller: str
     rate_hz: float
     sensor_timeout: float
     command_timeout: float
@@ -61,6 +61,10 @@ class Core(Protocol):
     def step(self, inp: ControlInput, dt: float) -> float: ...
     def internals(self) -> Mapping[str, float]: ...
     def reset(self) -> None: ...
+
+
+# Moves a core to a new configuration: move(core, old, new) -> core.
+Mover = Callable[[Core, LoopConfig, LoopConfig], Core]
 
 
 def _age(stamp_ns: int, now_ns: int) -> float:
@@ -100,10 +104,10 @@ class Supervisor:
         self.running = False
         self._last_tick_ns: int | None = None
         self.internals = [0.0] * len(INTERNAL_LABELS)  # this tick's, in INTERNAL_LABELS order
-        self._pending: tuple[LoopConfig, Callable[[Core, LoopConfig, LoopConfig], Core]] | None = None
+        self._pending: tuple[LoopConfig, Mover] | None = None
 
     def retune(self, config: LoopConfig,
-               move: Callable[[Core, LoopConfig, LoopConfig], Core]) -> None:
+               move: Mover) -> None:
         """Run with ``config`` from the next :meth:`apply_retune` on, the core moved to it
         by ``move(core, old, new)`` (ptss_aftc.params.controller_params.retune)."""
         self._pending = (config, move)
@@ -196,7 +200,8 @@ class Supervisor:
             return 'no valid els/joint_states sample since the start'
         age, limit = _age(self.sample[0], now_ns), self.config.sensor_timeout
         if age > limit:
-            return f'newest valid els/joint_states sample {age:.6f} s old > sensor_timeout {limit:g} s'
+            return (f'newest valid els/joint_states sample {age:.6f} s old > sensor_timeout '
+                    f'{limit:g} s')
         return None
 
     def _torque_limit(self) -> str | None:

@@ -1,4 +1,5 @@
-"""Messages of a fixed layout published as prepared CDR bytes, their trailing doubles rewritten in place.
+"""Messages of a fixed layout published as prepared CDR bytes, their trailing doubles
+rewritten in place.
 
 rclpy converts a Python message to C for every ``publish``, which at 2 kHz costs more
 than the control law; a publisher also takes the serialized bytes. For a message

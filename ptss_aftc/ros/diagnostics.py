@@ -1,4 +1,5 @@
-"""/diagnostics of both nodes: the controller's torque-loop status built from its supervisor, and the message both publish.
+"""/diagnostics of both nodes: the controller's torque-loop status built from its
+supervisor, and the message both publish.
 
 :class:`LoopReport` turns the supervisor's state and one closed window
 (ptss_aftc.control.loop_window) into the controller's DiagnosticStatus: level OK /

@@ -1,4 +1,5 @@
-"""Live parameter updates of the controller node: a preset brings its gains, a set is checked as a whole, the loop's own parameters are refused while it runs.
+"""Live parameter updates of the controller node: a preset brings its gains, a set is
+checked as a whole, the loop's own parameters are refused while it runs.
 
 Plain functions over rclpy ``Parameter`` objects (no node, no DDS); the node calls
 them from its pre-set and on-set parameter callbacks and hands the resulting

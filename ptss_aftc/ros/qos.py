@@ -1,8 +1,8 @@
 """QoS profiles of the ROS interface (docs/interface.md).
 
 Publishers are reliable and volatile: they serve reliable and best-effort
-subscribers alike (a bag recorder may ask for either). Subscribers of the loop are best-effort and volatile,
-depth 1: they match a reliable or a best-effort publisher (a rig driver publishing
+subscribers alike (a bag recorder may ask for either). Subscribers of the loop are
+best-effort and volatile, depth 1: they match a reliable or a best-effort publisher (a rig driver publishing
 with ``qos_profile_sensor_data``) and keep only the newest sample, which is all the
 loop acts on. (``BEST_AVAILABLE`` would not do: rmw resolves it when the subscription
 is created, to reliable and transient-local if no publisher is known yet, and then
@@ -33,6 +33,7 @@ INPUT_QOS = QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.BEST_EFF
 # actuator/command_active: the newest state reaches a controller started later.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# /clock: rclpy's own time-source subscription is best-effort, depth 1.
+# /clock, as the lockstep simulator publishes it: reliable, depth 1 (rclpy's own
+# time-source subscription is best-effort, depth 1, and matches it).
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)

@@ -1,4 +1,5 @@
-"""The private rclpy internals the nodes need, in one place, each with why; checked against rclpy 7.1.5 (Jazzy).
+"""The private rclpy internals the nodes need, in one place, each with why; checked
+against rclpy 7.1.5 (Jazzy).
 
 rclpy 7.1.x has no public API for these three needs; everything else the nodes use
 is public. On an rclpy upgrade, this module is the one to check (test_rclpy_shim.py

@@ -39,7 +39,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES, CLOCK, ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE)
+from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES, CLOCK,
+                                 ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE)
 from ptss_aftc.ros.diagnostics import publish, realtime_problems, realtime_value, status
 from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
 from ptss_aftc.params.spec import ParameterError
