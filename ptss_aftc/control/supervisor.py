@@ -121,8 +121,7 @@ class Supervisor:
         try:
             self.core = move(self.core, self.config, config)
         except Exception as exc:  # noqa: BLE001 - the loop must outlive any core failure
-            self.core_errors += 1
-            self._trip('controller_fault', f'{type(exc).__name__}: {exc}')
+            self._core_fault(f'{type(exc).__name__}: {exc}')
             return
         self.config = config
         self._monitor.limits = config.loss_of_control
@@ -222,6 +221,11 @@ class Supervisor:
             self.trips += 1
         return 0.0
 
+    def _core_fault(self, detail: str) -> float:
+        """A failure of the core: counted, tripped as ``controller_fault``; 0 V."""
+        self.core_errors += 1
+        return self._trip('controller_fault', detail)
+
     # Start, stop, reset -------------------------------------------------------------------
 
     def start(self, now_ns: int) -> None:
@@ -293,8 +297,7 @@ class Supervisor:
                 internals[-1] = u
             self.internals = internals
         except Exception as exc:  # noqa: BLE001 - the loop must outlive any core failure
-            self.core_errors += 1
-            u = self._trip('controller_fault', f'{type(exc).__name__}: {exc}')
+            u = self._core_fault(f'{type(exc).__name__}: {exc}')
             self.internals[-1] = u
         return u
 
@@ -335,9 +338,8 @@ class Supervisor:
         u = self.core.step(ControlInput(sample[1], sample[2], sample[3], theta_d, xd), self._dt)
         internals = self._core_internals()
         if not (-cfg.voltage_limit <= u <= cfg.voltage_limit) or not math.isfinite(sum(internals)):
-            self.core_errors += 1
-            return self._trip('controller_fault', f'core output u = {u!r} V or an internal '
-                              f'not finite or beyond ±voltage_limit'), None
+            return self._core_fault(f'core output u = {u!r} V or an internal not finite or '
+                                    f'beyond ±voltage_limit'), None
         # Not among the causes a reset checks: after a reset the law starts from rest.
         trip = self._monitor.step(u, sample[1] - xd, self._dt)
         if trip is not None:
