@@ -1,7 +1,7 @@
 """Timing behaviour of the controller node on real rclpy nodes: no valid sample masked
 by a bad one, its own sample-age figures on /diagnostics, sample-triggered control.
 
-Rig tests run on a test-owned /clock (test_faults.Rig); the real-time ones run the
+Rig tests run on a test-owned /clock (fake_rig.Rig); the real-time ones run the
 controller as a process, as its entry point runs it, fed from this process.
 """
 from __future__ import annotations

@@ -1,12 +1,9 @@
 """Fault tests of the controller node (and the simulator's voltage input), launch-free.
 
-Most tests run the controller on a /clock owned by the test (:class:`Rig`), which
-also plays the rig driver: each step publishes a sample (good or bad) stamped with
-the step's time, then the /clock, then waits for the controller's voltage. Node time
-is therefore exact, and latencies are asserted in control periods, not wall time.
-Every test runs on this module's own ROS domain (set by conftest.py, passed explicitly, so
-the participants made here do not load the discovery of another module's processes)
-with localhost-only discovery; every wait is bounded.
+Most tests run the controller on a /clock owned by the test (fake_rig.Rig), which
+also plays the rig driver, so node time is exact and latencies are asserted in
+control periods, not wall time. Each trip condition on its own, without DDS:
+test_supervisor.py; here they are checked end to end, through messages.
 """
 from __future__ import annotations
 
