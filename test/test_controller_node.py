@@ -81,13 +81,13 @@ def test_reset_is_refused_unless_active_and_answered_when_active(rig):
 def test_a_preset_loads_its_gains_unless_given_in_the_same_call_from_the_next_tick(rig):
     rig.step(10.0)
     preset = preset_values('latency_tolerant')
-    assert preset['aftc.loop_delay'] != rig.sup.config.aftc_gains.loop_delay
+    assert preset['aftc.loop_delay'] != rig.sup.config.gains['aftc'].loop_delay
     (res,) = rig.set_parameters([Parameter('aftc.preset', value='latency_tolerant')])
     assert res.successful, res.reason
     assert rig.ctl.get_parameter('aftc.loop_delay').value == preset['aftc.loop_delay']
-    assert rig.sup.config.aftc_gains.loop_delay != preset['aftc.loop_delay']  # not yet
+    assert rig.sup.config.gains['aftc'].loop_delay != preset['aftc.loop_delay']  # not yet
     rig.step(10.0)
-    assert rig.sup.config.aftc_gains.loop_delay == preset['aftc.loop_delay']
+    assert rig.sup.config.gains['aftc'].loop_delay == preset['aftc.loop_delay']
     paper = preset_values('paper')
     res = rig.set_parameters([Parameter('aftc.preset', value='paper'),
                               Parameter('aftc.k1', value=0.07)], atomically=True)

@@ -5,15 +5,16 @@ from __future__ import annotations
 import pytest
 from rclpy.parameter import Parameter
 
-from ptss_aftc.params.controller_params import CONTROLLER_PARAMS, preset_values
+from ptss_aftc.params.controller_params import controller_table, preset_values
 from ptss_aftc.params.spec import ParameterError, defaults
-from ptss_aftc.ros.param_updates import checked_update, refused_while_active, with_preset
+from ptss_aftc.ros.param_updates import add_preset_gains, checked_update, refused_while_active
 
-VALUES = defaults(CONTROLLER_PARAMS)
+VALUES = defaults(controller_table())
 
 
 def test_a_preset_brings_every_gain_not_set_in_the_same_call():
-    out = with_preset([Parameter('aftc.preset', value='paper'), Parameter('aftc.k1', value=0.3)])
+    out = add_preset_gains([Parameter('aftc.preset', value='paper'),
+                            Parameter('aftc.k1', value=0.3)])
     got = {p.name: p.value for p in out}
     paper = preset_values('paper')
     assert got['aftc.k1'] == 0.3 and got['aftc.k2'] == paper['aftc.k2']
@@ -23,7 +24,7 @@ def test_a_preset_brings_every_gain_not_set_in_the_same_call():
 @pytest.mark.parametrize('params', [[Parameter('aftc.k1', value=0.3)],
                                     [Parameter('aftc.preset', value='bogus')]])
 def test_without_a_known_preset_the_parameters_are_left_alone(params):
-    assert with_preset(params) == params
+    assert add_preset_gains(params) == params
 
 
 def test_a_loop_parameter_change_is_refused_with_the_reason_and_the_way_out():
@@ -43,7 +44,7 @@ def test_setting_a_loop_parameter_to_its_value_or_another_parameter_is_not_refus
 def test_a_good_set_gives_the_new_values_and_configuration():
     values, config = checked_update(VALUES, [Parameter('aftc.k1', value=0.12),
                                              Parameter('torque_limit', value=200.0)])
-    assert values['aftc.k1'] == 0.12 and config.aftc_gains.k1 == 0.12
+    assert values['aftc.k1'] == 0.12 and config.gains['aftc'].k1 == 0.12
     assert config.torque_limit == 200.0 and VALUES['aftc.k1'] != 0.12  # input untouched
 
 

@@ -37,12 +37,13 @@ from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.control.supervisor import Supervisor
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE,
                                  ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
-from ptss_aftc.params.controller_params import (CONTROLLER_PARAMS, ControllerConfig,
+from ptss_aftc.params.controller_params import (ControllerConfig, controller_table,
                                                 preset_values, retune)
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.cdr import PreparedDoubles
 from ptss_aftc.ros.diagnostics import LoopReport, publish, realtime_problems
-from ptss_aftc.ros.param_updates import checked_update, refused_while_active, with_preset
+from ptss_aftc.ros.param_updates import (add_preset_gains, checked_update,
+                                        refused_while_active)
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.rclpy_shim import lifecycle_state, refuse_invalid_transitions
@@ -63,8 +64,9 @@ class ControllerNode(LifecycleNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('aftc_controller', **kwargs)
-        preset = declare_table(self, {'aftc.preset': CONTROLLER_PARAMS['aftc.preset']})
-        rest = {k: s for k, s in CONTROLLER_PARAMS.items() if k != 'aftc.preset'}
+        table = controller_table()
+        preset = declare_table(self, {'aftc.preset': table['aftc.preset']})
+        rest = {k: s for k, s in table.items() if k != 'aftc.preset'}
         self._values = {**preset, **declare_table(self, rest, preset_values(preset['aftc.preset']))}
         config = ControllerConfig.from_values(self._values)
         self.supervisor = Supervisor(config, config.build(), DIAGNOSTICS_PERIOD)
@@ -195,7 +197,7 @@ class ControllerNode(LifecycleNode):
     def _load_preset(self, params: list[Parameter]) -> list[Parameter]:
         """Pre-set: a whole number for a double becomes that double (then range-checked as
         any double); setting aftc.preset also sets every aftc gain not in the same call."""
-        return with_preset(integers_as_doubles(self, params))
+        return add_preset_gains(integers_as_doubles(self, params))
 
     def _check_update(self, params: list[Parameter]) -> SetParametersResult:
         """On-set: check every value and the resulting whole set; it runs from the next tick."""

@@ -71,7 +71,7 @@ class LoopReport:
         since the last report). The sample-age p99 warns above aftc.loop_delay, the
         periods of latency the gains are designed for."""
         cfg: ControllerConfig = sup.config
-        loop_delay = cfg.aftc_gains.loop_delay
+        loop_delay = cfg.gains['aftc'].loop_delay
         w = sup.window.close(now_ns, sup.counts(), sup.running)
         d = w.increases
         rejected_now = {k: d[f'rejected.{k}'] for k in REJECT_REASONS if d[f'rejected.{k}']}

@@ -11,9 +11,8 @@ from typing import Any, Callable, Mapping
 
 from rclpy.parameter import Parameter
 
-from ptss_aftc.control.aftc import PRESETS
-from ptss_aftc.params.controller_params import CONTROLLER_PARAMS, ControllerConfig, preset_values
-from ptss_aftc.params.spec import Value
+from ptss_aftc.params.controller_params import ControllerConfig, controller_table, with_preset
+from ptss_aftc.params.spec import ParameterError, Value
 
 # Parameters that would stop or break the running loop, refused while active (why).
 LOOP_PARAMS: dict[str, str] = {
@@ -24,15 +23,16 @@ LOOP_PARAMS: dict[str, str] = {
 }
 
 
-def with_preset(params: list[Parameter]) -> list[Parameter]:
-    """``params``, and when they set ``aftc.preset`` to a known preset, every aftc gain
-    of that preset they do not set themselves (an unknown preset is left to the check)."""
-    names = {p.name for p in params}
-    preset = next((p.value for p in params if p.name == 'aftc.preset'), None)
-    if preset not in PRESETS:
+def add_preset_gains(params: list[Parameter]) -> list[Parameter]:
+    """``params``, and when they set a ``<controller>.preset`` (``aftc.preset``) to a known
+    preset, every gain of that preset they do not set themselves (an unknown preset is
+    left to the check, which names it)."""
+    given = {p.name: p.value for p in params}
+    try:
+        filled = with_preset(given)
+    except ParameterError:
         return params
-    return params + [Parameter(n, value=v) for n, v in preset_values(preset).items()
-                     if n not in names]
+    return params + [Parameter(n, value=v) for n, v in filled.items() if n not in given]
 
 
 def refused_while_active(params: list[Parameter], current: Callable[[str], Any],
@@ -56,8 +56,9 @@ def checked_update(values: Mapping[str, Value],
         ParameterError: a value out of its range, or a set that is not a valid
             configuration; the message names the parameter.
     """
+    table = controller_table()
     proposed = dict(values)
     for p in params:
-        if p.name in CONTROLLER_PARAMS:
-            proposed[p.name] = CONTROLLER_PARAMS[p.name].check(p.value)
+        if p.name in table:
+            proposed[p.name] = table[p.name].check(p.value)
     return proposed, ControllerConfig.from_values(proposed)
