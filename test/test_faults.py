@@ -27,7 +27,8 @@ from std_srvs.srv import Trigger  # noqa: E402
 from fake_rig import (T, T_NS, Probe, Rig, controller_process, feed, sample)  # noqa: E402
 from node_procs import stop  # noqa: E402
 from ptss_aftc.control.loss_of_control import LossOfControlLimits, first_trip  # noqa: E402
-from ptss_aftc.control.registry import INTERNAL_LABELS, make_controller  # noqa: E402
+from ptss_aftc.control.control_input import INTERNAL_LABELS  # noqa: E402
+from ptss_aftc.control.registry import make_controller  # noqa: E402
 from ptss_aftc.interface import ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, MOTOR_VOLTAGE  # noqa: E402
 from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
