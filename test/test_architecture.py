@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -145,6 +146,28 @@ def architecture_markdown() -> str:
                 for n in groups[pkg]]
         out.append('')
     return '\n'.join(out)
+
+
+def test_readme_what_is_where_matches_the_tree():
+    """Every package directory has a row, and every file a row names exists in it."""
+    readme = (ROOT / 'README.md').read_text(encoding='utf8')
+    section = readme.split('## What is where', 1)[1].split('\n## ', 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip('|').split('|')]
+        if line.startswith('| `') and len(cells) == 2:
+            rows[cells[0].strip('`')] = cells[1]
+    packages = {p.parent.relative_to(ROOT).as_posix() + '/' for p in modules().values()
+                if p.name == '__init__.py'}
+    assert packages <= set(rows), f'no row for {sorted(packages - set(rows))}'
+    for path, what in rows.items():
+        assert (ROOT / path).is_dir(), path
+        for name in re.findall(r'`([\w.]+\.py)`', what):
+            assert (ROOT / path / name).exists(), f'README names {path}{name}, not in the tree'
+        if path.rstrip('/') in PACKAGES or path.startswith(PACKAGES):
+            here = {p.name for p in (ROOT / path).glob('*.py') if p.name != '__init__.py'}
+            named = set(re.findall(r'`([\w.]+\.py)`', what))
+            assert named <= here
 
 
 def test_architecture_doc_is_generated_from_the_graph():
