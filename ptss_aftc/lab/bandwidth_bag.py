@@ -13,12 +13,11 @@ import os
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import CliError
-from ptss_aftc.lab.bandwidth import BandwidthError, SteppedSine, stepped_sine_response
-from ptss_aftc.lab.frequency_response import FrequencyResponse, IdentificationError
-from ptss_aftc.loading.bag_messages import BagError
-from ptss_aftc.loading.metrics import MetricsError
-from ptss_aftc.loading.analysis import ReportError, analyze_bag
+from ptss_aftc.lab.bandwidth import SteppedSine, stepped_sine_response
+from ptss_aftc.lab.frequency_response import FrequencyResponse
+from ptss_aftc.loading.analysis import analyze_bag
 from ptss_aftc.loading.scenarios import Scenario
 
 DEFAULT_AMPLITUDE = 40.0  # N·m, the paper's 6 Hz static test
@@ -36,7 +35,7 @@ def response_from_run(t: np.ndarray, xd: np.ndarray, torque: np.ndarray,
     """
     try:
         return stepped_sine_response(t, xd, torque, signal, t_start=0.0)
-    except (BandwidthError, IdentificationError) as exc:
+    except PtssError as exc:
         raise CliError(str(exc)) from None
 
 
@@ -49,7 +48,7 @@ def response_from_bag(path: str | os.PathLike[str], scenario: Scenario) -> Frequ
     """
     try:
         analysis = analyze_bag(path, period=scenario.period)
-    except (BagError, ReportError, MetricsError) as exc:
+    except PtssError as exc:
         raise CliError(str(exc)) from None
     stored = analysis.metadata.get('scenario') or {}
     if stored and stored.get('description') != scenario.description:
@@ -65,5 +64,5 @@ def response_from_bag(path: str | os.PathLike[str], scenario: Scenario) -> Frequ
     try:
         return stepped_sine_response(t, analysis.xd, analysis.torque, scenario.reference,
                                      t_start=t_start)
-    except (BandwidthError, IdentificationError) as exc:
+    except PtssError as exc:
         raise CliError(f'{path}: {exc}') from None

@@ -38,6 +38,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 from rosbags.serde import SerdeError
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.control.aftc_gains import GA_DEN, GA_NUM
 from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, BagError, jazzy_typestore
 from ptss_aftc.loading.bag_reader import BagData, TopicSeries, read_bag
@@ -45,7 +46,7 @@ from ptss_aftc.lab.frequency_response import (FrequencyResponse, IdentificationE
                                              tone_response, welch_response)
 from ptss_aftc.lab.tf_fit import (FitQuality, TfFit, fit_quality, fit_transfer_function,
                                   format_polynomial, write_actuator_yaml)
-from ptss_aftc.loading.figures import FigureError, write_bode_plot
+from ptss_aftc.loading.figures import write_bode_plot
 from ptss_aftc.control.lti import TransferFunction
 from ptss_aftc.cli import CliError, OneLineParser
 
@@ -364,7 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                             'paper Ga, Eq. (71)': PAPER_GA},
                             title=f'actuator θa/θd: {Path(args.bag).name}')
             print(f'wrote {args.plot}')
-    except (CliError, IdentificationError, FigureError, OSError) as exc:
+    except (PtssError, OSError) as exc:
         print(f'{prog}: error: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     return 0

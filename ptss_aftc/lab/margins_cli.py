@@ -16,11 +16,12 @@ from pathlib import Path
 import sys
 from typing import Any, Sequence
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.control.aftc_gains import PRESETS, NominalModel
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control.margins import (K1_GRID, K2_GRID, GainBounds, MarginError, design_bounds,
                                loop_margins)
-from ptss_aftc.loading.figures import FigureError, new_figure, save_figure
+from ptss_aftc.loading.figures import new_figure, save_figure
 
 PROG = 'aftc_margins'
 DEFAULT_DELAYS: tuple[int, ...] = (0, 1, 2, 3, 4, 6)
@@ -162,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.plot is not None:
         try:
             write_plot(args.plot, rows, model, args.gain_margin, args.phase_margin)
-        except (OSError, FigureError) as exc:
+        except (PtssError, OSError) as exc:
             print(f'{PROG}: error: cannot write {args.plot}: {exc}', file=sys.stderr)
             return 2
         print(f'\nplot: {args.plot}')

@@ -12,11 +12,10 @@ import os
 from pathlib import Path
 import sys
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.loading.analysis import BagAnalysis, ReportError, analyze_bag, invalid_reasons
-from ptss_aftc.loading.bag_messages import BagError
-from ptss_aftc.loading.figures import FigureError, require_matplotlib, write_plots
-from ptss_aftc.loading.metrics import MetricsError
+from ptss_aftc.loading.figures import require_matplotlib, write_plots
 
 
 def _num(x: float | None, fmt: str = '.3f') -> str:
@@ -134,7 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ReportError(f'{args.bag} is marked INVALID by loading_test: '
                               f'{"; ".join(invalid)}; no numbers without --allow-invalid')
         md = write_report(analysis, out, force=args.force)
-    except (BagError, ReportError, FigureError, MetricsError, OSError) as exc:
+    except (PtssError, OSError) as exc:
         print(f'bag_report: error: {" ".join(str(exc).split())}', file=sys.stderr)
         return 1
     for w in analysis.warnings:

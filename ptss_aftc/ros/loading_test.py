@@ -43,12 +43,11 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from std_srvs.srv import Trigger
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.interface import CLOCK, ELS_JOINT_STATES
-from ptss_aftc.loading.bag_messages import BagError
 from ptss_aftc.loading.bag_writer import BagRecorder
-from ptss_aftc.loading.metrics import MetricsError
-from ptss_aftc.loading.analysis import BagAnalysis, ReportError, analyze_bag
+from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
 from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
                                          load_csv_scenario)
 from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
@@ -376,7 +375,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with StopSignals() as stop:
         try:
             return _run(args, scenario, bag_path, ['loading_test', *argv], stop)
-        except (LoadingTestError, BagError, ReportError, MetricsError) as exc:
+        except PtssError as exc:
             if stop.signum is not None:  # a wait cut short by the signal
                 print(f'loading_test: stopped by {signal.Signals(stop.signum).name} before '
                       'recording', file=sys.stderr)

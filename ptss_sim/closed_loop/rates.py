@@ -22,11 +22,12 @@ import time
 
 import numpy as np
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.metrics import TrackingMetrics, extra_torque_removed
-from ptss_aftc.loading.scenarios import ScenarioError, get_scenario
+from ptss_aftc.loading.scenarios import get_scenario
 
 from ptss_sim.batch import RunResult, emit, simulate
 from ptss_sim.plant import PlantParams
@@ -167,7 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         runs = rate_runs(args.rates, args.experiments, preset=args.preset,
                          duration=args.duration,
                          progress=lambda s: print(f'  running {s}', file=sys.stderr))
-    except (ScenarioError, ValueError) as exc:
+    except (PtssError, ValueError) as exc:
         print(f'paper_rates: error: {exc}', file=sys.stderr)
         return 2
     emit(rates_table(runs, args.preset), args.output, t0)

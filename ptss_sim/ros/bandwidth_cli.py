@@ -29,14 +29,12 @@ from pathlib import Path
 import sys
 from typing import Sequence
 
+from ptss_aftc.errors import PtssError
 from ptss_aftc.loading.bag_messages import BagError
 from ptss_aftc.lab.bandwidth import (BandwidthError, BandwidthReport, bandwidth_report,
                                      stepped_sine_scenario, write_bandwidth_plot)
 from ptss_aftc.lab.frequency_response import FrequencyResponse
-from ptss_aftc.loading.figures import FigureError
-from ptss_aftc.loading.metrics import MetricsError
 from ptss_aftc.params.controller_params import LOSS_OF_CONTROL_OFF
-from ptss_aftc.loading.analysis import ReportError
 from ptss_aftc.loading.scenarios import Scenario
 from ptss_aftc.cli import CliError, OneLineParser
 from ptss_aftc.lab.bandwidth_bag import (DEFAULT_AMPLITUDE, DEFAULT_FREQUENCIES, response_from_bag,
@@ -71,8 +69,6 @@ def run_lockstep(controller: str, scenario: Scenario, bag: Path) -> FrequencyRes
     Raises:
         CliError: the graph or the recording failed, or unusable data.
     """
-    from ptss_sim.ros.graph import GraphError
-    from ptss_aftc.ros.bag_tap import LoadingTestError
     from ptss_sim.ros.lockstep_test import record_lockstep
 
     # A sweep drives the loop past its bandwidth on purpose (the AFTC at 40 N·m: |e1|
@@ -80,8 +76,7 @@ def run_lockstep(controller: str, scenario: Scenario, bag: Path) -> FrequencyRes
     # which the node's loss_of_control trip would stop at 0 V; the batch loop has none.
     try:
         record_lockstep(scenario, bag, {'controller': controller, **LOSS_OF_CONTROL_OFF})
-    except (GraphError, BagError, LoadingTestError, ReportError, MetricsError,
-            ValueError) as exc:
+    except (PtssError, ValueError) as exc:
         raise CliError(str(exc)) from None
     return response_from_bag(bag, scenario)
 
@@ -100,7 +95,7 @@ def write_outputs(report: BandwidthReport, out: Path, title: str, header: str) -
         md = out / 'report.md'
         md.write_text(f'{header}\n{report.markdown(title)}\n![Bode plot](bode.png)\n',
                       encoding='utf8')
-    except (OSError, FigureError) as exc:
+    except (PtssError, OSError) as exc:
         raise CliError(f'cannot write {out}: {exc}') from None
     return md
 

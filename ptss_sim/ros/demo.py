@@ -32,21 +32,19 @@ from rclpy.executors import ExternalShutdownException
 import rclpy.logging
 
 from ptss_aftc import __version__
+from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control import fuzzy
 from ptss_aftc.control.baselines import PID_PRESETS
-from ptss_aftc.loading.bag_messages import BagError
-from ptss_aftc.loading.metrics import MetricsError, TrackingMetrics, extra_torque_removed
+from ptss_aftc.loading.metrics import TrackingMetrics, extra_torque_removed
 from ptss_aftc.loading.analysis import ReportError
-from ptss_aftc.loading.figures import (ErrorTrace, FigureError, write_error_overlay,
+from ptss_aftc.loading.figures import (ErrorTrace, write_error_overlay,
                                        write_membership_functions)
 from ptss_aftc.loading.scenarios import ScenarioError, get_scenario
-from ptss_aftc.ros.bag_tap import LoadingTestError
 from ptss_sim.batch import PAPER_TABLE2
 from ptss_sim.closed_loop.velocity_sync import CASES as SYNC_CASES, velocity_sync_runs
 from ptss_sim.ros.demo_runs import (CONTROLLERS, DEFAULT_DURATION, LOADING, LOADING_CONTROLLERS,
                                     TABLE2, DemoRun, plan, run_one)
-from ptss_sim.ros.graph import GraphError
 
 AMPLITUDE = {'static_1hz': 80.0, 'static_6hz': 40.0, 'gradient': 20.0}
 """Torque amplitude of each loading experiment (N·m), for eF as a percentage."""
@@ -303,7 +301,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ScenarioError(f'--duration must be a number > 2 s, got {args.duration!r}')
         scenarios = {k: s.with_duration(args.duration) for k, s in scenarios.items()}
         _prepare(out, args.force)
-    except (ScenarioError, ReportError) as exc:
+    except PtssError as exc:
         print(f'ptss_demo: error: {exc}', file=sys.stderr)
         return 2
     # Before rclpy creates a participant: the graph lives inside this process only.
@@ -325,7 +323,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f' eM {_f(r.metrics.eM)}, eF {_f(r.metrics.eF)} N·m (batch {_f(r.batch.eF)}); '
                   f'ROS {r.wall_ros:.1f} s (graph {r.recording.sim_per_wall:.2f} sim-s/s), '
                   f'batch {r.wall_batch:.1f} s', flush=True)
-    except (GraphError, BagError, LoadingTestError, ReportError, MetricsError, ValueError) as exc:
+    except (PtssError, ValueError) as exc:
         print(f'\nptss_demo: error: {exc}', file=sys.stderr)
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -336,7 +334,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               end='', flush=True)
         figs = write_paper_figures(runs, out)
         print(f' {len(figs.paths)} figures', flush=True)
-    except (FigureError, ValueError) as exc:
+    except (PtssError, ValueError) as exc:
         print(f'\nptss_demo: error: {exc}', file=sys.stderr)
         return 1
     wall = time.perf_counter() - t_start

@@ -20,7 +20,8 @@ import time
 
 import numpy as np
 
-from ptss_sim.ros.graph import GraphError, run_lockstep
+from ptss_sim.ros.graph import run_lockstep
+from ptss_aftc.errors import PtssError
 from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed, is_bounded, tracking_metrics
 from ptss_aftc.loading.scenarios import get_scenario
 
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     for delay, loop_delay in cases:
         try:
             r = run_case(delay, loop_delay, args.duration, args.noise)
-        except (GraphError, ValueError) as exc:
+        except (PtssError, ValueError) as exc:
             print(f'graph_evidence: case {delay}:{loop_delay}: {exc}', file=sys.stderr)
             return 1
         lines.append(_row(delay, loop_delay, r))
