@@ -96,3 +96,43 @@ def test_spin_ends_on_until_and_leaves_the_node_spinnable_again(node):
         t0 = time.monotonic()
         spin(node, stop)  # no condition: only the signal ends it
         assert stop.signum == signal.SIGINT and time.monotonic() - t0 < 5.0 + SPIN_STEP
+
+
+_RUN_NODE = '''
+import sys, rclpy
+from rclpy.node import Node
+from ptss_aftc.params.spec import ParameterError
+from ptss_aftc.ros.spinning import run_node
+case = sys.argv[1]
+seen = []
+def make():
+    if case == 'bad':
+        raise ParameterError('parameter x = 1 rejected')
+    return Node('run_node_test')
+def run(node, stop):
+    seen.append(('run', node.get_name(), stop.stopped))
+    if case == 'raises':
+        raise RuntimeError('boom')
+def before(node):
+    seen.append(('before_destroy', rclpy.ok()))
+try:
+    code = run_node('prog', make, run, [], before_destroy=before)
+except RuntimeError as exc:
+    code = f'raised {exc}'
+print(code, seen, rclpy.ok())
+'''
+
+
+@pytest.mark.parametrize('case, out', [
+    ('ok', "0 [('run', 'run_node_test', False), ('before_destroy', True)] False"),
+    ('raises', "raised boom [('run', 'run_node_test', False), ('before_destroy', True)] False"),
+    ('bad', '1 [] False'),
+])
+def test_run_node_builds_runs_and_always_shuts_down(case, out):
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, '-c', _RUN_NODE, case], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.stdout.strip() == out, proc.stderr
+    if case == 'bad':
+        assert proc.stderr.strip() == 'prog: bad parameter: parameter x = 1 rejected'

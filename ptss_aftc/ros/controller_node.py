@@ -24,11 +24,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
@@ -48,7 +45,7 @@ from ptss_aftc.ros.params import declare_table, integers_as_doubles
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.rclpy_shim import lifecycle_state, refuse_invalid_transitions
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
-from ptss_aftc.ros.spinning import StopSignals, spin
+from ptss_aftc.ros.spinning import StopSignals, run_node, spin
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
 FINALIZED_LINGER = 0.3    # s of wall time spun after the shutdown transition, before exit
@@ -255,33 +252,27 @@ class ControllerNode(LifecycleNode):
         self._gc.collect()  # realtime.gc manual: here, between ticks, never inside one
 
 
+def _run(node: ControllerNode, stop: StopSignals) -> None:
+    # ros2 lifecycle set ... shutdown: the process ends once finalized (0 V went out in
+    # on_shutdown); spin a little longer so the answer reaches the caller.
+    spin(node, stop, until=lambda: node.lifecycle_state == 'finalized')
+    if node.lifecycle_state == 'finalized':
+        deadline = time.monotonic() + FINALIZED_LINGER
+        spin(node, stop, until=lambda: time.monotonic() > deadline)
+
+
+def _shut_down(node: ControllerNode) -> None:
+    if node.lifecycle_state in ('unconfigured', 'inactive', 'active'):
+        node.trigger_shutdown()
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``aftc_controller``; exit code 1 on a bad startup parameter.
 
     SIGINT and SIGTERM stop the spin loop; the node then takes the shutdown transition
     (0 V once, if active) before the context shuts down.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    with StopSignals() as stop:
-        try:
-            node = ControllerNode()
-        except (ParameterException, ParameterError) as exc:
-            print(f'aftc_controller: bad parameter: {exc}', file=sys.stderr)
-            rclpy.try_shutdown()
-            return 1
-        try:
-            # ros2 lifecycle set ... shutdown: the process ends once finalized (0 V went
-            # out in on_shutdown); spin a little longer so the answer reaches the caller.
-            spin(node, stop, until=lambda: node.lifecycle_state == 'finalized')
-            if node.lifecycle_state == 'finalized':
-                deadline = time.monotonic() + FINALIZED_LINGER
-                spin(node, stop, until=lambda: time.monotonic() > deadline)
-        finally:
-            if node.lifecycle_state in ('unconfigured', 'inactive', 'active'):
-                node.trigger_shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+    return run_node('aftc_controller', ControllerNode, _run, args, before_destroy=_shut_down)
 
 
 if __name__ == '__main__':

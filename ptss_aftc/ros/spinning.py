@@ -13,12 +13,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import signal
+import sys
 import time
-from typing import Any
+from typing import Any, TypeVar
 
+import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from ptss_aftc.params.spec import ParameterError
+
+N = TypeVar('N', bound=Node)
 
 SPIN_STEP = 0.02
 """Longest wait (s) of one ``spin_once``: how often the loop's checks run when idle."""
@@ -88,3 +96,29 @@ def spin(node: Node, stop: StopSignals, until: Callable[[], bool] | None = None)
         spin_until(executor, until or (lambda: False), stop=stop)
     finally:
         executor.remove_node(node)
+
+
+def run_node(prog: str, make_node: Callable[[], N], run: Callable[[N, StopSignals], None],
+             args: list[str] | None = None,
+             before_destroy: Callable[[N], None] | None = None) -> int:
+    """The ``main`` of a node executable: ``rclpy.init`` without rclpy's signal
+    handlers, the node built by ``make_node`` (exit status 1 and one line on stderr,
+    ``<prog>: bad parameter: …``, if a start-up parameter is refused), ``run(node, stop)``
+    within :class:`StopSignals`, then ``before_destroy(node)``, the node destroyed and
+    the context shut down, whatever ``run`` raised. Exit status 0."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    with StopSignals() as stop:
+        try:
+            node = make_node()
+        except (ParameterException, ParameterError) as exc:
+            print(f'{prog}: bad parameter: {exc}', file=sys.stderr)
+            rclpy.try_shutdown()
+            return 1
+        try:
+            run(node, stop)
+        finally:
+            if before_destroy is not None:
+                before_destroy(node)
+            node.destroy_node()
+            rclpy.try_shutdown()
+    return 0

@@ -31,10 +31,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -43,10 +40,9 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOIN
                                  ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE)
 from ptss_aftc.ros.diagnostics import publish, realtime_problems, realtime_value, status
 from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
-from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table
-from ptss_aftc.ros.spinning import StopSignals, spin
+from ptss_aftc.ros.spinning import run_node, spin
 from ptss_sim.plant import Measurement
 
 from ptss_sim.parameters import SIMULATOR_PARAMS, plant_from_values
@@ -243,20 +239,7 @@ class SimulatorNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``els_simulator``; exit code 1 on a bad startup parameter; SIGINT
     and SIGTERM end it cleanly."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    with StopSignals() as stop:
-        try:
-            node = SimulatorNode()
-        except (ParameterException, ParameterError) as exc:
-            print(f'els_simulator: bad parameter: {exc}', file=sys.stderr)
-            rclpy.try_shutdown()
-            return 1
-        try:
-            spin(node, stop)
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
-    return 0
+    return run_node('els_simulator', SimulatorNode, lambda node, stop: spin(node, stop), args)
 
 
 if __name__ == '__main__':
