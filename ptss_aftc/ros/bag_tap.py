@@ -2,7 +2,7 @@
 to a bag, :func:`fetch_parameters` gets the controller node's parameters for it.
 
 The tap holds one ``raw=True`` subscription per topic (:data:`RECORDED_TOPICS`) and
-hands the CDR bytes from the wire to a :class:`~ptss_aftc.loading.bagio.BagRecorder`,
+hands the CDR bytes from the wire to a :class:`~ptss_aftc.loading.bag_writer.BagRecorder`,
 stamped with the receive time on the system wall clock (ns since the epoch, like
 ``ros2 bag record`` without ``--use-sim-time``): receive order is what the report's
 zero-order hold of xd, u and the internals against each sample relies on, and sim

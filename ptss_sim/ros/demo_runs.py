@@ -3,8 +3,8 @@ loading test recorded into its own bag beside the batch runner.
 
 Each run is :func:`ptss_sim.ros.lockstep_test.record_lockstep` (controller node,
 simulator node, scenario driver and bag recorder on one executor) into
-``<out>/bags/<scenario>_<controller>``, measured from the bag (``report.analyze_bag``),
-its figures (``report.write_plots``) in ``<out>/figures/<scenario>_<controller>/``; and
+``<out>/bags/<scenario>_<controller>``, measured from the bag (``analysis.analyze_bag``),
+its figures (``figures.write_plots``) in ``<out>/figures/<scenario>_<controller>/``; and
 ``ptss_sim.batch.run``, no ROS, the reference the graph is checked against.
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@
 once, from it.
 
 The recorder is the loading test's own :class:`~ptss_aftc.ros.bag_tap.BagTap`; the
-graph runs without its in-memory recorder; the numbers are ``report.analyze_bag``'s.
+graph runs without its in-memory recorder; the numbers are ``analysis.analyze_bag``'s.
 """
 from __future__ import annotations
 
