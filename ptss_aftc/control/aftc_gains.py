@@ -181,8 +181,9 @@ DEFAULT_GAINS = replace(
     adapt_rate_Jm=3e-3, adapt_rate_Bm=4.0, adapt_rate_Km=0.03, model_leakage=0.02,
     reference_lead=True, align_samples=1.5)
 
-# The same law for a loop with a sample-to-voltage latency of up to 6 samples (3 ms); an
-# alias kept for users of the earlier preset of that name.
+# The default law with its gain box designed for a sample-to-voltage latency of 6
+# samples (3 ms at 2 kHz): the preset of the profile for a machine without a real-time
+# kernel (config/aftc_controller_no_rt.yaml).
 LATENCY_TOLERANT_GAINS = replace(DEFAULT_GAINS, loop_delay=6)
 
 PRESETS: dict[str, AftcGains] = {'default': DEFAULT_GAINS, 'paper': PAPER_GAINS,
