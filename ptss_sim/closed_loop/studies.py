@@ -20,6 +20,7 @@ import argparse
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 import math
+import multiprocessing
 import os
 import sys
 import time
@@ -143,10 +144,16 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def run_all(jobs: list[Job], workers: int | None = None) -> list[dict[str, Any]]:
+    """Every job's row, in job order, on ``workers`` processes (default: one per core).
+
+    The workers are spawned, not forked: a child forked from a process that has used
+    rclpy (a test session, a node) inherits its DDS objects and can deadlock when its
+    garbage collector finalizes them.
+    """
     workers = workers or os.cpu_count() or 1
     if workers <= 1 or len(jobs) == 1:
         return [run_job(j) for j in jobs]
-    with ProcessPoolExecutor(workers) as pool:
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('spawn')) as pool:
         return list(pool.map(run_job, jobs))
 
 
