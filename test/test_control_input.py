@@ -111,7 +111,7 @@ def test_the_node_publishes_the_labels_with_the_controllers_loop_gains_and_estim
         graph.start()
         graph.run(600)
         assert graph.spin_until(lambda: len(msgs) >= 600, 10.0)
-        core = graph.controller.core
+        core = graph.controller.supervisor.core
         b = core.bounds  # D2's box of the default preset
         k1, k2, K1_max, K2_max = b.k1, b.k2, b.K1_max, b.K2_max
         friction_max = core.gains.friction_max

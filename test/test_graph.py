@@ -41,7 +41,7 @@ def test_without_its_recorder_the_graph_counts_the_controllers_ticks():
         assert graph.recorder is None
         graph.start()
         graph.run(200)
-        assert graph.ticks == graph.controller.ticks >= 200
+        assert graph.ticks == graph.controller.supervisor.ticks >= 200
         with pytest.raises(GraphError, match='without its recorder'):
             graph.result()
 

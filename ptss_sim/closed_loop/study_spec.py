@@ -39,11 +39,14 @@ AXES = FACTORS + ('delay', 'noise', 'seed')
 _RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/aftc_gains.py',
                    'ptss_aftc/control/baselines.py', 'ptss_aftc/control/contract.py',
                    'ptss_aftc/control/control_input.py', 'ptss_aftc/control/fuzzy.py',
-                   'ptss_aftc/control/lti.py', 'ptss_aftc/control/margins.py',
-                   'ptss_aftc/control/registry.py', 'ptss_aftc/control/supervisor.py',
-                   'ptss_aftc/errors.py', 'ptss_aftc/loading/metrics.py',
-                   'ptss_aftc/loading/scenarios.py', 'ptss_aftc/params/controller_params.py',
-                   'ptss_aftc/params/spec.py', 'ptss_sim/actuator.py', 'ptss_sim/batch.py',
+                   'ptss_aftc/control/loop_window.py',
+                   'ptss_aftc/control/loss_of_control.py', 'ptss_aftc/control/lti.py',
+                   'ptss_aftc/control/margins.py', 'ptss_aftc/control/registry.py',
+                   'ptss_aftc/control/supervisor.py', 'ptss_aftc/errors.py',
+                   'ptss_aftc/interface.py', 'ptss_aftc/loading/metrics.py',
+                   'ptss_aftc/loading/scenarios.py',
+                   'ptss_aftc/params/controller_params.py', 'ptss_aftc/params/spec.py',
+                   'ptss_sim/actuator.py', 'ptss_sim/batch.py',
                    'ptss_sim/closed_loop/studies.py', 'ptss_sim/plant.py')
 # robustness_study.run_one's definition of a row: bump it when run_one changes what it
 # computes (the report and the engine may change without invalidating the cache).

@@ -181,7 +181,7 @@ class LockstepGraph:
         recorder, else as the controller counts them."""
         if self.recorder is not None:
             return len(self.recorder.internals)
-        return self.controller.ticks
+        return self.controller.supervisor.ticks
 
     def _matched(self, node: Node, topic: str) -> int:
         name = node.resolve_topic_name(topic)
