@@ -103,7 +103,7 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
                 raise GraphError('the bag does not hold what was published: ' + ', '.join(
                     f'{t} {tap.counts[t]} of {k}' for t, k in published.items()
                     if tap.counts[t] != k))
-        timeouts, stale_ticks = sim.timeouts, ctl.stale_ticks
+        timeouts, stale_ticks = sim.timeouts, ctl.supervisor.stale_ticks
     analysis = analyze_bag(bag, open_loop=open_loop)
     return LockstepRecording(Path(bag), analysis, published, dict(tap.counts), parameters, n,
                              graph.period, timeouts, stale_ticks, wall)
