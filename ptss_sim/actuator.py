@@ -11,8 +11,11 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+import numpy as np
+
 from ptss_aftc.control.lti import DiscreteLti, TransferFunction
 from ptss_aftc.errors import PtssError
+from ptss_sim import plant_kernel
 
 G5_NUM: tuple[float, ...] = (3.4e9, 2.0e13, 2.8e16)
 G5_DEN: tuple[float, ...] = (1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16)
@@ -40,6 +43,7 @@ class Actuator:
         self._sys: DiscreteLti | None = None
         self._maps: list[tuple[list[float], float]] = []
         self._advance: Callable[[list[float], float], tuple] | None = None
+        self._arrays: tuple[np.ndarray, ...] = ()
         self.theta_a = 0.0
         self.omega_a = 0.0
 
@@ -65,6 +69,7 @@ class Actuator:
             self._maps = self._sys.held_output_maps(
                 [dt * j / (points - 1) for j in range(points)] if points > 1 else [])
             self._advance = _compile_advance(self._maps, self._sys)
+            self._arrays = _kernel_arrays(self._maps, self._sys)
         return self._sys
 
     def step(self, theta_d: float, dt: float) -> tuple[float, float]:
@@ -81,9 +86,28 @@ class Actuator:
         if self.fixed_shaft:
             return [0.0] * points, 0.0, 0.0
         sys = self._system(dt, points)
-        path, sys.x, y, yd = self._advance(sys.x, float(theta_d))
+        kernel = plant_kernel.compiled
+        if kernel is None:
+            path, sys.x, y, yd = self._advance(sys.x, float(theta_d))
+        else:  # the same arithmetic, compiled (plant_kernel.lti_held)
+            x = sys.x if isinstance(sys.x, np.ndarray) else np.array(sys.x, dtype=float)
+            path, x_next, out = np.empty(points), np.empty(len(x)), np.empty(2)
+            kernel['lti_held'](x, float(theta_d), *self._arrays, path, x_next, out)
+            sys.x, y, yd = x_next, float(out[0]), float(out[1])
         self.theta_a, self.omega_a = y, yd
         return path, y, yd
+
+
+def _kernel_arrays(maps: list[tuple[list[float], float]], sys: DiscreteLti
+                   ) -> tuple[np.ndarray, ...]:
+    """The arguments of ``plant_kernel.lti_held`` after (x, u): the same float entries as
+    ``_compile_advance`` writes in, as arrays."""
+    n = len(sys.x)
+    (c0, u0), (c1, u1) = sys._out_rows[:2]
+    return (np.array([row for row, _ in maps], dtype=float).reshape(len(maps), n),
+            np.array([g for _, g in maps], dtype=float), np.array(sys._ad_rows, dtype=float),
+            np.array(sys._bd_list, dtype=float), np.array([c0, c1], dtype=float),
+            np.array([u0, u1], dtype=float))
 
 
 def _compile_advance(maps: list[tuple[list[float], float]], sys: DiscreteLti

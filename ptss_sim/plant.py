@@ -23,12 +23,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
-from math import exp, tanh
 
 import numpy as np
 
 from ptss_aftc.errors import PtssError
+from ptss_sim import plant_kernel
 from ptss_sim.actuator import Actuator
+from ptss_sim.plant_kernel import rk4_held, stribeck_torque  # noqa: F401 (the friction law)
 
 
 @dataclass(frozen=True)
@@ -44,18 +45,6 @@ class FrictionParams:
         unit='rad/s', low=0.0, low_open=True, description='Stribeck velocity ωs'))
     epsilon: float = field(default=0.01, metadata=dict(
         unit='rad/s', low=0.0, low_open=True, description='smoothing velocity ε of tanh(ω/ε)'))
-
-
-def stribeck_torque(omega: float, tc: float, ts_minus_tc: float, omega_s: float,
-                    epsilon: float) -> float:
-    """Friction Tf(ω) = (Tc + (Ts - Tc) exp(-(ω/ωs)²)) tanh(ω/ε) in N·m at the motor
-    velocity ω (rad/s); Tc and Ts - Tc in N·m, ωs and ε in rad/s (FrictionParams).
-
-    Plain arguments, not a FrictionParams, because the RK4 loop calls it four times a
-    sub-step: an attribute lookup per term would cost more than the formula.
-    """
-    w = omega / omega_s
-    return (tc + ts_minus_tc * exp(-w * w)) * tanh(omega / epsilon)
 
 
 @dataclass(frozen=True)
@@ -178,27 +167,14 @@ class ElsPlant:
         ks, jm, bm = p.Ks, p.Jm, p.Bm
         f = p.friction
         tc, dts, ws, eps = f.Tc, f.Ts - f.Tc, f.omega_s, f.epsilon
-        tf = stribeck_torque
         # θa at every RK4 stage instant (sub-step ends and midpoints), exact.
         path, _, _ = self.actuator.advance(theta_d, dt, 2 * n + 1)
-        th, om = self.theta_m, self.omega_m
-        # Classic RK4 with the acceleration of Eq. (15) written out at each stage:
-        # Jm ω' = Tm - Bm ω - Ks (θm - θa) - Tf(ω).
-        half = 0.5 * h
-        stages = iter(path)
-        a0 = next(stages)
-        for am in stages:
-            a1 = next(stages)
-            k1w = (tm - bm * om - ks * (th - a0) - tf(om, tc, dts, ws, eps)) / jm
-            k2t = om + half * k1w
-            k2w = (tm - bm * k2t - ks * (th + half * om - am) - tf(k2t, tc, dts, ws, eps)) / jm
-            k3t = om + half * k2w
-            k3w = (tm - bm * k3t - ks * (th + half * k2t - am) - tf(k3t, tc, dts, ws, eps)) / jm
-            k4t = om + h * k3w
-            k4w = (tm - bm * k4t - ks * (th + h * k3t - a1) - tf(k4t, tc, dts, ws, eps)) / jm
-            th += h * (om + 2.0 * k2t + 2.0 * k3t + k4t) / 6.0
-            om += h * (k1w + 2.0 * k2w + 2.0 * k3w + k4w) / 6.0
-            a0 = a1
+        kernel = plant_kernel.compiled
+        if kernel is None:
+            th, om = rk4_held(self.theta_m, self.omega_m, path, tm, bm, ks, jm, tc, dts, ws, eps, h)
+        else:
+            th, om = kernel['rk4_held'](self.theta_m, self.omega_m, np.asarray(path, dtype=float),
+                                        tm, bm, ks, jm, tc, dts, ws, eps, h)
         self.theta_m, self.omega_m = th, om
         self.t += dt
         self._last = self._measure(dt)

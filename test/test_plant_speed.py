@@ -1,5 +1,6 @@
 """The fast plant step (RK4 stages written out, generated actuator maps) against the
-same step written plainly.
+same step written plainly, with the inner loops compiled (plant_kernel, numba) and as
+Python.
 
 ``_ReferencePlant`` below is ``ElsPlant.step`` and ``Actuator.advance`` in their plain
 form (an acceleration function per RK4 stage, the actuator's stage values as sums
@@ -16,11 +17,22 @@ import pytest
 
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import get_scenario
+from ptss_sim import plant_kernel
 from ptss_sim.actuator import Actuator
 from ptss_sim.batch import simulate
 from ptss_sim.plant import ElsPlant, FrictionParams, PlantParams
 
 TOL = 1e-12  # N·m, rad
+
+
+@pytest.fixture(params=['compiled', 'python'])
+def kernel(request, monkeypatch):
+    """Each test twice: the plant's inner loops compiled by numba, and as Python."""
+    if request.param == 'compiled' and plant_kernel.compiled is None:
+        pytest.skip('numba is not installed (or PTSS_NO_JIT is set)')
+    if request.param == 'python':
+        monkeypatch.setattr(plant_kernel, 'compiled', None)
+    return request.param
 
 
 def _reference_advance(act: Actuator, theta_d: float, dt: float, points: int):
@@ -85,7 +97,7 @@ PLANTS = {
 
 @pytest.mark.parametrize('fixed', [False, True], ids=['fifth_order', 'fixed_shaft'])
 @pytest.mark.parametrize('name', sorted(PLANTS))
-def test_fast_step_equals_the_reference_step_for_any_voltage_and_command(name, fixed):
+def test_fast_step_equals_the_reference_step_for_any_voltage_and_command(name, fixed, kernel):
     p = PLANTS[name]
     act = (lambda: Actuator.shaft_fixed()) if fixed else (lambda: Actuator.fifth_order())
     fast, ref = ElsPlant(p, act(), seed=3), _ReferencePlant(p, act(), seed=3)
@@ -102,7 +114,7 @@ def test_fast_step_equals_the_reference_step_for_any_voltage_and_command(name, f
         assert a.omega_a == pytest.approx(b.omega_a, abs=1e-9)
 
 
-def test_closed_loop_aftc_extra_torque_run_is_unchanged_to_1e_12_nm(monkeypatch):
+def test_closed_loop_aftc_extra_torque_run_is_unchanged_to_1e_12_nm(monkeypatch, kernel):
     sc = get_scenario('extra_torque').with_duration(1.0)
     p = PlantParams(torque_noise_std=0.2)
     fast = simulate(make_controller('aftc'), sc, plant_params=p, seed=5, delay_samples=1)
