@@ -97,7 +97,8 @@ ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'pyth
                'std_msgs': 'std_msgs', 'sensor_msgs': 'sensor_msgs',
                'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs',
                'std_srvs': 'std_srvs', 'lifecycle_msgs': 'lifecycle_msgs', 'rosbags': None,
-               'distributed': 'python3-distributed', 'dask': 'python3-distributed'}
+               'distributed': 'python3-distributed', 'dask': 'python3-distributed',
+               'numba': None}
 
 
 def test_package_xml_has_a_rosdep_key_for_every_third_party_import():
@@ -105,7 +106,7 @@ def test_package_xml_has_a_rosdep_key_for_every_third_party_import():
     import xml.etree.ElementTree as ET
 
     imported = set()
-    for path in [*(ROOT / 'ptss_aftc').glob('*.py'), *(ROOT / 'ptss_sim').glob('*.py')]:
+    for path in [*(ROOT / 'ptss_aftc').rglob('*.py'), *(ROOT / 'ptss_sim').rglob('*.py')]:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 imported.update(a.name.split('.')[0] for a in node.names)
