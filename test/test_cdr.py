@@ -26,3 +26,96 @@ def test_an_array_keeps_its_layout_and_takes_the_new_doubles():
     assert list(out.data) == [1.5, -2.0, 7.25] and out.layout.dim[0].label == 'a,b,c'
     assert list(deserialize_message(prepared.pack(0.0, 0.0, 1.0), Float64MultiArray).data) == \
         [0.0, 0.0, 1.0]
+
+
+# Taken raw: the parsers against rclpy's own serialization -------------------------------
+
+import struct  # noqa: E402
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+import pytest  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from ptss_aftc.ros.cdr import (CdrError, PreparedJointState, PreparedTime,  # noqa: E402
+                               parse_float64, parse_joint_state)
+
+_names = st.lists(st.text(max_size=12).filter(lambda s: '\x00' not in s), max_size=4)
+_doubles = st.lists(st.floats(allow_nan=False), max_size=5)
+
+
+def _joint_state(sec, nanosec, frame, names, position, velocity, effort) -> JointState:
+    msg = JointState(name=names, position=position, velocity=velocity, effort=effort)
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = sec, nanosec, frame
+    return msg
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(-2 ** 31, 2 ** 31 - 1), st.integers(0, 999_999_999),
+       st.text(max_size=9).filter(lambda s: '\x00' not in s), _names, _doubles, _doubles,
+       _doubles)
+def test_any_joint_state_parses_to_its_fields(sec, nanosec, frame, names, pos, vel, eff):
+    # Arrays of unequal lengths too: the supervisor, not the parser, rejects those.
+    cdr = serialize_message(_joint_state(sec, nanosec, frame, names, pos, vel, eff))
+    stamp, n, p, v, e = parse_joint_state(cdr)
+    assert stamp == sec * 1_000_000_000 + nanosec
+    assert (n, list(p), list(v), list(e)) == (names, pos, vel, eff)
+
+
+def test_non_finite_values_come_through_for_the_supervisor_to_reject():
+    cdr = serialize_message(_joint_state(1, 2, '', ['load_motor'], [math.inf], [math.nan],
+                                         [-math.inf]))
+    _, _, p, v, e = parse_joint_state(cdr)
+    assert p[0] == math.inf and math.isnan(v[0]) and e[0] == -math.inf
+
+
+def test_every_truncation_and_a_corrupt_length_raise_a_cdr_error():
+    cdr = serialize_message(_joint_state(5, 6, 'base', ['load_motor', 'x'], [1.0, 2.0],
+                                         [3.0, 4.0], [5.0, 6.0]))
+    # 124 bytes of fields: 4 + 8 stamp + 'base' 9 + pad 3 + 4 + names 15 + pad 1 + 6 + pad 2
+    # + 4 + pad 4 + 16 + 4 + pad 4 + 16 + 4 + pad 4 + 16 (the serializer may add more).
+    assert parse_joint_state(cdr[:124])[1] == ['load_motor', 'x']
+    for cut in range(124):
+        with pytest.raises(CdrError):
+            parse_joint_state(cdr[:cut])
+    bad = bytearray(cdr)
+    struct.pack_into('<I', bad, 24, 10 ** 6)  # the name count, far past the end
+    with pytest.raises(CdrError, match='do not fit'):
+        parse_joint_state(bytes(bad))
+    bad = bytearray(cdr)
+    bad[4 + 8 + 4 + 4] = 1  # frame_id 'base' loses its NUL
+    with pytest.raises(CdrError):
+        parse_joint_state(bytes(bad))
+    with pytest.raises(CdrError, match='encapsulation'):
+        parse_joint_state(b'\x07\x07' + cdr[2:])
+
+
+def test_a_float64_parses_and_anything_else_is_refused():
+    for u in (0.0, -3.5, math.inf):
+        assert parse_float64(serialize_message(Float64(data=u))) == u
+    big_endian = b'\x00\x00\x00\x00' + struct.pack('>d', 2.75)
+    assert parse_float64(big_endian) == 2.75
+    for bad in (b'', b'\x00\x01\x00\x00', serialize_message(Float64(data=1.0)) + b'\x00' * 8):
+        with pytest.raises(CdrError):
+            parse_float64(bad)
+
+
+def test_a_prepared_joint_state_is_what_rclpy_serializes():
+    prepared = PreparedJointState('load_motor')
+    for ns, q, w, tl in ((0, 0.0, 0.0, 0.0), (1_500_000_001, -0.25, 3.0, 297.5),
+                         (2 ** 31 * 10 ** 9 - 1, 1e-300, -1e300, math.inf)):
+        out = prepared.pack(ns, q, w, tl)
+        msg = _joint_state(ns // 10 ** 9, ns % 10 ** 9, '', ['load_motor'], [q], [w], [tl])
+        # The same fields (the serializer's trailing bytes are not initialized).
+        assert deserialize_message(out, JointState) == msg
+        assert parse_joint_state(out) == (ns, ['load_motor'], (q,), (w,), (tl,))
+
+
+def test_a_prepared_clock_is_what_rclpy_serializes():
+    prepared = PreparedTime(Clock())
+    for ns in (0, 999_999_999, 12_345_678_901_234):
+        expected = Clock()
+        expected.clock.sec, expected.clock.nanosec = ns // 10 ** 9, ns % 10 ** 9
+        assert deserialize_message(prepared.pack(ns), Clock) == expected
+    with pytest.raises(CdrError):
+        PreparedTime(Float64MultiArray())

@@ -21,6 +21,7 @@ import pytest  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 from std_msgs.msg import Bool, Float64  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
@@ -69,6 +70,12 @@ BAD = {
                         lambda ns: sample(ns - 2 * T_NS, 99.0)),
     'stamp_future': ('joint_states.stamp_future', 'joint',
                      lambda ns: sample(ns + 1_000_000_000, 99.0)),
+    # Bytes that are not the topic's type (a raw publisher's bug): ros/cdr.py refuses them.
+    'truncated_sample': ('joint_states.malformed', 'joint',
+                         lambda ns: serialize_message(sample(ns, 99.0))[:40]),
+    'short_command': ('command.malformed', 'command', lambda ns: b'\x00\x01\x00\x00\x01'),
+    'short_reference': ('reference.malformed', 'reference',
+                        lambda ns: serialize_message(Float64(data=1.0))[:8]),
     'nan_command': ('command.non_finite', 'command', lambda ns: Float64(data=math.nan)),
     'inf_reference': ('reference.non_finite', 'reference', lambda ns: Float64(data=math.inf)),
     'huge_reference': ('reference.out_of_range', 'reference', lambda ns: Float64(data=1e4)),

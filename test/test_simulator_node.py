@@ -97,3 +97,26 @@ def test_diagnostics_say_waiting_then_running_with_the_counts(probe):
     assert statuses[-1].message == 'running'
     assert values['steps'] == '1' and values['nan_voltages'] == '1'
     assert values['lockstep_timeouts'] == '0' and values['realtime'] == 'applied'
+
+
+def test_bytes_that_are_not_a_float64_are_taken_as_a_nan_voltage_and_an_ignored_command(probe):
+    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
+    node = probe.node
+    voltage = node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+    command = node.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
+    names = probe.record(ELS_JOINT_STATES, JointState, 'name')
+    positions = probe.record(ELS_JOINT_STATES, JointState, 'position')
+    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1
+                            and command.get_subscription_count() >= 1
+                            and sim.count_publishers(ACTUATOR_COMMAND) >= 1)
+    sim.start()
+    command.publish(Float64(data=0.02))
+    voltage.publish(Float64(data=3.0))
+    assert probe.spin_until(lambda: sim.steps == 1)
+    command.publish(b'\x00\x01\x00\x00\x7f')  # 5 bytes: no Float64
+    voltage.publish(b'\x00\x01\x00\x00')
+    assert probe.spin_until(lambda: sim.steps == 2)
+    assert sim.nan_voltages == 1 and sim._u == 0.0 and sim._theta_d == 0.02
+    # The samples it publishes from prepared bytes are whole JointState messages.
+    assert probe.spin_until(lambda: len(names) >= 3 and len(positions) >= 3)
+    assert names[-1] == ['load_motor'] and list(positions[-1]) == [sim.plant.measurement.theta_m]

@@ -160,6 +160,16 @@ def test_a_bad_sample_is_counted_and_dropped(reason, args):
     assert sup.sample == (5 * T_NS, 10.0, 0.1, 0.2)
 
 
+@pytest.mark.parametrize('topic', ['joint_states', 'command', 'reference'])
+def test_malformed_bytes_are_counted_by_topic_and_change_nothing(topic):
+    sup, _ = make()
+    feed(sup, 5)
+    before = (sup.sample, sup.theta_d)
+    assert not sup.malformed(topic)
+    assert sup.rejected[f'{topic}.malformed'] == 1 and sum(sup.rejected.values()) == 1
+    assert (sup.sample, sup.theta_d) == before
+
+
 def test_the_load_motor_joint_is_found_among_others():
     sup, _ = make()
     assert sup.joint_states(['actuator', 'load_motor'], [9.0, 0.1], [9.0, 0.2], [9.0, 3.0],

@@ -35,9 +35,11 @@ from ptss_aftc.interface import LOAD_MOTOR_JOINT
 
 # Why an input was dropped, by topic.
 REJECT_REASONS: tuple[str, ...] = (
-    'joint_states.wrong_joint', 'joint_states.array_length', 'joint_states.non_finite',
-    'joint_states.stamp_backwards', 'joint_states.stamp_future',
-    'command.non_finite', 'reference.non_finite', 'reference.out_of_range')
+    'joint_states.malformed', 'joint_states.wrong_joint', 'joint_states.array_length',
+    'joint_states.non_finite', 'joint_states.stamp_backwards', 'joint_states.stamp_future',
+    'command.malformed', 'command.non_finite', 'reference.malformed', 'reference.non_finite',
+    'reference.out_of_range')
+MALFORMED_TOPICS = ('joint_states', 'command', 'reference')
 
 
 class LoopConfig(Protocol):
@@ -139,6 +141,11 @@ class Supervisor:
     def _reject(self, reason: str) -> bool:
         self.rejected[reason] += 1
         return False
+
+    def malformed(self, topic: str) -> bool:
+        """Bytes on ``topic`` (one of MALFORMED_TOPICS) that are not a message of its type
+        (ros/cdr.py could not parse them): counted, dropped; False."""
+        return self._reject(f'{topic}.malformed')
 
     def joint_states(self, names: Sequence[str], position: Sequence[float],
                      velocity: Sequence[float], effort: Sequence[float], stamp_ns: int,

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.srv import ChangeState
@@ -37,7 +38,7 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE
 from ptss_aftc.params.controller_params import (ControllerConfig, controller_table,
                                                 preset_values, retune)
 from ptss_aftc.params.spec import ParameterError
-from ptss_aftc.ros.cdr import PreparedDoubles
+from ptss_aftc.ros.cdr import CdrError, PreparedDoubles, parse_float64, parse_joint_state
 from ptss_aftc.ros.diagnostics import LoopReport, publish, realtime_problems
 from ptss_aftc.ros.param_updates import (add_preset_gains, checked_update,
                                         refused_while_active)
@@ -122,13 +123,14 @@ class ControllerNode(LifecycleNode):
             Float64MultiArray, AFTC_INTERNAL, PUBLISHER_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
         sup = self.supervisor
+        # raw=True: the callbacks get the CDR bytes and parse what they need (ros/cdr.py).
         self._input_subs = [
             self.create_subscription(JointState, ELS_JOINT_STATES, self._on_joint_states,
-                                     INPUT_QOS),
-            self.create_subscription(Float64, ACTUATOR_COMMAND,
-                                     lambda m: sup.command(m.data, self._now()), INPUT_QOS),
-            self.create_subscription(Float64, TORQUE_REFERENCE,
-                                     lambda m: sup.reference(m.data, self._now()), INPUT_QOS),
+                                     INPUT_QOS, raw=True),
+            self.create_subscription(Float64, ACTUATOR_COMMAND, lambda cdr: self._on_double(
+                cdr, 'command', sup.command), INPUT_QOS, raw=True),
+            self.create_subscription(Float64, TORQUE_REFERENCE, lambda cdr: self._on_double(
+                cdr, 'reference', sup.reference), INPUT_QOS, raw=True),
             self.create_subscription(Bool, COMMAND_ACTIVE, lambda m: sup.command_active(
                 bool(m.data), self._now()), LATCHED_QOS)]
         self._report_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_report)
@@ -212,11 +214,23 @@ class ControllerNode(LifecycleNode):
 
     # Inputs and the loop ------------------------------------------------------------------
 
-    def _on_joint_states(self, msg: JointState) -> None:
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if self.supervisor.joint_states(msg.name, msg.position, msg.velocity, msg.effort,
-                                        stamp, self._now()) and self._sample_triggered:
+    def _on_joint_states(self, cdr: bytes) -> None:
+        try:
+            stamp, names, position, velocity, effort = parse_joint_state(cdr)
+        except CdrError:
+            self.supervisor.malformed('joint_states')
+            return
+        if self.supervisor.joint_states(names, position, velocity, effort, stamp,
+                                        self._now()) and self._sample_triggered:
             self._tick()
+
+    def _on_double(self, cdr: bytes, topic: str, take: Callable[[float, int], bool]) -> None:
+        try:
+            value = parse_float64(cdr)
+        except CdrError:
+            self.supervisor.malformed(topic)
+            return
+        take(value, self._now())
 
     def _watchdog(self) -> None:
         """trigger: sample: a tick (0 V, then the sensor_timeout trip) when there is no

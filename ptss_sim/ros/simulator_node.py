@@ -29,7 +29,6 @@ import math
 import sys
 import time
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -38,6 +37,7 @@ from std_msgs.msg import Float64
 
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES, CLOCK,
                                  ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE)
+from ptss_aftc.ros.cdr import CdrError, PreparedJointState, PreparedTime, parse_float64
 from ptss_aftc.ros.diagnostics import publish, realtime_problems, realtime_value, status
 from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
@@ -48,10 +48,6 @@ from ptss_sim.plant import Measurement
 from ptss_sim.parameters import SIMULATOR_PARAMS, plant_from_values
 
 REPORT_PERIOD = 0.5  # s, wall clock
-
-
-def _stamp(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class SimulatorNode(Node):
@@ -89,11 +85,15 @@ class SimulatorNode(Node):
 
         self._els_pub = self.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
         self._act_pub = self.create_publisher(JointState, ACTUATOR_JOINT_STATES, PUBLISHER_QOS)
-        self.create_subscription(Float64, MOTOR_VOLTAGE, self._on_voltage, SUBSCRIBER_QOS)
-        self.create_subscription(Float64, ACTUATOR_COMMAND, self._on_command, SUBSCRIBER_QOS)
-        self._els = JointState(name=[LOAD_MOTOR_JOINT])
-        self._act = JointState(name=[ACTUATOR_JOINT])
-        self._clock_msg = Clock()
+        # The hot path without message objects (ptss_aftc/ros/cdr.py): raw inputs, and the
+        # samples and /clock packed into bytes serialized once.
+        self.create_subscription(Float64, MOTOR_VOLTAGE, self._on_voltage, SUBSCRIBER_QOS,
+                                 raw=True)
+        self.create_subscription(Float64, ACTUATOR_COMMAND, self._on_command, SUBSCRIBER_QOS,
+                                 raw=True)
+        self._els = PreparedJointState(LOAD_MOTOR_JOINT)
+        self._act = PreparedJointState(ACTUATOR_JOINT)
+        self._clock_cdr = PreparedTime(Clock())
         if self.lockstep:
             self._clock_pub = self.create_publisher(Clock, CLOCK, CLOCK_QOS)
             self._autostart = autostart
@@ -124,8 +124,11 @@ class SimulatorNode(Node):
 
     # Inputs -------------------------------------------------------------------------------
 
-    def _on_voltage(self, msg: Float64) -> None:
-        u = msg.data
+    def _on_voltage(self, cdr: bytes) -> None:
+        try:
+            u = parse_float64(cdr)
+        except CdrError:  # not a Float64: as a non-finite one
+            u = math.nan
         if not math.isfinite(u):
             self.nan_voltages += 1
             u = 0.0
@@ -135,9 +138,13 @@ class SimulatorNode(Node):
             self._voltage_fresh = True
             self._try_advance()
 
-    def _on_command(self, msg: Float64) -> None:
-        if math.isfinite(msg.data):
-            self._theta_d = msg.data
+    def _on_command(self, cdr: bytes) -> None:
+        try:
+            theta_d = parse_float64(cdr)
+        except CdrError:  # not a Float64: ignored, as a non-finite one
+            theta_d = math.nan
+        if math.isfinite(theta_d):
+            self._theta_d = theta_d
         if self.running:
             self._command_fresh = True
             self._try_advance()
@@ -190,8 +197,7 @@ class SimulatorNode(Node):
         self._voltage_fresh = self._command_fresh = False
         ns = self.clock_ns
         self._publish(self.plant.measurement, ns)
-        self._clock_msg.clock = _stamp(ns)
-        self._clock_pub.publish(self._clock_msg)
+        self._clock_pub.publish(self._clock_cdr.pack(ns))
         self._waiting_since = time.monotonic()
 
     def _applied(self) -> float:
@@ -205,15 +211,9 @@ class SimulatorNode(Node):
     # Output -------------------------------------------------------------------------------
 
     def _publish(self, m: Measurement, stamp_ns: int) -> None:
-        stamp = _stamp(stamp_ns)
-        els, act = self._els, self._act
-        els.header.stamp = stamp
-        els.position, els.velocity, els.effort = [m.theta_m], [m.omega_m], [m.torque]
-        act.header.stamp = stamp
+        self._els_pub.publish(self._els.pack(stamp_ns, m.theta_m, m.omega_m, m.torque))
         # effort: the true shaft torque Ks (θm - θa) acting on the actuator (N·m).
-        act.position, act.velocity, act.effort = [m.theta_a], [m.omega_a], [m.torque_true]
-        self._els_pub.publish(els)
-        self._act_pub.publish(act)
+        self._act_pub.publish(self._act.pack(stamp_ns, m.theta_a, m.omega_a, m.torque_true))
 
     def _report(self) -> None:
         counts = (self.nan_voltages, self.absent_voltages, self.timeouts)
