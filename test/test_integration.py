@@ -296,7 +296,8 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
         samples, volts = [], []
         listener.create_subscription(
             JointState, ELS_JOINT_STATES,
-            lambda m: samples.append((listener.get_clock().now().nanoseconds, m.effort[0])),
+            lambda m: samples.append((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec,
+                                      m.effort[0])),
             SUBSCRIBER_QOS)
         listener.create_subscription(Float64, MOTOR_VOLTAGE, lambda m: volts.append(m.data),
                                      SUBSCRIBER_QOS)
@@ -325,7 +326,8 @@ def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
             heard = [x for x in samples if x[0] >= t0 + 1_000_000_000]
             t = (np.array([x[0] for x in heard]) - driver.start_ns) * 1e-9
             err = np.array([x[1] for x in heard]) - scenario.xd(t)
-            # Receive-time stamping adds up to a few ms of lag (20·2π·0.005 ≈ 0.6 N·m).
+            # Judged at each sample's own stamp (the simulator's clock, the same system
+            # clock as the driver's here), so a starved listener adds no lag of its own.
             rms = float(np.sqrt(np.mean(err ** 2))) if len(heard) > 100 else math.inf
             future = reset.call_async(Trigger.Request())
             assert spin_until(future.done, 5.0)

@@ -30,17 +30,29 @@ ROOT = Path(__file__).resolve().parent.parent
 LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
 
 
+REALTIME_RATE = 250.0
+"""Hz of the real-time stand-in rig here. These tests are about the loading_test process
+(what it records, how it stops), not about holding 2 kHz, which bench measures: three
+Python processes at 2 kHz on a slow 2-core machine starve each other (the loading test
+then records half the samples and its set-points go silent for 0.1 s: command_timeout).
+At 250 Hz the no-real-time profile's loop_delay of 6 samples is 24 ms, more than its
+margins allow (the controller refuses it): 1 sample, 4 ms, as 6 are 3 ms at 2 kHz."""
+
+
 def _start_loop(domain: str, lockstep: bool,
                 controller_args: tuple[str, ...] = ()) -> list[subprocess.Popen]:
     """Controller and simulator processes, as their entry points run them; in real
-    time with the no-real-time profile (README: this machine has no real-time kernel).
-    ``controller_args``: more ROS arguments for the controller (``-p name:=value``)."""
+    time with the no-real-time profile (README: this machine has no real-time kernel),
+    at REALTIME_RATE. ``controller_args``: more ROS arguments for the controller
+    (``-p name:=value``)."""
+    rate = [] if lockstep else ['-p', f'rate_hz:={REALTIME_RATE}']
+    delay = [] if lockstep else ['-p', 'aftc.loop_delay:=1']
     sim_time = (['-p', 'use_sim_time:=true'] if lockstep else
                 ['--params-file', str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')])
     cmds = [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', *sim_time,
-             *controller_args],
+             *rate, *delay, *controller_args],
             [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-             '-p', f'lockstep:={"true" if lockstep else "false"}']]
+             '-p', f'lockstep:={"true" if lockstep else "false"}', *rate]]
     return [subprocess.Popen(c, env=clean_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL) for c in cmds]
 
@@ -98,10 +110,10 @@ def test_realtime_run_records_every_topic_stores_its_description_and_prints_metr
     ticks = int(last.split(' set-points published')[0].rsplit(' ', 1)[1])
     assert len(bag.topic('actuator/command')) == ticks
     assert len(bag.topic('load/torque_reference')) == ticks
-    # 1 s of wall time and the 0.4 s end phase at up to 2 kHz (a loaded machine runs
-    # Python timers slower).
-    assert 100 <= ticks <= 2801
-    assert len(bag.topic('els/joint_states')) > 1000
+    # 1 s of wall time and the 0.4 s end phase at up to REALTIME_RATE (a loaded machine
+    # runs Python timers slower).
+    assert 100 <= ticks <= 1.4 * REALTIME_RATE + 1
+    assert len(bag.topic('els/joint_states')) > 0.5 * REALTIME_RATE
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])

@@ -59,6 +59,9 @@ from rosbags.interfaces import (Connection, Qos, QosDurability, QosHistory, QosL
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import TypesysError
 import yaml
+# libyaml's C loader and dumper: in Python, metadata.yaml twice a second held the GIL
+_Loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+_Dumper = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
 
 from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, METADATA_TOPIC, STRING, BagError,
                                             absolute_topic, is_cdr, jazzy_typestore, one_line,
@@ -363,7 +366,7 @@ class BagRecorder:
         seg_dir = self._segment_dir()
         writer, self._segment = self._segment, None
         writer.close()
-        info = yaml.safe_load((seg_dir / 'metadata.yaml').read_text())[
+        info = yaml.load((seg_dir / 'metadata.yaml').read_text(), Loader=_Loader)[
             'rosbag2_bagfile_information']
         file_entry = info['files'][0]
         os.replace(seg_dir / file_entry['path'], self.path / file_entry['path'])
@@ -394,5 +397,5 @@ class BagRecorder:
             'compression_format': '', 'compression_mode': '', 'files': self._files,
             'custom_data': self._custom_data, 'ros_distro': 'rosbags'}}
         tmp = self.path / 'metadata.yaml.tmp'
-        tmp.write_text(yaml.safe_dump(doc, sort_keys=False), encoding='utf8')
+        tmp.write_text(yaml.dump(doc, Dumper=_Dumper, sort_keys=False), encoding='utf8')
         os.replace(tmp, self.path / 'metadata.yaml')
