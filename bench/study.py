@@ -19,27 +19,47 @@ import time
 
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import get_scenario
+from ptss_sim import plant_kernel
 from ptss_sim.actuator import Actuator
 from ptss_sim.batch import simulate
 from ptss_sim.plant import ElsPlant, PlantParams
 
 
-def per_core(repeats: int = 3) -> tuple[float, float]:
-    """(median sim s per CPU s of the 10 s AFTC extra-torque run, plant step µs).
+def _plant_us(n: int = 4000) -> float:
+    """CPU µs of one plant step (2 kHz period, 10 RK4 sub-steps, the actuator)."""
+    plant = ElsPlant(PlantParams(), Actuator.fifth_order())
+    t0 = time.process_time()
+    for k in range(n):
+        plant.step(math.sin(0.01 * k), 0.1 * math.sin(0.0125 * k), 5e-4)
+    return (time.process_time() - t0) / n * 1e6
+
+
+def per_core(repeats: int = 3) -> dict[str, tuple[float, float]]:
+    """{'compiled' | 'python': (median sim s per CPU s of the 10 s AFTC extra-torque run,
+    median plant step µs)}: the plant's inner loops compiled by numba (plant_kernel) and
+    as Python, taking turns run by run in this process, so the ratio is of one moment of
+    the machine ('compiled' is absent without numba).
 
     CPU time of this process, not wall time: on a shared machine under load the wall
     time measures the other tenants (the bench prints the load average)."""
     sc = get_scenario('extra_torque')
-    speeds = []
-    for _ in range(repeats):
-        t0 = time.process_time()
-        simulate(make_controller('aftc'), sc)
-        speeds.append(sc.duration / (time.process_time() - t0))
-    plant, n = ElsPlant(PlantParams(), Actuator.fifth_order()), 4000
-    t0 = time.process_time()
-    for k in range(n):
-        plant.step(math.sin(0.01 * k), 0.1 * math.sin(0.0125 * k), 5e-4)
-    return statistics.median(speeds), (time.process_time() - t0) / n * 1e6
+    kernels = {'compiled': plant_kernel.compiled, 'python': None}
+    if kernels['compiled'] is None:
+        del kernels['compiled']
+    speeds: dict[str, list[float]] = {k: [] for k in kernels}
+    plant_us: dict[str, list[float]] = {k: [] for k in kernels}
+    saved = plant_kernel.compiled
+    try:
+        for _ in range(repeats):
+            for mode, kernel in kernels.items():
+                plant_kernel.compiled = kernel
+                t0 = time.process_time()
+                simulate(make_controller('aftc'), sc)
+                speeds[mode].append(sc.duration / (time.process_time() - t0))
+                plant_us[mode].append(_plant_us())
+    finally:
+        plant_kernel.compiled = saved
+    return {m: (statistics.median(speeds[m]), statistics.median(plant_us[m])) for m in kernels}
 
 
 def _job(seed: int) -> float:
@@ -67,17 +87,25 @@ def scaling(runs: int = 8) -> tuple[float, float, float]:
 
 def rows(quick: bool = False) -> list[str]:
     """Markdown table rows (the columns of bench.run's table)."""
-    speed, plant_us = per_core(2 if quick else 3)
+    modes = per_core(2 if quick else 3)
     t1, t2, ratio = scaling(4 if quick else 8)
     n = 4 if quick else 8
-    return [
-        f'| 6 | study: batch run per core, 10 s AFTC extra torque (sim s per CPU s) | {speed:.1f}× real time | — '
-        f'| ≥ 25× | {"met" if speed >= 25 else "**not met**"} |',
-        f'| 6 | study: plant step alone (RK4, 10 sub-steps, actuator) | {plant_us:.1f} µs | — | — | |',
-        f'| 6 | study: {n} runs of 2 s on a LocalCluster, 1 worker vs 2 | {t1:.1f} s vs {t2:.1f} s | — '
-        f'| ≥ 1.8× | {ratio:.2f}×: {"met" if ratio >= 1.8 else "**not met**"} (load average '
-        f'{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores) |',
-    ]
+    out = []
+    for mode, (speed, plant_us) in modes.items():
+        label = 'plant compiled (numba)' if mode == 'compiled' else 'plant as Python'
+        out += [f'| 6 | study: batch run per core, 10 s AFTC extra torque, {label} (sim s per '
+                f'CPU s) | {speed:.1f}× real time | — | ≥ 25× | '
+                f'{"met" if speed >= 25 else "**not met**"} |',
+                f'| 6 | study: plant step alone (RK4, 10 sub-steps, actuator), {label} | '
+                f'{plant_us:.1f} µs | — | — | |']
+    if len(modes) == 2:
+        (fast, fast_us), (slow, slow_us) = modes['compiled'], modes['python']
+        out.append(f'| 6 | study: compiled vs Python plant, in the same run | plant step '
+                   f'{slow_us / fast_us:.2f}× faster | — | — | batch run {fast / slow:.2f}× faster |')
+    out.append(f'| 6 | study: {n} runs of 2 s on a LocalCluster, 1 worker vs 2 | {t1:.1f} s vs '
+               f'{t2:.1f} s | — | ≥ 1.8× | {ratio:.2f}×: {"met" if ratio >= 1.8 else "**not met**"} '
+               f'(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores) |')
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -102,26 +102,40 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     xd = np.asarray(scenario.xd(t), dtype=float)
     xd_dot = np.asarray(scenario.xd_dot(t), dtype=float)
     theta_d[0] = xd[0] = xd_dot[0] = 0.0
-    out = {k: np.zeros(n) for k in ('torque', 'torque_true', 'voltage', 'theta_a')}
-    internals = {k: np.zeros(n) for k in INTERNAL_LABELS}
+    # Per sample into lists, into arrays once at the end: a numpy store per value and
+    # channel cost more than the plant's step.
+    torque, torque_true, voltage, theta_a = [], [], [], []
+    rows: list[tuple] = []                        # internals() values, per sample
+    segments: list[tuple[int, tuple[str, ...]]] = []  # (first sample, its channel names)
+    names: tuple[str, ...] = ()
     queue: deque[float] = deque([0.0] * delay_samples)
+    th_d, xd_l = theta_d.tolist(), xd.tolist()
+    xd_dot_l = xd_dot.tolist() if analytic_xd_dot else [None] * (n + 1)
+    step, internals_of = controller.step, controller.internals
     meas = plant.measurement
     for k in range(n):
-        inp = ControlInput(meas.torque, meas.theta_m, meas.omega_m, float(theta_d[k]),
-                           float(xd[k]), float(xd_dot[k]) if analytic_xd_dot else None)
-        queue.append(controller.step(inp, dt))
+        queue.append(step(ControlInput(meas.torque, meas.theta_m, meas.omega_m, th_d[k], xd_l[k],
+                                       xd_dot_l[k]), dt))
         u = queue.popleft()
-        out['torque'][k] = meas.torque
-        out['torque_true'][k] = meas.torque_true
-        out['theta_a'][k] = meas.theta_a
-        out['voltage'][k] = u
-        for key, value in controller.internals().items():
-            if key not in internals:  # beyond INTERNAL_LABELS, e.g. the AFTC's K1, Tc_hat
-                internals[key] = np.zeros(n)
-            internals[key][k] = value
+        torque.append(meas.torque)
+        torque_true.append(meas.torque_true)
+        theta_a.append(meas.theta_a)
+        voltage.append(u)
+        values = internals_of()
+        if tuple(values) != names:  # the first sample, or a controller whose channels change
+            names = tuple(values)
+            segments.append((k, names))
+        rows.append(tuple(values.values()))
         if schedule is not None:
             plant.p = schedule(float(t[k]))
-        meas = plant.step(u, float(theta_d[k + 1]), dt)
+        meas = plant.step(u, th_d[k + 1], dt)
+    internals = {key: np.zeros(n) for key in INTERNAL_LABELS}
+    for (start, keys), stop in zip(segments, [s for s, _ in segments[1:]] + [n]):
+        block = np.array(rows[start:stop], dtype=float).reshape(stop - start, len(keys))
+        for j, key in enumerate(keys):  # beyond INTERNAL_LABELS, e.g. the AFTC's K1, Tc_hat
+            internals.setdefault(key, np.zeros(n))[start:stop] = block[:, j]
+    out = {'torque': np.array(torque), 'torque_true': np.array(torque_true),
+           'voltage': np.array(voltage), 'theta_a': np.array(theta_a)}
     return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
                      xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
                      out['theta_a'], internals)
