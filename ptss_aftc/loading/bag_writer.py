@@ -59,9 +59,8 @@ from rosbags.interfaces import (Connection, Qos, QosDurability, QosHistory, QosL
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import TypesysError
 import yaml
-# libyaml's C loader and dumper: in Python, metadata.yaml twice a second held the GIL
-_Loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
-_Dumper = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+_Loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml: metadata.yaml, rewritten
+_Dumper = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # twice a second, held the GIL in Python
 
 from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, METADATA_TOPIC, STRING, BagError,
                                             absolute_topic, is_cdr, jazzy_typestore, one_line,
