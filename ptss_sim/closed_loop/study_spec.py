@@ -47,7 +47,8 @@ _RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/aftc_gains.py
                    'ptss_aftc/loading/scenarios.py',
                    'ptss_aftc/params/controller_params.py', 'ptss_aftc/params/spec.py',
                    'ptss_sim/actuator.py', 'ptss_sim/batch.py',
-                   'ptss_sim/closed_loop/studies.py', 'ptss_sim/plant.py')
+                   'ptss_sim/closed_loop/studies.py', 'ptss_sim/plant.py',
+                   'ptss_sim/plant_kernel.py')
 # robustness_study.run_one's definition of a row: bump it when run_one changes what it
 # computes (the report and the engine may change without invalidating the cache).
 RUN_VERSION = 1
