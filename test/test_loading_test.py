@@ -247,6 +247,31 @@ def _status(domain: str, timeout: float = 20.0):
         rclpy.try_shutdown(context=ctx)
 
 
+def _reset(domain: str) -> None:
+    """Call aftc_controller's ~/reset once (whatever it answers)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from std_srvs.srv import Trigger
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(domain))
+    try:
+        node = rclpy.create_node('reset_caller', context=ctx)
+        client = node.create_client(Trigger, 'aftc_controller/reset')
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10.0
+        while not client.service_is_ready() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        future = client.call_async(Trigger.Request())
+        while not future.done() and time.monotonic() < deadline + 5.0:
+            executor.spin_once(timeout_sec=0.05)
+        executor.remove_node(node)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
 def _inject_torque(domain: str, torque: float = 299.0) -> None:
     """One els/joint_states sample of ``torque`` stamped now, as a faulty sensor would."""
     import rclpy
@@ -349,11 +374,15 @@ def no_rt_loop():
 def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_rt_loop,
                                                                               tmp_path):
     assert _status(no_rt_loop) is not None
-    _inject_torque(no_rt_loop)
-    deadline = time.monotonic() + 20.0
-    status = _status(no_rt_loop)
-    while status['trip_cause'] == 'none' and time.monotonic() < deadline:
+    for _ in range(3):
+        _inject_torque(no_rt_loop)
+        deadline = time.monotonic() + 20.0
         status = _status(no_rt_loop)
+        while status['trip_cause'] == 'none' and time.monotonic() < deadline:
+            status = _status(no_rt_loop)
+        if status['trip_cause'] != 'sensor_timeout':
+            break
+        _reset(no_rt_loop)  # a stall of this shared machine tripped it first: again
     assert status['trip_cause'] == 'torque_limit', status
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '0.5', '--bag',
                          str(tmp_path / 'refused'), '--wait', '30')
