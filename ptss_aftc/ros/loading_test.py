@@ -61,8 +61,8 @@ EXIT_INVALID = 3
 """Exit status of a test that ran but whose result must not be used (the controller
 tripped, was not active or saturated for longer than --max-saturation during it, or a
 second publisher of els/joint_states appeared)."""
-RESET_RETRY = 0.2
-"""Wall time (s) between two --reset requests that the controller refused."""
+RESET_RETRY = 0.2  # s of wall time between two --reset requests the controller refused
+DISCOVERY_SETTLE = 1.0  # s the publishers of els/joint_states must stay the same, first
 MAX_SATURATION = 0.05
 """Default --max-saturation (s): a test whose voltage sat at the limit for a longer
 unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
@@ -238,7 +238,16 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                                        f'{args.wait:g} s: is the simulator or the rig running?')
         before = _preflight(args, tap, watch, spin)
         js_topic = tap.names[ELS_JOINT_STATES]
-        publishers = publishers_of(tap, js_topic)
+        # Discovery brings each participant in its own time (a second rig was seen 1.5 s
+        # after the first): check once the publishers stayed the same DISCOVERY_SETTLE s.
+        publishers, settled_at = publishers_of(tap, js_topic), time.monotonic()
+
+        def settled() -> bool:
+            nonlocal publishers, settled_at
+            if (now := publishers_of(tap, js_topic)) != publishers:
+                publishers, settled_at = now, time.monotonic()
+            return time.monotonic() - settled_at >= DISCOVERY_SETTLE
+        spin(settled, 3.0 * DISCOVERY_SETTLE)
         if len(publishers) > 1:
             # A publisher discovered before its node has no name yet: wait for it a little.
             spin(lambda: named(publishers_of(tap, js_topic)), 1.0)
