@@ -36,17 +36,26 @@ def _simulator(probe: Probe, **params) -> SimulatorNode:
                                    parameter_overrides=over))
 
 
-def test_lockstep_steps_once_per_voltage_and_command_with_stamps_on_its_clock(probe):
+def _lockstep_with_inputs(probe: Probe):
+    """A lockstep simulator (not started) and the probe's voltage and command publishers."""
     sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
-    node = probe.node
-    voltage = node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-    command = node.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
-    clocks = probe.record(CLOCK, Clock, 'clock')
-    stamps = probe.record(ELS_JOINT_STATES, JointState, 'header')
+    voltage = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+    command = probe.node.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
+    return sim, voltage, command
+
+
+def _start_when_matched(probe: Probe, sim: SimulatorNode, voltage, command) -> None:
     assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1
                             and command.get_subscription_count() >= 1
                             and sim.count_publishers(ACTUATOR_COMMAND) >= 1)
     sim.start()
+
+
+def test_lockstep_steps_once_per_voltage_and_command_with_stamps_on_its_clock(probe):
+    sim, voltage, command = _lockstep_with_inputs(probe)
+    clocks = probe.record(CLOCK, Clock, 'clock')
+    stamps = probe.record(ELS_JOINT_STATES, JointState, 'header')
+    _start_when_matched(probe, sim, voltage, command)
     assert probe.spin_until(lambda: clocks and stamps)
     for k in range(1, 4):
         voltage.publish(Float64(data=2.0))
@@ -100,16 +109,10 @@ def test_diagnostics_say_waiting_then_running_with_the_counts(probe):
 
 
 def test_bytes_that_are_not_a_float64_are_taken_as_a_nan_voltage_and_an_ignored_command(probe):
-    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
-    node = probe.node
-    voltage = node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-    command = node.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
+    sim, voltage, command = _lockstep_with_inputs(probe)
     names = probe.record(ELS_JOINT_STATES, JointState, 'name')
     positions = probe.record(ELS_JOINT_STATES, JointState, 'position')
-    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1
-                            and command.get_subscription_count() >= 1
-                            and sim.count_publishers(ACTUATOR_COMMAND) >= 1)
-    sim.start()
+    _start_when_matched(probe, sim, voltage, command)
     command.publish(Float64(data=0.02))
     voltage.publish(Float64(data=3.0))
     assert probe.spin_until(lambda: sim.steps == 1)
