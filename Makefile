@@ -69,8 +69,9 @@ bench: $(STAMP)
 	$(PY) -m bench.run
 
 ## Soak (not part of make test): 10 min, two real-time processes, loading tests repeating → results/soak.md
+SOAK_PROFILE ?= rt
 soak: $(STAMP)
-	$(PY) -m bench.soak --minutes 10
+	$(PY) -m bench.soak --minutes 10 --profile $(SOAK_PROFILE)
 
 ## Friction calibration against Table 2's open-loop row.
 calibrate: $(STAMP)

@@ -1,6 +1,7 @@
 """``make soak``: a long two-process real-time run with a loading test repeating.
 
-The controller (default preset, shipped parameters) and the simulator run as their
+The controller (``--profile rt``: the shipped defaults, ``config/aftc_controller.yaml``;
+``--profile no_rt``: ``config/aftc_controller_no_rt.yaml``) and the simulator run as their
 entry points with the real-time settings on (``realtime.priority`` 50, memory lock;
 where not permitted the nodes say so and run on), and ``loading_test extra_torque``
 repeats for the whole run against them (``--reset``: a trip is reported in the results
@@ -9,7 +10,9 @@ from /proc; the controller's /diagnostics give trips, loop rate and its own samp
 percentiles. ``results/soak.md``: per minute, the late-window share (loop rate below
 0.95 · rate_hz), sample-age p50/p99/max (periods), eM/eF of the tests that ended in that
 minute, RSS of each process; at the end RSS growth from minute 1 (start-up excluded)
-against the 2 MB target. Usage: ``python -m bench.soak [--minutes 10] [--output F]``.
+against the 2 MB target; trip causes, and the last line of each loading test that did not
+measure. Usage: ``python -m bench.soak [--minutes 10] [--profile rt|no_rt] [--output F]``
+(``make soak SOAK_PROFILE=no_rt``).
 """
 from __future__ import annotations
 
@@ -27,9 +30,12 @@ from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, check_childre
                             start_children, stop_children)
 
 RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
+PROFILES = {'rt': CONTROLLER_YAML, 'no_rt': CONTROLLER_YAML.with_name('aftc_controller_no_rt.yaml')}
+"""--profile: the shipped parameter files (README, "Which parameter file")."""
 RSS_EVERY = 10.0
 TEST_SECONDS = 20.0
 METRICS = re.compile(r'eM = ([0-9.]+) N·m, eF = ([0-9.]+) N·m')
+TRIP_CAUSE = re.compile(r'TRIPPED at 0 V by (\w+)')
 
 
 def rss_kb(pid: int) -> int:
@@ -37,7 +43,7 @@ def rss_kb(pid: int) -> int:
         return next(int(line.split()[1]) for line in fh if line.startswith('VmRSS'))
 
 
-def soak(minutes: float) -> str:
+def soak(minutes: float, profile: str = 'rt') -> str:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
@@ -50,7 +56,7 @@ def soak(minutes: float) -> str:
     env = clean_env()
     nodes, logs = start_children([
         [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-         '--params-file', str(CONTROLLER_YAML), *RT],
+         '--params-file', str(PROFILES[profile]), *RT],
         [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
          '--params-file', str(SIMULATOR_YAML), *RT]])
     ctx = rclpy.Context()
@@ -77,6 +83,7 @@ def soak(minutes: float) -> str:
     tests = 0
     next_rss = 0.0
     rss: list[tuple[float, int, int]] = []
+    failed: list[tuple[int, int, str]] = []
 
     def supervise() -> bool:
         """Between callbacks: start the next loading test when one ended (keeping its
@@ -84,10 +91,14 @@ def soak(minutes: float) -> str:
         nonlocal test, tests, next_rss
         if test is None or test.poll() is not None:
             if test is not None:
-                hit = METRICS.search(test.stdout.read())
+                out = test.stdout.read()
+                hit = METRICS.search(out)
                 per_min[minute()]['tests'].append((test.returncode,
                                                    float(hit[1]) if hit else None,
                                                    float(hit[2]) if hit else None))
+                if test.returncode != 0:
+                    last = [ln for ln in out.splitlines() if ln.strip()][-1:] or ['(no output)']
+                    failed.append((minute() + 1, test.returncode, last[0][-240:]))
             tests += 1
             test = subprocess.Popen(
                 [sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque',
@@ -117,13 +128,16 @@ def soak(minutes: float) -> str:
         ctl_log = logs[0].read()
         for log in logs:
             log.close()
-    return report(minutes, per_min, rss, tests, ctl_log)
+    return report(minutes, per_min, rss, tests, ctl_log, profile, failed)
 
 
-def report(minutes: float, per_min, rss, tests: int, ctl_log: str) -> str:
+def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str = 'rt',
+           failed: list[tuple[int, int, str]] = ()) -> str:
     load = load_average()
     lines = [f'# Soak: {minutes:g} min, two processes, real-time settings, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',
+             f'Controller parameters: `config/{PROFILES[profile].name}` (`--profile {profile}`), '
+             f'with `{" ".join(RT[1::2])}`.', '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
              f'{load}; {tests} loading tests started.', '',
              *table_head('minute', 'windows', 'late windows (< 0.95 · rate)', 'trips',
@@ -153,18 +167,29 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str) -> str:
                   f'{grow[0]:+.2f} MB, simulator {grow[1]:+.2f} MB (target ≤ 2 MB each: '
                   f'{"met" if max(grow) <= 2.0 else "**not met**"}).']
     trips = [ln for ln in ctl_log.splitlines() if 'TRIPPED' in ln]
+    causes: dict[str, int] = defaultdict(int)
+    for ln in trips:
+        hit = TRIP_CAUSE.search(ln)
+        causes[hit[1] if hit else 'unknown'] += 1
     lines += ['', f'Controller log lines with a trip: {len(trips)}' +
+              (' (' + ', '.join(f'{c}: {n}' for c, n in sorted(causes.items())) + ')' if trips else '') +
               (f'; first: `{trips[0][-200:]}`' if trips else '')]
+    if failed:
+        lines += ['', 'Loading tests that did not measure (minute, exit code, last line):', '']
+        lines += [f'- {m}, exit {rc}: `{last}`' for m, rc, last in failed]
     return '\n'.join(lines) + '\n'
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='python -m bench.soak', description=__doc__.split('\n')[0])
     parser.add_argument('--minutes', type=float, default=10.0)
+    parser.add_argument('--profile', choices=sorted(PROFILES), default='rt',
+                        help='controller parameter file: rt (aftc_controller.yaml, the shipped '
+                             'defaults) or no_rt (aftc_controller_no_rt.yaml)')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'soak.md')
     args = parser.parse_args(argv)
     private_domain()
-    publish(soak(args.minutes), args.output)
+    publish(soak(args.minutes, args.profile), args.output)
     return 0
 
 

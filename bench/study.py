@@ -62,25 +62,31 @@ def per_core(repeats: int = 3) -> dict[str, tuple[float, float]]:
     return {m: (statistics.median(speeds[m]), statistics.median(plant_us[m])) for m in kernels}
 
 
-def _job(seed: int) -> float:
-    sc = get_scenario('extra_torque').with_duration(2.0)
+SCALING_SECONDS = 10.0
+"""Simulated s of each scaling run: the short end of a study's 10-120 s runs."""
+
+
+def _job(seed: int, seconds: float = SCALING_SECONDS) -> float:
+    sc = get_scenario('extra_torque').with_duration(seconds)
     return simulate(make_controller('aftc'), sc, plant_params=PlantParams(torque_noise_std=0.2),
                     seed=seed).metrics.eF
 
 
-def scaling(runs: int = 8) -> tuple[float, float, float]:
-    """(wall s on 1 worker, wall s on 2 workers, ratio) for ``runs`` 2 s batch runs."""
+def scaling(runs: int = 8, seconds: float = SCALING_SECONDS) -> tuple[float, float, float]:
+    """(wall s on 1 worker, wall s on 2 workers, ratio) for ``runs`` batch runs of
+    ``seconds`` simulated s each (a study's tasks are 10-120 s runs: with 2 s ones the
+    scheduler's per-task round trips weigh more than in a study)."""
     from distributed import Client, LocalCluster, wait
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=':0',
                       silence_logs=40) as cluster, Client(cluster) as client:
         client.wait_for_workers(2)
         one = sorted(client.scheduler_info()['workers'])[:1]
-        wait(client.map(_job, range(1000, 1002), pure=False))  # warm both workers' imports
+        wait(client.map(_job, range(1000, 1002), [0.1] * 2, pure=False))  # warm both workers
         t0 = time.perf_counter()
-        wait(client.map(_job, range(runs), workers=one, pure=False))
+        wait(client.map(_job, range(runs), [seconds] * runs, workers=one, pure=False))
         t1 = time.perf_counter() - t0
         t0 = time.perf_counter()
-        wait(client.map(_job, range(runs, 2 * runs), pure=False))
+        wait(client.map(_job, range(runs, 2 * runs), [seconds] * runs, pure=False))
         t2 = time.perf_counter() - t0
     return t1, t2, t1 / t2
 
@@ -88,8 +94,8 @@ def scaling(runs: int = 8) -> tuple[float, float, float]:
 def rows(quick: bool = False) -> list[str]:
     """Markdown table rows (the columns of bench.run's table)."""
     modes = per_core(2 if quick else 3)
-    t1, t2, ratio = scaling(4 if quick else 8)
-    n = 4 if quick else 8
+    n, seconds = (4, 2.0) if quick else (8, SCALING_SECONDS)
+    t1, t2, ratio = scaling(n, seconds)
     out = []
     for mode, (speed, plant_us) in modes.items():
         label = 'plant compiled (numba)' if mode == 'compiled' else 'plant as Python'
@@ -102,7 +108,7 @@ def rows(quick: bool = False) -> list[str]:
         (fast, fast_us), (slow, slow_us) = modes['compiled'], modes['python']
         out.append(f'| 6 | study: compiled vs Python plant, in the same run | plant step '
                    f'{slow_us / fast_us:.2f}× faster | — | — | batch run {fast / slow:.2f}× faster |')
-    out.append(f'| 6 | study: {n} runs of 2 s on a LocalCluster, 1 worker vs 2 | {t1:.1f} s vs '
+    out.append(f'| 6 | study: {n} runs of {seconds:g} s on a LocalCluster, 1 worker vs 2 | {t1:.1f} s vs '
                f'{t2:.1f} s | — | ≥ 1.8× | {ratio:.2f}×: {"met" if ratio >= 1.8 else "**not met**"} '
                f'(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores) |')
     return out

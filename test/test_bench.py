@@ -62,3 +62,17 @@ def test_a_stall_lowers_the_slowest_one_second_window():
                          torque)
     assert timing.window_rates_hz.min() < 0.95 * 2000.0
     assert np.median(timing.window_rates_hz) == pytest.approx(2000.0, rel=1e-3)
+
+
+def test_stall_analysis_finds_gaps_tells_the_observer_apart_and_folds_onsets():
+    from bench.stalls import gaps, overlaps, phase
+    times = [i * 0.0005 for i in range(2000)]           # 1 s at 2 kHz
+    stalled = [t for t in times if not 0.3 < t < 0.635] + [1.0 + t for t in times if t < 0.5]
+    found = gaps(sorted(stalled))
+    assert len(found) == 1 and found[0][0] == pytest.approx(0.3, abs=1e-3)
+    assert found[0][1] == pytest.approx(0.335, abs=1e-3)
+    assert overlaps((0.5, 0.3), found) and not overlaps((0.7, 0.1), found)
+    # Onsets 3 s, 60 s and 105.02 s after the first: on a 3 s grid (to 20 ms), not on 5 s.
+    onsets = [10.0, 13.0, 70.0, 115.02]
+    assert phase(onsets, 3.0) == pytest.approx([0.0, 0.0, 0.02], abs=1e-9)
+    assert phase(onsets, 5.0) == pytest.approx([-2.0, 0.0, 0.02], abs=1e-9)

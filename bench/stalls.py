@@ -1,0 +1,211 @@
+"""The ~0.33 s stalls of the two-process loop: find them, and test them against the
+Fast DDS participant announcement period.
+
+Runs the controller (``config/aftc_controller_no_rt.yaml``) and the simulator
+(``config/els_simulator.yaml``) in real time, as their entry points, plus an observer
+in this process that logs every ``els/joint_states`` sample (receive time and header
+stamp) and every ``els/motor_voltage`` (receive time); every ``--visit`` s a short-lived
+"visitor" process joins the graph with a node (subscriptions, publishers, a parameter
+service call), as a loading test or ``ros2 topic echo`` does. At the end:
+
+- simulator stalls: gaps in the header stamps of ``els/joint_states`` (the simulator
+  did not publish);
+- controller stalls: gaps in the receive times of ``els/motor_voltage`` that are not
+  also gaps in ``els/joint_states`` (those would be the observer's own stalls);
+- for each process, the spacing of its stall onsets modulo the participant
+  announcement period (``--announcement``, default 3 s, Fast DDS's own default;
+  another value is set through a Fast DDS XML profile for the children only).
+
+Usage: ``python -m bench.stalls [--seconds 300] [--announcement 3] [--visit 4]
+[--output results/stalls.md]``.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+
+from bench import realtime
+from bench.output import load_average, private_domain, publish, table_head
+from bench.realtime import ROOT, SIMULATOR_YAML, check_children, start_children, stop_children
+
+CONTROLLER_NO_RT = ROOT / 'config' / 'aftc_controller_no_rt.yaml'
+STALL_S = 0.25      # a gap this long counts as a stall (the loop's ordinary gaps are < 0.15 s)
+FASTDDS_DEFAULT_ANNOUNCEMENT = 3.0  # s: Fast DDS's leaseDuration_announcementperiod
+VISITOR = '''
+import time
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rcl_interfaces.srv import ListParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+rclpy.init()
+node = Node('stall_visitor')
+qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+for topic, kind in (('els/joint_states', JointState), ('els/motor_voltage', Float64)):
+    node.create_subscription(kind, topic, lambda m: None, qos, raw=True)
+node.create_publisher(Float64, 'load/torque_reference', qos)
+client = node.create_client(ListParameters, '/aftc_controller/list_parameters')
+if client.wait_for_service(timeout_sec=2.0):
+    rclpy.spin_until_future_complete(node, client.call_async(ListParameters.Request()),
+                                     timeout_sec=2.0)
+end = time.monotonic() + 2.0
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+'''
+PROFILE = '''<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="bench_stalls" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseDuration><sec>{lease}</sec></leaseDuration>
+      <leaseAnnouncement><sec>{announce}</sec></leaseAnnouncement>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+'''
+
+
+def gaps(times: list[float], limit: float = STALL_S) -> list[tuple[float, float]]:
+    """(onset, length) in s of every gap longer than ``limit`` in sorted ``times``."""
+    return [(a, b - a) for a, b in zip(times, times[1:]) if b - a > limit]
+
+
+def overlaps(gap: tuple[float, float], others: list[tuple[float, float]]) -> bool:
+    return any(o < gap[0] + gap[1] and gap[0] < o + d for o, d in others)
+
+
+def phase(onsets: list[float], period: float) -> list[float]:
+    """Spacing of each onset from the first, modulo ``period``, folded to (-P/2, P/2]."""
+    out = []
+    for t in onsets[1:]:
+        r = (t - onsets[0]) % period
+        out.append(r - period if r > period / 2 else r)
+    return out
+
+
+def hunt(seconds: float, announcement: float, visit: float) -> dict:
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    env_extra: dict[str, str] = {}
+    tmp = tempfile.TemporaryDirectory()
+    if announcement != FASTDDS_DEFAULT_ANNOUNCEMENT:
+        xml = Path(tmp.name) / 'announce.xml'
+        xml.write_text(PROFILE.format(announce=int(announcement), lease=int(4 * announcement)))
+        env_extra['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(xml)
+    base_env = realtime.clean_env
+
+    def child_env() -> dict[str, str]:
+        return {**base_env(), **env_extra}
+
+    realtime.clean_env = child_env  # start_children reads it at call time
+    try:
+        procs, logs = start_children([
+            [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
+             '--params-file', str(CONTROLLER_NO_RT)],
+            [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
+             '--params-file', str(SIMULATOR_YAML)]])
+    finally:
+        realtime.clean_env = base_env
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    samples: list[tuple[float, bytes]] = []
+    voltages: list[float] = []
+    visits = 0
+    try:
+        node = Node('stall_observer', context=ctx)
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
+        mono = time.monotonic
+        node.create_subscription(JointState, 'els/joint_states',
+                                 lambda b: samples.append((mono(), b)), qos, raw=True)
+        node.create_subscription(Float64, 'els/motor_voltage', lambda b: voltages.append(mono()),
+                                 qos, raw=True)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(node)
+        t0 = mono()
+        next_visit = t0 + visit
+        visitor = None
+        while mono() - t0 < seconds:
+            executor.spin_once(timeout_sec=0.01)
+            if visitor is not None and visitor.poll() is not None:
+                visitor = None
+            if visitor is None and mono() >= next_visit:
+                visitor = subprocess.Popen([sys.executable, '-c', VISITOR], env=child_env(),
+                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                visits += 1
+                next_visit = mono() + visit
+            check_children(procs, logs)
+        if visitor is not None:
+            stop_children([visitor])
+        executor.shutdown()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        stop_children(procs)
+        logs[0].seek(0)
+        ctl_log = logs[0].read()
+        for log in logs:
+            log.close()
+        tmp.cleanup()
+    received = [t - t0 for t, _ in samples]
+    # Header stamp (sec, nanosec) right after the 4-byte CDR encapsulation header.
+    stamps = [sec + nsec * 1e-9 for sec, nsec in (struct.unpack_from('<iI', b, 4)
+                                                   for _, b in samples)]
+    shift = received[0] - stamps[0] if stamps else 0.0
+    observer = gaps(received)
+    return {'seconds': seconds, 'announcement': announcement, 'visits': visits,
+            'samples': len(samples), 'voltages': len(voltages),
+            'simulator': gaps([s + shift for s in stamps]),
+            'controller': [g for g in gaps([t - t0 for t in voltages])
+                           if not overlaps(g, observer)],
+            'observer': observer,
+            'trips': [ln[-160:] for ln in ctl_log.splitlines() if 'TRIPPED' in ln]}
+
+
+def report(r: dict) -> str:
+    p = r['announcement']
+    lines = [f'# Stalls of the two-process loop ({r["seconds"]:g} s, participant announcement '
+             f'period {p:g} s)', '',
+             f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
+             f'{load_average()}; {r["samples"]} samples, {r["voltages"]} voltages heard; '
+             f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms.',
+             '', *table_head('process', 'stalls', 'lengths (ms)', 'onsets (s)',
+                             f'onset spacing from the first, mod {p:g} s (s)')]
+    for name in ('simulator', 'controller', 'observer'):
+        g = r[name]
+        on = [t for t, _ in g]
+        lines.append(f'| {name} | {len(g)} | {", ".join(f"{d * 1e3:.0f}" for _, d in g)} | '
+                     f'{", ".join(f"{t:.3f}" for t in on)} | '
+                     f'{", ".join(f"{x:+.3f}" for x in phase(on, p))} |')
+    lines += ['', f'Controller trips: {len(r["trips"])}' +
+              (f'; first: `{r["trips"][0]}`' if r['trips'] else '')]
+    return '\n'.join(lines) + '\n'
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='python -m bench.stalls',
+                                     description=__doc__.split('\n')[0])
+    parser.add_argument('--seconds', type=float, default=300.0)
+    parser.add_argument('--announcement', type=float, default=FASTDDS_DEFAULT_ANNOUNCEMENT,
+                        help='participant announcement period of the children (s, whole)')
+    parser.add_argument('--visit', type=float, default=4.0,
+                        help='a visitor process joins every VISIT s (0: none)')
+    parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'stalls.md')
+    args = parser.parse_args(argv)
+    if args.visit <= 0:
+        args.visit = float('inf')
+    private_domain()
+    publish(report(hunt(args.seconds, args.announcement, args.visit)), args.output)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
