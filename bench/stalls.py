@@ -10,8 +10,10 @@ service call), as a loading test or ``ros2 topic echo`` does. At the end:
 
 - simulator stalls: gaps in the header stamps of ``els/joint_states`` (the simulator
   did not publish);
-- controller stalls: gaps in the receive times of ``els/motor_voltage`` that are not
-  also gaps in ``els/joint_states`` (those would be the observer's own stalls);
+- observer stalls: gaps in the receive times of ``els/joint_states`` whose stamps have
+  none (the samples were published on time and heard late);
+- controller stalls: gaps in the receive times of ``els/motor_voltage`` outside the
+  observer's own stalls;
 - for each process, the spacing of its stall onsets modulo the participant
   announcement period (``--announcement``, default 3 s, Fast DDS's own default;
   another value is set through a Fast DDS XML profile for the children only).
@@ -160,10 +162,12 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
     stamps = [sec + nsec * 1e-9 for sec, nsec in (struct.unpack_from('<iI', b, 4)
                                                    for _, b in samples)]
     shift = received[0] - stamps[0] if stamps else 0.0
-    observer = gaps(received)
+    simulator = gaps([s + shift for s in stamps])
+    # Samples stamped on time but heard late: the observer itself stalled.
+    observer = [g for g in gaps(received) if not overlaps(g, simulator)]
     return {'seconds': seconds, 'announcement': announcement, 'visits': visits,
             'samples': len(samples), 'voltages': len(voltages),
-            'simulator': gaps([s + shift for s in stamps]),
+            'simulator': simulator,
             'controller': [g for g in gaps([t - t0 for t in voltages])
                            if not overlaps(g, observer)],
             'observer': observer,
