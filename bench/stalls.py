@@ -90,6 +90,22 @@ def phase(onsets: list[float], period: float) -> list[float]:
     return out
 
 
+def faults(pid: int) -> tuple[int, int]:
+    """(minor, major) page faults of process ``pid`` so far (/proc/PID/stat)."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as fh:
+        fields = fh.read().rsplit(')', 1)[1].split()
+    return int(fields[7]), int(fields[9])
+
+
+def faults_in(gap: tuple[float, float], series: list[tuple[float, int, int]]) -> tuple[int, int]:
+    """(minor, major) faults counted from just before ``gap`` to just after it."""
+    before = [r for r in series if r[0] <= gap[0]][-1:] or series[:1]
+    after = [r for r in series if r[0] >= gap[0] + gap[1]][:1] or series[-1:]
+    if not before or not after:
+        return 0, 0
+    return after[0][1] - before[0][1], after[0][2] - before[0][2]
+
+
 def hunt(seconds: float, announcement: float, visit: float) -> dict:
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -136,8 +152,14 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
         t0 = mono()
         next_visit = t0 + visit
         visitor = None
+        fault_series: dict[str, list[tuple[float, int, int]]] = {'controller': [], 'simulator': []}
+        next_faults = t0
         while mono() - t0 < seconds:
             executor.spin_once(timeout_sec=0.01)
+            if mono() >= next_faults:  # reading /proc/PID/stat does not stop the process
+                for name, proc in zip(fault_series, procs):
+                    fault_series[name].append((mono() - t0, *faults(proc.pid)))
+                next_faults += 0.05
             if visitor is not None and visitor.poll() is not None:
                 visitor = None
             if visitor is None and mono() >= next_visit:
@@ -170,7 +192,7 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
             'simulator': simulator,
             'controller': [g for g in gaps([t - t0 for t in voltages])
                            if not overlaps(g, observer)],
-            'observer': observer,
+            'observer': observer, 'faults': fault_series,
             'trips': [ln[-160:] for ln in ctl_log.splitlines() if 'TRIPPED' in ln]}
 
 
@@ -182,13 +204,17 @@ def report(r: dict) -> str:
              f'{load_average()}; {r["samples"]} samples, {r["voltages"]} voltages heard; '
              f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms.',
              '', *table_head('process', 'stalls', 'lengths (ms)', 'onsets (s)',
-                             f'onset spacing from the first, mod {p:g} s (s)')]
+                             f'onset spacing from the first, mod {p:g} s (s)',
+                             'page faults in each stall (minor/major)', 'major faults, whole run')]
     for name in ('simulator', 'controller', 'observer'):
         g = r[name]
         on = [t for t, _ in g]
+        series = r['faults'].get(name, [])
+        inside = ', '.join('%d/%d' % faults_in(x, series) for x in g) if series else '—'
+        total = f'{series[-1][2] - series[0][2]}' if series else '—'
         lines.append(f'| {name} | {len(g)} | {", ".join(f"{d * 1e3:.0f}" for _, d in g)} | '
                      f'{", ".join(f"{t:.3f}" for t in on)} | '
-                     f'{", ".join(f"{x:+.3f}" for x in phase(on, p))} |')
+                     f'{", ".join(f"{x:+.3f}" for x in phase(on, p))} | {inside} | {total} |')
     lines += ['', f'Controller trips: {len(r["trips"])}' +
               (f'; first: `{r["trips"][0]}`' if r['trips'] else '')]
     return '\n'.join(lines) + '\n'
