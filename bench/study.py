@@ -81,7 +81,7 @@ def scaling(runs: int = 8, seconds: float = SCALING_SECONDS) -> tuple[float, flo
                       silence_logs=40) as cluster, Client(cluster) as client:
         client.wait_for_workers(2)
         one = sorted(client.scheduler_info()['workers'])[:1]
-        wait(client.map(_job, range(1000, 1002), [0.1] * 2, pure=False))  # warm both workers
+        wait(client.map(_job, range(1000, 1002), [1.0] * 2, pure=False))  # warm both workers
         t0 = time.perf_counter()
         wait(client.map(_job, range(runs), [seconds] * runs, workers=one, pure=False))
         t1 = time.perf_counter() - t0
