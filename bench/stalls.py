@@ -14,9 +14,10 @@ service call), as a loading test or ``ros2 topic echo`` does. At the end:
   none (the samples were published on time and heard late);
 - controller stalls: gaps in the receive times of ``els/motor_voltage`` outside the
   observer's own stalls;
-- for each process, the spacing of its stall onsets modulo the participant
-  announcement period (``--announcement``, default 3 s, Fast DDS's own default;
-  another value is set through a Fast DDS XML profile for the children only).
+- for each process, the spacing of its stall onsets modulo its participant
+  announcement period (``--announcement`` for the children, default 3 s, Fast DDS's
+  own; another value is set through a Fast DDS XML profile for the children only, so
+  the observer keeps 3 s and is folded by that), and the page faults counted in it.
 
 Usage: ``python -m bench.stalls [--seconds 300] [--announcement 3] [--visit 4]
 [--output results/stalls.md]``.
@@ -204,7 +205,7 @@ def report(r: dict) -> str:
              f'{load_average()}; {r["samples"]} samples, {r["voltages"]} voltages heard; '
              f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms.',
              '', *table_head('process', 'stalls', 'lengths (ms)', 'onsets (s)',
-                             f'onset spacing from the first, mod {p:g} s (s)',
+                             'onset spacing from the first, mod its announcement period (s)',
                              'page faults in each stall (minor/major)', 'major faults, whole run')]
     for name in ('simulator', 'controller', 'observer'):
         g = r[name]
@@ -212,9 +213,12 @@ def report(r: dict) -> str:
         series = r['faults'].get(name, [])
         inside = ', '.join('%d/%d' % faults_in(x, series) for x in g) if series else '—'
         total = f'{series[-1][2] - series[0][2]}' if series else '—'
+        # The profile applies to the children only: the observer keeps Fast DDS's default.
+        own = p if name != 'observer' else FASTDDS_DEFAULT_ANNOUNCEMENT
         lines.append(f'| {name} | {len(g)} | {", ".join(f"{d * 1e3:.0f}" for _, d in g)} | '
                      f'{", ".join(f"{t:.3f}" for t in on)} | '
-                     f'{", ".join(f"{x:+.3f}" for x in phase(on, p))} | {inside} | {total} |')
+                     f'mod {own:g} s: {", ".join(f"{x:+.3f}" for x in phase(on, own))} | '
+                     f'{inside} | {total} |')
     lines += ['', f'Controller trips: {len(r["trips"])}' +
               (f'; first: `{r["trips"][0]}`' if r['trips'] else '')]
     return '\n'.join(lines) + '\n'
