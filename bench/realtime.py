@@ -120,6 +120,17 @@ def stop_children(procs: list[subprocess.Popen], timeout: float = 10.0) -> None:
             p.wait()
 
 
+def stop_and_read_first_log(procs: list[subprocess.Popen], logs: list) -> str:
+    """Stop ``procs`` (start_children's), close their logs, return the first one's text
+    (the controller's, where it was started first)."""
+    stop_children(procs)
+    logs[0].seek(0)
+    text = logs[0].read()
+    for log in logs:
+        log.close()
+    return text
+
+
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of a process so far (s), from /proc/<pid>/stat."""
     with open(f'/proc/{pid}/stat', encoding='ascii') as fh:

@@ -27,7 +27,8 @@ import time
 
 from bench.output import load_average, private_domain, publish, table_head
 from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, check_children, clean_env,
-                            start_children, stop_children)
+                            start_children, stop_and_read_first_log,
+                            stop_children)
 
 RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
 PROFILES = {'rt': CONTROLLER_YAML, 'no_rt': CONTROLLER_YAML.with_name('aftc_controller_no_rt.yaml')}
@@ -123,11 +124,7 @@ def soak(minutes: float, profile: str = 'rt') -> str:
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
-        stop_children(nodes)
-        logs[0].seek(0)
-        ctl_log = logs[0].read()
-        for log in logs:
-            log.close()
+        ctl_log = stop_and_read_first_log(nodes, logs)
     return report(minutes, per_min, rss, tests, ctl_log, profile, failed)
 
 

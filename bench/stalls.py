@@ -34,7 +34,8 @@ import time
 
 from bench import realtime
 from bench.output import load_average, private_domain, publish, table_head
-from bench.realtime import ROOT, SIMULATOR_YAML, check_children, start_children, stop_children
+from bench.realtime import (ROOT, SIMULATOR_YAML, check_children, start_children,
+                            stop_and_read_first_log, stop_children)
 
 CONTROLLER_NO_RT = ROOT / 'config' / 'aftc_controller_no_rt.yaml'
 STALL_S = 0.25      # a gap this long counts as a stall (the loop's ordinary gaps are < 0.15 s)
@@ -174,11 +175,7 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
         executor.shutdown()
     finally:
         rclpy.try_shutdown(context=ctx)
-        stop_children(procs)
-        logs[0].seek(0)
-        ctl_log = logs[0].read()
-        for log in logs:
-            log.close()
+        ctl_log = stop_and_read_first_log(procs, logs)
         tmp.cleanup()
     received = [t - t0 for t, _ in samples]
     # Header stamp (sec, nanosec) right after the 4-byte CDR encapsulation header.
