@@ -32,10 +32,12 @@ def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
                     amplitude: float = A, frequency: float = F, duration: float = 3.0,
                     scenario=SCENARIO, spike: tuple[float, float] | None = None,
                     jitter: float = 0.0, extras: bool = True, xd_every: int = 1,
-                    topics: dict[str, str] | None = None) -> dict[str, np.ndarray]:
+                    topics: dict[str, str] | None = None,
+                    window: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
     """A loading test with xd = A sin(ωt), Tl = R A sin(ωt − φ) (+ a spike of
     (time, N·m) on one sample), the signals taken at header stamps jittered by up to
-    ``jitter`` s; returns what was written."""
+    ``jitter`` s, with a stored ``test_window`` of (start, end) s if given (loading_test
+    stores one); returns what was written."""
     rng = np.random.default_rng(1)
     k = np.arange(int(round(duration / DT)) + 1)
     stamp = k * DT + rng.uniform(-jitter, jitter, k.size)
@@ -63,6 +65,9 @@ def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
             if 'aftc/internal' in types:
                 bag.write('aftc/internal', recv, float64_multiarray_msg(
                     ['xd', 'lambda1_hat', 'lambda2_hat'], [xd[i], 1e-3 * i, 2e-3 * i]))
+        if window is not None:
+            bag.annotate('test_window', {'start_ns': T0_NS + int(window[0] * 1e9),
+                                         'end_ns': T0_NS + int(window[1] * 1e9), 'clock': 'wall'})
     return {'stamp': stamp, 'xd': xd, 'tl': tl}
 
 

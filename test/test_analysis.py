@@ -174,6 +174,16 @@ def test_a_record_shorter_than_two_periods_is_refused(tmp_path):
         analyze_bag(tmp_path / 'run')
 
 
+def test_the_metrics_cover_the_stored_test_window_only(tmp_path):
+    write_sine_test(tmp_path / 'run', duration=3.0, extras=False, window=(0.5, 2.0))
+    a = analyze_bag(tmp_path / 'run')
+    assert a.t.size == 3001 and a.t[-1] == pytest.approx(1.5)
+    with pytest.raises(ReportError, match='no els/joint_states sample with a torque reference '
+                       r'inside the stored test window \(0 samples there, 6001 in all\)'):
+        write_sine_test(tmp_path / 'late', duration=3.0, extras=False, window=(4.0, 5.0))
+        analyze_bag(tmp_path / 'late')
+
+
 def test_joint_states_without_effort_is_refused(tmp_path):
     path = tmp_path / 'run'
     with BagRecorder(path, scenario=SCENARIO) as rec:

@@ -15,7 +15,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE
 from ptss_aftc.loading.bag_messages import jazzy_typestore
 from ptss_aftc.loading.bag_reader import read_bag
 from ptss_aftc.loading.bag_writer import BagRecorder
@@ -78,6 +78,28 @@ def test_the_tap_records_while_attached_only_and_the_bag_holds_the_messages(grap
     with AnyReader([tmp_path / 'bag'], default_typestore=jazzy_typestore()) as reader:
         declared = {c.topic: c.msgtype for c in reader.connections}
     assert {tap.names[t]: m for t, m in RECORDED_TOPICS.items()}.items() <= declared.items()
+
+
+def test_the_tap_keeps_the_stamps_of_the_samples_recorded_after_the_first_reference(
+        graph, tmp_path):
+    # loading_test checks with them that the test window was recorded (record_checks).
+    executor, tap, talker = graph
+    samples = talker.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
+    refs = talker.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
+    assert spin_until(executor, lambda: not tap.unmatched([ELS_JOINT_STATES, TORQUE_REFERENCE])
+                      and samples.get_subscription_count() and refs.get_subscription_count(),
+                      timeout=10.0)
+    with BagRecorder(tmp_path / 'bag') as bag:
+        tap.attach(bag)
+        for k in range(1, 7):
+            if k == 4:
+                refs.publish(Float64(data=1.0))
+                assert spin_until(executor, lambda: tap.counts[TORQUE_REFERENCE] == 1,
+                                  timeout=5.0)
+            samples.publish(_sample(k))
+            assert spin_until(executor, lambda: tap.counts[ELS_JOINT_STATES] == k, timeout=5.0)
+        tap.detach()
+    assert list(tap.referenced_stamps) == [500_000 * k for k in (4, 5, 6)]
 
 
 def test_parameters_are_fetched_as_finite_json_data(graph):

@@ -38,7 +38,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from ptss_aftc.ros.cdr import (CdrError, PreparedJointState, PreparedTime,  # noqa: E402
-                               parse_float64, parse_joint_state)
+                               header_stamp_ns, parse_float64, parse_joint_state)
 
 _names = st.lists(st.text(max_size=12).filter(lambda s: '\x00' not in s), max_size=4)
 _doubles = st.lists(st.floats(allow_nan=False), max_size=5)
@@ -60,6 +60,15 @@ def test_any_joint_state_parses_to_its_fields(sec, nanosec, frame, names, pos, v
     stamp, n, p, v, e = parse_joint_state(cdr)
     assert stamp == sec * 1_000_000_000 + nanosec
     assert (n, list(p), list(v), list(e)) == (names, pos, vel, eff)
+
+
+def test_the_header_stamp_alone_is_read_from_either_byte_order():
+    cdr = serialize_message(_joint_state(-3, 999_999_999, 'f', ['a'], [1.0], [], []))
+    assert header_stamp_ns(cdr) == -3 * 1_000_000_000 + 999_999_999
+    assert header_stamp_ns(b'\x00\x00\x00\x00' + struct.pack('>iI', 7, 8)) == 7_000_000_008
+    for bad in (cdr[:11], b'', b'\x07\x07' + cdr[2:]):
+        with pytest.raises(CdrError):
+            header_stamp_ns(bad)
 
 
 def test_non_finite_values_come_through_for_the_supervisor_to_reject():

@@ -113,6 +113,12 @@ def _short_bag(path: Path) -> Path:
     return path
 
 
+def _window_without_samples(path: Path) -> Path:
+    # A loading test whose recorder fell behind: no sample stamped inside its window.
+    write_sine_test(path, duration=1.0, extras=False, window=(5.0, 6.0))
+    return path
+
+
 @pytest.mark.parametrize('make, match', [
     (lambda p: p, 'no bag at'),
     (_empty_bag, 'holds no messages'),
@@ -120,7 +126,10 @@ def _short_bag(path: Path) -> Path:
     (_bag_without_reference, 'missing topic'),
     (_bag_with_wrong_type, 'expected std_msgs/msg/Float64'),
     (_short_bag, 'shorter than two'),
-], ids=['missing', 'empty', 'truncated', 'no-reference', 'wrong-type', 'too-short'])
+    (_window_without_samples, 'no els/joint_states sample with a torque reference inside the '
+                              'stored test window (0 samples there, 2001 in all)'),
+], ids=['missing', 'empty', 'truncated', 'no-reference', 'wrong-type', 'too-short',
+        'empty-window'])
 def test_cli_reports_bad_bags_in_one_line(tmp_path, capsys, make, match):
     bag = make(tmp_path / 'bag')
     assert main([str(bag), '--out', str(tmp_path / 'out')]) == 1

@@ -244,7 +244,8 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
     Raises:
         BagError: the bag cannot be read or lacks els/joint_states or
             load/torque_reference.
-        ReportError: no period, no torque in the samples, or too short for a tone.
+        ReportError: no period, no torque in the samples, no sample with a torque
+            reference (inside the test window), or too short for a tone.
         MetricsError: a record shorter than two periods.
     """
     bag = read_bag(path, required=REQUIRED_TOPICS)
@@ -277,6 +278,12 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
     if not np.all(finite[in_test]):
         warnings.append(f'{int(np.sum(in_test & ~finite))} of {int(np.sum(in_test))} samples '
                         'dropped (no torque reference yet, or no effort)')
+    if not np.any(keep):
+        where = ('inside the stored test window' if window is not None
+                 and time_base == 'header stamps' else 'in the bag')
+        raise ReportError(f'{bag.path}: no els/joint_states sample with a torque reference '
+                          f'{where} ({int(np.sum(in_test))} samples there, '
+                          f'{js.receive_ns.size} in all)')
     recv = js.receive_ns[keep]
     t = (sample_ns[keep] - sample_ns[keep][0]) * 1e-9
     xd, torque = xd[keep], torque[keep]

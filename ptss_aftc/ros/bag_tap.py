@@ -12,6 +12,7 @@ records through it, and so does the simulator's one-process lockstep test
 """
 from __future__ import annotations
 
+from array import array
 from collections.abc import Callable, Sequence
 import math
 import time
@@ -28,9 +29,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.interface import MOTOR_VOLTAGE
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE
 from ptss_aftc.loading.bag_messages import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC, TOPIC_TYPES)
 from ptss_aftc.loading.bag_writer import BagRecorder
+from ptss_aftc.ros.cdr import CdrError, header_stamp_ns
 from ptss_aftc.ros.spinning import StopSignals, spin_until
 from ptss_aftc.ros.watch import SaturationCounter
 
@@ -70,6 +72,10 @@ class BagTap(Node):
         self.last_message = time.monotonic()
         self.saturation: SaturationCounter | None = None
         """When set, every recorded els/motor_voltage is counted into it."""
+        self.referenced_stamps = array('q')
+        """Header stamps (ns) of the els/joint_states recorded since the first recorded
+        load/torque_reference (those the analysis can use; unreadable ones left out)."""
+        self._referenced = False
         self._subs = {
             topic: self.create_subscription(_MESSAGE_CLASSES[msgtype], topic,
                                             self._callback(topic), RECORDER_QOS, raw=True)
@@ -87,6 +93,13 @@ class BagTap(Node):
             self.counts[topic] += 1
             if topic == MOTOR_VOLTAGE and self.saturation is not None:
                 self.saturation.update_raw(data)
+            elif topic == ELS_JOINT_STATES and self._referenced:
+                try:
+                    self.referenced_stamps.append(header_stamp_ns(data))
+                except CdrError:
+                    pass  # recorded as it came; the analysis rejects it
+            elif topic == TORQUE_REFERENCE:
+                self._referenced = True
         return on_message
 
     def attach(self, bag: BagRecorder) -> None:
@@ -102,6 +115,7 @@ class BagTap(Node):
     def detach(self) -> None:
         """Stop recording (the bag stays open for its owner to close)."""
         self.bag = None
+        self._referenced = False
 
     def quiet(self) -> bool:
         """Whether no message came for DRAIN_QUIET s: a finished test's last ones are in."""

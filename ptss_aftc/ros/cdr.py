@@ -118,6 +118,20 @@ def parse_float64(buf: bytes) -> float:
     return struct.unpack_from(end + 'd', buf, _BODY)[0]
 
 
+def header_stamp_ns(buf: bytes) -> int:
+    """The header stamp (ns) of message bytes that begin with a std_msgs/Header
+    (sensor_msgs/JointState), without parsing the rest.
+
+    Raises:
+        CdrError: not plain CDR, or too short for a stamp.
+    """
+    end = _endian(buf)
+    if len(buf) < _BODY + 8:
+        raise CdrError(f'{len(buf)} bytes are too short for a header stamp')
+    sec, nanosec = struct.unpack_from(end + 'iI', buf, _BODY)
+    return sec * 1_000_000_000 + nanosec
+
+
 def parse_joint_state(buf: bytes) -> tuple[int, list[str], tuple[float, ...],
                                             tuple[float, ...], tuple[float, ...]]:
     """(header stamp in ns, name, position, velocity, effort) of sensor_msgs/JointState

@@ -17,8 +17,9 @@ Ctrl-C and SIGTERM stop the test: the driver ends it orderly from where it is (t
 end phase: set-points ramped to 0, held, actuator/command_active false), the bag is
 closed cleanly, the exit status is 128 + the signal number. A test is INVALID (exit
 3, bag ``validity``) when the controller tripped or was not active during it, when its
-voltage sat at the limit for longer than ``--max-saturation``, or when a second
-publisher of els/joint_states appeared during it (``ptss_aftc.ros.watch``); one is
+voltage sat at the limit for longer than ``--max-saturation``, when a second
+publisher of els/joint_states appeared during it (``ptss_aftc.ros.watch``), or when too
+few samples were recorded inside its window for the metrics (``record_checks``); one is
 refused on a controller that is tripped (unless ``--reset``) or not active, and when
 els/joint_states has more than one publisher (another rig or simulator on the domain).
 SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bag_writer).
@@ -48,6 +49,7 @@ from ptss_aftc.cli import OneLineParser
 from ptss_aftc.interface import CLOCK, ELS_JOINT_STATES
 from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
+from ptss_aftc.loading.record_checks import rate_warnings, window_problem
 from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
                                          load_csv_scenario)
 from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
@@ -59,8 +61,9 @@ from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerStatus, Controll
 
 EXIT_INVALID = 3
 """Exit status of a test that ran but whose result must not be used (the controller
-tripped, was not active or saturated for longer than --max-saturation during it, or a
-second publisher of els/joint_states appeared)."""
+tripped, was not active or saturated for longer than --max-saturation during it, a
+second publisher of els/joint_states appeared, or too few samples were recorded inside
+its window for the metrics)."""
 RESET_RETRY = 0.2  # s of wall time between two --reset requests the controller refused
 DISCOVERY_SETTLE = 1.0  # s the publishers of els/joint_states must stay the same, first
 MAX_SATURATION = 0.05
@@ -193,28 +196,6 @@ def _preflight(args: argparse.Namespace, tap: BagTap, watch: ControllerWatch,
     return watch.latest
 
 
-RATE_WARN = 0.9
-"""A test whose set-points or samples came at less than this fraction of rate_hz is
-reported with a warning (a starved real-time loop: the result is degraded)."""
-
-
-def _rate_warnings(scenario: Scenario, rate: float, ticks: int, samples: int,
-                   span_ns: int, end_phase: float) -> list[str]:
-    """Warnings when the driver's set-points or the recorded samples fell short of
-    ``rate`` (Hz) over the test."""
-    out = []
-    expected = (scenario.duration + end_phase) * rate
-    if ticks < RATE_WARN * expected:
-        out.append(f'{ticks} set-points published of {expected:.0f} at rate_hz {rate:g} '
-                   f'({100.0 * ticks / expected:.0f} %): the driver was starved, the '
-                   'result is degraded')
-    if span_ns > 0 and samples < RATE_WARN * expected:
-        out.append(f'{samples} els/joint_states samples recorded of about {expected:.0f} '
-                   f'({100.0 * samples / expected:.0f} %): the loop was starved, the result '
-                   'is degraded')
-    return out
-
-
 def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
          stop: StopSignals) -> int:
     lockstep = args.mode == 'lockstep'
@@ -307,7 +288,10 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 spin(lambda: (pubs.poll(force=True), named(pubs.extra[1]))[1], 1.0)
             reasons = controller_problems(before, watch.seen, final)
             sat = tap.saturation
-            for problem in (sat.problem(rate, args.max_saturation), pubs.problem()):
+            window = (None if start_ns is None else
+                      window_problem(tap.referenced_stamps, start_ns, end_ns, rate,
+                                     scenario.period))
+            for problem in (sat.problem(rate, args.max_saturation), pubs.problem(), window):
                 if problem is not None:
                     reasons.append(problem)
             rec.annotate('saturation', {
@@ -322,16 +306,22 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                     'description': 'node-clock time (ns, the els/joint_states header-stamp '
                                    'base) of the first set-point and of the scenario end; '
                                    'metrics end at end_ns'})
-            warnings = _rate_warnings(scenario, rate, ticks, tap.counts[ELS_JOINT_STATES],
-                                      end_ns - start_ns if start_ns is not None else 0,
-                                      args.end_ramp + args.end_hold)
+            warnings = rate_warnings(scenario.duration, rate, ticks, tap.counts[ELS_JOINT_STATES],
+                                     end_ns - start_ns if start_ns is not None else 0,
+                                     args.end_ramp + args.end_hold)
             rec.annotate('validity', {'valid': not reasons, 'reasons': reasons,
                                       'warnings': warnings})
         if stop.signum is not None:
             print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
                   f'closed with {rec.message_count} messages', file=sys.stderr)
             return 128 + stop.signum
-        _print_metrics(analyze_bag(bag_path), rec, ticks, reasons)
+        try:
+            _print_metrics(analyze_bag(bag_path), rec, ticks, reasons)
+        except PtssError as exc:  # the bag is kept; an INVALID one is exit 3 still
+            print(f'loading_test: error: no metrics from {bag_path} ({rec.message_count} '
+                  f'messages): {exc}', file=sys.stderr)
+            if not reasons:
+                return 1
         for w in warnings:
             print(f'loading_test: warning: {w}', file=sys.stderr)
         if reasons:
@@ -351,8 +341,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     refused (no controller, controller inactive or tripped, more than one publisher of
     els/joint_states, no sensors, no /clock, a bag or metric error), 2 bad arguments,
     3 (EXIT_INVALID) the test ran but the controller tripped, was inactive or saturated
-    for longer than --max-saturation during it, or a second publisher of
-    els/joint_states appeared (the bag is marked invalid),
+    for longer than --max-saturation during it, a second publisher of
+    els/joint_states appeared, or too few samples were recorded inside its window for
+    the metrics (the bag is marked invalid),
     128 + N stopped by signal N (SIGINT, SIGTERM)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(remove_ros_args(['loading_test', *argv])[1:])
