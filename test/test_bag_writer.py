@@ -202,10 +202,12 @@ def _start(tmp_path: Path, script: str, *args: str) -> subprocess.Popen:
                ROS_DOMAIN_ID=str(100 + os.getpid() % 100))
     src = tmp_path / 'recorder.py'
     src.write_text(script)
+    # Unbuffered: a buffered reader would read ahead of the line it returns, and
+    # communicate() in _stop reads the pipe past that buffer, losing those lines.
     proc = subprocess.Popen([sys.executable, str(src), *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+                            stderr=subprocess.PIPE, bufsize=0, env=env, cwd=tmp_path)
     assert proc.stdout is not None
-    line = proc.stdout.readline()
+    line = proc.stdout.readline().decode()
     if line.strip() != 'recording':
         proc.kill()
         pytest.fail(f'recorder did not start: {line!r} {proc.communicate(timeout=10)}')
@@ -216,7 +218,8 @@ def _wait_written(proc: subprocess.Popen, count: int) -> str:
     """Read the recorder's progress lines until it reports ``count`` messages; returns
     that line."""
     assert proc.stdout is not None
-    for line in proc.stdout:
+    for raw in iter(proc.stdout.readline, b''):  # byte by byte: no read-ahead
+        line = raw.decode()
         if int(line.split()[0]) >= count:
             return line
     pytest.fail(f'recorder stopped early: {proc.communicate(timeout=10)}')
@@ -226,7 +229,7 @@ def _stop(proc: subprocess.Popen, sig: int, seen: str) -> tuple[int, int]:
     """Send ``sig``; the messages written and the stamp (ns) of the last, by the
     recorder's own report (its last line, ``seen`` if it printed nothing since)."""
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=10)
+    out, err = (b.decode() for b in proc.communicate(timeout=10))
     last = (seen + out).strip().split('\n')[-1].split()
     assert len(last) == 2, err
     return int(last[0]), int(last[1])
