@@ -7,6 +7,7 @@ Every process here runs on a test-unique ROS_DOMAIN_ID with localhost-only disco
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 import os
 from pathlib import Path
 import signal
@@ -221,75 +222,63 @@ def test_missing_controller_is_a_one_line_error_and_exit_1(tmp_path):
 OPEN_LOOP_EF = 12.433  # N·m, Table 2's open-loop eF reproduced by the simulator (README)
 
 
-def _status(domain: str, timeout: float = 20.0):
-    """The newest aftc_controller /diagnostics status (values as a dict), via rclpy."""
+@contextmanager
+def _probe(domain: str, name: str):
+    """A node of its own context on ``domain`` and an EventsExecutor spinning it."""
     import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     ctx = Context()
     rclpy.init(context=ctx, domain_id=int(domain))
     try:
-        node = rclpy.create_node('status_probe', context=ctx)
+        node = rclpy.create_node(name, context=ctx)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(node)
+        try:
+            yield node, executor
+        finally:
+            executor.remove_node(node)
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def _spin_while(executor, busy, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while busy() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+
+
+def _status(domain: str, timeout: float = 20.0):
+    """The newest aftc_controller /diagnostics status (values as a dict), via rclpy."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    with _probe(domain, 'status_probe') as (node, executor):
         got = []
         node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: got.extend(
             {kv.key: kv.value for kv in s.values} for s in m.status
             if s.name == 'aftc_controller: torque loop'), 10)
-        executor = EventsExecutor(context=ctx)
-        executor.add_node(node)
-        deadline = time.monotonic() + timeout
-        while not got and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        executor.remove_node(node)
-        node.destroy_node()
+        _spin_while(executor, lambda: not got, timeout)
         return got[-1] if got else None
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def _reset(domain: str) -> None:
     """Call aftc_controller's ~/reset once (whatever it answers)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
     from std_srvs.srv import Trigger
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(domain))
-    try:
-        node = rclpy.create_node('reset_caller', context=ctx)
+    with _probe(domain, 'reset_caller') as (node, executor):
         client = node.create_client(Trigger, 'aftc_controller/reset')
-        executor = EventsExecutor(context=ctx)
-        executor.add_node(node)
-        deadline = time.monotonic() + 10.0
-        while not client.service_is_ready() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        _spin_while(executor, lambda: not client.service_is_ready(), 10.0)
         future = client.call_async(Trigger.Request())
-        while not future.done() and time.monotonic() < deadline + 5.0:
-            executor.spin_once(timeout_sec=0.05)
-        executor.remove_node(node)
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
+        _spin_while(executor, lambda: not future.done(), 5.0)
 
 
 def _inject_torque(domain: str, torque: float = 299.0) -> None:
     """One els/joint_states sample of ``torque`` stamped now, as a faulty sensor would."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
     from ptss_aftc.interface import ELS_JOINT_STATES
     from ptss_aftc.ros.qos import PUBLISHER_QOS
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=int(domain))
-    try:
-        node = rclpy.create_node('fault_injector', context=ctx)
+    with _probe(domain, 'fault_injector') as (node, executor):
         pub = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-        executor = EventsExecutor(context=ctx)
-        executor.add_node(node)
-        deadline = time.monotonic() + 10.0
-        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
+        _spin_while(executor, lambda: pub.get_subscription_count() < 1, 10.0)
         for _ in range(20):  # the simulator's samples interleave: send a few
             msg = JointState(name=['load_motor'], position=[0.0], velocity=[0.0],
                              effort=[torque])
@@ -297,10 +286,6 @@ def _inject_torque(domain: str, torque: float = 299.0) -> None:
             pub.publish(msg)
             executor.spin_once(timeout_sec=0.002)
         pub.wait_for_all_acked()
-        executor.remove_node(node)
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_two_lockstep_tests_in_a_row_both_measure_the_closed_loop_without_a_trip(tmp_path):
@@ -367,8 +352,14 @@ def no_rt_loop():
             [sys.executable, '-m', 'ptss_sim.ros.simulator_node']]
     procs = [subprocess.Popen(c, env=clean_env(domain), cwd=ROOT, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL) for c in cmds]
-    yield domain
-    stop(procs)
+    try:
+        # Two Python processes starting beside a loaded test run can take longer than
+        # one _status wait (CI, 2026-12-17: the first returned None).
+        if _status(domain, timeout=90.0) is None:
+            pytest.fail('the no-real-time controller published no status within 90 s')
+        yield domain
+    finally:
+        stop(procs)
 
 
 def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_rt_loop,
