@@ -148,10 +148,15 @@ def test_recorder_rejects_bad_topics_and_messages(tmp_path):
 
 # Each recorder prints "<messages written> <stamp of the last one, ns>" after every
 # message, so the test knows what was written up to the signal.
+# Ctrl-C raises KeyboardInterrupt here as in a terminal, even where this test run
+# inherited SIGINT ignored (started in the background of a non-interactive shell). It is
+# held off between a write and its line (an interrupt there would leave one message
+# more in the bag than reported) and delivered right after.
 _RECORDER = textwrap.dedent('''
-    import sys, time
+    import signal, sys, time
     from ptss_aftc.loading.bag_messages import FLOAT64, float64_msg
     from ptss_aftc.loading.bag_writer import BagRecorder
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     path, storage, count = sys.argv[1], sys.argv[2], int(sys.argv[3])
     written = 0
     with BagRecorder(path, storage=storage) as bag:
@@ -159,10 +164,12 @@ _RECORDER = textwrap.dedent('''
         print('recording', flush=True)
         while True:
             if written < count:
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
                 stamp = time.time_ns()
                 bag.write('load/torque_reference', stamp, float64_msg(written))
                 written += 1
                 print(written, stamp, flush=True)
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
             time.sleep(0.001)
 ''')
 

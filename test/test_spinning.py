@@ -64,12 +64,15 @@ def test_stop_signals_restores_the_previous_handlers():
     def mine(signum, frame):
         raise AssertionError('not called in this test')
     previous = signal.signal(signal.SIGTERM, mine)
+    # Python's default_int_handler, or SIG_IGN where this run was started in the
+    # background of a non-interactive shell: whichever it is comes back.
+    sigint = signal.getsignal(signal.SIGINT)
     try:
         with StopSignals():
             assert signal.getsignal(signal.SIGTERM) is not mine
-            assert signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+            assert signal.getsignal(signal.SIGINT) is not sigint
         assert signal.getsignal(signal.SIGTERM) is mine
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert signal.getsignal(signal.SIGINT) is sigint
     finally:
         signal.signal(signal.SIGTERM, previous)
 
