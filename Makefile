@@ -21,7 +21,7 @@ venv: $(STAMP)
 
 ## The tests: unit, batch acceptance, ROS integration, faults, bags, packaging (colcon).
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q --durations=20 test
 
 ## The main job: the paper's experiments through the ROS graph (lockstep) → results/report.md
 demo: $(STAMP)
