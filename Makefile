@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
 .PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins study \
-        study-integrity studies graph-evidence soak colcon-check clean
+        study-integrity studies graph-evidence soak real-loop colcon-check clean
 
 all: test
 
@@ -72,6 +72,10 @@ bench: $(STAMP)
 SOAK_PROFILE ?= rt
 soak: $(STAMP)
 	$(PY) -m bench.soak --minutes 10 --profile $(SOAK_PROFILE)
+
+## The extra-torque test in the real loop, 5 runs against the lockstep figure → results/real_loop.md
+real-loop: $(STAMP)
+	$(PY) -m bench.real_loop --runs 5
 
 ## Friction calibration against Table 2's open-loop row.
 calibrate: $(STAMP)

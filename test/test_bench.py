@@ -76,3 +76,36 @@ def test_stall_analysis_finds_gaps_tells_the_observer_apart_and_folds_onsets():
     onsets = [10.0, 13.0, 70.0, 115.02]
     assert phase(onsets, 3.0) == pytest.approx([0.0, 0.0, 0.02], abs=1e-9)
     assert phase(onsets, 5.0) == pytest.approx([-2.0, 0.0, 0.02], abs=1e-9)
+
+
+def test_real_loop_judge_takes_ef_over_the_last_two_periods_and_the_peak_after_settling():
+    from bench.real_loop import judge
+    period, lockstep = 0.25, 0.3
+    t = np.arange(0, 10.0, 0.0005)
+    e = 0.2 * np.sin(2 * np.pi * t / period)
+    e[t < 0.5] = 20.0                       # the start transient: before SETTLE, not judged
+    v = judge(t, e, period, lockstep)
+    assert v.eF == pytest.approx(0.2, rel=1e-3) and v.late_max == pytest.approx(0.2, rel=1e-3)
+    assert v.met
+    spike = e.copy()
+    spike[(t > 4.0) & (t < 4.01)] = 3.5     # one burst above 3 N·m mid-run
+    assert not judge(t, spike, period, lockstep).met
+    assert not judge(t, 3.3 * e, period, lockstep).met   # eF 0.66 N·m > 2 × 0.3
+    with pytest.raises(ValueError, match='no sample after'):
+        judge(t[t < 0.9], e[t < 0.9], period, lockstep)
+
+
+def test_real_loop_lean_error_keeps_the_test_window_and_subtracts_the_reference(tmp_path):
+    from bench.real_loop import lean_error
+    start = 5_000_000_000
+    stamps = start + np.arange(-200, 2200) * 500_000   # 0.1 s before the test to 1.1 s
+    effort = np.full(stamps.size, 7.0)                 # extra_torque: xd = 0 throughout
+    np.savez(tmp_path / 'run.npz', stamp_ns=stamps, effort=effort, start_ns=start,
+             end_ns=start + 1_000_000_000, ticks=1000)
+    t, e, ticks = lean_error(tmp_path / 'run.npz')
+    assert t[0] == 0.0 and t[-1] == pytest.approx(1.0) and t.size == 2001
+    assert np.all(e == 7.0) and ticks == 1000
+    np.savez(tmp_path / 'empty.npz', stamp_ns=stamps[:100], effort=effort[:100], start_ns=start,
+             end_ns=start + 1, ticks=0)
+    with pytest.raises(ValueError, match='no actuator/joint_states sample inside'):
+        lean_error(tmp_path / 'empty.npz')

@@ -32,11 +32,12 @@ T0_NS = 1_000_000_000  # the clock's first time: 1 s (0 is "no time yet")
 class Bench:
     """A driver on a /clock stepped from here, and what it published."""
 
-    def __init__(self, scenario, end: EndPhase | None = None) -> None:
+    def __init__(self, scenario, end: EndPhase | None = None, autostart: bool = True,
+                 namespace: str = '') -> None:
         self.context = Context()
         rclpy.init(context=self.context)
         self.executor = EventsExecutor(context=self.context)
-        self.probe = Node('probe', context=self.context)
+        self.probe = Node('probe', context=self.context, namespace=namespace)
         self.clock = self.probe.create_publisher(Clock, CLOCK, CLOCK_QOS)
         self.cmd: list[float] = []
         self.ref: list[float] = []
@@ -47,13 +48,15 @@ class Bench:
                                        lambda m: self.ref.append(m.data), PUBLISHER_QOS)
         self.probe.create_subscription(Bool, COMMAND_ACTIVE,
                                        lambda m: self.active.append(m.data), LATCHED_QOS)
-        self.driver = ScenarioDriver(scenario, RATE, end=end, context=self.context,
+        self.driver = ScenarioDriver(scenario, RATE, end=end, autostart=autostart,
+                                     context=self.context, namespace=namespace,
                                      parameter_overrides=[Parameter('use_sim_time', value=True)])
         for node in (self.probe, self.driver):
             self.executor.add_node(node)
         self.steps = 0
         assert spin_until(self.executor, lambda: self.clock.get_subscription_count() > 0
-                          and not (end is not None and not self.active), timeout=10.0)
+                          and not (autostart and end is not None and not self.active),
+                          timeout=10.0)
 
     def step(self) -> None:
         """One period of /clock, spun until the driver's tick for it ran."""
@@ -79,8 +82,8 @@ class Bench:
 def bench_of():
     made = []
 
-    def make(scenario, end=None):
-        made.append(Bench(scenario, end))
+    def make(scenario, end=None, autostart=True, namespace=''):
+        made.append(Bench(scenario, end, autostart, namespace))
         return made[-1]
     yield make
     for b in made:
@@ -138,6 +141,27 @@ def test_ending_now_ramps_from_the_last_set_points(bench_of):
     assert np.allclose(ramp[:9], last * (1.0 - np.arange(1, 10) / 10.0), rtol=0.0, atol=1e-9)
     assert np.all(np.abs(ramp[9:]) <= 1e-9) and 5 <= ramp[9:].size <= 6  # 0 held 2.5 ms
     assert spin_until(b.executor, lambda: b.active == [True, False], timeout=5.0)
+
+
+def test_without_autostart_nothing_is_published_until_start(bench_of):
+    scenario = get_scenario('gradient')
+    # Its own namespace: the latched command_active of the other tests' drivers, still
+    # known to this process's DDS, stays out of the probe.
+    b = bench_of(scenario, EndPhase(), autostart=False, namespace='/autostart')
+    assert spin_until(b.executor, lambda: b.driver.subscribers() == 1, timeout=10.0)
+    b.clock.publish(Clock(clock=rclpy.time.Time(nanoseconds=T0_NS).to_msg()))
+    spin_until(b.executor, lambda: False, timeout=0.3)
+    assert b.driver.ticks == 0 and b.cmd == [] and b.active == []
+    b.driver.start()
+    b.driver.start()  # once only: a second call adds no second timer
+    assert spin_until(b.executor, lambda: b.active == [True], timeout=5.0)
+    b.steps = 1  # the clock's first time went out above
+    for _ in range(10):
+        b.step()
+    b.delivered()
+    s = np.arange(10) * T + T  # scenario time from the first tick after start()
+    assert b.driver.ticks == 10
+    assert np.allclose(b.cmd, scenario.theta_d(s), rtol=0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize('ramp, hold', [(-0.1, 0.2), (0.2, -1.0), (float('nan'), 0.2)])

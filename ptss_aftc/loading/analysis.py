@@ -174,7 +174,7 @@ def tone_response(t, xd, torque, frequency: float) -> ToneResponse:
                         ratio, lag)
 
 
-def _hold(source: TopicSeries, at_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+def hold(source: TopicSeries, at_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
     """values (of source's messages) held at times at_ns (receive-time clock); NaN before."""
     idx = np.searchsorted(source.receive_ns, at_ns, side='right') - 1
     return np.where(idx >= 0, values[np.clip(idx, 0, None)], np.nan)
@@ -261,7 +261,7 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
         warnings.append('els/joint_states header stamps are missing or not increasing; '
                         'using receive times')
     torque = js.fields['effort']
-    xd = _hold(ref, js.receive_ns, ref.fields['data'])
+    xd = hold(ref, js.receive_ns, ref.fields['data'])
     finite = np.isfinite(xd) & np.isfinite(torque)
     in_test = np.ones_like(finite)
     window = bag.metadata.get('test_window')
@@ -291,11 +291,11 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
     voltage = None
     if MOTOR_VOLTAGE in bag.series:
         u = bag.series[MOTOR_VOLTAGE]
-        voltage = _hold(u, recv, u.fields['data'])
+        voltage = hold(u, recv, u.fields['data'])
     internals: dict[str, np.ndarray] = {}
     if AFTC_INTERNAL in bag.series:
         ai = bag.series[AFTC_INTERNAL]
-        internals = {k: _hold(ai, recv, v) for k, v in ai.fields.items()}
+        internals = {k: hold(ai, recv, v) for k, v in ai.fields.items()}
     metrics = tracking_metrics(t, error, p)
     response = tone_response(t, xd, torque, f) if f is not None else None
     ol = removed = None

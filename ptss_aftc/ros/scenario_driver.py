@@ -44,10 +44,11 @@ class EndPhase:
 class ScenarioDriver(Node):
     """Publishes one scenario's set-points; ``done`` once scenario time reaches its
     duration; with ``end`` (an :class:`EndPhase`), ``finished`` once the end phase is
-    over and actuator/command_active is false."""
+    over and actuator/command_active is false. With ``autostart=False`` nothing is
+    published until :meth:`start` (its publishers can be discovered first)."""
 
     def __init__(self, scenario: Scenario, rate_hz: float = 2000.0, lead: float | None = None,
-                 end: EndPhase | None = None, **kwargs) -> None:
+                 end: EndPhase | None = None, autostart: bool = True, **kwargs) -> None:
         super().__init__('scenario_driver', **kwargs)
         self.scenario = scenario
         self.period = 1.0 / rate_hz
@@ -61,11 +62,26 @@ class ScenarioDriver(Node):
         self._active_pub = None
         if end is not None:
             self._active_pub = self.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
-            self._active_pub.publish(Bool(data=True))
         self._cmd, self._ref = Float64(), Float64()
         # The end phase once begun: (scenario time it began, θd and xd it ramps from).
         self._ending: tuple[float, float, float] | None = None
+        self._timer = None
+        if autostart:
+            self.start()
+
+    def start(self) -> None:
+        """Begin: actuator/command_active true (with an end phase), then the set-points,
+        one per tick; scenario time starts at the first tick. Once only."""
+        if self._timer is not None:
+            return
+        if self._active_pub is not None:
+            self._active_pub.publish(Bool(data=True))
         self._timer = self.create_timer(self.period, self._tick)
+
+    def subscribers(self) -> int:
+        """Subscriptions matched to the set-point publishers (the fewer of the two)."""
+        return min(self._cmd_pub.get_subscription_count(),
+                   self._ref_pub.get_subscription_count())
 
     @property
     def scenario_time(self) -> float:
@@ -102,7 +118,8 @@ class ScenarioDriver(Node):
 
     def stop(self) -> None:
         """Stop publishing set-points (actuator/command_active is left as it is)."""
-        self._timer.cancel()
+        if self._timer is not None:
+            self._timer.cancel()
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
