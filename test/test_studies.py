@@ -13,7 +13,8 @@ from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.batch import simulate
-from ptss_sim.closed_loop.studies import (NOMINAL, Condition, Job, evidence, run_all, run_job)
+from ptss_sim.closed_loop.studies import (NOMINAL, Condition, Job, Stalled, evidence, run_all,
+                                          run_job)
 
 
 def test_condition_multiplies_table_1s_values_and_both_friction_torques():
@@ -91,3 +92,22 @@ def test_default_aftc_stays_bounded_for_a_minute_with_delay_and_noise(designed, 
     r = run_job(Job(g, 'extra_torque', 60.0, Condition('noise', noise=0.2), delay=actual))
     assert r['bounded'] and r['saturated'] == 0.0
     assert extra_torque_removed(OPEN_LOOP_EF, r['eF']) >= 85.0, r['eF']
+
+
+def test_a_stalled_controller_holds_its_voltage_and_the_stall_raises_the_error():
+    sc = get_scenario('extra_torque').with_duration(1.5)
+    gains = PRESETS['default']
+    first = 2000  # 1.0 s: θd crosses 0, the actuator at its fastest (0.8π rad/s)
+    plain = simulate(AftcController(gains), sc, delay_samples=2)
+    none = simulate(Stalled(AftcController(gains), first, 0), sc, delay_samples=2)
+    assert (none.voltage == plain.voltage).all()   # a stall of 0 periods changes nothing
+    stalled = simulate(Stalled(AftcController(gains), first, 4), sc, delay_samples=2)
+    held = stalled.voltage[first + 2:first + 6]    # applied 2 samples late (the delay)
+    assert (held == stalled.voltage[first + 1]).all()
+    near = (plain.t >= 0.9) & (plain.t <= 1.5)  # run_job's gap_max window: -0.1 to +0.5 s
+    e_plain = abs(plain.torque_true - plain.xd)[near].max()
+    e_stall = abs(stalled.torque_true - stalled.xd)[near].max()
+    # The stiff shaft (Ks ≈ 1965 N·m/rad) turns the angle the motor falls behind in
+    # 2 ms of held voltage into newtons: at least 3× the error of the unstalled loop.
+    assert e_stall > 3.0 * e_plain, (e_stall, e_plain)
+    assert run_job(Job(gains, 'extra_torque', 1.5, delay=2, gap=(1.0, 4)))['gap_max'] == e_stall

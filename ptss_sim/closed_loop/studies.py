@@ -11,6 +11,9 @@ Three studies, each a Markdown table from fresh batch runs (``python -m ptss_sim
   motor heating up during the run, noise).
 * ``ablation``: one part of the law switched off at a time, on the nominal plant and
   over the mismatch set.
+* ``gaps``: one scheduling gap of the controller (no tick for n periods, the plant
+  holding its last voltage, as the simulator does) in the extra-torque test: the
+  error it leaves, against n.
 
 Runs go to a process pool (one worker per core); each is deterministic (seeded).
 """
@@ -112,6 +115,29 @@ class Frozen:
         return self.inner.step(inp, dt)
 
 
+class Stalled:
+    """A controller that does not run for ``periods`` ticks from tick ``first``: its
+    last voltage is held, and the samples of those ticks never reach it."""
+
+    def __init__(self, inner, first: int, periods: int) -> None:
+        self.inner, self.first, self.periods = inner, first, periods
+        self.name = inner.name
+        self._k, self._u = 0, 0.0
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._k, self._u = 0, 0.0
+
+    def internals(self) -> dict[str, float]:
+        return self.inner.internals()
+
+    def step(self, inp, dt):
+        k, self._k = self._k, self._k + 1
+        if not self.first <= k < self.first + self.periods:
+            self._u = self.inner.step(inp, dt)
+        return self._u
+
+
 @dataclass(frozen=True)
 class Job:
     """One batch run: what to build and where to run it."""
@@ -124,6 +150,7 @@ class Job:
     frozen: tuple[tuple[str, float], ...] | None = None
     adapt: bool = True
     seed: int = 0
+    gap: tuple[float, int] | None = None  # (s, periods): the controller stalls then
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -133,14 +160,19 @@ def run_job(job: Job) -> dict[str, Any]:
     else:
         ctl = AftcController(job.gains, adapt=job.adapt)
     sc = get_scenario(job.scenario).with_duration(job.duration)
+    if job.gap is not None:
+        ctl = Stalled(ctl, int(round(job.gap[0] * GAP_RATE)), job.gap[1])
     r = simulate(ctl, sc, plant_params=job.condition.params(), seed=job.seed,
                  delay_samples=job.delay, schedule=job.condition.schedule())
     m = r.metrics_true
     state = {k: float(r.internals[k][-1]) for k in ADAPTIVE_STATE if k in r.internals}
     saturated = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
-    return {'eF': m.eF, 'eM': m.eM, 'rms': m.rms, 'bounded': is_bounded(m.eM, saturated),
-            'saturated': saturated,
-            'state': state}
+    row = {'eF': m.eF, 'eM': m.eM, 'rms': m.rms, 'bounded': is_bounded(m.eM, saturated),
+           'saturated': saturated, 'state': state}
+    if job.gap is not None:
+        near = (r.t >= job.gap[0] - 0.1) & (r.t <= job.gap[0] + 0.5)
+        row['gap_max'] = float(np.max(np.abs(r.torque_true - r.xd)[near]))
+    return row
 
 
 def run_all(jobs: list[Job], workers: int | None = None) -> list[dict[str, Any]]:
@@ -284,11 +316,35 @@ def ablation(duration: float = 30.0, delay: int = 3, workers: int | None = None)
     return '\n'.join(lines) + '\n'
 
 
+GAP_RATE = 2000.0  # Hz, the batch runs' rate
+GAP_ONSETS = ((5.0, 'θd crossing 0, the actuator at its fastest'),
+              (5.0625, 'θd at its peak, the actuator at rest'))
+GAP_PERIODS = (0, 1, 2, 4, 9, 20)
+
+
+def gaps(duration: float = 10.0, delay: int = 2, workers: int | None = None) -> str:
+    """The gap table: the largest |e| (true torque, N·m) from 0.1 s before to 0.5 s
+    after one stall of n periods of the default AFTC, at two points of the extra-torque
+    cycle, with ``delay`` samples of loop delay (the shipped gains)."""
+    g = PRESETS['default']  # the shipped gains (loop_delay 3)
+    jobs = [Job(g, 'extra_torque', duration, delay=delay, gap=(at, n))
+            for at, _ in GAP_ONSETS for n in GAP_PERIODS]
+    res = run_all(jobs, workers)
+    lines = ['| stall at | ' + ' | '.join(f'{n} T' for n in GAP_PERIODS) + ' |',
+             '|---|' + '---|' * len(GAP_PERIODS)]
+    for i, (at, what) in enumerate(GAP_ONSETS):
+        chunk = res[i * len(GAP_PERIODS):(i + 1) * len(GAP_PERIODS)]
+        lines.append(f'| {at:g} s ({what}) | ' + ' | '.join(_f(r['gap_max']) for r in chunk)
+                     + ' |')
+    return '\n'.join(lines) + '\n'
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='aftc_studies', description=__doc__.split('\n')[0])
-    parser.add_argument('study', choices=('evidence', 'adaptation', 'ablation', 'all'))
+    parser.add_argument('study', choices=('evidence', 'adaptation', 'ablation', 'gaps', 'all'))
     parser.add_argument('--duration', type=float, default=None, help='s per run')
-    parser.add_argument('--delay', type=int, default=3, help='samples (adaptation, ablation)')
+    parser.add_argument('--delay', type=int, default=None,
+                        help='samples (adaptation, ablation: default 3; gaps: default 2)')
     parser.add_argument('--workers', type=int, default=None)
     parser.add_argument('--output', help='also write the Markdown here')
     args = parser.parse_args(argv)
@@ -298,14 +354,21 @@ def main(argv: list[str] | None = None) -> int:
         parts += ['### Delay and noise, 120 s runs (python -m ptss_sim.closed_loop.studies evidence)', '',
                   evidence(args.duration or 120.0, workers=args.workers)]
     if args.study in ('adaptation', 'all'):
-        text, red, nom = adaptation(args.duration or 30.0, args.delay, args.workers)
-        parts += [f'### Adaptive vs frozen, extra torque, delay {args.delay} '
+        delay = 3 if args.delay is None else args.delay
+        text, red, nom = adaptation(args.duration or 30.0, delay, args.workers)
+        parts += [f'### Adaptive vs frozen, extra torque, delay {delay} '
                   f'(python -m ptss_sim.closed_loop.studies adaptation)', '', text,
                   f'Mean eF over the mismatch set: {red:.1f} % lower adaptive than frozen; '
                   f'nominal: {nom:+.1f} %.', '']
     if args.study in ('ablation', 'all'):
-        parts += [f'### Ablation, extra torque, delay {args.delay} (python -m ptss_sim.closed_loop.studies ablation)',
-                  '', ablation(args.duration or 30.0, args.delay, args.workers)]
+        delay = 3 if args.delay is None else args.delay
+        parts += [f'### Ablation, extra torque, delay {delay} (python -m ptss_sim.closed_loop.studies ablation)',
+                  '', ablation(args.duration or 30.0, delay, args.workers)]
+    if args.study in ('gaps', 'all'):
+        delay = 2 if args.delay is None else args.delay
+        parts += [f'### One stall of the controller, extra torque, delay {delay}: largest |e| '
+                  'around it (N·m; python -m ptss_sim.closed_loop.studies gaps)', '',
+                  gaps(args.duration or 10.0, delay, args.workers)]
     emit('\n'.join(parts), args.output, t0)
     return 0
 
