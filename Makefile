@@ -70,8 +70,9 @@ bench: $(STAMP)
 
 ## Soak (not part of make test): 10 min, two real-time processes, loading tests repeating → results/soak.md
 SOAK_PROFILE ?= rt
+SOAK_DRIVER ?= loading_test
 soak: $(STAMP)
-	$(PY) -m bench.soak --minutes 10 --profile $(SOAK_PROFILE)
+	$(PY) -m bench.soak --minutes 10 --profile $(SOAK_PROFILE) --driver $(SOAK_DRIVER)
 
 ## The extra-torque test in the real loop, 5 runs against the lockstep figure → results/real_loop.md
 real-loop: $(STAMP)

@@ -181,6 +181,9 @@ def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DIS
         received.clear()
         driver.start()
         spin_until(events, lambda: driver.finished, timeout=duration + 30.0, stop=stop)
+        if not driver.finished:  # stopped early (SIGINT, SIGTERM): still unload orderly
+            driver.end_now()
+            spin_until(events, lambda: driver.finished, timeout=5.0)
         driver.wait_for_ended(2.0)
         stamps = np.empty(len(received), dtype=np.int64)
         effort = np.empty(len(received))

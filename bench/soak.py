@@ -3,16 +3,20 @@
 The controller (``--profile rt``: the shipped defaults, ``config/aftc_controller.yaml``;
 ``--profile no_rt``: ``config/aftc_controller_no_rt.yaml``) and the simulator run as their
 entry points with the real-time settings on (``realtime.priority`` 50, memory lock;
-where not permitted the nodes say so and run on), and ``loading_test extra_torque``
-repeats for the whole run against them (``--reset``: a trip is reported in the results
-and cleared for the next test). Every ``RSS_EVERY`` s the RSS of both processes is read
+where not permitted the nodes say so and run on), and an extra-torque test repeats for
+the whole run against them: ``--driver loading_test`` (default), the lab's
+``loading_test extra_torque --reset`` (a trip is reported in the results and cleared
+for the next test); ``--driver lean``, ``bench.real_loop``'s lean driver (set-points at
+1 kHz, the true torque kept, no bag; it resets the controller before each test), for a
+machine where loading_test cannot keep up beside the two nodes. Every ``RSS_EVERY`` s the RSS of both processes is read
 from /proc; the controller's /diagnostics give trips, loop rate and its own sample-age
 percentiles. ``results/soak.md``: per minute, the late-window share (loop rate below
 0.95 · rate_hz), sample-age p50/p99/max (periods), eM/eF of the tests that ended in that
 minute, RSS of each process; at the end RSS growth from minute 1 (start-up excluded)
 against the 2 MB target; trip causes, and the last line of each loading test that did not
-measure. Usage: ``python -m bench.soak [--minutes 10] [--profile rt|no_rt] [--output F]``
-(``make soak SOAK_PROFILE=no_rt``).
+measure. Usage: ``python -m bench.soak [--minutes 10] [--profile rt|no_rt]
+[--driver loading_test|lean] [--output F]`` (``make soak SOAK_PROFILE=no_rt
+SOAK_DRIVER=lean``).
 """
 from __future__ import annotations
 
@@ -44,13 +48,16 @@ def rss_kb(pid: int) -> int:
         return next(int(line.split()[1]) for line in fh if line.startswith('VmRSS'))
 
 
-def soak(minutes: float, profile: str = 'rt') -> str:
+def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> str:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
+    from bench.real_loop import SCENARIO, lean_error
+    from ptss_aftc.loading.metrics import tracking_metrics
+    from ptss_aftc.loading.scenarios import get_scenario
     from ptss_aftc.ros.qos import PUBLISHER_QOS
     from ptss_aftc.ros.spinning import StopSignals, spin_until
 
@@ -85,6 +92,20 @@ def soak(minutes: float, profile: str = 'rt') -> str:
     next_rss = 0.0
     rss: list[tuple[float, int, int]] = []
     failed: list[tuple[int, int, str]] = []
+    scratch = tempfile.TemporaryDirectory()
+    npz = Path(scratch.name) / 'run.npz'
+
+    def measured(out: str) -> tuple[float, float] | None:
+        """eM, eF of the test that ended: loading_test's line, or the lean run's data."""
+        if driver == 'loading_test':
+            hit = METRICS.search(out)
+            return (float(hit[1]), float(hit[2])) if hit else None
+        try:
+            t, e, _ = lean_error(npz)
+            m = tracking_metrics(t, e, get_scenario(SCENARIO).period)
+        except Exception:  # no data: reported as not measured
+            return None
+        return m.eM, m.eF
 
     def supervise() -> bool:
         """Between callbacks: start the next loading test when one ended (keeping its
@@ -93,20 +114,21 @@ def soak(minutes: float, profile: str = 'rt') -> str:
         if test is None or test.poll() is not None:
             if test is not None:
                 out = test.stdout.read()
-                hit = METRICS.search(out)
-                per_min[minute()]['tests'].append((test.returncode,
-                                                   float(hit[1]) if hit else None,
-                                                   float(hit[2]) if hit else None))
+                em_ef = measured(out) or (None, None)
+                per_min[minute()]['tests'].append((test.returncode, *em_ef))
                 if test.returncode != 0:
                     last = [ln for ln in out.splitlines() if ln.strip()][-1:] or ['(no output)']
                     failed.append((minute() + 1, test.returncode, last[0][-240:]))
             tests += 1
-            test = subprocess.Popen(
-                [sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque',
-                 '--duration', str(TEST_SECONDS), '--reset', '--wait', '30',
-                 '--bag', str(Path(tempfile.mkdtemp()) / 'bag')],
-                env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                text=True)
+            npz.unlink(missing_ok=True)
+            cmd = ([sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque',
+                    '--duration', str(TEST_SECONDS), '--reset', '--wait', '30',
+                    '--bag', str(Path(scratch.name) / f'bag{tests}')]
+                   if driver == 'loading_test' else
+                   [sys.executable, '-m', 'bench.real_loop', 'drive', '--duration',
+                    str(TEST_SECONDS), '--rate', '1000', '--npz', str(npz)])
+            test = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, text=True)
         if time.monotonic() - t0 >= next_rss:
             rss.append((time.monotonic() - t0, rss_kb(nodes[0].pid), rss_kb(nodes[1].pid)))
             next_rss += RSS_EVERY
@@ -125,18 +147,22 @@ def soak(minutes: float, profile: str = 'rt') -> str:
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
         ctl_log = stop_and_read_first_log(nodes, logs)
-    return report(minutes, per_min, rss, tests, ctl_log, profile, failed)
+        scratch.cleanup()
+    return report(minutes, per_min, rss, tests, ctl_log, profile, failed, driver)
 
 
 def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str = 'rt',
-           failed: list[tuple[int, int, str]] = ()) -> str:
+           failed: list[tuple[int, int, str]] = (), driver: str = 'loading_test') -> str:
     load = load_average()
+    how = ('`loading_test extra_torque --reset` (eM/eF of the sensor torque, its bag)'
+           if driver == 'loading_test' else
+           '`python -m bench.real_loop drive` (set-points at 1 kHz; eM/eF of the true torque)')
     lines = [f'# Soak: {minutes:g} min, two processes, real-time settings, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',
              f'Controller parameters: `config/{PROFILES[profile].name}` (`--profile {profile}`), '
-             f'with `{" ".join(RT[1::2])}`.', '',
+             f'with `{" ".join(RT[1::2])}`. Tests: {how} (`--driver {driver}`).', '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
-             f'{load}; {tests} loading tests started.', '',
+             f'{load}; {tests} tests started.', '',
              *table_head('minute', 'windows', 'late windows (< 0.95 · rate)', 'trips',
                          'sample age p50 / p99 / max (periods, worst window)',
                          'tests: eM / eF (N·m)', 'RSS controller / simulator')]
@@ -183,10 +209,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--profile', choices=sorted(PROFILES), default='rt',
                         help='controller parameter file: rt (aftc_controller.yaml, the shipped '
                              'defaults) or no_rt (aftc_controller_no_rt.yaml)')
+    parser.add_argument('--driver', choices=('loading_test', 'lean'), default='loading_test',
+                        help="the repeating test: the lab's loading_test, or bench.real_loop's "
+                             'lean driver (no bag)')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'soak.md')
     args = parser.parse_args(argv)
     private_domain()
-    publish(soak(args.minutes, args.profile), args.output)
+    publish(soak(args.minutes, args.profile, args.driver), args.output)
     return 0
 
 
