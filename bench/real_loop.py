@@ -116,13 +116,16 @@ def lockstep_reference(profile: str, duration: float) -> Verdict:
     return judge(r.t, r.torque_true - r.xd, r.scenario.period, eF)
 
 
-def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DISCOVERY) -> int:
+def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DISCOVERY,
+          priority: int = 0) -> int:
     """The third process of ``--driver lean``: reset the controller (each run starts
     from the state a batch run starts from); create the driver's node, wait until its
     publishers and its actuator/joint_states subscription are matched and then
     ``settle`` s more; play the scenario with its end phase at ``rate_hz``, keeping
     every actuator/joint_states message; write ``out`` (.npz: header stamps ns, effort
-    N·m, the test window's start and end ns, set-points published)."""
+    N·m, the test window's start and end ns, set-points published). ``priority`` > 0:
+    all its threads SCHED_FIFO at that priority once the driver's node exists (where not
+    permitted it says so and runs on)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
@@ -167,6 +170,10 @@ def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DIS
             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         events = EventsExecutor()
         events.add_node(driver)
+        if priority > 0:
+            from ptss_aftc.ros.realtime import RealtimeSettings, apply
+            for refused in apply(RealtimeSettings(priority=priority)):
+                print(f'real_loop drive: {refused}', file=sys.stderr)
         matched = None
 
         def settled() -> bool:
@@ -217,13 +224,14 @@ def lean_error(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def one_run(driver: str, duration: float, rate_hz: float, where: Path,
-            settle: float = SETTLE_DISCOVERY
+            settle: float = SETTLE_DISCOVERY, priority: int = 0
             ) -> tuple[int, str, tuple[np.ndarray, np.ndarray] | None]:
     """Run the third process once: (exit code, a note, (t, e) or None)."""
     if driver == 'lean':
         out = where.with_suffix('.npz')
         cmd = [sys.executable, '-m', 'bench.real_loop', 'drive', '--duration', str(duration),
-               '--rate', str(rate_hz), '--npz', str(out), '--settle', str(settle)]
+               '--rate', str(rate_hz), '--npz', str(out), '--settle', str(settle),
+               '--priority', str(priority)]
     else:
         cmd = [sys.executable, '-m', 'ptss_aftc.ros.loading_test', SCENARIO, '--duration',
                str(duration), '--reset', '--wait', '30', '--bag', str(where)]
@@ -250,7 +258,7 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
 
 def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
               rate_hz: float = 1000.0, keep: Path | None = None,
-              settle: float = SETTLE_DISCOVERY) -> str:
+              settle: float = SETTLE_DISCOVERY, priority: int = 0) -> str:
     """The report of ``runs`` runs; each run's data (.npz or bag) under ``keep`` if
     given, else in a temporary directory removed at the end."""
     ref = lockstep_reference(profile, duration)
@@ -269,7 +277,7 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
             Path(tmp).mkdir(parents=True, exist_ok=True)
             for i in range(runs):
                 rc, note, series = one_run(driver, duration, rate_hz, Path(tmp) / f'run{i + 1}',
-                                            settle)
+                                            settle, priority)
                 if series is None:
                     rows.append(f'| {i + 1} | {rc} | | | | **not measured**: {note} |')
                     continue
@@ -282,8 +290,9 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
     finally:
         ctl_log = stop_and_read_first_log(nodes, logs)
     trips = [ln for ln in ctl_log.splitlines() if 'TRIPPED' in ln]
+    fifo = f', SCHED_FIFO {priority}' if priority > 0 else ''
     how = (f'the lean driver (`python -m bench.real_loop drive`, set-points at {rate_hz:g} Hz, '
-           f'first set-point {settle:g} s after its endpoints matched)'
+           f'first set-point {settle:g} s after its endpoints matched{fifo})'
            if driver == 'lean' else f'`loading_test {SCENARIO} --reset`')
     lines = [f'# Real loop: {runs} extra-torque tests of {duration:g} s, two processes, '
              'real-time settings', '',
@@ -313,8 +322,9 @@ def main(argv: list[str] | None = None) -> int:
         d.add_argument('--rate', type=float, required=True)
         d.add_argument('--npz', type=Path, required=True)
         d.add_argument('--settle', type=float, default=SETTLE_DISCOVERY)
+        d.add_argument('--priority', type=int, default=0)
         a = d.parse_args(argv[1:])
-        return drive(a.duration, a.rate, a.npz, a.settle)
+        return drive(a.duration, a.rate, a.npz, a.settle, a.priority)
     parser = argparse.ArgumentParser(prog='python -m bench.real_loop',
                                      description=__doc__.split('\n')[0])
     parser.add_argument('--runs', type=int, default=5)
@@ -324,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--settle', type=float, default=SETTLE_DISCOVERY, metavar='S',
                         help='lean driver: s from its endpoints matched to its first set-point '
                              f'(default {SETTLE_DISCOVERY:g})')
+    parser.add_argument('--driver-priority', type=int, default=0, metavar='P',
+                        help='lean driver: SCHED_FIFO priority of its threads (0: normal)')
     parser.add_argument('--duration', type=float, default=get_scenario(SCENARIO).duration,
                         help='test duration (s; default the scenario\'s, 10 s)')
     parser.add_argument('--profile', choices=sorted(PROFILES), default='rt')
@@ -336,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
                      f'the first {SETTLE:g} s')
     private_domain()
     publish(real_loop(args.runs, args.duration, args.profile, args.driver, args.rate,
-                      args.keep, args.settle), args.output)
+                      args.keep, args.settle, args.driver_priority), args.output)
     return 0
 
 
