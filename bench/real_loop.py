@@ -39,8 +39,9 @@ import time
 import numpy as np
 
 from bench.output import load_average, private_domain, publish, table_head
-from bench.realtime import ROOT, SIMULATOR_YAML, clean_env, start_children, stop_and_read_first_log
-from bench.soak import PROFILES, RT
+from bench.realtime import (ROOT, SIMULATOR_YAML, clean_env, reset_controller, start_children,
+                            stop_and_read_first_log)
+from bench.soak import LEAN_RATE, PROFILES, RT, rt_nodes
 from ptss_aftc.interface import ACTUATOR_JOINT_STATES, TORQUE_REFERENCE
 from ptss_aftc.loading.analysis import hold
 from ptss_aftc.loading.bag_reader import read_bag
@@ -127,13 +128,11 @@ def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DIS
     all its threads SCHED_FIFO at that priority once the driver's node exists (where not
     permitted it says so and runs on)."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
-    from std_srvs.srv import Trigger
 
     from ptss_aftc.ros.cdr import parse_joint_state
     from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
@@ -142,26 +141,13 @@ def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DIS
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     with StopSignals() as stop:
         helper = Node('real_loop_reset')
-        executor = SingleThreadedExecutor()
-        executor.add_node(helper)
-        client = helper.create_client(Trigger, '/aftc_controller/reset')
-        try:
-            if not client.wait_for_service(timeout_sec=30.0):
-                print('real_loop drive: /aftc_controller/reset does not answer', file=sys.stderr)
-                return 1
-            for _ in range(25):  # refused while a sample is late: again, 0.2 s apart
-                future = client.call_async(Trigger.Request())
-                executor.spin_until_future_complete(future, timeout_sec=5.0)
-                if future.done() and future.result().success:
-                    break
-                time.sleep(0.2)
-            else:
-                print('real_loop drive: the controller refused ~/reset', file=sys.stderr)
+        try:  # refused while a sample is late: up to 25 calls, 0.2 s apart
+            if not reset_controller(helper, attempts=25, timeout=5.0, wait=30.0):
+                print('real_loop drive: /aftc_controller/reset did not answer or refused',
+                      file=sys.stderr)
                 return 1
         finally:
-            executor.remove_node(helper)
             helper.destroy_node()
-            executor.shutdown()
         received: list[bytes] = []
         driver = ScenarioDriver(get_scenario(SCENARIO).with_duration(duration), rate_hz=rate_hz,
                                 end=EndPhase(), autostart=False)
@@ -257,17 +243,13 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
 
 
 def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
-              rate_hz: float = 1000.0, keep: Path | None = None,
+              rate_hz: float = LEAN_RATE, keep: Path | None = None,
               settle: float = SETTLE_DISCOVERY, priority: int = 0) -> str:
     """The report of ``runs`` runs; each run's data (.npz or bag) under ``keep`` if
     given, else in a temporary directory removed at the end."""
     ref = lockstep_reference(profile, duration)
     period = get_scenario(SCENARIO).period
-    nodes, logs = start_children([
-        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-         '--params-file', str(PROFILES[profile]), *RT],
-        [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-         '--params-file', str(SIMULATOR_YAML), *RT]])
+    nodes, logs = start_children(rt_nodes(profile))
     rows = []
     met = 0
     started = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
@@ -328,8 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='python -m bench.real_loop',
                                      description=__doc__.split('\n')[0])
     parser.add_argument('--runs', type=int, default=5)
-    parser.add_argument('--rate', type=float, default=1000.0,
-                        help='set-point rate of the lean driver (Hz; default 1000)')
+    parser.add_argument('--rate', type=float, default=LEAN_RATE,
+                        help=f'set-point rate of the lean driver (Hz; default {LEAN_RATE:g})')
     parser.add_argument('--driver', choices=('lean', 'loading_test'), default='lean')
     parser.add_argument('--settle', type=float, default=SETTLE_DISCOVERY, metavar='S',
                         help='lean driver: s from its endpoints matched to its first set-point '

@@ -305,23 +305,20 @@ def _poll(subscriptions, stores, heard: dict, record) -> None:
                                   info['publication_sequence_number'], raw))
 
 
-def _reset_if_tripped(node, reports: list, attempts: int = 10, timeout: float = 5.0) -> bool:
-    """Call the controller's ~/reset if its newest /diagnostics report in ``reports``
-    shows a trip (start-up of the processes can stall a sample past sensor_timeout);
-    whether a reset went through. The controller refuses while a sample is late, so
-    up to ``attempts`` calls 0.2 s apart; a trip that stays is reported, not raised.
-    Replies are awaited on a private executor."""
+def reset_controller(node, attempts: int = 10, timeout: float = 5.0,
+                     wait: float | None = None) -> bool:
+    """Call the controller's ~/reset until it succeeds (it refuses while a sample is
+    late): up to ``attempts`` calls 0.2 s apart, each reply awaited ``timeout`` s on a
+    private executor, the service ``wait`` s (default ``timeout``); whether a reset
+    went through."""
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
-    counts = [c for c in (_controller_counts(b) for _, _, b in reports[-3:]) if c]
-    if not counts or counts[-1].get('trip_cause', 'none') == 'none':
-        return False
     client = node.create_client(Trigger, '/aftc_controller/reset')
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
-        if not client.wait_for_service(timeout_sec=timeout):
+        if not client.wait_for_service(timeout_sec=timeout if wait is None else wait):
             return False
         for _ in range(attempts):
             future = client.call_async(Trigger.Request())
@@ -333,6 +330,17 @@ def _reset_if_tripped(node, reports: list, attempts: int = 10, timeout: float = 
     finally:
         executor.remove_node(node)
         node.destroy_client(client)
+
+
+def _reset_if_tripped(node, reports: list, attempts: int = 10, timeout: float = 5.0) -> bool:
+    """Call the controller's ~/reset (:func:`reset_controller`) if its newest
+    /diagnostics report in ``reports`` shows a trip (start-up of the processes can stall
+    a sample past sensor_timeout); whether a reset went through. A trip that stays is
+    reported, not raised."""
+    counts = [c for c in (_controller_counts(b) for _, _, b in reports[-3:]) if c]
+    if not counts or counts[-1].get('trip_cause', 'none') == 'none':
+        return False
+    return reset_controller(node, attempts, timeout)
 
 
 def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',

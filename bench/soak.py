@@ -37,6 +37,8 @@ from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, check_childre
 RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
 PROFILES = {'rt': CONTROLLER_YAML, 'no_rt': CONTROLLER_YAML.with_name('aftc_controller_no_rt.yaml')}
 """--profile: the shipped parameter files (README, "Which parameter file")."""
+LEAN_RATE = 1000.0
+"""Hz, the set-point rate of bench.real_loop's lean driver (the issue's real-loop test)."""
 RSS_EVERY = 10.0
 TEST_SECONDS = 20.0
 METRICS = re.compile(r'eM = ([0-9.]+) N·m, eF = ([0-9.]+) N·m')
@@ -46,6 +48,15 @@ TRIP_CAUSE = re.compile(r'TRIPPED at 0 V by (\w+)')
 def rss_kb(pid: int) -> int:
     with open(f'/proc/{pid}/status', encoding='ascii') as fh:
         return next(int(line.split()[1]) for line in fh if line.startswith('VmRSS'))
+
+
+def rt_nodes(profile: str) -> list[list[str]]:
+    """The command lines of the controller (``profile``'s parameter file) and the
+    simulator as their entry points, both with the real-time settings :data:`RT`."""
+    return [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
+             '--params-file', str(PROFILES[profile]), *RT],
+            [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
+             '--params-file', str(SIMULATOR_YAML), *RT]]
 
 
 def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> str:
@@ -62,11 +73,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
     from ptss_aftc.ros.spinning import StopSignals, spin_until
 
     env = clean_env()
-    nodes, logs = start_children([
-        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-         '--params-file', str(PROFILES[profile]), *RT],
-        [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-         '--params-file', str(SIMULATOR_YAML), *RT]])
+    nodes, logs = start_children(rt_nodes(profile))
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     executor = EventsExecutor(context=ctx)
@@ -126,7 +133,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
                     '--bag', str(Path(scratch.name) / f'bag{tests}')]
                    if driver == 'loading_test' else
                    [sys.executable, '-m', 'bench.real_loop', 'drive', '--duration',
-                    str(TEST_SECONDS), '--rate', '1000', '--npz', str(npz)])
+                    str(TEST_SECONDS), '--rate', str(LEAN_RATE), '--npz', str(npz)])
             test = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, text=True)
         if time.monotonic() - t0 >= next_rss:
@@ -156,7 +163,8 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
     load = load_average()
     how = ('`loading_test extra_torque --reset` (eM/eF of the sensor torque, its bag)'
            if driver == 'loading_test' else
-           '`python -m bench.real_loop drive` (set-points at 1 kHz; eM/eF of the true torque)')
+           f'`python -m bench.real_loop drive` (set-points at {LEAN_RATE:g} Hz; eM/eF of the '
+           'true torque)')
     lines = [f'# Soak: {minutes:g} min, two processes, real-time settings, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',
              f'Controller parameters: `config/{PROFILES[profile].name}` (`--profile {profile}`), '

@@ -46,13 +46,21 @@ def _sample(k: int) -> JointState:
     return msg
 
 
-def test_the_tap_records_while_attached_only_and_the_bag_holds_the_messages(graph, tmp_path):
+def _matched(graph, float_topic: str):
+    """The talker's els/joint_states and ``float_topic`` (Float64) publishers, once the
+    tap and they are matched both ways."""
     executor, tap, talker = graph
     samples = talker.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-    volts = talker.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-    assert spin_until(executor, lambda: not tap.unmatched([ELS_JOINT_STATES, MOTOR_VOLTAGE])
-                      and samples.get_subscription_count() and volts.get_subscription_count(),
+    other = talker.create_publisher(Float64, float_topic, PUBLISHER_QOS)
+    assert spin_until(executor, lambda: not tap.unmatched([ELS_JOINT_STATES, float_topic])
+                      and samples.get_subscription_count() and other.get_subscription_count(),
                       timeout=10.0)
+    return samples, other
+
+
+def test_the_tap_records_while_attached_only_and_the_bag_holds_the_messages(graph, tmp_path):
+    executor, tap, _ = graph
+    samples, volts = _matched(graph, MOTOR_VOLTAGE)
     assert set(tap.unmatched(list(RECORDED_TOPICS))) == set(RECORDED_TOPICS) - {
         ELS_JOINT_STATES, MOTOR_VOLTAGE}
     samples.publish(_sample(0))
@@ -83,12 +91,8 @@ def test_the_tap_records_while_attached_only_and_the_bag_holds_the_messages(grap
 def test_the_tap_keeps_the_stamps_of_the_samples_recorded_after_the_first_reference(
         graph, tmp_path):
     # loading_test checks with them that the test window was recorded (record_checks).
-    executor, tap, talker = graph
-    samples = talker.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-    refs = talker.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
-    assert spin_until(executor, lambda: not tap.unmatched([ELS_JOINT_STATES, TORQUE_REFERENCE])
-                      and samples.get_subscription_count() and refs.get_subscription_count(),
-                      timeout=10.0)
+    executor, tap, _ = graph
+    samples, refs = _matched(graph, TORQUE_REFERENCE)
     with BagRecorder(tmp_path / 'bag') as bag:
         tap.attach(bag)
         for k in range(1, 7):

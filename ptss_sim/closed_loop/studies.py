@@ -1,6 +1,6 @@
 """Long-run evidence for the AFTC in a loop with delay and noise (ROS-free).
 
-Three studies, each a Markdown table from fresh batch runs (``python -m ptss_sim.closed_loop.studies``):
+Four studies, each a Markdown table from fresh batch runs (``python -m ptss_sim.closed_loop.studies``):
 
 * ``evidence``: 120 s runs with 0.2 N·m torque-sensor noise, the metric on the
   noise-free torque, at 0-6 samples of delay, with ``loop_delay`` equal to the delay
@@ -113,6 +113,9 @@ class Frozen:
 
     def step(self, inp, dt):
         return self.inner.step(inp, dt)
+
+
+GAP_RATE = 2000.0  # Hz, the batch runs' rate: a gap's onset (s) as a tick index
 
 
 class Stalled:
@@ -316,7 +319,6 @@ def ablation(duration: float = 30.0, delay: int = 3, workers: int | None = None)
     return '\n'.join(lines) + '\n'
 
 
-GAP_RATE = 2000.0  # Hz, the batch runs' rate
 GAP_ONSETS = ((5.0, 'θd crossing 0, the actuator at its fastest'),
               (5.0625, 'θd at its peak, the actuator at rest'))
 GAP_PERIODS = (0, 1, 2, 4, 9, 20)
