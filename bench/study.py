@@ -1,7 +1,8 @@
 """Speed of the robustness study's pieces: one batch run per core, and 2 workers vs 1.
 
-1. per core: the 10 s AFTC extra-torque batch run (sim s per wall s), and the plant
-   step alone (µs per 2 kHz period, 10 RK4 sub-steps);
+1. per core: the 10 s AFTC extra-torque batch run (sim s per CPU s) with the loop
+   compiled whole, with the plant and the law compiled in a Python loop, only the
+   plant, or nothing; and the plant step alone (µs per 2 kHz period, 10 RK4 sub-steps);
 2. scaling: the same set of batch runs on a LocalCluster of 2 single-threaded
    worker processes, first pinned to one worker, then spread over both; the ratio
    of the two wall times, measured in one run.
@@ -17,9 +18,10 @@ import statistics
 import sys
 import time
 
+from ptss_aftc.control import aftc_kernel
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import get_scenario
-from ptss_sim import plant_kernel
+from ptss_sim import loop_kernel, plant_kernel
 from ptss_sim.actuator import Actuator
 from ptss_sim.batch import simulate
 from ptss_sim.plant import ElsPlant, PlantParams
@@ -34,36 +36,46 @@ def _plant_us(n: int = 4000) -> float:
     return (time.process_time() - t0) / n * 1e6
 
 
+MODES = {'loop': 'the loop compiled whole (numba)',
+         'law': 'plant and law compiled, loop in Python',
+         'plant': 'plant compiled, law and loop in Python', 'python': 'all Python'}
+
+
 def per_core(repeats: int = 3) -> dict[str, tuple[float, float]]:
-    """{'compiled' | 'python': (median sim s per CPU s of the 10 s AFTC extra-torque run,
-    median plant step µs)}: the plant's inner loops compiled by numba (plant_kernel) and
-    as Python, taking turns run by run in this process, so the ratio is of one moment of
-    the machine ('compiled' is absent without numba).
+    """{mode of MODES: (median sim s per CPU s of the 10 s AFTC extra-torque run, median
+    plant step µs)}: batch.simulate with the loop compiled whole (loop_kernel), or its
+    Python loop with the plant's inner loops (plant_kernel) and the AFTC law
+    (aftc_kernel) compiled, only the plant, or nothing, taking turns run by run in this
+    process, so the ratios are of one moment of the machine (only 'python' without numba).
 
     CPU time of this process, not wall time: on a shared machine under load the wall
     time measures the other tenants (the bench prints the load average)."""
     sc = get_scenario('extra_torque')
-    kernels = {'compiled': plant_kernel.compiled, 'python': None}
-    if kernels['compiled'] is None:
-        del kernels['compiled']
+    plant, law, loop = plant_kernel.compiled, aftc_kernel.available(), loop_kernel.compiled()
+    kernels = {'loop': (plant, law, loop), 'law': (plant, law, None),
+               'plant': (plant, None, None), 'python': (None, None, None)}
+    if None in (plant, law, loop):
+        kernels = {'python': (None, None, None)}
     speeds: dict[str, list[float]] = {k: [] for k in kernels}
     plant_us: dict[str, list[float]] = {k: [] for k in kernels}
-    saved = plant_kernel.compiled
     try:
         for _ in range(repeats):
-            for mode, kernel in kernels.items():
-                plant_kernel.compiled = kernel
+            for mode, (plant_k, law_k, loop_k) in kernels.items():
+                plant_kernel.compiled, aftc_kernel._compiled[:], loop_kernel._compiled[:] = (
+                    plant_k, [law_k], [loop_k])
                 t0 = time.process_time()
                 simulate(make_controller('aftc'), sc)
                 speeds[mode].append(sc.duration / (time.process_time() - t0))
                 plant_us[mode].append(_plant_us())
     finally:
-        plant_kernel.compiled = saved
+        plant_kernel.compiled, aftc_kernel._compiled[:], loop_kernel._compiled[:] = (
+            plant, [law], [loop])
     return {m: (statistics.median(speeds[m]), statistics.median(plant_us[m])) for m in kernels}
 
 
-SCALING_SECONDS = 10.0
-"""Simulated s of each scaling run: the short end of a study's 10-120 s runs."""
+SCALING_SECONDS = 60.0
+"""Simulated s of each scaling run, in the middle of a study's 10-120 s runs (about 0.6 s of
+wall time each, compiled: shorter tasks would measure the scheduler's round trips)."""
 
 
 def _job(seed: int, seconds: float = SCALING_SECONDS) -> float:
@@ -72,7 +84,7 @@ def _job(seed: int, seconds: float = SCALING_SECONDS) -> float:
                     seed=seed).metrics.eF
 
 
-def scaling(runs: int = 8, seconds: float = SCALING_SECONDS) -> tuple[float, float, float]:
+def scaling(runs: int = 16, seconds: float = SCALING_SECONDS) -> tuple[float, float, float]:
     """(wall s on 1 worker, wall s on 2 workers, ratio) for ``runs`` batch runs of
     ``seconds`` simulated s each (a study's tasks are 10-120 s runs: with 2 s ones the
     scheduler's per-task round trips weigh more than in a study)."""
@@ -94,20 +106,25 @@ def scaling(runs: int = 8, seconds: float = SCALING_SECONDS) -> tuple[float, flo
 def rows(quick: bool = False) -> list[str]:
     """Markdown table rows (the columns of bench.run's table)."""
     modes = per_core(2 if quick else 3)
-    n, seconds = (4, 2.0) if quick else (8, SCALING_SECONDS)
+    n, seconds = (4, 20.0) if quick else (16, SCALING_SECONDS)
     t1, t2, ratio = scaling(n, seconds)
     out = []
     for mode, (speed, plant_us) in modes.items():
-        label = 'plant compiled (numba)' if mode == 'compiled' else 'plant as Python'
-        out += [f'| 6 | study: batch run per core, 10 s AFTC extra torque, {label} (sim s per '
-                f'CPU s) | {speed:.1f}× real time | — | ≥ 25× | '
-                f'{"met" if speed >= 25 else "**not met**"} |',
-                f'| 6 | study: plant step alone (RK4, 10 sub-steps, actuator), {label} | '
-                f'{plant_us:.1f} µs | — | — | |']
-    if len(modes) == 2:
-        (fast, fast_us), (slow, slow_us) = modes['compiled'], modes['python']
-        out.append(f'| 6 | study: compiled vs Python plant, in the same run | plant step '
-                   f'{slow_us / fast_us:.2f}× faster | — | — | batch run {fast / slow:.2f}× faster |')
+        # The target is the shipped path's (the first mode); the others are its ablation.
+        target, verdict = (('≥ 25×', 'met' if speed >= 25 else '**not met**')
+                           if mode == next(iter(modes)) else ('—', 'ablation'))
+        out.append(f'| 6 | study: batch run per core, 10 s AFTC extra torque, {MODES[mode]} '
+                   f'(sim s per CPU s) | {speed:.1f}× real time | — | {target} | {verdict} |')
+    for mode, label in (('law', 'compiled'), ('python', 'as Python')):
+        if mode in modes:
+            out.append(f'| 6 | study: plant step alone (RK4, 10 sub-steps, actuator), {label} | '
+                       f'{modes[mode][1]:.1f} µs | — | — | |')
+    if len(modes) == 4:
+        loop, law, plant_only, slow = (modes[m][0] for m in ('loop', 'law', 'plant', 'python'))
+        out.append(f'| 6 | study: batch run, each part compiled in turn, in the same run | '
+                   f'loop whole {loop / law:.1f}× faster than plant + law | — | — | law '
+                   f'{law / plant_only:.2f}× faster than plant alone, all {loop / slow:.1f}× '
+                   'faster than all Python |')
     out.append(f'| 6 | study: {n} runs of {seconds:g} s on a LocalCluster, 1 worker vs 2 | {t1:.1f} s vs '
                f'{t2:.1f} s | — | ≥ 1.8× | {ratio:.2f}×: {"met" if ratio >= 1.8 else "**not met**"} '
                f'(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores) |')

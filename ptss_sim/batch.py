@@ -17,6 +17,9 @@ import time
 
 import numpy as np
 
+from ptss_aftc.control import aftc_kernel
+from ptss_aftc.control.aftc import AftcController
+from ptss_aftc.control.aftc_kernel import INTERNALS
 from ptss_aftc.control.contract import Controller
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
 from ptss_aftc.control.registry import controller_names
@@ -25,6 +28,7 @@ from ptss_aftc.loading.scenarios import SCENARIOS, Scenario, get_scenario
 from ptss_aftc.params.controller_params import ControllerConfig, preset_values
 from ptss_aftc.params.spec import Value
 
+from ptss_sim import loop_kernel
 from ptss_sim.actuator import Actuator
 from ptss_sim.plant import ElsPlant, PlantParams
 
@@ -102,16 +106,49 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     xd = np.asarray(scenario.xd(t), dtype=float)
     xd_dot = np.asarray(scenario.xd_dot(t), dtype=float)
     theta_d[0] = xd[0] = xd_dot[0] = 0.0
+    whole = None
+    if schedule is None:  # the same loop compiled whole, for the AFTC: the same numbers
+        whole = loop_kernel.run(controller, plant, theta_d, xd,
+                                xd_dot if analytic_xd_dot else None, delay_samples, dt)
+    if whole is not None:
+        (torque, torque_true, theta_a, voltage), rows = whole
+        segments = [(0, INTERNALS)]
+    else:
+        torque, torque_true, theta_a, voltage, rows, segments = _stepped(
+            controller, plant, theta_d, xd, xd_dot if analytic_xd_dot else None, delay_samples,
+            dt, schedule)
+    internals = {key: np.zeros(n) for key in INTERNAL_LABELS}
+    for (start, keys), stop in zip(segments, [s for s, _ in segments[1:]] + [n]):
+        block = np.asarray(rows[start:stop], dtype=float).reshape(stop - start, len(keys))
+        for j, key in enumerate(keys):  # beyond INTERNAL_LABELS, e.g. the AFTC's K1, Tc_hat
+            internals.setdefault(key, np.zeros(n))[start:stop] = block[:, j]
+    out = {'torque': np.array(torque), 'torque_true': np.array(torque_true),
+           'voltage': np.array(voltage), 'theta_a': np.array(theta_a)}
+    return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
+                     xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
+                     out['theta_a'], internals)
+
+
+def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
+             xd_dot: np.ndarray | None, delay_samples: int, dt: float,
+             schedule: Callable[[float], PlantParams] | None):
+    """simulate's loop in Python, a step of the controller and of the plant per sample:
+    (torque, torque_true, theta_a, voltage, internals rows, [(first sample, channel names)])."""
+    n = len(theta_d) - 1
     # Per sample into lists, into arrays once at the end: a numpy store per value and
     # channel cost more than the plant's step.
     torque, torque_true, voltage, theta_a = [], [], [], []
-    rows: list[tuple] = []                        # internals() values, per sample
+    rows: list[tuple] | np.ndarray = []            # internals() values, per sample
     segments: list[tuple[int, tuple[str, ...]]] = []  # (first sample, its channel names)
     names: tuple[str, ...] = ()
     queue: deque[float] = deque([0.0] * delay_samples)
     th_d, xd_l = theta_d.tolist(), xd.tolist()
-    xd_dot_l = xd_dot.tolist() if analytic_xd_dot else [None] * (n + 1)
+    xd_dot_l = xd_dot.tolist() if xd_dot is not None else [None] * (n + 1)
     step, internals_of = controller.step, controller.internals
+    fast = _CompiledAftc.of(controller, dt, n)
+    if fast is not None:  # the same law, compiled: its internals go straight into an array
+        step, internals_of = fast.step, None
+        segments.append((0, INTERNALS))
     meas = plant.measurement
     for k in range(n):
         queue.append(step(ControlInput(meas.torque, meas.theta_m, meas.omega_m, th_d[k], xd_l[k],
@@ -121,24 +158,58 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
         torque_true.append(meas.torque_true)
         theta_a.append(meas.theta_a)
         voltage.append(u)
-        values = internals_of()
-        if tuple(values) != names:  # the first sample, or a controller whose channels change
-            names = tuple(values)
-            segments.append((k, names))
-        rows.append(tuple(values.values()))
+        if internals_of is not None:
+            values = internals_of()
+            if tuple(values) != names:  # the first sample, or a controller whose channels change
+                names = tuple(values)
+                segments.append((k, names))
+            rows.append(tuple(values.values()))
         if schedule is not None:
-            plant.p = schedule(float(t[k]))
+            plant.p = schedule(k * dt)
         meas = plant.step(u, th_d[k + 1], dt)
-    internals = {key: np.zeros(n) for key in INTERNAL_LABELS}
-    for (start, keys), stop in zip(segments, [s for s, _ in segments[1:]] + [n]):
-        block = np.array(rows[start:stop], dtype=float).reshape(stop - start, len(keys))
-        for j, key in enumerate(keys):  # beyond INTERNAL_LABELS, e.g. the AFTC's K1, Tc_hat
-            internals.setdefault(key, np.zeros(n))[start:stop] = block[:, j]
-    out = {'torque': np.array(torque), 'torque_true': np.array(torque_true),
-           'voltage': np.array(voltage), 'theta_a': np.array(theta_a)}
-    return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
-                     xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
-                     out['theta_a'], internals)
+    if fast is not None:
+        rows = fast.finish()
+    return torque, torque_true, theta_a, voltage, rows, segments
+
+
+class _CompiledAftc:
+    """An AftcController's steps through ``aftc_kernel`` (numba), bit for bit its own:
+    ``step(inp, dt)`` as the controller's, ``finish()`` the internals of every sample
+    (rows in ``aftc_kernel.INTERNALS`` order) and the state written back into it."""
+
+    def __init__(self, controller: AftcController, kernel, n: int):
+        self.controller, self.kernel = controller, kernel
+        self.packed = aftc_kernel.Packed(controller)
+        self.out = np.zeros((n, len(INTERNALS)))
+        self.k = 0
+
+    @classmethod
+    def of(cls, controller: Controller, dt: float, n: int) -> '_CompiledAftc | None':
+        """For an AftcController at its own rate, where numba is installed; else None."""
+        if type(controller) is not AftcController or n == 0:
+            return None
+        kernel = aftc_kernel.available()
+        if kernel is None or abs(controller._estimator.dt - dt) > 1e-12 * dt:
+            return None
+        return cls(controller, kernel, n)
+
+    def step(self, inp: ControlInput, dt: float) -> float:
+        pk, k = self.packed, self.k
+        has = inp.xd_dot is not None
+        u = self.kernel(pk.p, pk.s, pk.x, self.out, k, inp.torque, inp.theta_m, inp.omega_m,
+                        inp.theta_d, inp.xd, inp.xd_dot if has else 0.0, has, dt)
+        if u != u:  # a non-finite input: the controller's own step says why (or, for a
+            # sum that only overflowed, steps), from the state the kernel holds
+            pk.unpack(self.controller, self.out[k - 1] if k else None)
+            u = self.controller.step(inp, dt)
+            self.out[k] = [self.controller.state.internals[key] for key in INTERNALS]
+            pk.load(self.controller)
+        self.k += 1
+        return u
+
+    def finish(self) -> np.ndarray:
+        self.packed.unpack(self.controller, self.out[self.k - 1] if self.k else None)
+        return self.out
 
 
 def run(controller: str | Mapping[str, Value], scenario: str, *, noise: float = 0.0,

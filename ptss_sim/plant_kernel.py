@@ -12,16 +12,9 @@ No ROS.
 from __future__ import annotations
 
 from math import exp, tanh
-import os
 
-try:  # numba is optional: the Python versions below are the reference
-    from numba import njit
-    from numba.extending import register_jitable
-except ImportError:  # pragma: no cover - exercised where numba is absent
-    njit = None
-
-    def register_jitable(fn):
-        return fn
+from ptss_aftc import jit
+from ptss_aftc.jit import register_jitable
 
 
 @register_jitable
@@ -101,9 +94,9 @@ _SIGNATURES = {
 
 def _compile():
     """{name: compiled function}, or None without numba or with PTSS_NO_JIT set."""
-    if njit is None or os.environ.get('PTSS_NO_JIT', '') not in ('', '0'):
+    if not jit.enabled():
         return None
-    return {name: njit(sig, cache=True)(globals()[name]) for name, sig in _SIGNATURES.items()}
+    return {name: jit.njit(sig, cache=True)(globals()[name]) for name, sig in _SIGNATURES.items()}
 
 
 compiled = _compile()
