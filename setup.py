@@ -16,7 +16,7 @@ setup(
         (f'share/{PACKAGE}/config/studies', glob('config/studies/*.yaml')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'rosbags>=0.11.9,<0.12', 'pyyaml', 'matplotlib', 'dask[distributed]'],
-    extras_require={'fast': ['numba']},  # ptss_sim.plant_kernel compiled
+    extras_require={'fast': ['numba']},  # batch runs compiled: plant_kernel, aftc_kernel, loop_kernel
     zip_safe=True,
     maintainer='ptss_aftc developers',
     maintainer_email='ptss-aftc@example.org',

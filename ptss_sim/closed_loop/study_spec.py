@@ -37,17 +37,18 @@ METRICS = ('eF', 'eM', 'rms', 'removal_pct', 'eF_true', 'saturated')
 AXES = FACTORS + ('delay', 'noise', 'seed')
 # Modules whose source decides a run's numbers: their hash is part of every cache key.
 _RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/aftc_gains.py',
+                   'ptss_aftc/control/aftc_kernel.py',
                    'ptss_aftc/control/baselines.py', 'ptss_aftc/control/contract.py',
                    'ptss_aftc/control/control_input.py', 'ptss_aftc/control/fuzzy.py',
                    'ptss_aftc/control/loop_window.py',
                    'ptss_aftc/control/loss_of_control.py', 'ptss_aftc/control/lti.py',
                    'ptss_aftc/control/margins.py', 'ptss_aftc/control/registry.py',
                    'ptss_aftc/control/supervisor.py', 'ptss_aftc/errors.py',
-                   'ptss_aftc/interface.py', 'ptss_aftc/loading/metrics.py',
+                   'ptss_aftc/interface.py', 'ptss_aftc/jit.py', 'ptss_aftc/loading/metrics.py',
                    'ptss_aftc/loading/scenarios.py',
                    'ptss_aftc/params/controller_params.py', 'ptss_aftc/params/spec.py',
                    'ptss_sim/actuator.py', 'ptss_sim/batch.py',
-                   'ptss_sim/closed_loop/studies.py', 'ptss_sim/plant.py',
+                   'ptss_sim/closed_loop/studies.py', 'ptss_sim/loop_kernel.py', 'ptss_sim/plant.py',
                    'ptss_sim/plant_kernel.py')
 # robustness_study.run_one's definition of a row: bump it when run_one changes what it
 # computes (the report and the engine may change without invalidating the cache).
