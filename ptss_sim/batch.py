@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from ptss_aftc.control import aftc_kernel
+from ptss_aftc.control import aftc_compiled, aftc_kernel
 from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.aftc_kernel import INTERNALS
 from ptss_aftc.control.contract import Controller
@@ -179,14 +179,15 @@ class _CompiledAftc:
 
     def __init__(self, controller: AftcController, kernel, n: int):
         self.controller, self.kernel = controller, kernel
-        self.packed = aftc_kernel.Packed(controller)
+        self.packed = aftc_compiled.Packed(controller)
         self.out = np.zeros((n, len(INTERNALS)))
         self.k = 0
 
     @classmethod
     def of(cls, controller: Controller, dt: float, n: int) -> '_CompiledAftc | None':
-        """For an AftcController at its own rate, where numba is installed; else None."""
-        if type(controller) is not AftcController or n == 0:
+        """For an AftcController (or its compiled subclass) at its own rate, where numba is
+        installed; else None."""
+        if not aftc_compiled.is_law(controller) or n == 0:
             return None
         kernel = aftc_kernel.available()
         if kernel is None or abs(controller._estimator.dt - dt) > 1e-12 * dt:

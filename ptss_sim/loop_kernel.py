@@ -8,8 +8,8 @@ The same IEEE operations in the same order as the Python loop, so the same bits
 plant's own generator, which gives the same numbers in the same order and leaves the
 generator where the loop would. ``run`` takes a reset controller and a fresh plant and
 leaves both where the Python loop would; it returns None (nothing run) where the loop
-cannot be compiled: no numba, PTSS_NO_JIT, or a controller other than exactly an
-AftcController at the loop's rate. No ROS.
+cannot be compiled: no numba, PTSS_NO_JIT, or a controller other than an AftcController
+(or aftc_compiled's) at the loop's rate. No ROS.
 """
 from __future__ import annotations
 
@@ -19,8 +19,7 @@ import sys
 import numpy as np
 
 from ptss_aftc import jit
-from ptss_aftc.control import aftc, aftc_kernel, control_input, fuzzy
-from ptss_aftc.control.aftc import AftcController
+from ptss_aftc.control import aftc, aftc_compiled, aftc_kernel, control_input, fuzzy
 from ptss_sim import plant_kernel
 from ptss_sim.plant import ElsPlant, Measurement
 
@@ -111,7 +110,7 @@ def run(controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
     them; None if this loop cannot run it (then nothing changed)."""
     fn = compiled()
     n = len(theta_d) - 1
-    if (fn is None or type(controller) is not AftcController or n <= 0
+    if (fn is None or not aftc_compiled.is_law(controller) or n <= 0
             or abs(controller._estimator.dt - dt) > 1e-12 * dt
             or not all(np.all(np.isfinite(a)) for a in (theta_d, xd, xd if xd_dot is None else xd_dot))):
         return None
@@ -137,7 +136,7 @@ def run(controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
     m = plant.measurement
     state = np.array([plant.theta_m, plant.omega_m, act.theta_a, act.omega_a, m.theta_m,
                       m.omega_m, m.torque, m.torque_true, plant._enc_prev, plant.t])
-    packed = aftc_kernel.Packed(controller)
+    packed = aftc_compiled.Packed(controller)
     out = np.zeros((n, len(aftc_kernel.INTERNALS)))
     rec = np.zeros((4, n))
     has = xd_dot is not None

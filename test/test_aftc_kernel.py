@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ptss_aftc import jit
-from ptss_aftc.control import aftc_kernel
+from ptss_aftc.control import aftc_compiled, aftc_kernel
 from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PRESETS, AftcGains
 from ptss_aftc.control.control_input import ControlInput, ControllerInputError
@@ -136,8 +136,6 @@ def test_simulate_takes_the_compiled_law_only_for_an_aftc_at_its_own_rate():
     assert batch._CompiledAftc.of(AftcController(), 5e-4, 10) is not None
     assert batch._CompiledAftc.of(Reference(), 5e-4, 10) is None
     assert batch._CompiledAftc.of(AftcController(), 1e-3, 10) is None   # built for 2 kHz
-    with pytest.raises(TypeError, match='AftcController'):
-        aftc_kernel.Packed(Reference())
 
 
 @needs_numba
@@ -156,7 +154,7 @@ def test_a_non_finite_input_raises_the_controllers_error_and_changes_nothing():
 def test_the_python_kernel_is_the_same_law_without_numba():
     # aftc_kernel.step is plain Python until compiled: run it as such for a few samples.
     c, ref = AftcController(), Reference()
-    pk = aftc_kernel.Packed(c)
+    pk = aftc_compiled.Packed(c)
     out = np.zeros((50, len(aftc_kernel.INTERNALS)))
     for k in range(50):
         inp = ControlInput(0.3 * k, 1e-4 * k, 0.01 * k, 0.001 * k, 0.2 * k)
@@ -185,3 +183,4 @@ def test_the_cache_is_used_only_while_no_helper_is_newer_than_the_kernel(tmp_pat
     # As checked out: files written a moment apart still cache.
     os.utime(newer, (later - 9.0, later - 9.0))
     assert jit.cacheable(Module(kernel), [Module(newer)])
+

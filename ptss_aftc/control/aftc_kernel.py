@@ -1,16 +1,15 @@
-"""The AFTC law of ``aftc.AftcController.step``, compiled by numba for batch runs: the
-same IEEE operations in the same order, on flat arrays instead of objects.
+"""The AFTC law of ``aftc.AftcController.step``, compiled by numba: the same IEEE
+operations in the same order, on flat arrays instead of objects.
 
-``AftcController`` stays the law (the node runs it, and it is the reference): this is
-its twin for ``ptss_sim.batch.simulate``, where the plant is compiled too and the law's
-Python was two thirds of a step. ``Packed(controller)`` lays out a reset controller as
-arrays (its gains, nominal model and actuator observer in ``p``, its state in ``s`` and
-``x``); ``step`` advances them by one sample and writes that sample's internals into a
-row of ``out`` (the order of ``INTERNALS``); ``Packed.unpack`` writes the state back, so
-the controller is where its own ``step`` would have left it. It calls the controller's
-own helpers (fuzzy norms, dead zone, leaky λ̂ update), registered for numba here.
-test_aftc_kernel.py holds the two to 1e-12 over whole runs of every preset, switch and
-gain. No ROS; ``available()`` is False without numba or with ``PTSS_NO_JIT`` set.
+``AftcController`` stays the law (the reference, and what runs without numba): this is
+its compiled twin. ``step`` advances the arrays of ``aftc_compiled.Packed`` (the gains,
+nominal model and actuator observer in ``p``, the state in ``s`` and ``x``) by one
+sample and writes that sample's internals into a row of ``out`` (the order of
+``INTERNALS``). It calls the controller's own helpers (fuzzy norms, dead zone, leaky λ̂
+update), registered for numba here. ``aftc_compiled`` builds on it the controller the
+node runs and batch's compiled loops (ptss_sim.loop_kernel). test_aftc_kernel.py holds
+the two to the same bits over whole runs of every preset, switch and gain. No ROS;
+``available()`` is None without numba or with ``PTSS_NO_JIT`` set.
 """
 from __future__ import annotations
 
@@ -21,9 +20,7 @@ import numpy as np
 
 from ptss_aftc import jit
 from ptss_aftc.control import aftc, control_input, fuzzy
-from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.fuzzy import norm_sq_1d, norm_sq_1d_with_derivative, scale
-from ptss_aftc.control.lti import LtiObserver
 
 INTERNALS: tuple[str, ...] = (
     'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat', 'K1', 'K2',
@@ -243,66 +240,6 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
     row[12], row[13], row[14], row[15], row[16], row[17] = s[2], u_out, s[3], s[4], s[5], q1
     row[18], row[19], row[20], row[21], row[22], row[23] = q2, w2, dmu_dx1, dmu_dxd, dmu_dlam1, xd_dot
     return u_out
-
-
-class Packed:
-    """A controller's law as the arrays ``step`` works on, and back.
-
-    Raises:
-        TypeError: not exactly an AftcController (a subclass may change its step).
-    """
-
-    def __init__(self, controller: AftcController):
-        if type(controller) is not AftcController:
-            raise TypeError(f'an AftcController is needed, got {type(controller).__name__}')
-        c, g, m = controller, controller.gains, controller.model
-        est = c._estimator
-        values = dict(
-            k1=c._k1, k2=c._k2, K1_max=c._K1_max, K2_max=c._K2_max,
-            sync=m.Ks / m.g1_min if g.velocity_sync else 0.0, Ks=m.Ks, Km=m.Km, Jm=m.Jm,
-            Bm=m.Bm, g2_min=m.g2_min, four_gamma1_sq=4.0 * g.gamma1 ** 2,
-            four_rho1_sq=4.0 * g.rho1 ** 2, four_gamma2_sq=4.0 * g.gamma2 ** 2,
-            four_rho2_sq=4.0 * g.rho2 ** 2, voltage_limit=c.voltage_limit, adapt=c.adapt,
-            cutoff_xd=c._xd_rate.cutoff_hz, cutoff_xd_dot=c._xd_dot_rate.cutoff_hz,
-            cutoff_xd_ddot=c._xd_ddot_rate.cutoff_hz, observer=isinstance(est, LtiObserver))
-        p = [float(values[name]) if name in values else float(getattr(g, name))
-             for name in PARAMS]
-        n = len(est.x)
-        p.append(float(n))
-        for row in est._ad_rows:
-            p += row
-        p += est._bd_list
-        p += est._gain_list if values['observer'] else [0.0] * n
-        p += [v for row, _ in est._out_rows for v in row]
-        p += [u for _, u in est._out_rows]
-        p += ([est._c_gain, est._ca_gain] if values['observer'] else [0.0, 0.0]) + [est.dt]
-        self.p = np.array(p, dtype=float)
-        self.dt = est.dt
-        self.load(controller)
-
-    def load(self, controller: AftcController) -> None:
-        """Take the controller's state (s, x) as it is now."""
-        c = controller
-        s = [getattr(c.state, name) for name in STATE]
-        for name in _RATES:
-            r = getattr(c, name)
-            s += [0.0 if r.prev is None else r.prev, float(r.prev is not None), r.value]
-        self.s = np.array(s, dtype=float)
-        self.x = np.array(c._estimator.x, dtype=float)
-
-    def unpack(self, controller: AftcController, last: np.ndarray | None) -> None:
-        """Write the state back into ``controller``, with ``last`` (a row of ``out``, or
-        None before any step) as its internals()."""
-        st = controller.state
-        for i, name in enumerate(STATE):
-            setattr(st, name, float(self.s[i]))
-        st.saturated_steps = int(self.s[STATE.index('saturated_steps')])
-        for j, name in enumerate(_RATES):
-            r, (prev, has, value) = getattr(controller, name), self.s[_NS + 3 * j:_NS + 3 * j + 3]
-            r.prev, r.value = (float(prev) if has else None), float(value)
-        controller._estimator.x = [float(v) for v in self.x]
-        if last is not None:
-            st.internals = dict(zip(INTERNALS, map(float, last)))
 
 
 _DEPENDENCIES = (aftc, control_input, fuzzy)

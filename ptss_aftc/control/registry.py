@@ -136,9 +136,17 @@ def _aftc_keeps_state(old: AftcGains, new: AftcGains) -> bool:
     return old.observer_bandwidth == new.observer_bandwidth
 
 
+def _build_aftc(gains: AftcGains, s: LoopSettings) -> Controller:
+    """The AFTC with its law compiled (aftc_compiled, the same numbers) where numba is
+    installed and PTSS_NO_JIT unset, else the Python AftcController. Imported here, not
+    at the top: only a built AFTC needs numba."""
+    from ptss_aftc.control import aftc_compiled
+    kw = dict(voltage_limit=s.voltage_limit, rate_hz=s.rate_hz, adapt=s.adapt)
+    return aftc_compiled.make(gains, s.model, **kw) or AftcController(gains, s.model, **kw)
+
+
 register(ControllerEntry(
-    'aftc', lambda g, s: AftcController(g, s.model, voltage_limit=s.voltage_limit,
-                                        rate_hz=s.rate_hz, adapt=s.adapt),
+    'aftc', _build_aftc,
     PRESETS, _aftc_keeps_state,
     'AFTC gain preset; setting it loads the preset into every aftc.* gain not set in the '
     'same call'))
