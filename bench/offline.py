@@ -13,9 +13,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import time
+from typing import Callable
 
 import numpy as np
 
+from ptss_aftc.control.aftc import AftcController
+from ptss_aftc.control.contract import Controller
 from ptss_aftc.control.control_input import ControlInput
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import Scenario, get_scenario
@@ -23,12 +26,16 @@ from ptss_sim.batch import simulate
 
 PERIOD = 1.0 / 2000.0  # s, the paper's sample period
 
-STEP_CONTROLLERS: tuple[tuple[str, str, dict], ...] = (
-    ('AFTC, default preset', 'aftc', {}),
-    ('AFTC, paper preset', 'aftc', {'gains': 'paper'}),
-    ('PID (retuned)', 'pid', {}),
-    ('fuzzy PD', 'fuzzy', {}),
+STEP_CONTROLLERS: tuple[tuple[str, Callable[[], Controller]], ...] = (
+    ('AFTC, default preset', lambda: make_controller('aftc')),
+    ('AFTC, paper preset', lambda: make_controller('aftc', 'paper')),
+    # The same law as Python: what the node runs without numba (the ablation of aftc_kernel).
+    ('AFTC, default preset, law as Python', lambda: AftcController()),
+    ('PID (retuned)', lambda: make_controller('pid')),
+    ('fuzzy PD', lambda: make_controller('fuzzy')),
 )
+"""(label, factory): the controllers timed; ``make_controller('aftc')`` is the compiled
+law where numba is installed (ptss_aftc.control.aftc_compiled)."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +98,7 @@ def step_costs(repeats: int = 5, trace_seconds: float = 1.0) -> dict[str, Stats]
     trace = input_trace(trace_seconds)
     overhead = _timer_overhead_ns()
     clock = time.perf_counter_ns
-    controllers = {label: make_controller(name, **kw) for label, name, kw in STEP_CONTROLLERS}
+    controllers = {label: build() for label, build in STEP_CONTROLLERS}
     costs: dict[str, list[int]] = {label: [] for label in controllers}
     for _ in range(repeats):
         for label, controller in controllers.items():

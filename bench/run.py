@@ -184,9 +184,9 @@ def bench(quick: bool) -> str:
              f'Run {started:%Y-%m-%d %H:%M} UTC on {header}.'
              + (' **Quick mode** (short runs): not for the record.' if quick else ''), '',
              *table_head('#', 'figure', 'median', 'p99', 'target', 'verdict / ratio')]
-    for label, _, _ in STEP_CONTROLLERS:
+    for label, _ in STEP_CONTROLLERS:
         s = steps[label]
-        target = 'median ≤ 15 µs' if label.startswith('AFTC, default') else '—'
+        target = 'median ≤ 15 µs' if label == 'AFTC, default preset' else '—'
         verdict = _ok(s.median <= 15.0) if target != '—' else ''
         lines.append(f'| 1 | step cost, {label} (n = {s.n}) | {_us(s.median)} = '
                      f'{s.median / PERIOD_US * 100:.1f} % of T | {_us(s.p99)} = '
