@@ -86,12 +86,16 @@ def clean_env() -> dict[str, str]:
     return env
 
 
-def start_children(cmds: list[list[str]]) -> tuple[list[subprocess.Popen], list]:
-    """Start each command line as a child in :func:`clean_env`, at the repository root,
-    its output into a temporary file; the processes and the files."""
+def start_children(cmds: list[list[str]], first_env: dict[str, str] | None = None
+                   ) -> tuple[list[subprocess.Popen], list]:
+    """Start each command line as a child in :func:`clean_env` (the first one with
+    ``first_env`` added), at the repository root, its output into a temporary file; the
+    processes and the files."""
     logs = [tempfile.TemporaryFile('w+') for _ in cmds]
-    procs = [subprocess.Popen(c, env=clean_env(), cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
-                              text=True) for c, log in zip(cmds, logs)]
+    envs = [clean_env() for _ in cmds]
+    envs[0].update(first_env or {})
+    procs = [subprocess.Popen(c, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                              text=True) for c, log, env in zip(cmds, logs, envs)]
     return procs, logs
 
 
@@ -345,10 +349,11 @@ def _reset_if_tripped(node, reports: list, attempts: int = 10, timeout: float = 
 
 def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
                  warmup: float = 2.0, startup_timeout: float = 60.0,
-                 ctl_extra: tuple[str, ...] = (), sim_extra: tuple[str, ...] = ()
-                 ) -> RealtimeResult:
+                 ctl_extra: tuple[str, ...] = (), sim_extra: tuple[str, ...] = (),
+                 ctl_env: dict[str, str] | None = None) -> RealtimeResult:
     """Start the children and the driver, record ``seconds`` after ``warmup`` s of the
-    scenario, stop them all (SIGINT).
+    scenario, stop them all (SIGINT). ``ctl_env``: more environment for the controller
+    (or floor) process only, e.g. PTSS_NO_JIT=1.
 
     The observer polls its subscriptions (reliable, depth 1000) every millisecond
     instead of spinning an executor: it needs the DDS MessageInfo, which the
@@ -370,7 +375,7 @@ def run_realtime(mode: str, seconds: float = 30.0, executor: str = 'events',
 
     cmds = commands(mode, executor, ctl_extra, sim_extra)
     cmds.append([sys.executable, '-m', 'bench.realtime', 'drive'])
-    procs, logs = start_children(cmds)
+    procs, logs = start_children(cmds, ctl_env)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     internals: list = []

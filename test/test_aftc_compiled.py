@@ -69,3 +69,11 @@ def test_the_registry_builds_the_compiled_aftc_only_with_numba(monkeypatch):
 def test_packing_refuses_a_subclass_that_may_change_the_law():
     with pytest.raises(TypeError, match='AftcController'):
         aftc_compiled.Packed(Reference())
+
+
+def test_describe_names_how_the_law_runs():
+    assert aftc_compiled.describe(AftcController()) == 'Python'
+    fast = aftc_compiled.make(DEFAULT_GAINS, NominalModel(), voltage_limit=10.0, rate_hz=2000.0,
+                              adapt=True)
+    if fast is not None:
+        assert aftc_compiled.describe(fast) == 'compiled (numba)'

@@ -109,3 +109,23 @@ def test_real_loop_lean_error_keeps_the_test_window_and_subtracts_the_reference(
              end_ns=start + 1, ticks=0)
     with pytest.raises(ValueError, match='no actuator/joint_states sample inside'):
         lean_error(tmp_path / 'empty.npz')
+
+
+def test_law_ablation_table_takes_medians_and_the_compiled_over_python_ratio():
+    from bench.law_ablation import cpu_per_tick_us, table
+    from bench.offline import Stats
+    from bench.realtime import RealtimeResult
+
+    def run(cpu: float, p99: float) -> RealtimeResult:
+        lat = Stats(200.0, p99, p99, 100)
+        return RealtimeResult('two_processes', 'events', 30.0, 2000.0, 1990.0,
+                              Stats(500.0, 600.0, 700.0, 100), 0.004, lat, 0.9, (cpu, 0.5),
+                              0, 1.0, 'none')
+
+    assert cpu_per_tick_us(run(0.8, 400.0)) == pytest.approx(400.0)
+    text = table({('timer', 'compiled'): [run(0.70, 600.0), run(0.72, 620.0), run(0.74, 640.0)],
+                  ('timer', 'Python'): [run(0.80, 700.0)]})
+    row = [line for line in text.splitlines() if '| timer | Python |' in line][0]
+    # Medians: 360 µs CPU per tick and 620 µs p99 compiled, 400 and 700 as Python.
+    assert '0.90×, 0.89×' in row and '400.0 µs' in row
+    assert '| sample |' not in text

@@ -164,6 +164,11 @@ class CompiledAftcController(AftcController):
         return u
 
 
+def describe(controller) -> str:
+    """How ``controller`` runs its law, for a log line: 'compiled (numba)' or 'Python'."""
+    return 'compiled (numba)' if type(controller) is CompiledAftcController else 'Python'
+
+
 def make(gains, model, *, voltage_limit: float, rate_hz: float, adapt: bool):
     """A CompiledAftcController of these arguments, or None without numba or with
     PTSS_NO_JIT set (then build an AftcController)."""
