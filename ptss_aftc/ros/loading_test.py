@@ -66,6 +66,11 @@ second publisher of els/joint_states appeared, or too few samples were recorded 
 its window for the metrics)."""
 RESET_RETRY = 0.2  # s of wall time between two --reset requests the controller refused
 DISCOVERY_SETTLE = 1.0  # s the publishers of els/joint_states must stay the same, first
+# s since this process joined the domain before that check counts: a participant that
+# was there first may be seen only at its next periodic announcement (Fast DDS's
+# leaseDuration_announcementperiod, 3 s by default), plus a margin; a rogue rig was seen
+# 1.4 s into a run that had passed the 1 s settle alone (CI, 2026-12-19).
+DISCOVERY_MIN_AGE = 4.0
 MAX_SATURATION = 0.05
 """Default --max-saturation (s): a test whose voltage sat at the limit for a longer
 unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
@@ -204,6 +209,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
     executor = EventsExecutor(context=context)
     sim_time = [Parameter('use_sim_time', value=True)] if lockstep else []
     tap = BagTap(context=context, parameter_overrides=sim_time)
+    joined = time.monotonic()
     watch = ControllerWatch(tap, args.controller_node)
     executor.add_node(tap)
     driver: ScenarioDriver | None = None
@@ -220,15 +226,17 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
         before = _preflight(args, tap, watch, spin)
         js_topic = tap.names[ELS_JOINT_STATES]
         # Discovery brings each participant in its own time (a second rig was seen 1.5 s
-        # after the first): check once the publishers stayed the same DISCOVERY_SETTLE s.
+        # after the first): check once the publishers stayed the same DISCOVERY_SETTLE s,
+        # and this process has been on the domain DISCOVERY_MIN_AGE s.
         publishers, settled_at = publishers_of(tap, js_topic), time.monotonic()
 
         def settled() -> bool:
             nonlocal publishers, settled_at
             if (now := publishers_of(tap, js_topic)) != publishers:
                 publishers, settled_at = now, time.monotonic()
-            return time.monotonic() - settled_at >= DISCOVERY_SETTLE
-        spin(settled, 3.0 * DISCOVERY_SETTLE)
+            return (time.monotonic() - settled_at >= DISCOVERY_SETTLE
+                    and time.monotonic() - joined >= DISCOVERY_MIN_AGE)
+        spin(settled, DISCOVERY_MIN_AGE + 3.0 * DISCOVERY_SETTLE)
         if len(publishers) > 1:
             # A publisher discovered before its node has no name yet: wait for it a little.
             spin(lambda: named(publishers_of(tap, js_topic)), 1.0)
