@@ -73,9 +73,10 @@ def per_core(repeats: int = 3) -> dict[str, tuple[float, float]]:
     return {m: (statistics.median(speeds[m]), statistics.median(plant_us[m])) for m in kernels}
 
 
-SCALING_SECONDS = 60.0
-"""Simulated s of each scaling run, in the middle of a study's 10-120 s runs (about 0.6 s of
-wall time each, compiled: shorter tasks would measure the scheduler's round trips)."""
+SCALING_SECONDS = 120.0
+"""Simulated s of each scaling run, the long end of a study's 10-120 s runs (about 0.6 s
+of wall time each, compiled): with 16 runs of 60 s the ratio spread over 1.59-2.15 in
+three back-to-back measurements, with 24 of 120 s over 1.79-1.85 (2026-12-19)."""
 
 
 def _job(seed: int, seconds: float = SCALING_SECONDS) -> float:
@@ -84,7 +85,7 @@ def _job(seed: int, seconds: float = SCALING_SECONDS) -> float:
                     seed=seed).metrics.eF
 
 
-def scaling(runs: int = 16, seconds: float = SCALING_SECONDS) -> tuple[float, float, float]:
+def scaling(runs: int = 24, seconds: float = SCALING_SECONDS) -> tuple[float, float, float]:
     """(wall s on 1 worker, wall s on 2 workers, ratio) for ``runs`` batch runs of
     ``seconds`` simulated s each (a study's tasks are 10-120 s runs: with 2 s ones the
     scheduler's per-task round trips weigh more than in a study)."""
@@ -106,7 +107,7 @@ def scaling(runs: int = 16, seconds: float = SCALING_SECONDS) -> tuple[float, fl
 def rows(quick: bool = False) -> list[str]:
     """Markdown table rows (the columns of bench.run's table)."""
     modes = per_core(2 if quick else 3)
-    n, seconds = (4, 20.0) if quick else (16, SCALING_SECONDS)
+    n, seconds = (4, 20.0) if quick else (24, SCALING_SECONDS)
     t1, t2, ratio = scaling(n, seconds)
     out = []
     for mode, (speed, plant_us) in modes.items():
