@@ -244,12 +244,14 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
 
 def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
               rate_hz: float = LEAN_RATE, keep: Path | None = None,
-              settle: float = SETTLE_DISCOVERY, priority: int = 0) -> str:
+              settle: float = SETTLE_DISCOVERY, priority: int = 0, law: str = 'compiled') -> str:
     """The report of ``runs`` runs; each run's data (.npz or bag) under ``keep`` if
-    given, else in a temporary directory removed at the end."""
+    given, else in a temporary directory removed at the end. ``law``: 'python' runs the
+    controller with PTSS_NO_JIT=1 (its law as Python; the simulator unchanged)."""
     ref = lockstep_reference(profile, duration)
     period = get_scenario(SCENARIO).period
-    nodes, logs = start_children(rt_nodes(profile))
+    nodes, logs = start_children(rt_nodes(profile),
+                                 {'PTSS_NO_JIT': '1'} if law == 'python' else None)
     rows = []
     met = 0
     started = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
@@ -273,6 +275,8 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
         ctl_log = stop_and_read_first_log(nodes, logs)
     trips = [ln for ln in ctl_log.splitlines() if 'TRIPPED' in ln]
     fifo = f', SCHED_FIFO {priority}' if priority > 0 else ''
+    law_text = ('as Python (PTSS_NO_JIT=1)' if law == 'python'
+                else 'compiled where numba is installed')
     how = (f'the lean driver (`python -m bench.real_loop drive`, set-points at {rate_hz:g} Hz, '
            f'first set-point {settle:g} s after its endpoints matched{fifo})'
            if driver == 'lean' else f'`loading_test {SCENARIO} --reset`')
@@ -280,7 +284,8 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
              'real-time settings', '',
              f'Controller parameters `config/{PROFILES[profile].name}` (`--profile {profile}`) '
              f'with `{" ".join(RT[1::2])}`; simulator `config/{SIMULATOR_YAML.name}` with the '
-             f'same; the test from a third process: {how}. Started {started}; load '
+             f'same; the controller\'s law {law_text}; '
+             f'the test from a third process: {how}. Started {started}; load '
              f'average at the end {load_average()}.', '',
              f'Lockstep (the batch run of the same parameters, {duration:g} s, true torque): '
              f'eF {ref.eF:.3f} N·m, largest |e| after {SETTLE:g} s {ref.late_max:.2f} N·m.', '',
@@ -321,6 +326,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--duration', type=float, default=get_scenario(SCENARIO).duration,
                         help='test duration (s; default the scenario\'s, 10 s)')
     parser.add_argument('--profile', choices=sorted(PROFILES), default='rt')
+    parser.add_argument('--law', choices=('compiled', 'python'), default='compiled',
+                        help="the controller's AFTC law: compiled (numba, the default) or as "
+                        'Python (PTSS_NO_JIT=1 for the controller only)')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'real_loop.md')
     parser.add_argument('--keep', type=Path, metavar='DIR',
                         help="keep each run's data here (run1.npz ..., or bags)")
@@ -330,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
                      f'the first {SETTLE:g} s')
     private_domain()
     publish(real_loop(args.runs, args.duration, args.profile, args.driver, args.rate,
-                      args.keep, args.settle, args.driver_priority), args.output)
+                      args.keep, args.settle, args.driver_priority, args.law), args.output)
     return 0
 
 
