@@ -2,7 +2,10 @@
 
 The loop is the one the ROS graph runs (simulator_node + controller_node in lockstep),
 with the same sample timing (see ``simulate``), so the two give the same numbers;
-``delay_samples`` = d holds each voltage over [t_k+d, t_k+d+1) instead. ``paper_batch --paper`` (``make paper-batch``)
+``delay_samples`` = d holds each voltage over [t_k+d, t_k+d+1) instead. Where numba is
+installed an AFTC run goes through ``loop_kernel`` (the loop compiled whole) or, with a
+plant schedule, the compiled law in this module's loop: the same bits either way
+(test_loop_kernel.py, test_aftc_kernel.py). ``paper_batch --paper`` (``make paper-batch``)
 prints Table 2 beside the paper's numbers, the static and gradient experiments, the
 adaptation ablation and the robustness checks.
 """
