@@ -125,8 +125,9 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
         block = np.asarray(rows[start:stop], dtype=float).reshape(stop - start, len(keys))
         for j, key in enumerate(keys):  # beyond INTERNAL_LABELS, e.g. the AFTC's K1, Tc_hat
             internals.setdefault(key, np.zeros(n))[start:stop] = block[:, j]
-    out = {'torque': np.array(torque), 'torque_true': np.array(torque_true),
-           'voltage': np.array(voltage), 'theta_a': np.array(theta_a)}
+    # asarray: the compiled loop's rows are arrays already (the Python loop's are lists).
+    out = {'torque': np.asarray(torque), 'torque_true': np.asarray(torque_true),
+           'voltage': np.asarray(voltage), 'theta_a': np.asarray(theta_a)}
     return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
                      xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
                      out['theta_a'], internals)
@@ -190,21 +191,17 @@ class _CompiledAftc:
     def of(cls, controller: Controller, dt: float, n: int) -> '_CompiledAftc | None':
         """For an AftcController (or its compiled subclass) at its own rate, where numba is
         installed; else None."""
-        if not aftc_compiled.is_law(controller) or n == 0:
+        if not aftc_compiled.runs_at(controller, dt) or n == 0:
             return None
         kernel = aftc_kernel.available()
-        if kernel is None or abs(controller._estimator.dt - dt) > 1e-12 * dt:
-            return None
-        return cls(controller, kernel, n)
+        return None if kernel is None else cls(controller, kernel, n)
 
     def step(self, inp: ControlInput, dt: float) -> float:
         pk, k = self.packed, self.k
-        has = inp.xd_dot is not None
-        u = self.kernel(pk.p, pk.s, pk.x, self.out, k, inp.torque, inp.theta_m, inp.omega_m,
-                        inp.theta_d, inp.xd, inp.xd_dot if has else 0.0, has, dt)
+        u = pk.step(self.kernel, self.out, k, inp, dt)
         if u != u:  # a non-finite input: the controller's own step says why (or, for a
             # sum that only overflowed, steps), from the state the kernel holds
-            pk.unpack(self.controller, self.out[k - 1] if k else None)
+            pk.write_back(self.controller, self.out[k - 1] if k else None)
             u = self.controller.step(inp, dt)
             self.out[k] = [self.controller.state.internals[key] for key in INTERNALS]
             pk.load(self.controller)
@@ -212,7 +209,7 @@ class _CompiledAftc:
         return u
 
     def finish(self) -> np.ndarray:
-        self.packed.unpack(self.controller, self.out[self.k - 1] if self.k else None)
+        self.packed.write_back(self.controller, self.out[self.k - 1] if self.k else None)
         return self.out
 
 

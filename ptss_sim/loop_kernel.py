@@ -96,8 +96,6 @@ def compiled():
         fn = None
         if jit.enabled() and plant_kernel.compiled is not None:
             aftc_kernel.register()
-            for helper in (plant_kernel.lti_held, plant_kernel.rk4_held):
-                jit.register_jitable(helper)
             fn = jit.njit(cache=jit.cacheable(sys.modules[__name__], _DEPENDENCIES))(closed_loop)
         _compiled.append(fn)
     return _compiled[0]
@@ -110,8 +108,7 @@ def run(controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
     them; None if this loop cannot run it (then nothing changed)."""
     fn = compiled()
     n = len(theta_d) - 1
-    if (fn is None or not aftc_compiled.is_law(controller) or n <= 0
-            or abs(controller._estimator.dt - dt) > 1e-12 * dt
+    if (fn is None or n <= 0 or not aftc_compiled.runs_at(controller, dt)
             or not all(np.all(np.isfinite(a)) for a in (theta_d, xd, xd if xd_dot is None else xd_dot))):
         return None
     p_ = plant.p
@@ -145,7 +142,7 @@ def run(controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
               int(delay), float(dt), state, rec)
     if done < n:  # a refused input (a plant driven to inf): unreachable with a bounded u
         raise RuntimeError(f'closed loop stopped at sample {done} of {n}')
-    packed.unpack(controller, out[-1])
+    packed.write_back(controller, out[-1])
     plant.theta_m, plant.omega_m, act.theta_a, act.omega_a = map(float, state[:4])
     if not act.fixed_shaft:
         act._sys.x = xa

@@ -30,6 +30,7 @@ def stribeck_torque(omega: float, tc: float, ts_minus_tc: float, omega_s: float,
     return (tc + ts_minus_tc * exp(-w * w)) * tanh(omega / epsilon)
 
 
+@register_jitable
 def rk4_held(th: float, om: float, path, tm: float, bm: float, ks: float, jm: float,
              tc: float, dts: float, ws: float, eps: float, h: float) -> tuple[float, float]:
     """(θm, ωm) after len(path) // 2 RK4 sub-steps of h s from (th, om), the motor torque
@@ -58,6 +59,7 @@ def rk4_held(th: float, om: float, path, tm: float, bm: float, ks: float, jm: fl
     return th, om
 
 
+@register_jitable
 def lti_held(x, u: float, maps, gains, ad, bd, c, du, path, x_next, out) -> None:
     """One exact step of x' = A x + B u with u held: ``path[i]`` = maps[i]·x + gains[i] u
     (the output at evenly spaced instants of the step), ``x_next`` = Ad x + Bd u, and

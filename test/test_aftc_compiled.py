@@ -77,3 +77,28 @@ def test_describe_names_how_the_law_runs():
                               adapt=True)
     if fast is not None:
         assert aftc_compiled.describe(fast) == 'compiled (numba)'
+
+
+@needs_numba
+@pytest.mark.parametrize('schedule', [False, True])
+def test_after_a_batch_run_the_compiled_controller_steps_on_from_where_the_run_left_it(
+        schedule):
+    # simulate runs a CompiledAftcController on its own arrays (the whole loop compiled, or
+    # with a plant schedule the law in batch's loop); its next step must go on from there.
+    from ptss_aftc.loading.scenarios import get_scenario
+    from ptss_sim.batch import simulate
+    from ptss_sim.plant import PlantParams
+
+    class Ref(AftcController):
+        pass
+
+    fast = aftc_compiled.make(DEFAULT_GAINS, NominalModel(), voltage_limit=10.0,
+                              rate_hz=2000.0, adapt=True)
+    ref = Ref(DEFAULT_GAINS)
+    sc = get_scenario('extra_torque').with_duration(0.5)
+    kw = dict(schedule=lambda t: PlantParams()) if schedule else {}
+    simulate(fast, sc, **kw), simulate(ref, sc, **kw)
+    assert fast.state == ref.state and fast.internals() == ref.internals()
+    for inp in _inputs(50, seed=3):
+        assert fast.step(inp, 5e-4) == ref.step(inp, 5e-4)
+        assert fast.internals() == ref.internals()

@@ -26,6 +26,12 @@ def is_law(controller) -> bool:
     return type(controller) in (AftcController, CompiledAftcController)
 
 
+def runs_at(controller, dt: float) -> bool:
+    """Whether the kernel can step ``controller`` at period ``dt`` (s): it is this law
+    (:func:`is_law`) and its actuator model is discretized for that period."""
+    return is_law(controller) and abs(controller._estimator.dt - dt) <= 1e-12 * dt
+
+
 class Packed:
     """A controller's law as the arrays ``step`` works on, and back.
 
@@ -72,6 +78,27 @@ class Packed:
         self.s = np.array(s, dtype=float)
         self.x = np.array(c._estimator.x, dtype=float)
 
+    def step(self, kernel, out: np.ndarray, k: int, inp: control_input.ControlInput,
+             dt: float) -> float:
+        """``kernel`` (aftc_kernel's compiled step) on these arrays, the internals into
+        out[k]: the voltage, or NaN (nothing changed) for an input the kernel refuses, a
+        non-finite one or a field that is not a number, which the controller's own step
+        then judges."""
+        has = inp.xd_dot is not None
+        try:
+            return kernel(self.p, self.s, self.x, out, k, inp.torque, inp.theta_m, inp.omega_m,
+                          inp.theta_d, inp.xd, inp.xd_dot if has else 0.0, has, dt)
+        except TypeError:
+            return math.nan
+
+    def write_back(self, controller: AftcController, last: np.ndarray | None) -> None:
+        """:meth:`unpack`, and a CompiledAftcController goes on from there with its own
+        arrays (a batch run steps a copy of them)."""
+        self.unpack(controller, last)
+        if type(controller) is CompiledAftcController:
+            controller._last = None
+            controller._load()
+
     def unpack(self, controller: AftcController, last: np.ndarray | None) -> None:
         """Write the state back into ``controller``, with ``last`` (a row of ``out``, or
         None before any step) as its internals()."""
@@ -105,9 +132,12 @@ class CompiledAftcController(AftcController):
 
     @AftcController.gains.setter
     def gains(self, gains) -> None:
+        if self._packed is None:  # in AftcController.__init__, before the first reset
+            AftcController.gains.fset(self, gains)
+            return
+        _ = self.state  # the state the arrays hold goes back into the controller first
         AftcController.gains.fset(self, gains)
-        if self._packed is not None:
-            self._load()
+        self._load()
 
     @property
     def state(self) -> aftc.AftcState:
@@ -132,9 +162,8 @@ class CompiledAftcController(AftcController):
         self._load()
 
     def retune(self, gains, settings) -> None:
-        _ = self.state
-        super().retune(gains, settings)
-        self._load()
+        super().retune(gains, settings)  # the gains setter takes the state back first
+        self._load()                     # and the voltage limit and adapt come after it
 
     def internals(self) -> dict[str, float]:
         if self._last is None:
@@ -142,15 +171,8 @@ class CompiledAftcController(AftcController):
         return dict(zip(INTERNALS, self._last))
 
     def step(self, inp: control_input.ControlInput, dt: float) -> float:
-        pk = self._packed
-        has = inp.xd_dot is not None
-        if abs(pk.dt - dt) <= 1e-12 * dt:
-            try:
-                u = self._kernel(pk.p, pk.s, pk.x, self._out, 0, inp.torque, inp.theta_m,
-                                 inp.omega_m, inp.theta_d, inp.xd,
-                                 inp.xd_dot if has else 0.0, has, dt)
-            except TypeError:  # a field that is not a number: the law's own check says so
-                u = math.nan
+        if runs_at(self, dt):
+            u = self._packed.step(self._kernel, self._out, 0, inp, dt)
             if u == u:
                 self._stale = True
                 self._last = self._out[0].tolist()

@@ -245,11 +245,18 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
 _DEPENDENCIES = (aftc, control_input, fuzzy)
 
 
+_registered: list = []
+
+
 def register() -> None:
-    """Let compiled code call ``step`` and the controller's helpers it calls."""
-    for fn in (fuzzy.scale, fuzzy.norm_sq_1d, fuzzy.norm_sq_1d_with_derivative,
-               aftc._dead_zone, aftc._leaky_update, control_input.clamp, step):
-        jit.register_jitable(fn)
+    """Let compiled code call ``step`` and the controller's helpers it calls (once a
+    process; here, not where they are defined, so that importing the law does not
+    import numba)."""
+    if not _registered:
+        for fn in (fuzzy.scale, fuzzy.norm_sq_1d, fuzzy.norm_sq_1d_with_derivative,
+                   aftc._dead_zone, aftc._leaky_update, control_input.clamp, step):
+            jit.register_jitable(fn)
+        _registered.append(True)
 
 
 def _compile():
