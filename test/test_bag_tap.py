@@ -88,6 +88,34 @@ def test_the_tap_records_while_attached_only_and_the_bag_holds_the_messages(grap
     assert {tap.names[t]: m for t, m in RECORDED_TOPICS.items()}.items() <= declared.items()
 
 
+def test_record_only_keeps_the_other_topics_out_of_the_bag_until_the_next_attach(
+        graph, tmp_path):
+    # loading_test in lockstep: once the loop is released after the test, only
+    # /diagnostics goes on into the bag.
+    executor, tap, _ = graph
+    samples, volts = _matched(graph, MOTOR_VOLTAGE)
+    with BagRecorder(tmp_path / 'bag') as bag:
+        tap.attach(bag)
+        samples.publish(_sample(1))
+        volts.publish(Float64(data=1.0))
+        assert spin_until(executor, lambda: tap.counts[MOTOR_VOLTAGE] == 1
+                          and tap.counts[ELS_JOINT_STATES] == 1, timeout=5.0)
+        tap.record_only([MOTOR_VOLTAGE])
+        samples.publish(_sample(2))
+        volts.publish(Float64(data=2.0))
+        assert spin_until(executor, lambda: tap.counts[MOTOR_VOLTAGE] == 2
+                          and tap.ignored == 1, timeout=5.0)
+        tap.detach()
+    data = read_bag(tmp_path / 'bag')
+    assert np.array_equal(data.topic(ELS_JOINT_STATES).stamp_ns, [500_000])
+    assert np.array_equal(data.topic(MOTOR_VOLTAGE).fields['data'], [1.0, 2.0])
+    with BagRecorder(tmp_path / 'bag2') as bag:
+        tap.attach(bag)  # records every topic again
+        samples.publish(_sample(3))
+        assert spin_until(executor, lambda: tap.counts[ELS_JOINT_STATES] == 2, timeout=5.0)
+        tap.detach()
+
+
 def test_the_tap_keeps_the_stamps_of_the_samples_recorded_after_the_first_reference(
         graph, tmp_path):
     # loading_test checks with them that the test window was recorded (record_checks).

@@ -104,7 +104,22 @@ def test_annotation_reaches_the_metadata_when_the_bag_closes(tmp_path):
         bag.annotate('late', 1)
 
 
-# --- writing mistakes -----------------------------------------------------------
+def test_an_annotation_made_after_the_last_segment_closed_reaches_the_metadata(tmp_path):
+    # loading_test annotates a bag's validity at the end; when nothing was recorded for
+    # a segment's duration before that, the last segment is closed already.
+    path = tmp_path / 'run'
+    with BagRecorder(path, segment_duration=0.05) as bag:
+        bag.add_topic('load/torque_reference', FLOAT64)
+        bag.write('load/torque_reference', T0_NS, float64_msg(1.0))
+        deadline = time.monotonic() + 10.0
+        while not list(path.glob('*.mcap')):  # the segment closed and moved in
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        bag.annotate('validity', {'valid': False})
+    data = read_bag(path)
+    assert data.metadata['validity'] == {'valid': False}
+    assert len(data.topic('load/torque_reference')) == 1
+
 
 # --- writing mistakes -----------------------------------------------------------
 

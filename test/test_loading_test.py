@@ -171,15 +171,18 @@ def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_pat
     assert proc.returncode == 0, err
     bag = read_bag(bag_path)
     js = bag.topic('els/joint_states')
-    # Samples are stamped on the simulator's clock, one control period apart.
+    # Samples are stamped on the simulator's clock, one control period apart, every one
+    # recorded (the simulator ran free, as fast as the controller answered, until the
+    # test's first command held it, and again after its last: neither stretch is in the
+    # bag; a recording begun in it lost samples on CI).
     steps = set((js.stamp_ns[1:] - js.stamp_ns[:-1]).tolist())
     assert steps == {500_000}
-    # Scenario time is /clock time: the test ran 0.5 s of it, whatever the wall time.
-    # (The simulator started before the test existed, so it does not wait for its
-    # commands and the clock may step several periods between two driver ticks: the
-    # driver then ticks once, hence no count of set-points here.)
-    assert (js.stamp_ns[-1] - js.stamp_ns[0]) * 1e-9 >= 0.5
-    assert len(bag.topic('actuator/command')) > 0
+    # Scenario time is /clock time: 0.5 s of scenario and the 0.4 s end phase, one
+    # message of each loop topic per tick, whatever the wall time.
+    ticks = round((0.5 + 0.2 + 0.2) * 2000)
+    assert {t: len(bag.topic(t)) for t in LOOP_TOPICS} == dict.fromkeys(LOOP_TOPICS, ticks)
+    # The first sample recorded is the one the first set-point was published for.
+    assert int(js.stamp_ns[0]) == bag.metadata['test_window']['start_ns'] + 500_000
 
 
 @pytest.mark.parametrize('args, message', [

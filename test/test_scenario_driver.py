@@ -164,6 +164,26 @@ def test_without_autostart_nothing_is_published_until_start(bench_of):
     assert np.allclose(b.cmd, scenario.theta_d(s), rtol=0.0, atol=1e-12)
 
 
+def test_start_with_tick_now_publishes_the_first_set_points_at_once(bench_of):
+    # loading_test in lockstep: the simulator holds its clock for the first command, so
+    # the first tick cannot wait for the clock to move.
+    scenario = get_scenario('gradient')
+    b = bench_of(scenario, EndPhase(), autostart=False, namespace='/tick_now')
+    assert spin_until(b.executor, lambda: b.driver.subscribers() == 1, timeout=10.0)
+    b.clock.publish(Clock(clock=rclpy.time.Time(nanoseconds=T0_NS).to_msg()))
+    assert spin_until(b.executor, lambda: b.driver.get_clock().now().nanoseconds == T0_NS,
+                      timeout=5.0)
+    b.driver.start(tick_now=True)
+    assert b.driver.ticks == 1 and b.driver.start_ns == T0_NS
+    b.steps = 1
+    for _ in range(9):
+        b.step()
+    b.delivered()
+    s = np.arange(10) * T + T  # scenario time from the tick in start()
+    assert np.allclose(b.cmd, scenario.theta_d(s), rtol=0.0, atol=1e-12)
+    assert spin_until(b.executor, lambda: b.active == [True], timeout=5.0)
+
+
 @pytest.mark.parametrize('ramp, hold', [(-0.1, 0.2), (0.2, -1.0), (float('nan'), 0.2)])
 def test_a_negative_end_phase_is_refused(ramp, hold):
     with pytest.raises(ValueError, match='must be >= 0 s'):

@@ -4,6 +4,7 @@ with its /clock time; its plant parameters are read-only; /diagnostics says how 
 from __future__ import annotations
 
 import os
+import time
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
@@ -18,7 +19,8 @@ from fake_rig import Probe  # noqa: E402
 from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, ELS_JOINT_STATES,  # noqa: E402
                                  MOTOR_VOLTAGE)
 from ptss_aftc.ros.qos import PUBLISHER_QOS  # noqa: E402
-from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
+from ptss_sim.ros.simulator_node import COMMAND_HOLD, SimulatorNode  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 
 NS = '/sim_node'
 PERIOD_NS = 500_000
@@ -68,6 +70,43 @@ def test_lockstep_steps_once_per_voltage_and_command_with_stamps_on_its_clock(pr
         assert clocks[-1].sec * 10 ** 9 + clocks[-1].nanosec == ns
         assert stamps[-1].stamp.sec * 10 ** 9 + stamps[-1].stamp.nanosec == ns
     assert sim.timeouts == 0 and sim.plant.theta_m != 0.0
+
+
+def test_a_step_held_for_a_command_source_that_is_gone_goes_on_without_a_timeout(probe):
+    # loading_test destroys its driver after the test: the simulator runs on at once,
+    # not after lockstep_timeout (30 s here) counted as a timeout.
+    sim, voltage, command = _lockstep_with_inputs(probe)
+    _start_when_matched(probe, sim, voltage, command)
+    voltage.publish(Float64(data=1.0))
+    command.publish(Float64(data=0.01))
+    assert probe.spin_until(lambda: sim.steps == 1)
+    voltage.publish(Float64(data=1.0))
+    probe.spin_until(lambda: False, 0.05)
+    assert sim.steps == 1  # held for the command
+    probe.node.destroy_publisher(command)
+    assert probe.spin_until(lambda: sim.steps == 2, 5.0)
+    assert sim.timeouts == 0
+
+
+def test_a_command_holds_the_next_step_before_the_graph_shows_its_publisher(probe):
+    # Discovery may bring a player's first command before count_publishers sees it.
+    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
+    voltage = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1)
+    sim.start()
+    voltage.publish(Float64(data=1.0))
+    assert probe.spin_until(lambda: sim.steps == 1)
+    received = time.monotonic()
+    sim._on_command(serialize_message(Float64(data=0.01)))  # as from the wire, no publisher
+    voltage.publish(Float64(data=1.0))
+    assert probe.spin_until(lambda: sim.steps == 2)  # the step's voltage and command
+    voltage.publish(Float64(data=1.0))
+    probe.spin_until(lambda: sim.steps == 3, 0.03)
+    if time.monotonic() - received < COMMAND_HOLD:  # not yet released by the hold's end
+        assert sim.steps == 2  # a voltage alone no longer steps: it waits for a command
+    # No further command: released COMMAND_HOLD s later, not at the 30 s timeout.
+    assert probe.spin_until(lambda: sim.steps == 3, 5.0)
+    assert sim.timeouts == 0
 
 
 def test_without_a_command_source_a_voltage_alone_steps(probe):

@@ -327,6 +327,9 @@ class BagRecorder:
                 self._segment = None
                 shutil.rmtree(self._segment_dir())
             if self._failure is None:
+                # Again: annotations made after the last segment closed (a test's
+                # validity, once nothing more was recorded for a segment's duration).
+                self._write_metadata()
                 (self.path / RECORDING_DIR).rmdir()
         except _STORAGE_ERRORS as exc:
             self._failure = self._failure or exc

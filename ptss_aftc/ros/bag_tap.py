@@ -76,6 +76,7 @@ class BagTap(Node):
         """Header stamps (ns) of the els/joint_states recorded since the first recorded
         load/torque_reference (those the analysis can use; unreadable ones left out)."""
         self._referenced = False
+        self._only: frozenset[str] | None = None
         self._subs = {
             topic: self.create_subscription(_MESSAGE_CLASSES[msgtype], topic,
                                             self._callback(topic), RECORDER_QOS, raw=True)
@@ -86,7 +87,7 @@ class BagTap(Node):
 
         def on_message(data: bytes) -> None:
             self.last_message = time.monotonic()
-            if self.bag is None:
+            if self.bag is None or (self._only is not None and topic not in self._only):
                 self.ignored += 1
                 return
             self.bag.write_raw(name, time.time_ns(), data)
@@ -111,6 +112,11 @@ class BagTap(Node):
         for topic, msgtype in RECORDED_TOPICS.items():
             bag.add_topic(self.names[topic], msgtype)
         self.bag = bag
+        self._only = None
+
+    def record_only(self, topics: Sequence[str]) -> None:
+        """From now on record only ``topics`` (interface names) until the next attach."""
+        self._only = frozenset(topics)
 
     def detach(self) -> None:
         """Stop recording (the bag stays open for its owner to close)."""

@@ -47,6 +47,7 @@ from std_srvs.srv import Trigger
 from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.interface import CLOCK, ELS_JOINT_STATES
+from ptss_aftc.loading.bag_messages import DIAGNOSTICS_TOPIC
 from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
 from ptss_aftc.loading.record_checks import rate_warnings, window_problem
@@ -71,6 +72,9 @@ DISCOVERY_SETTLE = 1.0  # s the publishers of els/joint_states must stay the sam
 # leaseDuration_announcementperiod, 3 s by default), plus a margin; a rogue rig was seen
 # 1.4 s into a run that had passed the 1 s settle alone (CI, 2026-12-19).
 DISCOVERY_MIN_AGE = 4.0
+HOLD_WAIT = 3.0
+"""Lockstep: wall time (s) to wait for the simulator to hold its clock for the test's
+first command before recording (:func:`_hold_simulator`)."""
 MAX_SATURATION = 0.05
 """Default --max-saturation (s): a test whose voltage sat at the limit for a longer
 unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
@@ -201,6 +205,26 @@ def _preflight(args: argparse.Namespace, tap: BagTap, watch: ControllerWatch,
     return watch.latest
 
 
+def _hold_simulator(driver: ScenarioDriver, tap: BagTap,
+                    spin: Callable[[Callable[[], bool], float], bool], wait: float) -> bool:
+    """Lockstep, before recording: wait for the simulator's /clock, then until it holds
+    its clock for ``driver``'s first command (it waits for the commands of a publisher
+    it has discovered), seen as no message for DRAIN_QUIET s, at most HOLD_WAIT s.
+
+    Until then a simulator with no scenario player steps as fast as the controller
+    answers, faster than this process records: a bag begun then lost samples (CI,
+    2026-12-19). Past HOLD_WAIT the test goes on; the simulator waits for commands from
+    the first one it gets.
+
+    Returns whether a /clock came within ``wait`` s (False too when ``spin`` was cut
+    short by a signal).
+    """
+    if not spin(lambda: driver.get_clock().now().nanoseconds > 0, wait):
+        return False
+    spin(lambda: driver.subscribers() > 0 and tap.quiet(), HOLD_WAIT)
+    return True
+
+
 def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
          stop: StopSignals) -> int:
     lockstep = args.mode == 'lockstep'
@@ -250,17 +274,20 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
         pubs = PublisherWatch(tap, js_topic)
         with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
                          parameters=parameters) as rec:
-            tap.attach(rec)
-            watch.watching = True
             driver = ScenarioDriver(scenario, rate, end=EndPhase(args.end_ramp, args.end_hold),
-                                    context=context, parameter_overrides=sim_time)
+                                    autostart=False, context=context,
+                                    parameter_overrides=sim_time)
             executor.add_node(driver)
-            print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
-                  f'{args.mode}) into {bag_path}', flush=True)
-            if lockstep and not spin(lambda: driver.start_ns is not None, args.wait):
+            if lockstep and not _hold_simulator(driver, tap, spin, args.wait):
                 if stop.signum is None:
                     raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
                                            'simulator running with lockstep: true?')
+            tap.attach(rec)
+            watch.watching = True
+            if stop.signum is None:
+                driver.start(tick_now=lockstep)
+            print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
+                  f'{args.mode}) into {bag_path}', flush=True)
             # The scenario, then its end phase: set-points ramped to 0 and held, then
             # actuator/command_active false (the controller disarms its command watchdog).
             def finished() -> bool:
@@ -276,6 +303,13 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                            timeout=10.0 * (args.end_ramp + args.end_hold) + 1.0)
             driver.stop()  # publish nothing more
             finished_ns = driver.get_clock().now().nanoseconds
+            if lockstep:
+                # The simulator holds for the next command: the loop's last messages are
+                # in once none comes. Released, it steps as fast as the controller answers
+                # again, faster than this process records: from then on only the
+                # controller's /diagnostics, for its state after the test.
+                spin(tap.quiet, 1.0)
+                tap.record_only([DIAGNOSTICS_TOPIC])
             ticks, start_ns, end_ns = driver.ticks, driver.start_ns, driver.end_ns
             # Gone, the driver no longer holds a lockstep simulator back waiting for its
             # commands; actuator/command_active false is delivered first.

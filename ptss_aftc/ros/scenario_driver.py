@@ -69,14 +69,18 @@ class ScenarioDriver(Node):
         if autostart:
             self.start()
 
-    def start(self) -> None:
+    def start(self, tick_now: bool = False) -> None:
         """Begin: actuator/command_active true (with an end phase), then the set-points,
-        one per tick; scenario time starts at the first tick. Once only."""
+        one per tick; scenario time starts at the first tick, with ``tick_now`` this
+        call (a lockstep simulator held waiting for a command moves its clock, and so
+        fires the timer, only once it has one). Once only."""
         if self._timer is not None:
             return
         if self._active_pub is not None:
             self._active_pub.publish(Bool(data=True))
         self._timer = self.create_timer(self.period, self._tick)
+        if tick_now:
+            self._tick()
 
     def subscribers(self) -> int:
         """Subscriptions matched to the set-point publishers (the fewer of the two)."""

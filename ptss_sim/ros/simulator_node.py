@@ -20,7 +20,10 @@ sample stamped τk, then /clock = τk, then waits for one els/motor_voltage and,
 node publishes actuator/command, one command; then advances the plant by T with
 that voltage and command. After ``lockstep_timeout`` s of wall time it advances
 anyway (counted, logged), at 0 V if no voltage came in that step. Clock steps equal
-the controller period, as they must.
+the controller period, as they must. It waits for commands once the ROS graph shows
+a publisher of actuator/command, or at once when a command comes in (discovery may
+bring the first command before the graph shows its publisher), and stops waiting
+when neither holds: no publisher, and no command for :data:`COMMAND_HOLD` s.
 """
 from __future__ import annotations
 
@@ -48,6 +51,9 @@ from ptss_sim.plant import Measurement
 from ptss_sim.parameters import SIMULATOR_PARAMS, plant_from_values
 
 REPORT_PERIOD = 0.5  # s, wall clock
+COMMAND_HOLD = 0.1
+"""Lockstep: wall time (s) a received actuator/command keeps the simulator waiting for
+commands while the ROS graph shows no publisher of them."""
 
 
 class SimulatorNode(Node):
@@ -81,6 +87,7 @@ class SimulatorNode(Node):
         self.running = False
         self._voltage_fresh = self._command_fresh = False
         self._wait_for_command = False
+        self._command_at = -math.inf  # monotonic time of the newest command
         self._waiting_since = 0.0
 
         self._els_pub = self.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
@@ -145,8 +152,10 @@ class SimulatorNode(Node):
             theta_d = math.nan
         if math.isfinite(theta_d):
             self._theta_d = theta_d
+        self._command_at = time.monotonic()
         if self.running:
             self._command_fresh = True
+            self._wait_for_command = True
             self._try_advance()
 
     # Real time ----------------------------------------------------------------------------
@@ -164,7 +173,7 @@ class SimulatorNode(Node):
 
     def start(self) -> None:
         """Lockstep: publish sample 0 and the first /clock; the loop then runs itself."""
-        self._wait_for_command = self.count_publishers(ACTUATOR_COMMAND) > 0
+        self._wait_for_command = self._commands_awaited(time.monotonic())
         self.running = True
         self._publish_step()
 
@@ -176,13 +185,20 @@ class SimulatorNode(Node):
             return
         # A scenario player may come (or go) after the start: from then on each step
         # waits for its command too, so a separate loading_test stays in lockstep.
-        self._wait_for_command = self.count_publishers(ACTUATOR_COMMAND) > 0
-        if time.monotonic() - self._waiting_since > self._timeout:
+        now = time.monotonic()
+        self._wait_for_command = self._commands_awaited(now)
+        if now - self._waiting_since > self._timeout:
             self.timeouts += 1
             if not self._voltage_fresh and self._u != 0.0:
                 self._u = 0.0
                 self.absent_voltages += 1
             self._advance()
+        else:
+            self._try_advance()  # a step held for a player that is gone goes on now
+
+    def _commands_awaited(self, now: float) -> bool:
+        return (self.count_publishers(ACTUATOR_COMMAND) > 0
+                or now - self._command_at < COMMAND_HOLD)
 
     def _try_advance(self) -> None:
         if self._voltage_fresh and (self._command_fresh or not self._wait_for_command):
