@@ -30,12 +30,12 @@ files, which rosbag2 readers treat as a split bag. No ``fsync``: the data surviv
 killed process, not a power cut.
 
 On any exception inside ``with BagRecorder(...)``, Ctrl-C's KeyboardInterrupt included,
-the queue is stored and the open segment closed normally: the bag is complete
-(rosbags' ``Writer`` aborts on an exception and leaves no ``metadata.yaml``). Under rclpy both SIGINT and SIGTERM surface as
-``ExternalShutdownException`` from ``spin_once`` (measured with rclpy 7.1.6), so a
-recorder spinning inside the ``with`` block closes cleanly on either; a plain Python
-process must turn SIGTERM into an exception itself (by default SIGTERM ends it at
-once, which then loses only the open segment).
+the queue is stored and the open segment closed normally: the bag is complete (rosbags'
+``Writer`` aborts on an exception and leaves no ``metadata.yaml``). Under rclpy SIGINT
+and SIGTERM both surface as ``ExternalShutdownException`` from ``spin_once`` (measured
+with rclpy 7.1.6), so a recorder spinning inside the ``with`` block closes cleanly on
+either; a plain Python process must turn SIGTERM into an exception itself (by default
+it ends at once, losing only the open segment).
 """
 from __future__ import annotations
 
@@ -103,9 +103,8 @@ class BagRecorder:
             bag.add_topic('/els/joint_states', JOINT_STATE)
             bag.write_raw('/els/joint_states', t_ns, cdr_bytes)
 
-    Topic names without a leading '/' are made absolute. Times are ns (the receive
-    time of the message on the recorder's clock). A storage failure (disk full...)
-    stops the recording; the next call and :meth:`close` raise it as a BagError.
+    Topic names are made absolute; times are ns (receive time, recorder's clock). A
+    storage failure (disk full...) stops the recording; the next call and close raise it.
 
     Raises:
         BagError: the path exists, the storage or segment duration is invalid, or the
@@ -327,9 +326,7 @@ class BagRecorder:
                 self._segment = None
                 shutil.rmtree(self._segment_dir())
             if self._failure is None:
-                # Again: annotations made after the last segment closed (a test's
-                # validity, once nothing more was recorded for a segment's duration).
-                self._write_metadata()
+                self._write_metadata()  # again: annotations since the last segment closed
                 (self.path / RECORDING_DIR).rmdir()
         except _STORAGE_ERRORS as exc:
             self._failure = self._failure or exc

@@ -42,7 +42,6 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
-from std_srvs.srv import Trigger
 
 from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import OneLineParser
@@ -54,27 +53,17 @@ from ptss_aftc.loading.record_checks import rate_warnings, window_problem
 from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
                                          load_csv_scenario)
 from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
+from ptss_aftc.ros.loading_phases import hold_simulator, preflight, refuse_a_second_rig
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.ros.spinning import StopSignals, spin_until
-from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerStatus, ControllerWatch,
-                                 PublisherWatch, SaturationCounter, controller_problems, named,
-                                 publishers_of)
+from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerWatch, PublisherWatch,
+                                 SaturationCounter, controller_problems, named)
 
 EXIT_INVALID = 3
 """Exit status of a test that ran but whose result must not be used (the controller
 tripped, was not active or saturated for longer than --max-saturation during it, a
 second publisher of els/joint_states appeared, or too few samples were recorded inside
 its window for the metrics)."""
-RESET_RETRY = 0.2  # s of wall time between two --reset requests the controller refused
-DISCOVERY_SETTLE = 1.0  # s the publishers of els/joint_states must stay the same, first
-# s since this process joined the domain before that check counts: a participant that
-# was there first may be seen only at its next periodic announcement (Fast DDS's
-# leaseDuration_announcementperiod, 3 s by default), plus a margin; a rogue rig was seen
-# 1.4 s into a run that had passed the 1 s settle alone (CI, 2026-12-19).
-DISCOVERY_MIN_AGE = 4.0
-HOLD_WAIT = 3.0
-"""Lockstep: wall time (s) to wait for the simulator to hold its clock for the test's
-first command before recording (:func:`_hold_simulator`)."""
 MAX_SATURATION = 0.05
 """Default --max-saturation (s): a test whose voltage sat at the limit for a longer
 unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
@@ -156,75 +145,6 @@ def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int,
           f'({rec.message_count} messages)', flush=True)
 
 
-def _preflight(args: argparse.Namespace, tap: BagTap, watch: ControllerWatch,
-               spin: Callable[[Callable[[], bool], float], bool]) -> ControllerStatus:
-    """The controller's status once it is fit to be measured: active and not tripped
-    (a latched trip cleared through its ~/reset with ``--reset``).
-
-    Raises:
-        LoadingTestError: no /diagnostics from the controller, not active, tripped (and
-            no --reset, or the reset was refused).
-    """
-    node = args.controller_node
-    if not spin(lambda: watch.latest is not None, args.wait):
-        raise LoadingTestError(f'no /diagnostics from {node!r} within {args.wait:g} s: '
-                               'cannot tell whether it is active and untripped')
-    status = watch.latest
-    if status.state != 'active':
-        raise LoadingTestError(f'refused: controller {node!r} is {status.state}, not active '
-                               f'(ros2 lifecycle set {node} activate)')
-    if not status.tripped:
-        return status
-    cause = f'controller {node!r} is tripped by {status.trip_cause}: {status.trip_detail}'
-    if not args.reset:
-        raise LoadingTestError(f'refused: {cause}; pass --reset to clear it through '
-                               f'{node}/reset, or find the cause first (README, "When the '
-                               'controller trips")')
-    client = tap.create_client(Trigger, f'{node}/reset')
-    if not client.wait_for_service(timeout_sec=args.wait):
-        raise LoadingTestError(f'{cause}; its reset service {node}/reset does not answer')
-    # A cause that persists for a moment (a stall of the sample stream) may clear:
-    # ask again every RESET_RETRY s until --wait runs out.
-    deadline = time.monotonic() + args.wait
-    while True:
-        answer = client.call_async(Trigger.Request())
-        if not spin(answer.done, args.wait) or answer.result() is None:
-            raise LoadingTestError(f'{cause}; {node}/reset did not answer within '
-                                   f'{args.wait:g} s')
-        if answer.result().success:
-            break
-        if time.monotonic() + RESET_RETRY > deadline:
-            raise LoadingTestError(f'{cause}; --reset: {answer.result().message}')
-        spin(lambda: False, RESET_RETRY)
-    print(f'loading_test: {node}/reset: {answer.result().message}', flush=True)
-    after = status.stamp_ns
-    if not spin(lambda: watch.latest.stamp_ns > after and not watch.latest.tripped,
-                args.wait):
-        raise LoadingTestError(f'{cause}; after --reset /diagnostics still reports: '
-                               f'{watch.latest.message}')
-    return watch.latest
-
-
-def _hold_simulator(driver: ScenarioDriver, tap: BagTap,
-                    spin: Callable[[Callable[[], bool], float], bool], wait: float) -> bool:
-    """Lockstep, before recording: wait for the simulator's /clock, then until it holds
-    its clock for ``driver``'s first command (it waits for the commands of a publisher
-    it has discovered), seen as no message for DRAIN_QUIET s, at most HOLD_WAIT s.
-
-    Until then a simulator with no scenario player steps as fast as the controller
-    answers, faster than this process records: a bag begun then lost samples (CI,
-    2026-12-19). Past HOLD_WAIT the test goes on; the simulator waits for commands from
-    the first one it gets.
-
-    Returns whether a /clock came within ``wait`` s (False too when ``spin`` was cut
-    short by a signal).
-    """
-    if not spin(lambda: driver.get_clock().now().nanoseconds > 0, wait):
-        return False
-    spin(lambda: driver.subscribers() > 0 and tap.quiet(), HOLD_WAIT)
-    return True
-
-
 def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args: list[str],
          stop: StopSignals) -> int:
     lockstep = args.mode == 'lockstep'
@@ -247,28 +167,9 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             if stop.signum is None:
                 raise LoadingTestError(f'no publisher on {tap.names[ELS_JOINT_STATES]} within '
                                        f'{args.wait:g} s: is the simulator or the rig running?')
-        before = _preflight(args, tap, watch, spin)
+        before = preflight(tap, watch, spin, args.controller_node, args.reset, args.wait)
         js_topic = tap.names[ELS_JOINT_STATES]
-        # Discovery brings each participant in its own time (a second rig was seen 1.5 s
-        # after the first): check once the publishers stayed the same DISCOVERY_SETTLE s,
-        # and this process has been on the domain DISCOVERY_MIN_AGE s.
-        publishers, settled_at = publishers_of(tap, js_topic), time.monotonic()
-
-        def settled() -> bool:
-            nonlocal publishers, settled_at
-            if (now := publishers_of(tap, js_topic)) != publishers:
-                publishers, settled_at = now, time.monotonic()
-            return (time.monotonic() - settled_at >= DISCOVERY_SETTLE
-                    and time.monotonic() - joined >= DISCOVERY_MIN_AGE)
-        spin(settled, DISCOVERY_MIN_AGE + 3.0 * DISCOVERY_SETTLE)
-        if len(publishers) > 1:
-            # A publisher discovered before its node has no name yet: wait for it a little.
-            spin(lambda: named(publishers_of(tap, js_topic)), 1.0)
-            publishers = publishers_of(tap, js_topic) or publishers
-            raise LoadingTestError(
-                f'refused: {len(publishers)} publishers on {js_topic}: '
-                f'{", ".join(publishers)}; another rig or simulator on this ROS domain '
-                '(ROS_DOMAIN_ID)? stop it or move to another domain or namespace')
+        refuse_a_second_rig(tap, spin, joined)
         rate = float(parameters.get('rate_hz', 2000.0))
         tap.saturation = SaturationCounter(float(parameters.get('voltage_limit', 10.0)))
         pubs = PublisherWatch(tap, js_topic)
@@ -278,7 +179,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                                     autostart=False, context=context,
                                     parameter_overrides=sim_time)
             executor.add_node(driver)
-            if lockstep and not _hold_simulator(driver, tap, spin, args.wait):
+            if lockstep and not hold_simulator(driver, tap, spin, args.wait):
                 if stop.signum is None:
                     raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
                                            'simulator running with lockstep: true?')
