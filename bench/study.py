@@ -3,9 +3,9 @@
 1. per core: the 10 s AFTC extra-torque batch run (sim s per CPU s) with the loop
    compiled whole, with the plant and the law compiled in a Python loop, only the
    plant, or nothing; and the plant step alone (µs per 2 kHz period, 10 RK4 sub-steps);
-2. scaling: the same set of batch runs on a LocalCluster of 2 single-threaded
-   worker processes, first pinned to one worker, then spread over both; the ratio
-   of the two wall times, measured in one run.
+2. scaling: batch runs on a LocalCluster of 2 single-threaded worker processes,
+   pinned to one worker or spread over both, in interleaved rounds; the ratio of the
+   summed wall times, measured in one run.
 
 ``python -m bench.study [--quick]``; ``make bench`` reports these rows too.
 """
@@ -74,41 +74,58 @@ def per_core(repeats: int = 3) -> dict[str, tuple[float, float]]:
 
 
 SCALING_SECONDS = 120.0
-"""Simulated s of each scaling run, the long end of a study's 10-120 s runs (about 0.6 s
-of wall time each, compiled): with 16 runs of 60 s the ratio spread over 1.59-2.15 in
-three back-to-back measurements, with 24 of 120 s over 1.79-1.85 (2026-12-19)."""
+"""Simulated s of each scaling run, the long end of a study's 10-120 s runs (about 0.5 s
+of wall time each, compiled)."""
+SCALING_ROUNDS = 4
+"""Rounds of the scaling measurement, each a 1-worker and a 2-worker batch, in the order
+1-2, 2-1, 1-2, 2-1: this VM's speed drifts by more than the difference measured (one
+pass of 24 runs each way gave 1.55-2.17 in ten back-to-back measurements, 2026-12-19),
+and a drift that is linear over the rounds cancels in the sums."""
 
 
 def _job(seed: int, seconds: float = SCALING_SECONDS) -> float:
+    """One study run, as ptss_sim.closed_loop.robustness_study runs it (no internals)."""
     sc = get_scenario('extra_torque').with_duration(seconds)
     return simulate(make_controller('aftc'), sc, plant_params=PlantParams(torque_noise_std=0.2),
-                    seed=seed).metrics.eF
+                    seed=seed, internals=False).metrics.eF
 
 
-def scaling(runs: int = 24, seconds: float = SCALING_SECONDS) -> tuple[float, float, float]:
-    """(wall s on 1 worker, wall s on 2 workers, ratio) for ``runs`` batch runs of
-    ``seconds`` simulated s each (a study's tasks are 10-120 s runs: with 2 s ones the
-    scheduler's per-task round trips weigh more than in a study)."""
+def scaling(runs: int = 12, seconds: float = SCALING_SECONDS,
+            rounds: int = SCALING_ROUNDS) -> tuple[float, float, float, list[float]]:
+    """(wall s on 1 worker, wall s on 2 workers, their ratio, the ratio of each round),
+    the walls summed over ``rounds`` rounds of ``runs`` batch runs of ``seconds``
+    simulated s each, every run a new seed (a study's tasks are 10-120 s runs: with 2 s
+    ones the scheduler's per-task round trips weigh more than in a study)."""
     from distributed import Client, LocalCluster, wait
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=':0',
                       silence_logs=40) as cluster, Client(cluster) as client:
         client.wait_for_workers(2)
         one = sorted(client.scheduler_info()['workers'])[:1]
         wait(client.map(_job, range(1000, 1002), [1.0] * 2, pure=False))  # warm both workers
-        t0 = time.perf_counter()
-        wait(client.map(_job, range(runs), [seconds] * runs, workers=one, pure=False))
-        t1 = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        wait(client.map(_job, range(runs, 2 * runs), [seconds] * runs, pure=False))
-        t2 = time.perf_counter() - t0
-    return t1, t2, t1 / t2
+        seeds = iter(range(10 ** 6))
+
+        def batch(workers: list[str] | None) -> float:
+            t0 = time.perf_counter()
+            wait(client.map(_job, [next(seeds) for _ in range(runs)], [seconds] * runs,
+                            workers=workers, pure=False))
+            return time.perf_counter() - t0
+        walls = []
+        for r in range(rounds):
+            if r % 2 == 0:
+                t1 = batch(one)
+                walls.append((t1, batch(None)))
+            else:
+                t2 = batch(None)
+                walls.append((batch(one), t2))
+    t1, t2 = sum(w[0] for w in walls), sum(w[1] for w in walls)
+    return t1, t2, t1 / t2, [a / b for a, b in walls]
 
 
 def rows(quick: bool = False) -> list[str]:
     """Markdown table rows (the columns of bench.run's table)."""
     modes = per_core(2 if quick else 3)
-    n, seconds = (4, 20.0) if quick else (24, SCALING_SECONDS)
-    t1, t2, ratio = scaling(n, seconds)
+    n, seconds, rounds = (4, 20.0, 2) if quick else (12, SCALING_SECONDS, SCALING_ROUNDS)
+    t1, t2, ratio, each = scaling(n, seconds, rounds)
     out = []
     for mode, (speed, plant_us) in modes.items():
         # The target is the shipped path's (the first mode); the others are its ablation.
@@ -126,9 +143,11 @@ def rows(quick: bool = False) -> list[str]:
                    f'loop whole {loop / law:.1f}× faster than plant + law | — | — | law '
                    f'{law / plant_only:.2f}× faster than plant alone, all {loop / slow:.1f}× '
                    'faster than all Python |')
-    out.append(f'| 6 | study: {n} runs of {seconds:g} s on a LocalCluster, 1 worker vs 2 | {t1:.1f} s vs '
-               f'{t2:.1f} s | — | ≥ 1.8× | {ratio:.2f}×: {"met" if ratio >= 1.8 else "**not met**"} '
-               f'(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores) |')
+    out.append(f'| 6 | study: {rounds} rounds of {n} runs of {seconds:g} s on a LocalCluster, 1 '
+               f'worker vs 2 (interleaved) | {t1:.1f} s vs {t2:.1f} s | — | ≥ 1.8× | '
+               f'{ratio:.2f}×: {"met" if ratio >= 1.8 else "**not met**"} (rounds: '
+               f'{", ".join(f"{r:.2f}" for r in each)}; load average {os.getloadavg()[0]:.1f} '
+               f'on {os.cpu_count()} cores) |')
     return out
 
 

@@ -78,7 +78,8 @@ def actuator_for(scenario: Scenario) -> Actuator:
 def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantParams = PlantParams(),
              actuator: Actuator | None = None, seed: int | None = 0, rate_hz: float = 2000.0,
              delay_samples: int = 0, analytic_xd_dot: bool = False,
-             schedule: Callable[[float], PlantParams] | None = None) -> RunResult:
+             schedule: Callable[[float], PlantParams] | None = None,
+             internals: bool = True) -> RunResult:
     """Run ``controller`` (on the step interface of ``ptss_aftc.control.contract``) on
     the plant.
 
@@ -90,7 +91,8 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     ``schedule(t)``, if given, gives the plant's parameters for the step starting at t
     (a plant that changes during the run, e.g. a motor heating up). ``internals``
     holds every channel the controller's ``internals()`` reports, per sample
-    (INTERNAL_LABELS and, for the AFTC, also K1, K2, psi1, psi2, Tc_hat, ...).
+    (INTERNAL_LABELS and, for the AFTC, also K1, K2, psi1, psi2, Tc_hat, ...); with
+    ``internals=False`` it is empty (a study's runs: less memory, the same numbers).
 
     Raises:
         ValueError: delay_samples < 0 or rate_hz <= 0.
@@ -112,7 +114,8 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     whole = None
     if schedule is None:  # the same loop compiled whole, for the AFTC: the same numbers
         whole = loop_kernel.run(controller, plant, theta_d, xd,
-                                xd_dot if analytic_xd_dot else None, delay_samples, dt)
+                                xd_dot if analytic_xd_dot else None, delay_samples, dt,
+                                internals)
     if whole is not None:
         (torque, torque_true, theta_a, voltage), rows = whole
         segments = [(0, INTERNALS)]
@@ -120,17 +123,19 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
         torque, torque_true, theta_a, voltage, rows, segments = _stepped(
             controller, plant, theta_d, xd, xd_dot if analytic_xd_dot else None, delay_samples,
             dt, schedule)
-    internals = {key: np.zeros(n) for key in INTERNAL_LABELS}
-    for (start, keys), stop in zip(segments, [s for s, _ in segments[1:]] + [n]):
-        block = np.asarray(rows[start:stop], dtype=float).reshape(stop - start, len(keys))
-        for j, key in enumerate(keys):  # beyond INTERNAL_LABELS, e.g. the AFTC's K1, Tc_hat
-            internals.setdefault(key, np.zeros(n))[start:stop] = block[:, j]
+    channels: dict[str, np.ndarray] = {}
+    if internals:
+        channels = {key: np.zeros(n) for key in INTERNAL_LABELS}
+        for (start, keys), stop in zip(segments, [s for s, _ in segments[1:]] + [n]):
+            block = np.asarray(rows[start:stop], dtype=float).reshape(stop - start, len(keys))
+            for j, key in enumerate(keys):  # beyond INTERNAL_LABELS: the AFTC's K1, Tc_hat...
+                channels.setdefault(key, np.zeros(n))[start:stop] = block[:, j]
     # asarray: the compiled loop's rows are arrays already (the Python loop's are lists).
     out = {'torque': np.asarray(torque), 'torque_true': np.asarray(torque_true),
            'voltage': np.asarray(voltage), 'theta_a': np.asarray(theta_a)}
     return RunResult(scenario, getattr(controller, 'name', type(controller).__name__), t[:n],
                      xd[:n], out['torque'], out['torque_true'], out['voltage'], theta_d[:n],
-                     out['theta_a'], internals)
+                     out['theta_a'], channels)
 
 
 def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,

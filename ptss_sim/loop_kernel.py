@@ -34,9 +34,12 @@ def closed_loop(p, s, x, out, q, xa, maps, gains, ad, bd, c, du, theta_d, xd, xd
     """Steps 0..n-1 of batch.simulate; state = (θm, ωm, θa, ωa, encoder angle, encoder
     difference, measured torque, true torque, previous encoder angle, t) at the start,
     updated in place; rec[:, k] = (measured torque, true torque, θa, voltage applied)
-    of sample k. Returns n, or the sample whose input the law refused (nothing past it run).
+    of sample k; out[k] the law's internals of sample k, or with one row for n > 1,
+    out[0] those of the newest. Returns n, or the sample whose input the law refused
+    (nothing past it run).
     """
     n = rec.shape[1]
+    every = out.shape[0] == n
     vl, km, dist, bm, ks, jm, tc, dts, ws, eps, h, std, lsb, rng, count = (
         q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8], q[9], q[10], q[11], q[12],
         q[13], q[14])
@@ -50,8 +53,8 @@ def closed_loop(p, s, x, out, q, xa, maps, gains, ad, bd, c, du, theta_d, xd, xd
         state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7],
         state[8], state[9])
     for k in range(n):
-        u_new = aftc_kernel.step(p, s, x, out, k, reading, enc, omega, theta_d[k], xd[k],
-                                 xd_dot[k], has_xd_dot, dt)
+        u_new = aftc_kernel.step(p, s, x, out, k if every else 0, reading, enc, omega,
+                                 theta_d[k], xd[k], xd_dot[k], has_xd_dot, dt)
         if u_new != u_new:
             n = k
             break
@@ -102,10 +105,12 @@ def compiled():
 
 
 def run(controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
-        xd_dot: np.ndarray | None, delay: int, dt: float):
+        xd_dot: np.ndarray | None, delay: int, dt: float, internals: bool = True):
     """(rec, internals rows) of the run, as batch.simulate's loop over len(theta_d) - 1
-    samples would record them (rec's rows: measured torque, true torque, θa, voltage), with ``controller`` and ``plant`` left where it leaves
-    them; None if this loop cannot run it (then nothing changed)."""
+    samples would record them (rec's rows: measured torque, true torque, θa, voltage),
+    with ``controller`` and ``plant`` left where it leaves them; None if this loop
+    cannot run it (then nothing changed). Without ``internals`` the rows are only the
+    last sample's (a study needs none: 24 channels of a 120 s run are 46 MB written)."""
     fn = compiled()
     n = len(theta_d) - 1
     if (fn is None or n <= 0 or not aftc_compiled.runs_at(controller, dt)
@@ -134,7 +139,7 @@ def run(controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
     state = np.array([plant.theta_m, plant.omega_m, act.theta_a, act.omega_a, m.theta_m,
                       m.omega_m, m.torque, m.torque_true, plant._enc_prev, plant.t])
     packed = aftc_compiled.Packed(controller)
-    out = np.zeros((n, len(aftc_kernel.INTERNALS)))
+    out = np.zeros((n if internals else 1, len(aftc_kernel.INTERNALS)))
     rec = np.zeros((4, n))
     has = xd_dot is not None
     done = fn(packed.p, packed.s, packed.x, out, q, xa, *arrays, np.ascontiguousarray(theta_d),

@@ -11,6 +11,7 @@ import pytest
 
 from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.aftc_gains import PRESETS
+from ptss_aftc.control.control_input import ControlInput
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim import loop_kernel
@@ -88,6 +89,24 @@ def test_plant_and_generator_are_left_where_the_python_loop_leaves_them():
     assert a._rng.normal() == b._rng.normal()   # the same draws were taken
     # And both go on stepping alike.
     assert a.step(1.0, 0.05, 5e-4) == b.step(1.0, 0.05, 5e-4)
+
+
+@pytest.mark.parametrize('cls', [AftcController, Reference])  # compiled loop, Python loop
+def test_a_run_without_internals_gives_the_same_numbers_and_leaves_the_same_state(cls):
+    # A study's runs (robustness_study) record no internals.
+    sc = get_scenario('extra_torque').with_duration(0.6)
+    params = PlantParams(torque_noise_std=0.2)
+    ctls = [cls(), cls()]
+    full, lean = (simulate(c, sc, plant_params=params, seed=5, delay_samples=2, internals=keep)
+                  for c, keep in zip(ctls, (True, False)))
+    assert lean.internals == {} and len(full.internals) >= 24
+    for name in ('voltage', 'torque', 'torque_true', 'theta_a'):
+        assert np.array_equal(getattr(full, name), getattr(lean, name)), name
+    assert full.metrics == lean.metrics
+    # The controller was handed back the state of the last sample: it steps on alike.
+    assert ctls[0].state == ctls[1].state
+    inp = ControlInput(1.0, 1e-3, 0.1, 0.02, 2.0, None)
+    assert ctls[0].step(inp, 5e-4) == ctls[1].step(inp, 5e-4)
 
 
 @needs_numba

@@ -67,7 +67,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
                            'saturated': math.nan, 'diverged': True, 'error': ''}
     try:
         r = simulate(make_controller(spec['controller'], **kw), sc, plant_params=cond.params(),
-                     seed=spec['seed'], delay_samples=spec['delay'])
+                     seed=spec['seed'], delay_samples=spec['delay'], internals=False)
         m = r.metrics
         sat = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
         # As studies.run_job's "bounded": no saturation to speak of and no error beyond
