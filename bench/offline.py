@@ -151,17 +151,13 @@ class LockstepResult:
 
 def _bare_lockstep(scenario: Scenario) -> float:
     """Wall s per simulated s of the lockstep loop without the graph's recorder."""
-    from ptss_sim.ros.graph import GraphError, LockstepGraph  # rclpy only when this runs
+    from ptss_sim.ros.graph import LockstepGraph  # rclpy only when this runs
 
     with LockstepGraph(scenario, record=False) as graph:
         graph.start()
-        sim = graph.simulator
-        target = sim.steps + int(round(scenario.duration / graph.period))
         t0 = time.monotonic()
-        done = graph.spin_until(lambda: sim.steps >= target, 10.0 + 0.005 * target)
+        graph.run(int(round(scenario.duration / graph.period)))  # GraphError if it stalls
         wall = time.monotonic() - t0
-        if not done:
-            raise GraphError(f'bare lockstep run stalled at step {sim.steps} of {target}')
     return wall / scenario.duration
 
 

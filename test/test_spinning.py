@@ -16,7 +16,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from ptss_aftc.ros.spinning import SPIN_STEP, StopSignals, spin, spin_until
+from ptss_aftc.ros.spinning import SPIN_STEP, StopSignals, spin, spin_until, spin_until_ticked
 
 
 @pytest.fixture
@@ -46,6 +46,50 @@ def test_spin_until_gives_up_after_its_timeout(node):
     t0 = time.monotonic()
     assert not spin_until(_executor(node), lambda: False, timeout=0.2)
     assert time.monotonic() - t0 >= 0.2
+
+
+class _Ticker:
+    """A node's ticks (a 1 kHz timer) with the ``tick_hook`` spin_until_ticked sets, and
+    a busy timer beside them that never lets the executor idle."""
+
+    def __init__(self, node: Node) -> None:
+        self.ticks = 0
+        self.others = 0
+        self.tick_hook = None
+        self.create_timer = node.create_timer
+        self.destroy_timer = node.destroy_timer
+        node.create_timer(0.001, self._tick)
+        node.create_timer(0.0002, self._other)
+
+    def _tick(self) -> None:
+        self.ticks += 1
+        if self.tick_hook is not None:
+            self.tick_hook()
+
+    def _other(self) -> None:
+        self.others += 1
+
+
+def test_spin_until_ticked_stops_right_after_the_tick_that_makes_it_true(node):
+    ticker = _Ticker(node)
+    executor = _executor(node)
+    assert spin_until_ticked(executor, ticker, lambda: ticker.ticks >= 50, 10.0)
+    assert ticker.ticks == 50 and ticker.tick_hook is None
+    assert spin_until_ticked(executor, ticker, lambda: ticker.ticks >= 50, 10.0)  # at once
+    assert ticker.ticks == 50
+
+
+def test_spin_until_ticked_gives_up_after_its_timeout_on_a_busy_executor(node):
+    ticker = _Ticker(node)
+    executor = _executor(node)
+    t0 = time.monotonic()
+    assert not spin_until_ticked(executor, ticker, lambda: False, 0.3)
+    assert 0.3 <= time.monotonic() - t0 < 2.0
+    assert ticker.others > 100 and ticker.tick_hook is None
+    # And it leaves no timer behind: a second run times out on its own timer alone.
+    t0 = time.monotonic()
+    assert not spin_until_ticked(executor, ticker, lambda: False, 0.2)
+    assert 0.2 <= time.monotonic() - t0 < 2.0
 
 
 def test_a_signal_stops_the_loop_and_is_recorded_not_raised(node):

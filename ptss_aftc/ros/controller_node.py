@@ -72,6 +72,8 @@ class ControllerNode(LifecycleNode):
         self.add_pre_set_parameters_callback(self._load_preset)
         self.add_on_set_parameters_callback(self._check_update)
         self._sample_triggered = False
+        self.tick_hook: Callable[[], None] | None = None
+        """Called after every tick (spinning.spin_until_ticked); None: nothing."""
         self._voltage_pub = self._internal_pub = self._diag_pub = None
         self._input_subs: list = []
         self._tick_timer = self._report_timer = None
@@ -247,6 +249,8 @@ class ControllerNode(LifecycleNode):
         self._voltage_pub.publish(self._voltage_cdr.pack(u))
         if sup.ticks % self._values['internal_decimation'] == 0:
             self._internal_pub.publish(self._internal_cdr.pack(*sup.internals))
+        if self.tick_hook is not None:
+            self.tick_hook()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """~/reset: clear a trip and reset the controller state, unless the cause persists."""

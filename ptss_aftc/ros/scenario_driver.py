@@ -17,6 +17,7 @@ Without one (the lockstep graph) it keeps publishing the signals' values.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from rclpy.duration import Duration
@@ -57,6 +58,8 @@ class ScenarioDriver(Node):
         self.start_ns: int | None = None
         self.ticks = 0
         self.finished = False
+        self.tick_hook: Callable[[], None] | None = None
+        """Called after every tick that published (spinning.spin_until_ticked)."""
         self._cmd_pub = self.create_publisher(Float64, ACTUATOR_COMMAND, PUBLISHER_QOS)
         self._ref_pub = self.create_publisher(Float64, TORQUE_REFERENCE, PUBLISHER_QOS)
         self._active_pub = None
@@ -150,3 +153,5 @@ class ScenarioDriver(Node):
         self._cmd_pub.publish(self._cmd)
         self._ref_pub.publish(self._ref)
         self.ticks += 1
+        if self.tick_hook is not None:
+            self.tick_hook()

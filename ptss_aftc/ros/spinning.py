@@ -23,6 +23,8 @@ from rclpy.executors import Executor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.clock import Clock, ClockType
+from rclpy.task import Future
 
 from ptss_aftc.params.spec import ParameterError
 
@@ -81,6 +83,41 @@ def spin_until(executor: Executor | EventsExecutor, done: Callable[[], bool], *,
             return False
         executor.spin_once(timeout_sec=SPIN_STEP)
     return True
+
+
+def spin_until_ticked(executor: EventsExecutor, node: Any, done: Callable[[], bool],
+                      timeout: float) -> bool:
+    """As :func:`spin_until` without a stop, with ``done`` checked only after the ticks of
+    ``node`` (a node with a ``tick_hook`` attribute: the controller, the scenario
+    driver), inside one ``spin_until_future_complete``: the executor stops right after
+    the tick that makes ``done()`` true, as spin_until would, without returning to
+    Python after every other callback (a lockstep graph ran 1.4-1.7× real time with
+    spin_until, 2.0× with this, 2026-12-19).
+
+    Raises:
+        rclpy.executors.ExternalShutdownException: as :func:`spin_until`.
+    """
+    if done():
+        return True
+    future = Future()
+
+    def check() -> None:
+        if not future.done() and done():
+            future.set_result(True)
+
+    def expire() -> None:
+        if not future.done():
+            future.set_result(False)
+    node.tick_hook = check
+    # The executor's own timeout is seen only when it is idle, which a lockstep graph
+    # never is: a timer on the steady clock is an event in its queue like the others.
+    timer = node.create_timer(timeout, expire, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    try:
+        executor.spin_until_future_complete(future, timeout_sec=timeout + 1.0)
+    finally:
+        node.tick_hook = None
+        node.destroy_timer(timer)
+    return future.done() and future.result()
 
 
 def spin(node: Node, stop: StopSignals, until: Callable[[], bool] | None = None) -> None:

@@ -214,7 +214,13 @@ class LockstepGraph:
         target = self.ticks + ticks
         limit = 10.0 + 0.005 * ticks if timeout is None else timeout
         t0 = time.monotonic()
-        ok = self.spin_until(lambda: self.ticks >= target, limit)
+        # First up to the controller's tick number ``target`` (it leads the recorder),
+        # inside one spin, then callback by callback until the recorder has it too.
+        sup = self.controller.supervisor
+        ok = (spinning.spin_until_ticked(self.executor, self.controller,
+                                         lambda: sup.ticks >= target, limit)
+              and self.spin_until(lambda: self.ticks >= target,
+                                  max(0.0, limit - (time.monotonic() - t0))))
         self._wall += time.monotonic() - t0
         if not ok:
             raise GraphError(f'lockstep run stalled: {self.ticks} of {target} ticks after '

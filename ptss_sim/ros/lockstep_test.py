@@ -20,6 +20,7 @@ from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
 from ptss_aftc.loading.scenarios import Scenario
 from ptss_aftc.ros.bag_tap import RECORDED_TOPICS, BagTap, fetch_parameters
+from ptss_aftc.ros.spinning import spin_until_ticked
 from ptss_sim.ros.graph import GraphError, LockstepGraph
 
 
@@ -85,7 +86,8 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
             # One executor callback per spin_once: the check runs right after the driver's
             # tick n - 2, and its next tick needs a /clock that needs this tick's command.
             limit = 10.0 + 0.005 * n
-            if not graph.spin_until(lambda: driver.ticks >= n - 1, limit):
+            if not spin_until_ticked(graph.executor, driver, lambda: driver.ticks >= n - 1,
+                                     limit):
                 raise GraphError(f'lockstep run stalled: driver at tick {driver.ticks} of '
                                  f'{n - 1} after {limit:.1f} s')
             for timer in driver.timers:
