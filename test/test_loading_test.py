@@ -274,14 +274,17 @@ def _reset(domain: str) -> None:
         _spin_while(executor, lambda: not future.done(), 5.0)
 
 
-def _inject_torque(domain: str, torque: float = 299.0) -> None:
-    """One els/joint_states sample of ``torque`` stamped now, as a faulty sensor would."""
+def _inject_torque(domain: str, torque: float = 299.0, readers: int = 1) -> None:
+    """One els/joint_states sample of ``torque`` stamped now, as a faulty sensor would,
+    once ``readers`` subscriptions (the controller's, and a loading test's) are matched."""
     from sensor_msgs.msg import JointState
     from ptss_aftc.interface import ELS_JOINT_STATES
     from ptss_aftc.ros.qos import PUBLISHER_QOS
     with _probe(domain, 'fault_injector') as (node, executor):
         pub = node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-        _spin_while(executor, lambda: pub.get_subscription_count() < 1, 10.0)
+        # During a test, matched to the recorder alone, the samples never reached the
+        # controller and nothing tripped (a fresh-clone run, 2026-12-19).
+        _spin_while(executor, lambda: pub.get_subscription_count() < readers, 10.0)
         for _ in range(20):  # the simulator's samples interleave: send a few
             msg = JointState(name=['load_motor'], position=[0.0], velocity=[0.0],
                              effort=[torque])
@@ -403,7 +406,7 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
                          str(bag_path), '--wait', '30', '--reset')
     _wait_recording(proc)
     time.sleep(0.5)
-    _inject_torque(no_rt_loop)
+    _inject_torque(no_rt_loop, readers=2)  # the controller and the test's recorder
     out, err = proc.communicate(timeout=60.0)
     assert proc.returncode == 3, out + err
     assert 'INVALID' in out and 'INVALID result, do not use it' in err
