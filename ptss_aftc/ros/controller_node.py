@@ -25,6 +25,7 @@ from typing import Callable
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -51,6 +52,7 @@ from ptss_aftc.ros.spinning import StopSignals, run_node, spin
 
 DIAGNOSTICS_PERIOD = 0.5  # s, node clock
 FINALIZED_LINGER = 0.3    # s of wall time spun after the shutdown transition, before exit
+STOP_ACK_WAIT = 0.2      # s of wall time at most for the 0 V of a stop to be acknowledged
 
 
 class ControllerNode(LifecycleNode):
@@ -178,6 +180,9 @@ class ControllerNode(LifecycleNode):
         self._sample_triggered = False
         self.supervisor.stop()
         self._voltage_pub.publish(self._voltage_cdr.pack(0.0))
+        # Delivered before the publisher goes (shutdown destroys it next): a SIGTERM'd
+        # controller's 0 V once failed to reach a reliable reader (fresh clone, 12-19).
+        self._voltage_pub.wait_for_all_acked(Duration(seconds=STOP_ACK_WAIT))
         if self._tick_timer is not None:
             self.destroy_timer(self._tick_timer)
             self._tick_timer = None
