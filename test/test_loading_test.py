@@ -32,6 +32,8 @@ LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
 
 
 REALTIME_RATE = 250.0
+STAMP_LEAD = 0.02
+"""s: how far ahead of its clock the injected faulty sample is stamped (_inject_torque)."""
 """Hz of the real-time stand-in rig here. These tests are about the loading_test process
 (what it records, how it stops), not about holding 2 kHz, which bench measures: three
 Python processes at 2 kHz on a slow 2-core machine starve each other (the loading test
@@ -275,8 +277,9 @@ def _reset(domain: str) -> None:
 
 
 def _inject_torque(domain: str, torque: float = 299.0, readers: int = 1) -> None:
-    """One els/joint_states sample of ``torque`` stamped now, as a faulty sensor would,
-    once ``readers`` subscriptions (the controller's, and a loading test's) are matched."""
+    """els/joint_states samples of ``torque``, as a faulty sensor would send them, once
+    ``readers`` subscriptions (the controller's, and a loading test's) are matched."""
+    from rclpy.duration import Duration
     from sensor_msgs.msg import JointState
     from ptss_aftc.interface import ELS_JOINT_STATES
     from ptss_aftc.ros.qos import PUBLISHER_QOS
@@ -288,7 +291,11 @@ def _inject_torque(domain: str, torque: float = 299.0, readers: int = 1) -> None
         for _ in range(20):  # the simulator's samples interleave: send a few
             msg = JointState(name=['load_motor'], position=[0.0], velocity=[0.0],
                              effort=[torque])
-            msg.header.stamp = node.get_clock().now().to_msg()
+            # STAMP_LEAD ahead (within the no-real-time sensor_timeout, 50 ms), so that it
+            # stays the newest sample until a tick sees it: stamped plain "now", on a
+            # starved machine every one was superseded by (or refused against) a newer
+            # simulator sample first, and nothing tripped in 2 of 3 fresh-clone runs.
+            msg.header.stamp = (node.get_clock().now() + Duration(seconds=STAMP_LEAD)).to_msg()
             pub.publish(msg)
             executor.spin_once(timeout_sec=0.002)
         pub.wait_for_all_acked()
