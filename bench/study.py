@@ -109,14 +109,14 @@ def scaling(runs: int = 12, seconds: float = SCALING_SECONDS,
             wait(client.map(_job, [next(seeds) for _ in range(runs)], [seconds] * runs,
                             workers=workers, pure=False))
             return time.perf_counter() - t0
-        walls = []
+        walls = []  # (1 worker, 2 workers) per round
         for r in range(rounds):
             if r % 2 == 0:
-                t1 = batch(one)
-                walls.append((t1, batch(None)))
+                single = batch(one)
+                walls.append((single, batch(None)))
             else:
-                t2 = batch(None)
-                walls.append((batch(one), t2))
+                both = batch(None)
+                walls.append((batch(one), both))
     t1, t2 = sum(w[0] for w in walls), sum(w[1] for w in walls)
     return t1, t2, t1 / t2, [a / b for a, b in walls]
 

@@ -122,7 +122,7 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     else:
         torque, torque_true, theta_a, voltage, rows, segments = _stepped(
             controller, plant, theta_d, xd, xd_dot if analytic_xd_dot else None, delay_samples,
-            dt, schedule)
+            dt, schedule, internals)
     channels: dict[str, np.ndarray] = {}
     if internals:
         channels = {key: np.zeros(n) for key in INTERNAL_LABELS}
@@ -140,9 +140,11 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
 
 def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
              xd_dot: np.ndarray | None, delay_samples: int, dt: float,
-             schedule: Callable[[float], PlantParams] | None):
+             schedule: Callable[[float], PlantParams] | None, internals: bool = True):
     """simulate's loop in Python, a step of the controller and of the plant per sample:
-    (torque, torque_true, theta_a, voltage, internals rows, [(first sample, channel names)])."""
+    (torque, torque_true, theta_a, voltage, internals rows, [(first sample, channel names)]);
+    without ``internals``, no rows are collected (the compiled law's still are: its
+    state is written back from them)."""
     n = len(theta_d) - 1
     # Per sample into lists, into arrays once at the end: a numpy store per value and
     # channel cost more than the plant's step.
@@ -153,7 +155,7 @@ def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: n
     queue: deque[float] = deque([0.0] * delay_samples)
     th_d, xd_l = theta_d.tolist(), xd.tolist()
     xd_dot_l = xd_dot.tolist() if xd_dot is not None else [None] * (n + 1)
-    step, internals_of = controller.step, controller.internals
+    step, internals_of = controller.step, controller.internals if internals else None
     fast = _CompiledAftc.of(controller, dt, n)
     if fast is not None:  # the same law, compiled: its internals go straight into an array
         step, internals_of = fast.step, None

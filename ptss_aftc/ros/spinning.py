@@ -18,12 +18,12 @@ import time
 from typing import Any, TypeVar
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 
 from ptss_aftc.params.spec import ParameterError
@@ -91,8 +91,8 @@ def spin_until_ticked(executor: EventsExecutor, node: Any, done: Callable[[], bo
     ``node`` (a node with a ``tick_hook`` attribute: the controller, the scenario
     driver), inside one ``spin_until_future_complete``: the executor stops right after
     the tick that makes ``done()`` true, as spin_until would, without returning to
-    Python after every other callback (a lockstep graph ran 1.4-1.7× real time with
-    spin_until, 2.0× with this, 2026-12-19).
+    Python after every other callback (bare 2 s lockstep runs, interleaved A/B: median
+    1.45× real time with spin_until, 1.71× with this, 2026-12-19).
 
     Raises:
         rclpy.executors.ExternalShutdownException: as :func:`spin_until`.

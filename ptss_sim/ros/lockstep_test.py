@@ -83,8 +83,8 @@ def record_lockstep(scenario: Scenario, bag: str | os.PathLike[str],
             tap.attach(rec)
             graph.start(timeout)
             t0 = time.monotonic()
-            # One executor callback per spin_once: the check runs right after the driver's
-            # tick n - 2, and its next tick needs a /clock that needs this tick's command.
+            # The check runs from the driver's tick hook, right after its tick n - 2: its
+            # next tick needs a /clock that needs this tick's command.
             limit = 10.0 + 0.005 * n
             if not spin_until_ticked(graph.executor, driver, lambda: driver.ticks >= n - 1,
                                      limit):
