@@ -46,6 +46,16 @@ def _lockstep_with_inputs(probe: Probe):
     return sim, voltage, command
 
 
+def _started_with_voltage_only(probe: Probe):
+    """A started lockstep simulator with no actuator/command publisher, and the probe's
+    voltage publisher, matched."""
+    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
+    voltage = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
+    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1)
+    sim.start()
+    return sim, voltage
+
+
 def _start_when_matched(probe: Probe, sim: SimulatorNode, voltage, command) -> None:
     assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1
                             and command.get_subscription_count() >= 1
@@ -90,10 +100,7 @@ def test_a_step_held_for_a_command_source_that_is_gone_goes_on_without_a_timeout
 
 def test_a_command_holds_the_next_step_before_the_graph_shows_its_publisher(probe):
     # Discovery may bring a player's first command before count_publishers sees it.
-    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
-    voltage = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1)
-    sim.start()
+    sim, voltage = _started_with_voltage_only(probe)
     voltage.publish(Float64(data=1.0))
     assert probe.spin_until(lambda: sim.steps == 1)
     received = time.monotonic()
@@ -110,10 +117,7 @@ def test_a_command_holds_the_next_step_before_the_graph_shows_its_publisher(prob
 
 
 def test_without_a_command_source_a_voltage_alone_steps(probe):
-    sim = _simulator(probe, lockstep=True, lockstep_timeout=30.0)
-    voltage = probe.node.create_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
-    assert probe.spin_until(lambda: voltage.get_subscription_count() >= 1)
-    sim.start()
+    sim, voltage = _started_with_voltage_only(probe)
     for k in range(1, 4):
         voltage.publish(Float64(data=1.0))
         assert probe.spin_until(lambda: sim.steps == k)
