@@ -138,12 +138,14 @@ def batch_runs(repeats: int = 5, duration: float | None = None) -> BatchResult:
 class LockstepResult:
     """Wall seconds of spinning per simulated second, over the runs (the p99 is the slow
     tail): ``bare`` for the closed loop alone (controller, simulator, driver), ``recorded``
-    for ``run_lockstep`` as tests and tools use it (plus the recorder of every message).
-    eF of the recorded ROS run and of the batch loop over the same duration (they should
+    for ``run_lockstep`` as tests and tools use it (plus the recorder of every message),
+    ``floor`` for ``bench.lockstep_floor``'s bare nodes (the same messages, no work),
+    run in turn with ``bare``. eF of the recorded ROS run and of the batch loop over the same duration (they should
     agree to a torque LSB)."""
 
     bare: Stats
     recorded: Stats
+    floor: Stats
     sim_seconds: float
     eF_ros: float
     eF_batch: float
@@ -164,14 +166,17 @@ def _bare_lockstep(scenario: Scenario) -> float:
 def lockstep_runs(repeats: int = 5, duration: float = 2.0) -> LockstepResult:
     """``repeats`` lockstep runs of the default AFTC, extra-torque experiment, ``duration``
     simulated seconds each, bare and recorded (graph set-up not counted)."""
-    from ptss_sim.ros.graph import run_lockstep  # rclpy only when this benchmark runs
+    from bench.lockstep_floor import floor_lockstep  # rclpy only when this benchmark runs
+    from ptss_sim.ros.graph import run_lockstep
 
     scenario = get_scenario('extra_torque').with_duration(duration)
-    bare, recorded, eF = [], [], float('nan')
+    bare, recorded, floor, eF = [], [], [], float('nan')
     for _ in range(repeats):
+        floor.append(floor_lockstep(duration))
         bare.append(_bare_lockstep(scenario))
         run = run_lockstep(scenario)
         recorded.append(1.0 / run.sim_per_wall)
         eF = run.metrics.eF
     batch = simulate(make_controller('aftc'), scenario)
-    return LockstepResult(Stats.of(bare), Stats.of(recorded), duration, eF, batch.metrics.eF)
+    return LockstepResult(Stats.of(bare), Stats.of(recorded), Stats.of(floor), duration, eF,
+                          batch.metrics.eF)

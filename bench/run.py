@@ -5,7 +5,8 @@ results/bench.md with the machine it ran on:
 
 1. core ``step`` cost per controller (µs per call, and share of the period);
 2. batch closed loop (no ROS), 10 s extra-torque experiment, default plant sub-step;
-3. ROS lockstep closed loop (both nodes + driver on one executor): sim s per wall s;
+3. ROS lockstep closed loop (both nodes + driver on one executor): sim s per wall s,
+   and as a ratio to the floor of the same graph with no work (bench/lockstep_floor.py);
 4. real time at 2 kHz, in one process and in two processes over DDS: rate, period,
    late periods, sample-to-voltage latency, CPU per process (bench/realtime.py);
 5. ratios of figures measured in the same run, and the executor comparison behind
@@ -197,12 +198,16 @@ def bench(quick: bool) -> str:
                  f'{batch.wall.p99:.2f} s = {speed[1]:.1f}× | ≥ 10× real time | '
                  f'{_ok(speed[0] >= 10.0)} |')
     batch_rate = batch.sim_seconds / batch.wall.median
+    floor_rate = 1.0 / lock.floor.median
     for kind, st in (('closed loop: controller, simulator, driver', lock.bare),
-                     ('run_lockstep, also recording every message', lock.recorded)):
+                     ('run_lockstep, also recording every message', lock.recorded),
+                     ('floor: three bare nodes, the same messages, no work', lock.floor)):
         rate = [1.0 / c for c in (st.median, st.p99)]
+        verdict = (f'{_ok(rate[0] >= 3.0)}; {floor_rate / rate[0]:.2f}× the floor\'s wall time'
+                   if st is lock.bare else f'= batch / {batch_rate / rate[0]:.1f}')
         lines.append(f'| 3 | ROS lockstep, {kind}; {lock.sim_seconds:.0f} s extra torque: '
-                     f'sim s per wall s | {rate[0]:.2f} | {rate[1]:.2f} (slowest) | ≥ 2 | '
-                     f'{_ok(rate[0] >= 2.0)}; = batch / {batch_rate / rate[0]:.1f} |')
+                     f'sim s per wall s | {rate[0]:.2f} | {rate[1]:.2f} (slowest) | '
+                     f'{"≥ 3" if st is lock.bare else "—"} | {verdict} |')
     lines.append(f'| 3 | ROS lockstep vs batch, eF over the same {lock.sim_seconds:.0f} s | '
                  f'ROS {lock.eF_ros:.4f} N·m | batch {lock.eF_batch:.4f} N·m | equal | '
                  f'{_ok(abs(lock.eF_ros - lock.eF_batch) <= 0.0092)} (to a torque LSB) |')

@@ -12,10 +12,11 @@ import pytest  # noqa: E402
 from rclpy.lifecycle import LifecycleNode  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.time import Time  # noqa: E402
 
 from fake_rig import Probe  # noqa: E402
-from ptss_aftc.ros.rclpy_shim import (RCLError, lifecycle_state, parameter_overrides,  # noqa: E402
-                                      refuse_invalid_transitions)
+from ptss_aftc.ros.rclpy_shim import (RCLError, clock_reader, lifecycle_state,  # noqa: E402
+                                      parameter_overrides, refuse_invalid_transitions)
 
 
 @pytest.fixture
@@ -66,3 +67,16 @@ def test_parameter_overrides_are_the_dict_declare_parameter_takes_from(probe):
     assert overrides['k1'].value == 1 and overrides['k1'].type_ == Parameter.Type.INTEGER
     overrides['k1'] = Parameter('k1', value=1.0)
     assert node.declare_parameter('k1', 0.5).value == 1.0
+
+
+def test_clock_reader_reads_the_node_clock_simulated_time_included(probe):
+    node = probe.add(Node('timed', context=probe.context, namespace='/shim'))
+    clock = node.get_clock()
+    now_ns = clock_reader(clock)
+    before = clock.now().nanoseconds
+    assert before <= now_ns() <= clock.now().nanoseconds  # the system time, by default
+    clock._set_ros_time_is_active(True)  # what use_sim_time does, the /clock it gets:
+    clock.set_ros_time_override(Time(nanoseconds=123_456_789))
+    assert now_ns() == clock.now().nanoseconds == 123_456_789
+    clock.set_ros_time_override(Time(nanoseconds=987_654_321))
+    assert now_ns() == 987_654_321

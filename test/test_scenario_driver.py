@@ -21,6 +21,7 @@ from std_msgs.msg import Bool, Float64
 from ptss_aftc.interface import ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, TORQUE_REFERENCE
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_aftc.ros.qos import CLOCK_QOS, LATCHED_QOS, PUBLISHER_QOS
+from ptss_aftc.ros import scenario_driver
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.ros.spinning import spin_until
 
@@ -58,14 +59,16 @@ class Bench:
                           and not (autostart and end is not None and not self.active),
                           timeout=10.0)
 
-    def step(self) -> None:
-        """One period of /clock, spun until the driver's tick for it ran."""
+    def step(self, offset_ns: int = 0) -> int:
+        """One period of /clock (``offset_ns`` off the grid of periods), spun until the
+        driver's tick for it ran; the clock's time (ns)."""
         ticks = self.driver.ticks
-        ns = T0_NS + int(round(self.steps * T * 1e9))
+        ns = T0_NS + int(round(self.steps * T * 1e9)) + offset_ns
         self.clock.publish(Clock(clock=rclpy.time.Time(nanoseconds=ns).to_msg()))
         self.steps += 1
         assert spin_until(self.executor, lambda: self.driver.ticks > ticks
                           or self.driver.finished, timeout=5.0)
+        return ns
 
     def delivered(self) -> None:
         n = self.driver.ticks
@@ -101,6 +104,23 @@ def test_each_tick_publishes_the_set_points_one_period_ahead(bench_of):
     assert np.allclose(b.cmd, scenario.theta_d(s), rtol=0.0, atol=1e-12)
     assert np.allclose(b.ref, scenario.xd(s), rtol=0.0, atol=1e-9)
     assert not b.driver.done and b.active == []  # no end phase: no command_active
+
+
+def test_set_points_on_and_off_the_grid_and_across_table_blocks_are_the_scenario_s(
+        bench_of, monkeypatch):
+    # Grid ticks come from a table of GRID_BLOCK ticks evaluated at once: with 8, the
+    # 40 ticks cross four blocks; ticks off the grid are evaluated one by one.
+    monkeypatch.setattr(scenario_driver, 'GRID_BLOCK', 8)
+    scenario = get_scenario('extra_torque')
+    b = bench_of(scenario)
+    offsets = [0] * 12 + [137_000] * 5 + [0] * 23
+    stamps = np.array([b.step(off) for off in offsets])
+    b.delivered()
+    s = (stamps - stamps[0]) * 1e-9 + T
+    assert b.driver.ticks == 40
+    assert np.abs(np.diff(b.cmd)).min() > 0.0  # θd moves every tick
+    assert np.allclose(b.cmd, scenario.theta_d(s), rtol=0.0, atol=1e-15)
+    assert np.allclose(b.ref, scenario.xd(s), rtol=0.0, atol=1e-12)
 
 
 def test_the_end_phase_ramps_to_zero_holds_then_ends_the_command(bench_of):

@@ -46,7 +46,7 @@ from ptss_aftc.ros.param_updates import (add_preset_gains, checked_update,
                                         refused_while_active)
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
-from ptss_aftc.ros.rclpy_shim import lifecycle_state, refuse_invalid_transitions
+from ptss_aftc.ros.rclpy_shim import clock_reader, lifecycle_state, refuse_invalid_transitions
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.spinning import StopSignals, run_node, spin
 
@@ -74,6 +74,7 @@ class ControllerNode(LifecycleNode):
         self.add_pre_set_parameters_callback(self._load_preset)
         self.add_on_set_parameters_callback(self._check_update)
         self._sample_triggered = False
+        self._now = clock_reader(self.get_clock())  # the node clock's time, ns
         self.tick_hook: Callable[[], None] | None = None
         """Called after every tick (spinning.spin_until_ticked); None: nothing."""
         self._voltage_pub = self._internal_pub = self._diag_pub = None
@@ -111,9 +112,6 @@ class ControllerNode(LifecycleNode):
     def lifecycle_state(self) -> str:
         """'unconfigured', 'inactive', 'active', 'finalized' (or a transition state)."""
         return lifecycle_state(self)
-
-    def _now(self) -> int:
-        return self.get_clock().now().nanoseconds
 
     def _log_refused_transition(self, request: ChangeState.Request, exc: Exception) -> None:
         self.get_logger().warning(

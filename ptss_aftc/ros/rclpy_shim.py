@@ -1,7 +1,7 @@
 """The private rclpy internals the nodes need, in one place, each with why; checked
 against rclpy 7.1.5 (Jazzy).
 
-rclpy 7.1.x has no public API for these three needs; everything else the nodes use
+rclpy 7.1.x has no public API for these four needs; everything else the nodes use
 is public. On an rclpy upgrade, this module is the one to check (test_rclpy_shim.py
 exercises each function on a real node):
 
@@ -17,12 +17,16 @@ exercises each function on a real node):
   params-file values not yet declared. ``declare_parameter`` refuses an INTEGER
   override for a DOUBLE parameter (``-p k1:=1``) before any callback can convert
   it, so the override is converted in this dict before the declaration.
+* :func:`clock_reader`: ``Clock.handle``, the C++ clock, read directly. The public
+  ``clock.now().nanoseconds`` builds a ``Time`` object per read (4.9 µs against 1.9 µs
+  here, 2026-12-20); the lockstep graph reads a clock about seven times a step.
 """
 from __future__ import annotations
 
 from typing import Callable
 
 from lifecycle_msgs.srv import ChangeState
+from rclpy.clock import Clock
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import LifecycleNode
 from rclpy.node import Node
@@ -62,3 +66,14 @@ def parameter_overrides(node: Node) -> dict[str, Parameter]:
     """The node's startup parameter overrides by name (the dict itself: a value
     replaced here is the one ``declare_parameter`` takes)."""
     return node._parameter_overrides  # noqa: SLF001 - no public access
+
+
+def clock_reader(clock: Clock) -> Callable[[], int]:
+    """A function returning ``clock``'s time in ns, as ``clock.now().nanoseconds`` (the
+    same clock, simulated time included) without a ``Time`` object per call."""
+    handle = clock.handle  # noqa: SLF001 - the rclpy::Clock the public now() reads
+
+    def now_ns() -> int:
+        with handle:
+            return handle.get_now().nanoseconds
+    return now_ns

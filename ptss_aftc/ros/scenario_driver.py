@@ -14,19 +14,30 @@ for ``hold`` s, and then the driver publishes ``false`` on actuator/command_acti
 (latched; ``true`` went out before the first set-point) and stops publishing, so
 the controller disarms its command watchdog instead of tripping on the pause.
 Without one (the lockstep graph) it keeps publishing the signals' values.
+
+The set-points go out as bytes packed into a Float64 serialized once (``ros/cdr.py``).
+A tick that falls exactly on the grid of periods from the first one (every tick in
+lockstep, where the clock steps by T) takes them from a table of the next
+:data:`GRID_BLOCK` grid ticks evaluated in one numpy call; any other tick (real time)
+evaluates the scenario at its own time.
 """
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Bool, Float64
 
 from ptss_aftc.interface import ACTUATOR_COMMAND, COMMAND_ACTIVE, TORQUE_REFERENCE
+from ptss_aftc.ros.cdr import PreparedDoubles
 from ptss_aftc.ros.qos import LATCHED_QOS, PUBLISHER_QOS
+from ptss_aftc.ros.rclpy_shim import clock_reader
 from ptss_aftc.loading.scenarios import Scenario
+
+GRID_BLOCK = 2000  # grid ticks of set-points evaluated at once (1 s at 2 kHz)
 
 
 @dataclass(frozen=True)
@@ -65,7 +76,13 @@ class ScenarioDriver(Node):
         self._active_pub = None
         if end is not None:
             self._active_pub = self.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
-        self._cmd, self._ref = Float64(), Float64()
+        self._now = clock_reader(self.get_clock())  # the node clock's time, ns
+        self._period_ns = int(self.period * 1e9)  # as rclpy rounds a timer period
+        self._value = PreparedDoubles(Float64(), 1)
+        self._last = (0.0, 0.0)  # θd, xd published last
+        # Set-points of grid ticks _grid_first ... _grid_first + GRID_BLOCK - 1.
+        self._grid_first = -GRID_BLOCK
+        self._grid: tuple[list[float], list[float]] = ([], [])
         # The end phase once begun: (scenario time it began, θd and xd it ramps from).
         self._ending: tuple[float, float, float] | None = None
         self._timer = None
@@ -95,7 +112,7 @@ class ScenarioDriver(Node):
         """Scenario time of the last tick (s); -inf before the first."""
         if self.start_ns is None:
             return float('-inf')
-        return (self.get_clock().now().nanoseconds - self.start_ns) * 1e-9
+        return (self._now() - self.start_ns) * 1e-9
 
     @property
     def done(self) -> bool:
@@ -121,15 +138,32 @@ class ScenarioDriver(Node):
         set-points published, hold, then actuator/command_active false."""
         if self.end is not None and self._ending is None:
             s = max(0.0, self.scenario_time) + self.lead
-            self._ending = (s, self._cmd.data, self._ref.data)
+            self._ending = (s, *self._last)
 
     def stop(self) -> None:
         """Stop publishing set-points (actuator/command_active is left as it is)."""
         if self._timer is not None:
             self._timer.cancel()
 
+    def _setpoints(self, elapsed_ns: int) -> tuple[float, float]:
+        """θd and xd for the tick ``elapsed_ns`` after the first: at scenario time
+        elapsed + lead, from the grid table when the tick is on the grid."""
+        k, off = divmod(elapsed_ns, self._period_ns)
+        sc = self.scenario
+        if off:
+            s = elapsed_ns * 1e-9 + self.lead
+            return float(sc.theta_d(s)), float(sc.xd(s))
+        i = k - self._grid_first
+        if not 0 <= i < GRID_BLOCK:
+            # The same arithmetic as the scalar path, an array of ticks at once.
+            s = np.arange(k, k + GRID_BLOCK) * self._period_ns * 1e-9 + self.lead
+            self._grid = (np.asarray(sc.theta_d(s), float).tolist(),
+                          np.asarray(sc.xd(s), float).tolist())
+            self._grid_first, i = k, 0
+        return self._grid[0][i], self._grid[1][i]
+
     def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
+        now = self._now()
         if self.start_ns is None:
             self.start_ns = now
         s = (now - self.start_ns) * 1e-9 + self.lead
@@ -138,7 +172,7 @@ class ScenarioDriver(Node):
             self._ending = (sc.duration, float(sc.theta_d(sc.duration)),
                             float(sc.xd(sc.duration)))
         if self._ending is None:
-            theta_d, xd = float(sc.theta_d(s)), float(sc.xd(s))
+            theta_d, xd = self._setpoints(now - self.start_ns)
         else:
             began, theta_from, xd_from = self._ending
             past = s - began
@@ -149,9 +183,9 @@ class ScenarioDriver(Node):
                 return
             scale = max(0.0, 1.0 - past / end.ramp) if end.ramp > 0.0 else 0.0
             theta_d, xd = scale * theta_from, scale * xd_from
-        self._cmd.data, self._ref.data = theta_d, xd
-        self._cmd_pub.publish(self._cmd)
-        self._ref_pub.publish(self._ref)
+        self._last = (theta_d, xd)
+        self._cmd_pub.publish(self._value.pack(theta_d))
+        self._ref_pub.publish(self._value.pack(xd))
         self.ticks += 1
         if self.tick_hook is not None:
             self.tick_hook()

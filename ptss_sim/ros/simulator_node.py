@@ -43,6 +43,7 @@ from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOIN
 from ptss_aftc.ros.cdr import CdrError, PreparedJointState, PreparedTime, parse_float64
 from ptss_aftc.ros.diagnostics import publish, realtime_problems, realtime_value, status
 from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
+from ptss_aftc.ros.rclpy_shim import clock_reader
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table
 from ptss_aftc.ros.spinning import run_node, spin
@@ -73,6 +74,7 @@ class SimulatorNode(Node):
         self._timeout = v['lockstep_timeout']
         self._voltage_timeout_ns = int(v['voltage_timeout'] * 1e9)
         self._voltage_ns: int | None = None  # node-clock time of the newest voltage
+        self._now = clock_reader(self.get_clock())  # the node clock's time, ns
         self._dt = 1.0 / v['rate_hz']
         self.period_ns = int(self._dt * 1e9)  # as rclpy rounds a timer period
         self._u = 0.0
@@ -140,7 +142,7 @@ class SimulatorNode(Node):
             self.nan_voltages += 1
             u = 0.0
         self._u = u
-        self._voltage_ns = self.get_clock().now().nanoseconds
+        self._voltage_ns = self._now()
         if self.running:
             self._voltage_fresh = True
             self._try_advance()
@@ -161,13 +163,13 @@ class SimulatorNode(Node):
     # Real time ----------------------------------------------------------------------------
 
     def _tick_real_time(self) -> None:
-        if self._u != 0.0 and (self.get_clock().now().nanoseconds - self._voltage_ns
+        if self._u != 0.0 and (self._now() - self._voltage_ns
                                > self._voltage_timeout_ns):
             self._u = 0.0
             self.absent_voltages += 1
         m = self.plant.step(self._applied(), self._theta_d, self._dt)
         self.steps += 1
-        self._publish(m, self.get_clock().now().nanoseconds)
+        self._publish(m, self._now())
 
     # Lockstep -----------------------------------------------------------------------------
 
