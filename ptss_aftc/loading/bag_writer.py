@@ -69,6 +69,8 @@ from ptss_aftc.loading.scenarios import Scenario
 
 SEGMENT_DURATION = 0.5
 """Age (s, wall clock) of a segment's first message at which the segment is closed."""
+DRAIN_PAUSE = 0.005
+"""Pause (s) of the storage thread when its queue is empty, before it drains it again."""
 
 RECORDING_DIR = '.recording'
 """The bag's subdirectory holding the open segment while recording."""
@@ -293,8 +295,12 @@ class BagRecorder:
         topics: list[_Topic] = []
         while True:
             try:
-                item = self._queue.get(timeout=self.segment_duration / 5.0)
+                item = self._queue.get_nowait()
             except queue.Empty:
+                # Polled, not woken by each message: a blocking get made every write
+                # hand the GIL to this thread and back (recording callbacks and the
+                # loop they record are in the writing thread).
+                time.sleep(DRAIN_PAUSE)
                 item = (None,)
             if item[0] is _CLOSE:
                 self._close_storage(topics)
