@@ -38,7 +38,8 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from ptss_aftc.ros.cdr import (CdrError, PreparedJointState, PreparedTime,  # noqa: E402
-                               header_stamp_ns, parse_float64, parse_joint_state)
+                               header_stamp_ns, parse_float64, parse_float64_array,
+                               parse_joint_state)
 
 _names = st.lists(st.text(max_size=12).filter(lambda s: '\x00' not in s), max_size=4)
 _doubles = st.lists(st.floats(allow_nan=False), max_size=5)
@@ -107,6 +108,36 @@ def test_a_float64_parses_and_anything_else_is_refused():
     for bad in (b'', b'\x00\x01\x00\x00', serialize_message(Float64(data=1.0)) + b'\x00' * 8):
         with pytest.raises(CdrError):
             parse_float64(bad)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.text(max_size=9).filter(lambda s: '\x00' not in s),
+                          st.integers(0, 2 ** 32 - 1), st.integers(0, 2 ** 32 - 1)), max_size=3),
+       st.integers(0, 2 ** 32 - 1), _doubles)
+def test_any_float64_array_parses_to_its_data(dims, offset, data):
+    msg = Float64MultiArray(data=data)
+    msg.layout.dim = [MultiArrayDimension(label=lab, size=n, stride=k) for lab, n, k in dims]
+    msg.layout.data_offset = offset
+    assert list(parse_float64_array(serialize_message(msg))) == data
+
+
+def test_a_truncated_or_corrupt_float64_array_raises_a_cdr_error():
+    msg = Float64MultiArray(data=[1.0, -2.0])
+    msg.layout.dim = [MultiArrayDimension(label='x1,u', size=2, stride=2)]
+    cdr = serialize_message(msg)
+    # 4 + dims 4 + label 4 + 5 + pad 3 + 8 + offset 4 + count 4 + 16 = 52 bytes of fields
+    assert parse_float64_array(cdr[:52]) == (1.0, -2.0)
+    for cut in range(52):
+        with pytest.raises(CdrError):
+            parse_float64_array(cdr[:cut])
+    bad = bytearray(cdr)
+    bad[4 + 4 + 4 + 4] = 1  # the label loses its NUL
+    with pytest.raises(CdrError):
+        parse_float64_array(bytes(bad))
+    bad = bytearray(cdr)
+    struct.pack_into('<I', bad, 4, 10 ** 6)  # the dimension count, far past the end
+    with pytest.raises(CdrError, match='do not fit'):
+        parse_float64_array(bytes(bad))
 
 
 def test_a_prepared_joint_state_is_what_rclpy_serializes():

@@ -12,8 +12,9 @@ subscription created with ``raw=True`` hands its callback the bytes.
 * :class:`PreparedJointState`: a one-joint sensor_msgs/JointState (the simulator's
   samples), stamp and position, velocity and effort packed in place.
 * :class:`PreparedTime`: a message that is one builtin_interfaces/Time (rosgraph_msgs/Clock).
-* :func:`parse_joint_state`, :func:`parse_float64`: the fields of raw JointState and
-  Float64 bytes; :class:`CdrError` for bytes that are not one.
+* :func:`parse_joint_state`, :func:`parse_float64`, :func:`parse_float64_array`: the fields
+  of raw JointState, Float64 and Float64MultiArray bytes; :class:`CdrError` for bytes that
+  are not one.
 
 The layout is plain CDR (XCDR1) as Fast DDS and Cyclone write it for these types: a
 4-byte encapsulation header (byte 1: 1 little-endian, 0 big-endian), then the fields,
@@ -182,3 +183,36 @@ def parse_joint_state(buf: bytes) -> tuple[int, list[str], tuple[float, ...],
     # Bytes after the last field are ignored, as DDS readers do: rclpy's serializer
     # itself leaves up to 8 of them (Fast DDS rounds the buffer up).
     return sec * 1_000_000_000 + nanosec, names, arrays[0], arrays[1], arrays[2]
+
+
+def parse_float64_array(buf: bytes) -> tuple[float, ...]:
+    """The ``data`` of std_msgs/Float64MultiArray bytes (the layout is skipped).
+
+    Raises:
+        CdrError: truncated or inconsistent bytes (a length past the end, a label
+            without its terminating NUL).
+    """
+    end = _endian(buf)
+    u32 = struct.Struct(end + 'I').unpack_from
+    size = len(buf)
+    try:
+        (count,) = u32(buf, _BODY)                    # layout.dim
+        at = _BODY + 4
+        if count > (size - at) // 13:                 # each: label length, NUL, size, stride
+            raise CdrError(f'{count} dimensions do not fit in {size} bytes')
+        for _ in range(count):
+            (n,) = u32(buf, at)
+            if n < 1 or at + 4 + n > size or buf[at + 3 + n] != 0:
+                raise CdrError('a dimension label runs past the end or lacks its NUL')
+            at += 4 + n
+            at += -(at - _BODY) % 4 + 8               # size, stride
+        at += 4                                       # layout.data_offset
+        (count,) = u32(buf, at)
+        at += 4
+        if count:
+            at += -(at - _BODY) % 8
+        if at + 8 * count > size:
+            raise CdrError(f'{count} doubles do not fit in {size} bytes')
+        return struct.unpack_from(f'{end}{count}d', buf, at)
+    except struct.error as exc:
+        raise CdrError(f'Float64MultiArray bytes end early ({size} bytes): {exc}') from None

@@ -32,6 +32,7 @@ from ptss_aftc.errors import PtssError
 from ptss_aftc.ros.controller_node import ControllerNode
 from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.ros.cdr import parse_float64_array, parse_joint_state
 from ptss_aftc.ros.qos import PUBLISHER_QOS
 from ptss_aftc.loading.metrics import TrackingMetrics, tracking_metrics
 from ptss_aftc.params.controller_params import controller_table
@@ -89,20 +90,25 @@ class TickRecorder(Node):
         self.internals: list[tuple[float, ...]] = []
         self.els: list[tuple[int, float, float, float]] = []
         self.act: list[tuple[int, float, float, float]] = []
-        self.create_subscription(Float64MultiArray, AFTC_INTERNAL,
-                                 lambda m: self.internals.append(tuple(m.data)), PUBLISHER_QOS)
-        self.create_subscription(JointState, ELS_JOINT_STATES, self._on_els, PUBLISHER_QOS)
-        self.create_subscription(JointState, ACTUATOR_JOINT_STATES, self._on_act, PUBLISHER_QOS)
+        # Taken raw and parsed (ros/cdr.py): a message object per message cost more
+        # than the loop it records.
+        self.create_subscription(Float64MultiArray, AFTC_INTERNAL, self._on_internal,
+                                 PUBLISHER_QOS, raw=True)
+        self.create_subscription(JointState, ELS_JOINT_STATES, self._on_els, PUBLISHER_QOS,
+                                 raw=True)
+        self.create_subscription(JointState, ACTUATOR_JOINT_STATES, self._on_act, PUBLISHER_QOS,
+                                 raw=True)
 
-    @staticmethod
-    def _ns(msg: JointState) -> int:
-        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    def _on_internal(self, cdr: bytes) -> None:
+        self.internals.append(parse_float64_array(cdr))
 
-    def _on_els(self, m: JointState) -> None:
-        self.els.append((self._ns(m), m.effort[0], m.position[0], m.velocity[0]))
+    def _on_els(self, cdr: bytes) -> None:
+        stamp, _, position, velocity, effort = parse_joint_state(cdr)
+        self.els.append((stamp, effort[0], position[0], velocity[0]))
 
-    def _on_act(self, m: JointState) -> None:
-        self.act.append((self._ns(m), m.position[0], m.velocity[0], m.effort[0]))
+    def _on_act(self, cdr: bytes) -> None:
+        stamp, _, position, velocity, effort = parse_joint_state(cdr)
+        self.act.append((stamp, position[0], velocity[0], effort[0]))
 
 
 def _overrides(table: Mapping[str, ParamSpec], values: Mapping[str, Any]) -> list[Parameter]:
