@@ -17,17 +17,16 @@ committed by ``close()``, so SQLite rolls them all back). Neither reindexing nor
 journal tricks bring back data that never reached the file, so the recorder splits
 the bag the way ``ros2 bag record --max-bag-duration`` does: messages go into a
 segment that is a complete rosbags bag of its own, under ``<bag>/.recording/``; once
-its first message is :data:`SEGMENT_DURATION` s old (checked by the storage thread
-every 0.1 s, so an idle recorder is covered too) the segment is closed, its storage
-file moved to ``<bag>/<bag>_<k>.mcap`` (or ``.db3``) and ``metadata.yaml`` rewritten
-atomically (temporary file + ``os.replace``) to list every closed file. After a
-SIGKILL the bag therefore opens with any rosbag2 reader and holds everything written
-up to at most about 0.6 s before the kill (the last message kept was 0.04 and 0.09 s
-old in two trial kills); closing a segment took 20-45 ms of the storage thread. The
-unfinished segment is left in ``.recording/``, ignored by readers and reported by
-:func:`ptss_aftc.loading.bag_reader.read_bag` as a warning. A 10 s test gives about 20
-files, which rosbag2 readers treat as a split bag. No ``fsync``: the data survives a
-killed process, not a power cut.
+its first message is :data:`SEGMENT_DURATION` s old (checked when idle too) the
+segment is closed, its storage file moved to ``<bag>/<bag>_<k>.mcap`` (or ``.db3``)
+and ``metadata.yaml`` rewritten atomically (temporary file + ``os.replace``) to list
+every closed file. After a SIGKILL the bag therefore opens with any rosbag2 reader and
+holds everything written up to at most about 0.6 s before the kill (the last message
+kept was 0.04 and 0.09 s old in two trial kills); closing a segment took 20-45 ms of
+the storage thread. The unfinished segment is left in ``.recording/``, ignored by
+readers and reported by :func:`ptss_aftc.loading.bag_reader.read_bag` as a warning. A
+10 s test gives about 20 files, which rosbag2 readers treat as a split bag. No
+``fsync``: the data survives a killed process, not a power cut.
 
 On any exception inside ``with BagRecorder(...)``, Ctrl-C's KeyboardInterrupt included,
 the queue is stored and the open segment closed normally: the bag is complete (rosbags'
@@ -70,7 +69,8 @@ from ptss_aftc.loading.scenarios import Scenario
 SEGMENT_DURATION = 0.5
 """Age (s, wall clock) of a segment's first message at which the segment is closed."""
 DRAIN_PAUSE = 0.005
-"""Pause (s) of the storage thread when its queue is empty, before it drains it again."""
+"""Pause (s) of the idle storage thread: it polls (a blocking get cost a GIL handoff per
+message; record_lockstep 0.58 against 0.72 sim s per wall s polled, 2026-12-20)."""
 
 RECORDING_DIR = '.recording'
 """The bag's subdirectory holding the open segment while recording."""
@@ -78,9 +78,8 @@ RECORDING_DIR = '.recording'
 _STORAGE_ERRORS = (WriterError, OSError, sqlite3.Error, KeyError, yaml.YAMLError)
 _TOPIC, _MESSAGE, _CLOSE = object(), object(), object()
 _NEVER = QosTime(sec=9223372036, nsec=854775807)
-_LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE,
-                   QosDurability.TRANSIENT_LOCAL, _NEVER, _NEVER, QosLiveliness.AUTOMATIC,
-                   _NEVER, False)
+_LATCHED_QOS = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+                   _NEVER, _NEVER, QosLiveliness.AUTOMATIC, _NEVER, False)
 
 
 @dataclass
@@ -141,8 +140,7 @@ class BagRecorder:
         self._queue: queue.SimpleQueue[tuple[Any, ...]] = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._failure: BaseException | None = None
-        self._is_open = False
-        self._described = False
+        self._is_open = self._described = False
         # State of the storage thread only:
         self._segment: Writer | None = None
         self._segment_conns: dict[str, Connection] = {}
@@ -181,8 +179,7 @@ class BagRecorder:
         self._add(METADATA_TOPIC, STRING, (_LATCHED_QOS,))
 
     def close(self) -> None:
-        """Store what is queued, close the last segment, write the final metadata.yaml;
-        idempotent.
+        """Store what is queued, close the last segment, write metadata.yaml; idempotent.
 
         Raises:
             BagError: the storage failed during the recording or while closing.
@@ -297,9 +294,6 @@ class BagRecorder:
             try:
                 item = self._queue.get_nowait()
             except queue.Empty:
-                # Polled, not woken by each message: a blocking get made every write
-                # hand the GIL to this thread and back (recording callbacks and the
-                # loop they record are in the writing thread).
                 time.sleep(DRAIN_PAUSE)
                 item = (None,)
             if item[0] is _CLOSE:
