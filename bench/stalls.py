@@ -19,8 +19,13 @@ service call), as a loading test or ``ros2 topic echo`` does. At the end:
   own; another value is set through a Fast DDS XML profile for the children only, so
   the observer keeps 3 s and is folded by that), and the page faults counted in it.
 
+``--visitor bare`` makes each visitor a node with one subscription to a topic of its
+own (nothing of the loop's); ``--sniff`` (root) logs the discovery traffic on ``lo``
+meanwhile (``bench.rtps_sniff``) and reports, for each stall, the age of the youngest
+participant that sent a packet in the 80 ms before it.
+
 Usage: ``python -m bench.stalls [--seconds 300] [--announcement 3] [--visit 4]
-[--output results/stalls.md]``.
+[--visitor loop|bare] [--sniff] [--output results/stalls.md]``.
 """
 from __future__ import annotations
 
@@ -36,6 +41,7 @@ from bench import realtime
 from bench.output import load_average, private_domain, publish, table_head
 from bench.realtime import (ROOT, SIMULATOR_YAML, check_children, start_children,
                             stop_and_read_first_log, stop_children)
+from bench.rtps_sniff import Discovery, read_log
 
 CONTROLLER_NO_RT = ROOT / 'config' / 'aftc_controller_no_rt.yaml'
 STALL_S = 0.25      # a gap this long counts as a stall (the loop's ordinary gaps are < 0.15 s)
@@ -62,6 +68,20 @@ end = time.monotonic() + 2.0
 while time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.05)
 '''
+BARE_VISITOR = '''
+import time
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import Float64
+rclpy.init()
+node = Node('stall_visitor_bare')
+node.create_subscription(Float64, 'stall_visitor/unrelated', lambda m: None, 10)
+end = time.monotonic() + 4.0
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+'''
+VISITORS = {'loop': VISITOR, 'bare': BARE_VISITOR}
+YOUNG = 3.2  # s: a participant this young is still being discovered (announcements 3 s apart)
 PROFILE = '''<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="bench_stalls" is_default_profile="true">
@@ -108,7 +128,8 @@ def faults_in(gap: tuple[float, float], series: list[tuple[float, int, int]]) ->
     return after[0][1] - before[0][1], after[0][2] - before[0][2]
 
 
-def hunt(seconds: float, announcement: float, visit: float) -> dict:
+def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = VISITOR,
+         sniff_log: Path | None = None) -> dict:
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
@@ -127,6 +148,10 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
     def child_env() -> dict[str, str]:
         return {**base_env(), **env_extra}
 
+    sniffer = None
+    if sniff_log is not None:  # before the children: it sees them join too
+        sniffer = subprocess.Popen([sys.executable, '-m', 'bench.rtps_sniff', str(sniff_log),
+                                    str(seconds + 120.0)], cwd=ROOT, stdout=subprocess.DEVNULL)
     realtime.clean_env = child_env  # start_children reads it at call time
     try:
         procs, logs = start_children([
@@ -165,7 +190,7 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
             if visitor is not None and visitor.poll() is not None:
                 visitor = None
             if visitor is None and mono() >= next_visit:
-                visitor = subprocess.Popen([sys.executable, '-c', VISITOR], env=child_env(),
+                visitor = subprocess.Popen([sys.executable, '-c', visitor_code], env=child_env(),
                                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 visits += 1
                 next_visit = mono() + visit
@@ -177,6 +202,8 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
         rclpy.try_shutdown(context=ctx)
         ctl_log = stop_and_read_first_log(procs, logs)
         tmp.cleanup()
+        if sniffer is not None:
+            stop_children([sniffer])
     received = [t - t0 for t, _ in samples]
     # Header stamp (sec, nanosec) right after the 4-byte CDR encapsulation header.
     stamps = [sec + nsec * 1e-9 for sec, nsec in (struct.unpack_from('<iI', b, 4)
@@ -185,13 +212,14 @@ def hunt(seconds: float, announcement: float, visit: float) -> dict:
     simulator = gaps([s + shift for s in stamps])
     # Samples stamped on time but heard late: the observer itself stalled.
     observer = [g for g in gaps(received) if not overlaps(g, simulator)]
-    return {'seconds': seconds, 'announcement': announcement, 'visits': visits,
+    return {'seconds': seconds, 'announcement': announcement, 'visits': visits, 't0': t0,
             'samples': len(samples), 'voltages': len(voltages),
             'simulator': simulator,
             'controller': [g for g in gaps([t - t0 for t in voltages])
                            if not overlaps(g, observer)],
             'observer': observer, 'faults': fault_series,
-            'trips': [ln[-160:] for ln in ctl_log.splitlines() if 'TRIPPED' in ln]}
+            'trips': [ln[-160:] for ln in ctl_log.splitlines() if 'TRIPPED' in ln],
+            'packets': read_log(sniff_log) if sniff_log is not None else None}
 
 
 def report(r: dict) -> str:
@@ -200,7 +228,8 @@ def report(r: dict) -> str:
              f'period {p:g} s)', '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
              f'{load_average()}; {r["samples"]} samples, {r["voltages"]} voltages heard; '
-             f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms.',
+             f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms. '
+             f'Onsets count from CLOCK_MONOTONIC {r["t0"]:.6f} s (to align other records).',
              '', *table_head('process', 'stalls', 'lengths (ms)', 'onsets (s)',
                              'onset spacing from the first, mod its announcement period (s)',
                              'page faults in each stall (minor/major)', 'major faults, whole run')]
@@ -218,7 +247,28 @@ def report(r: dict) -> str:
                      f'{inside} | {total} |')
     lines += ['', f'Controller trips: {len(r["trips"])}' +
               (f'; first: `{r["trips"][0]}`' if r['trips'] else '')]
+    if r.get('packets') is not None:
+        lines += ['', sniffed(r)]
     return '\n'.join(lines) + '\n'
+
+
+def sniffed(r: dict) -> str:
+    """The discovery traffic before each stall, from the ``--sniff`` log, against the
+    chance level (the same test every 0.1 s of the run)."""
+    d = Discovery(r['packets'])
+    t0 = r['t0']
+    chance = d.share_young([t0 + k * 0.1 for k in range(int(r['seconds'] * 10))], YOUNG)
+    out = [f'Discovery traffic on lo (`--sniff`): {len(d.packets)} RTPS packets from '
+           f'{len({p.prefix for p in d.packets})} participants. Per stall, the age (s) of the '
+           f'youngest participant that sent a packet in the 80 ms before its onset; at any '
+           f'time of the run (every 0.1 s) one younger than {YOUNG:g} s did {chance:.0%} of '
+           f'the time:']
+    for name in ('simulator', 'controller', 'observer'):
+        ages = [d.youngest_sender(t0 + on) for on, _ in r[name]]
+        young = sum(1 for a in ages if a is not None and a < YOUNG)
+        out.append(f'- {name}: {young} of {len(ages)} below {YOUNG:g} s ('
+                   + ', '.join('—' if a is None else f'{a:.2f}' for a in ages) + ')')
+    return '\n'.join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -229,12 +279,20 @@ def main(argv: list[str] | None = None) -> int:
                         help='participant announcement period of the children (s, whole)')
     parser.add_argument('--visit', type=float, default=4.0,
                         help='a visitor process joins every VISIT s (0: none)')
+    parser.add_argument('--visitor', choices=sorted(VISITORS), default='loop',
+                        help="what a visitor is: 'loop' (the loop's topics, a parameter "
+                        "call) or 'bare' (one unrelated subscription)")
+    parser.add_argument('--sniff', action='store_true',
+                        help='log the discovery traffic on lo meanwhile (root)')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'stalls.md')
     args = parser.parse_args(argv)
     if args.visit <= 0:
         args.visit = float('inf')
     private_domain()
-    publish(report(hunt(args.seconds, args.announcement, args.visit)), args.output)
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / 'rtps.log' if args.sniff else None
+        publish(report(hunt(args.seconds, args.announcement, args.visit,
+                            VISITORS[args.visitor], log)), args.output)
     return 0
 
 

@@ -3,6 +3,8 @@
 No wall clock is involved: the records are synthetic, so every expected figure
 follows from how they were made.
 """
+import struct
+
 import numpy as np
 import pytest
 
@@ -129,3 +131,43 @@ def test_law_ablation_table_takes_medians_and_the_compiled_over_python_ratio():
     # Medians: 360 µs CPU per tick and 620 µs p99 compiled, 400 and 700 as Python.
     assert '0.90×, 0.89×' in row and '400.0 µs' in row
     assert '| sample |' not in text
+
+
+def _rtps_frame(prefix: bytes, submessages: list[tuple[int, bytes]], sport=40000, dport=7410,
+                proto=17) -> bytes:
+    """An Ethernet frame as a packet socket on lo gives it: IPv4, UDP, then RTPS."""
+    rtps = b'RTPS' + bytes([2, 3, 1, 15]) + prefix
+    for sid, body in submessages:
+        rtps += struct.pack('<BBH', sid, 1, len(body)) + body
+    udp = struct.pack('!HHHH', sport, dport, 8 + len(rtps), 0) + rtps
+    ip = bytes([0x45, 0]) + struct.pack('!H', 20 + len(udp)) + bytes(5) + bytes([proto]) + bytes(10)
+    return bytes(12) + b'\x08\x00' + ip + udp
+
+
+def test_rtps_frames_give_sender_ports_and_submessages_and_anything_else_none():
+    from bench.rtps_sniff import parse_frame
+
+    prefix = bytes(range(12))
+    data_p = struct.pack('<HH', 0, 16) + bytes(4) + struct.pack('>I', 0x000100c2) + bytes(8)
+    data_w = struct.pack('<HH', 0, 16) + bytes(4) + struct.pack('>I', 0x000003c2) + bytes(8)
+    frame = _rtps_frame(prefix, [(0x09, bytes(8)), (0x15, data_p), (0x15, data_w),
+                                 (0x07, bytes(28))])
+    p = parse_frame(frame, 12.5)
+    assert (p.t, p.sport, p.dport, p.prefix) == (12.5, 40000, 7410, prefix.hex())
+    assert p.kinds == 'TS,DP,DW,HB'
+    assert parse_frame(_rtps_frame(prefix, [(0x09, bytes(8))], proto=6), 0.0) is None  # TCP
+    assert parse_frame(frame.replace(b'RTPS', b'XRCE'), 0.0) is None
+    assert parse_frame(frame[:40], 0.0) is None
+
+
+def test_youngest_sender_is_the_age_of_the_newest_participant_heard_just_before_a_stall():
+    from bench.rtps_sniff import Discovery, Packet
+
+    def pk(t, who):
+        return Packet(t, 1, 2, who, 100, 'HB')
+    d = Discovery([pk(0.0, 'old'), pk(5.0, 'old'), pk(9.97, 'old'), pk(9.0, 'new'),
+                   pk(9.95, 'new')])  # out of order: sorted by time
+    assert d.youngest_sender(10.0) == pytest.approx(1.0)  # 'new' joined at 9.0
+    assert d.youngest_sender(5.05) == pytest.approx(5.05)  # only 'old' spoke
+    assert d.youngest_sender(7.0) is None  # nothing in the 80 ms before
+    assert d.share_young([5.05, 7.0, 9.96, 10.0], young=3.2) == 0.5
