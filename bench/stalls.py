@@ -19,17 +19,21 @@ service call), as a loading test or ``ros2 topic echo`` does. At the end:
   own; another value is set through a Fast DDS XML profile for the children only, so
   the observer keeps 3 s and is folded by that), and the page faults counted in it.
 
-``--visitor bare`` makes each visitor a node with one subscription to a topic of its
+``--env NAME=VALUE`` sets a variable for every participant (the nodes, the visitors,
+the observer; e.g. the transports, ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` with
+``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``: with LOCALHOST rmw_fastrtps keeps shared
+memory whatever the variable says). ``--visitor bare`` makes each visitor a node with one subscription to a topic of its
 own (nothing of the loop's); ``--sniff`` (root) logs the discovery traffic on ``lo``
 meanwhile (``bench.rtps_sniff``) and reports, for each stall, the age of the youngest
 participant that sent a packet in the 80 ms before it.
 
 Usage: ``python -m bench.stalls [--seconds 300] [--announcement 3] [--visit 4]
-[--visitor loop|bare] [--sniff] [--output results/stalls.md]``.
+[--visitor loop|bare] [--env NAME=VALUE ...] [--sniff] [--output results/stalls.md]``.
 """
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import struct
 import subprocess
@@ -129,7 +133,7 @@ def faults_in(gap: tuple[float, float], series: list[tuple[float, int, int]]) ->
 
 
 def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = VISITOR,
-         sniff_log: Path | None = None) -> dict:
+         sniff_log: Path | None = None, env: dict[str, str] | None = None) -> dict:
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
@@ -137,7 +141,7 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    env_extra: dict[str, str] = {}
+    env_extra: dict[str, str] = dict(env or {})
     tmp = tempfile.TemporaryDirectory()
     if announcement != FASTDDS_DEFAULT_ANNOUNCEMENT:
         xml = Path(tmp.name) / 'announce.xml'
@@ -161,6 +165,7 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
              '--params-file', str(SIMULATOR_YAML)]])
     finally:
         realtime.clean_env = base_env
+    os.environ.update(env or {})  # the observer too, before its participant exists
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     samples: list[tuple[float, bytes]] = []
@@ -213,6 +218,7 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
     # Samples stamped on time but heard late: the observer itself stalled.
     observer = [g for g in gaps(received) if not overlaps(g, simulator)]
     return {'seconds': seconds, 'announcement': announcement, 'visits': visits, 't0': t0,
+            'env': dict(env or {}),
             'samples': len(samples), 'voltages': len(voltages),
             'simulator': simulator,
             'controller': [g for g in gaps([t - t0 for t in voltages])
@@ -229,7 +235,8 @@ def report(r: dict) -> str:
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
              f'{load_average()}; {r["samples"]} samples, {r["voltages"]} voltages heard; '
              f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms. '
-             f'Onsets count from CLOCK_MONOTONIC {r["t0"]:.6f} s (to align other records).',
+             f'Onsets count from CLOCK_MONOTONIC {r["t0"]:.6f} s (to align other records).'
+             + ''.join(f' Every participant ran with `{k}={v}`.' for k, v in r.get('env', {}).items()),
              '', *table_head('process', 'stalls', 'lengths (ms)', 'onsets (s)',
                              'onset spacing from the first, mod its announcement period (s)',
                              'page faults in each stall (minor/major)', 'major faults, whole run')]
@@ -282,17 +289,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--visitor', choices=sorted(VISITORS), default='loop',
                         help="what a visitor is: 'loop' (the loop's topics, a parameter "
                         "call) or 'bare' (one unrelated subscription)")
+    parser.add_argument('--env', action='append', default=[], metavar='NAME=VALUE',
+                        help='an environment variable for every participant (the nodes, '
+                        'the visitors, the observer), e.g. FASTDDS_BUILTIN_TRANSPORTS=UDPv4')
     parser.add_argument('--sniff', action='store_true',
                         help='log the discovery traffic on lo meanwhile (root)')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'stalls.md')
     args = parser.parse_args(argv)
+    env = dict(kv.split('=', 1) for kv in args.env if '=' in kv)
+    if len(env) != len(args.env):
+        parser.error(f'--env takes NAME=VALUE, got {args.env}')
     if args.visit <= 0:
         args.visit = float('inf')
     private_domain()
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / 'rtps.log' if args.sniff else None
         publish(report(hunt(args.seconds, args.announcement, args.visit,
-                            VISITORS[args.visitor], log)), args.output)
+                            VISITORS[args.visitor], log, env)), args.output)
     return 0
 
 

@@ -171,3 +171,16 @@ def test_youngest_sender_is_the_age_of_the_newest_participant_heard_just_before_
     assert d.youngest_sender(5.05) == pytest.approx(5.05)  # only 'old' spoke
     assert d.youngest_sender(7.0) is None  # nothing in the 80 ms before
     assert d.share_young([5.05, 7.0, 9.96, 10.0], young=3.2) == 0.5
+
+
+def test_the_stalls_report_names_the_environment_every_participant_ran_with():
+    from bench.stalls import report
+
+    r = {'seconds': 10.0, 'announcement': 3.0, 'visits': 2, 't0': 100.0, 'samples': 1,
+         'voltages': 1, 'simulator': [(1.0, 0.334)], 'controller': [], 'observer': [],
+         'faults': {}, 'trips': [], 'packets': None,
+         'env': {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}}
+    text = report(r)
+    assert 'Every participant ran with `FASTDDS_BUILTIN_TRANSPORTS=UDPv4`' in text
+    assert '| simulator | 1 | 334 | 1.000 |' in text
+    assert 'Discovery traffic' not in text  # no --sniff
