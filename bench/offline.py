@@ -140,8 +140,8 @@ class LockstepResult:
     tail): ``bare`` for the closed loop alone (controller, simulator, driver), ``recorded``
     for ``run_lockstep`` as tests and tools use it (plus the recorder of every message),
     ``floor`` for ``bench.lockstep_floor``'s bare nodes (the same messages, no work),
-    run in turn with ``bare``. eF of the recorded ROS run and of the batch loop over the same duration (they should
-    agree to a torque LSB)."""
+    run in turn with ``bare``. eF of the recorded ROS run and of the batch loop over the
+    same duration (they should agree to a torque LSB)."""
 
     bare: Stats
     recorded: Stats

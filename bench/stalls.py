@@ -22,10 +22,10 @@ service call), as a loading test or ``ros2 topic echo`` does. At the end:
 ``--env NAME=VALUE`` sets a variable for every participant (the nodes, the visitors,
 the observer; e.g. the transports, ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``: with LOCALHOST rmw_fastrtps keeps shared
-memory whatever the variable says). ``--visitor bare`` makes each visitor a node with one subscription to a topic of its
-own (nothing of the loop's); ``--sniff`` (root) logs the discovery traffic on ``lo``
-meanwhile (``bench.rtps_sniff``) and reports, for each stall, the age of the youngest
-participant that sent a packet in the 80 ms before it.
+memory whatever the variable says). ``--visitor bare`` makes each visitor a node with
+one subscription to a topic of its own (nothing of the loop's); ``--sniff`` (root) logs
+the discovery traffic on ``lo`` meanwhile (``bench.rtps_sniff``) and reports, for each
+stall, the age of the youngest participant that sent a packet in the 80 ms before it.
 
 Usage: ``python -m bench.stalls [--seconds 300] [--announcement 3] [--visit 4]
 [--visitor loop|bare] [--env NAME=VALUE ...] [--sniff] [--output results/stalls.md]``.
@@ -195,8 +195,9 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
             if visitor is not None and visitor.poll() is not None:
                 visitor = None
             if visitor is None and mono() >= next_visit:
-                visitor = subprocess.Popen([sys.executable, '-c', visitor_code], env=child_env(),
-                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                visitor = subprocess.Popen([sys.executable, '-c', visitor_code],
+                                           env=child_env(), stdout=subprocess.DEVNULL,
+                                           stderr=subprocess.DEVNULL)
                 visits += 1
                 next_visit = mono() + visit
             check_children(procs, logs)
@@ -236,7 +237,8 @@ def report(r: dict) -> str:
              f'{load_average()}; {r["samples"]} samples, {r["voltages"]} voltages heard; '
              f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms. '
              f'Onsets count from CLOCK_MONOTONIC {r["t0"]:.6f} s (to align other records).'
-             + ''.join(f' Every participant ran with `{k}={v}`.' for k, v in r.get('env', {}).items()),
+             + ''.join(f' Every participant ran with `{k}={v}`.'
+                       for k, v in r.get('env', {}).items()),
              '', *table_head('process', 'stalls', 'lengths (ms)', 'onsets (s)',
                              'onset spacing from the first, mod its announcement period (s)',
                              'page faults in each stall (minor/major)', 'major faults, whole run')]

@@ -24,7 +24,8 @@ def test_the_floor_graph_steps_its_simulated_clock_once_per_controller_tick():
 def test_the_floor_refuses_to_wait_forever_for_a_graph_that_does_not_cycle():
     with FloorGraph() as graph:
         graph.start()
-        graph.simulator.destroy_subscription(next(iter(graph.simulator.subscriptions)))  # its voltage
+        voltage = next(iter(graph.simulator.subscriptions))  # its first: els/motor_voltage
+        graph.simulator.destroy_subscription(voltage)
         with pytest.raises(RuntimeError, match='stopped at tick'):
             graph.run(50, timeout=1.0)
 

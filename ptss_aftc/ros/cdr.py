@@ -133,6 +133,23 @@ def header_stamp_ns(buf: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def _doubles(buf: bytes, at: int, end: str) -> tuple[tuple[float, ...], int]:
+    """The sequence<double> at ``at`` (its uint32 count 4-aligned, the doubles 8-aligned,
+    from the end of the encapsulation header), and the offset after it.
+
+    Raises:
+        CdrError: the doubles run past the end. struct.error: the count does.
+    """
+    at += -(at - _BODY) % 4
+    (count,) = struct.unpack_from(end + 'I', buf, at)
+    at += 4
+    if count:
+        at += -(at - _BODY) % 8
+    if at + 8 * count > len(buf):
+        raise CdrError(f'{count} doubles do not fit in {len(buf)} bytes')
+    return struct.unpack_from(f'{end}{count}d', buf, at), at + 8 * count
+
+
 def parse_joint_state(buf: bytes) -> tuple[int, list[str], tuple[float, ...],
                                             tuple[float, ...], tuple[float, ...]]:
     """(header stamp in ns, name, position, velocity, effort) of sensor_msgs/JointState
@@ -167,15 +184,8 @@ def parse_joint_state(buf: bytes) -> tuple[int, list[str], tuple[float, ...],
             at += 4 + n
         arrays = []
         for _ in range(3):                            # position, velocity, effort
-            at += -(at - _BODY) % 4
-            (count,) = u32(buf, at)
-            at += 4
-            if count:
-                at += -(at - _BODY) % 8
-            if at + 8 * count > size:
-                raise CdrError(f'{count} doubles do not fit in {size} bytes')
-            arrays.append(struct.unpack_from(f'{end}{count}d', buf, at))
-            at += 8 * count
+            values, at = _doubles(buf, at, end)
+            arrays.append(values)
     except struct.error as exc:
         raise CdrError(f'JointState bytes end early ({size} bytes): {exc}') from None
     except UnicodeDecodeError as exc:
@@ -206,13 +216,6 @@ def parse_float64_array(buf: bytes) -> tuple[float, ...]:
                 raise CdrError('a dimension label runs past the end or lacks its NUL')
             at += 4 + n
             at += -(at - _BODY) % 4 + 8               # size, stride
-        at += 4                                       # layout.data_offset
-        (count,) = u32(buf, at)
-        at += 4
-        if count:
-            at += -(at - _BODY) % 8
-        if at + 8 * count > size:
-            raise CdrError(f'{count} doubles do not fit in {size} bytes')
-        return struct.unpack_from(f'{end}{count}d', buf, at)
+        return _doubles(buf, at + 4, end)[0]          # after layout.data_offset
     except struct.error as exc:
         raise CdrError(f'Float64MultiArray bytes end early ({size} bytes): {exc}') from None
