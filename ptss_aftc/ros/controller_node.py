@@ -32,6 +32,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
+from ptss_aftc.cli import node_parser
 from ptss_aftc.control.aftc_compiled import describe as describe_law
 from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.control.supervisor import Supervisor
@@ -293,9 +294,20 @@ def main(args: list[str] | None = None) -> int:
     """Entry point of ``aftc_controller``; exit code 1 on a bad startup parameter.
 
     SIGINT and SIGTERM stop the spin loop; the node then takes the shutdown transition
-    (0 V once, if active) before the context shuts down.
+    (0 V once, if active) before the context shuts down. ``--help`` prints the
+    parameters and starts nothing; an argument before ``--ros-args`` other than that is
+    refused (exit code 2).
     """
-    return run_node('aftc_controller', ControllerNode, _run, args, before_destroy=_shut_down)
+    parser = node_parser('aftc_controller', 'The adaptive fuzzy torque controller of the '
+                         'ELS, a lifecycle ROS node: els/joint_states, actuator/command and '
+                         'load/torque_reference in, els/motor_voltage out at rate_hz; active '
+                         'at start-up (autostart).', controller_table(), {
+                             'aftc_controller.yaml': 'the defaults below, for a real-time '
+                             'machine (PREEMPT_RT kernel)',
+                             'aftc_controller_no_rt.yaml': 'no real-time kernel: '
+                             'sensor_timeout 50 ms, latency_tolerant gains'})
+    return run_node('aftc_controller', ControllerNode, _run, args, before_destroy=_shut_down,
+                    parser=parser)
 
 
 if __name__ == '__main__':

@@ -11,6 +11,7 @@ it and a node can still publish (0 V, the end of a test) while it shuts down.
 """
 from __future__ import annotations
 
+from argparse import ArgumentParser
 from collections.abc import Callable
 import signal
 import sys
@@ -25,6 +26,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from rclpy.utilities import remove_ros_args
 
 from ptss_aftc.params.spec import ParameterError
 
@@ -135,14 +137,35 @@ def spin(node: Node, stop: StopSignals, until: Callable[[], bool] | None = None)
         executor.remove_node(node)
 
 
+def parse_own_args(parser: ArgumentParser, args: list[str] | None) -> int | None:
+    """``args`` (default: ``sys.argv[1:]``) without its ROS arguments, parsed by
+    ``parser``: None when they are fine; else the exit status, after ``parser`` has
+    printed the help (0) or a usage error (2, malformed ROS arguments too)."""
+    try:
+        try:
+            own = remove_ros_args(list(sys.argv[1:] if args is None else args))
+        except RuntimeError as exc:  # RCLInvalidROSArgsError, as rclpy.init would raise
+            parser.exit(2, f'{parser.prog}: error: bad ROS arguments: {exc}\n')
+        parser.parse_args(own)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return None
+
+
 def run_node(prog: str, make_node: Callable[[], N], run: Callable[[N, StopSignals], None],
              args: list[str] | None = None,
-             before_destroy: Callable[[N], None] | None = None) -> int:
-    """The ``main`` of a node executable: ``rclpy.init`` without rclpy's signal
-    handlers, the node built by ``make_node`` (exit status 1 and one line on stderr,
-    ``<prog>: bad parameter: …``, if a start-up parameter is refused), ``run(node, stop)``
-    within :class:`StopSignals`, then ``before_destroy(node)``, the node destroyed and
-    the context shut down, whatever ``run`` raised. Exit status 0."""
+             before_destroy: Callable[[N], None] | None = None,
+             parser: ArgumentParser | None = None) -> int:
+    """The ``main`` of a node executable: ``args`` (default: ``sys.argv[1:]``) without
+    the ROS arguments (those after ``--ros-args``) parsed by ``parser`` first, so that
+    ``--help`` (exit status 0) and a usage error (2) start nothing; then ``rclpy.init``
+    without rclpy's signal handlers, the node built by ``make_node`` (exit status 1 and
+    one line on stderr, ``<prog>: bad parameter: …``, if a start-up parameter is
+    refused), ``run(node, stop)`` within :class:`StopSignals`, then
+    ``before_destroy(node)``, the node destroyed and the context shut down, whatever
+    ``run`` raised. Exit status 0."""
+    if parser is not None and (code := parse_own_args(parser, args)) is not None:
+        return code
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     with StopSignals() as stop:
         try:

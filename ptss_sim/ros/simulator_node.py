@@ -38,6 +38,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+from ptss_aftc.cli import node_parser
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES, CLOCK,
                                  ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE)
 from ptss_aftc.ros.cdr import CdrError, PreparedJointState, PreparedTime, parse_float64
@@ -256,8 +257,15 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``els_simulator``; exit code 1 on a bad startup parameter; SIGINT
-    and SIGTERM end it cleanly."""
-    return run_node('els_simulator', SimulatorNode, lambda node, stop: spin(node, stop), args)
+    and SIGTERM end it cleanly. ``--help`` prints the parameters and starts nothing; an
+    argument before ``--ros-args`` other than that is refused (exit code 2)."""
+    parser = node_parser('els_simulator', 'The simulated ELS (plant and actuator), a ROS '
+                         'node: els/motor_voltage and actuator/command in, els/joint_states '
+                         'and actuator/joint_states out at rate_hz (in lockstep it owns '
+                         '/clock).', SIMULATOR_PARAMS,
+                         {'els_simulator.yaml': 'the defaults below'})
+    return run_node('els_simulator', SimulatorNode, lambda node, stop: spin(node, stop), args,
+                    parser=parser)
 
 
 if __name__ == '__main__':
