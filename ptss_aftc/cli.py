@@ -67,13 +67,14 @@ def parameter_listing(table: Mapping[str, ParamSpec], width: int = 92) -> str:
 
 def installed_config() -> Path | None:
     """share/ptss_aftc/config of the installed package found through the ament index
-    (``AMENT_PREFIX_PATH``, set by sourcing an install's setup.bash), or None."""
+    (``AMENT_PREFIX_PATH``, set by sourcing an install's setup.bash), or None (none
+    found, or without that directory)."""
     try:
         from ament_index_python.packages import get_package_share_directory
-        share = Path(get_package_share_directory(PACKAGE))
+        config = Path(get_package_share_directory(PACKAGE, print_warning=False)) / 'config'
     except (ImportError, LookupError, OSError, ValueError):
         return None
-    return share / 'config'
+    return config if config.is_dir() else None
 
 
 def node_parser(prog: str, description: str, table: Mapping[str, ParamSpec],

@@ -148,5 +148,31 @@ def test_parameters_are_fetched_as_finite_json_data(graph):
 
 def test_a_missing_controller_node_is_a_one_line_error(graph):
     executor, tap, _ = graph
-    with pytest.raises(LoadingTestError, match="controller node 'nobody' not found"):
+    with pytest.raises(LoadingTestError, match="controller node 'nobody' not found in "
+                       r"namespace / .*; no node named nobody on ROS domain \d+") as exc:
         fetch_parameters(tap, executor, 'nobody', 0.5)
+    assert '\n' not in str(exc.value)
+
+
+def test_a_controller_in_another_namespace_is_named_in_the_not_found_error():
+    # The rig's controller in the root namespace, the test in /rig1 (and a second
+    # controller in /rig2): the error names the namespace searched and both others.
+    ctx = Context()
+    rclpy.init(context=ctx)
+    executor = EventsExecutor(context=ctx)
+    nodes = [BagTap(context=ctx, namespace='/rig1'), Node('aftc_controller', context=ctx),
+             Node('aftc_controller', namespace='/rig2', context=ctx)]
+    try:
+        for node in nodes:
+            executor.add_node(node)
+        with pytest.raises(LoadingTestError) as exc:
+            fetch_parameters(nodes[0], executor, 'aftc_controller', 0.5)
+        assert str(exc.value).startswith("controller node 'aftc_controller' not found in "
+                                         'namespace /rig1 (no parameter services of '
+                                         '/rig1/aftc_controller within 0.5 s); aftc_controller '
+                                         'seen in other namespaces: /aftc_controller, '
+                                         '/rig2/aftc_controller; pass --ros-args -r __ns:=')
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -143,6 +143,25 @@ def _json_value(value: Any) -> Any:
     return [_json_value(v) for v in value]
 
 
+def _not_found(node: Node, target: str, timeout: float) -> str:
+    """Why node ``target`` (resolved in the namespace of ``node``) was not found: the
+    namespace searched, and the nodes of that name the graph shows elsewhere (the usual
+    slip: the rig in a namespace, the test in the root one, or the reverse)."""
+    full = target if target.startswith('/') else f'{node.get_namespace().rstrip("/")}/{target}'
+    namespace, _, name = full.rpartition('/')
+    seen = sorted(f'{ns.rstrip("/")}/{n}' for n, ns in node.get_node_names_and_namespaces()
+                  if n == name)
+    head = (f'controller node {target!r} not found in namespace {namespace or "/"} (no '
+            f'parameter services of {full} within {timeout:g} s)')
+    if full in seen:
+        return f'{head}; the node is on the graph but its parameter services do not answer'
+    if seen:
+        return (f'{head}; {name} seen in other namespaces: {", ".join(seen)}; pass --ros-args '
+                f'-r __ns:=NAMESPACE (or --controller-node /NAMESPACE/{name})')
+    return (f'{head}; no node named {name} on ROS domain {node.context.get_domain_id()}: '
+            'start it or pass --controller-node')
+
+
 def fetch_parameters(node: Node, executor: Executor | EventsExecutor, target: str,
                      timeout: float, stop: StopSignals | None = None) -> dict[str, Any]:
     """Every parameter of node ``target`` (name → value), through a parameter client
@@ -154,9 +173,7 @@ def fetch_parameters(node: Node, executor: Executor | EventsExecutor, target: st
     """
     client = AsyncParameterClient(node, target)
     if not client.wait_for_services(timeout_sec=timeout):
-        raise LoadingTestError(f'controller node {target!r} not found (no parameter '
-                               f'services within {timeout:g} s); start it or pass '
-                               '--controller-node')
+        raise LoadingTestError(_not_found(node, target, timeout))
     listed = client.list_parameters()
     done = spin_until(executor, listed.done, timeout=timeout, stop=stop)
     if not done or listed.result() is None:

@@ -33,6 +33,7 @@ import math
 from pathlib import Path
 import signal
 import sys
+import textwrap
 import time
 
 import rclpy
@@ -70,10 +71,28 @@ unbroken stretch is INVALID (the controller's own loss_of_control.saturation_tim
 50 ms too, but it can be disabled or raised)."""
 
 
+_EPILOG = """\
+what it looks for, in its own namespace (the root one unless --ros-args -r __ns:=NS):
+  NS/aftc_controller    the controller (--controller-node NAME: another name, or /ns/name as
+                        it is): its parameter services, NS/aftc_controller/reset (--reset)
+                        and its status "aftc_controller: torque loop" on /diagnostics
+  NS/els/joint_states   exactly one publisher: the simulator (els_simulator) or the rig
+  /clock                --mode lockstep: the simulator with lockstep: true
+It plays on NS/actuator/command and NS/load/torque_reference and records NS/els/*,
+NS/actuator/*, NS/aftc/internal and /diagnostics; its own nodes are NS/loading_test and
+NS/scenario_driver.
+
+ROS arguments (everything after --ros-args goes to ROS), e.g. the rig in namespace /rig1:
+  loading_test extra_torque --bag results/rig1_et --ros-args -r __ns:=/rig1
+"""
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog='loading_test', description='Play a loading-test scenario into the ELS '
-                'loop (simulator or rig), record the interface topics into a rosbag2 bag and '
-                'print eM, eF and RMS of the torque error.')
+    p = OneLineParser(prog='loading_test', description=textwrap.fill('Play a loading-test '
+                'scenario into the ELS loop (simulator or rig), record the interface topics '
+                'into a rosbag2 bag and print eM, eF and RMS of the torque error.', 92),
+                epilog=_EPILOG,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('scenario', nargs='?', metavar='SCENARIO',
                    help=f'built-in scenario: {", ".join(sorted(SCENARIOS))}')
     p.add_argument('--csv', metavar='FILE', help='scenario from a CSV with columns t, theta_d, '
