@@ -12,7 +12,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.xml')),
         (f'share/{PACKAGE}/config/studies', glob('config/studies/*.yaml')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'rosbags>=0.11.9,<0.12', 'pyyaml', 'matplotlib', 'dask[distributed]'],

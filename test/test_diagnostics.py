@@ -43,7 +43,7 @@ def test_a_loop_that_keeps_up_is_ok_with_every_documented_key():
                   'command_age_s', 'reference_age_s', 'ticks', 'waiting_ticks', 'stale_ticks',
                   'tripped_ticks', 'saturated_ticks', 'core_errors', 'lambda1_hat',
                   'lambda2_hat', 'trigger', 'sample_age_p50_periods', 'sample_age_p99_periods',
-                  'sample_age_max_periods', 'sample_age_count', 'realtime',
+                  'sample_age_max_periods', 'sample_age_count', 'realtime', 'dds_transport',
                   *(f'rejected.{r}' for r in REJECT_REASONS)]
     assert not [k for k in documented if k not in values]
     assert values['state'] == 'active' and values['trip_cause'] == 'none'

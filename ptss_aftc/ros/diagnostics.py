@@ -19,6 +19,7 @@ from rclpy.publisher import Publisher
 
 from ptss_aftc.control.supervisor import REJECT_REASONS, Supervisor
 from ptss_aftc.params.controller_params import ControllerConfig
+from ptss_aftc.ros.dds import transport as dds_transport
 
 LOOP_RATE_WARN = 0.95  # the status warns below this fraction of rate_hz
 
@@ -121,6 +122,7 @@ class LoopReport:
             'sample_age_p99_periods': _fixed(w.age_p99, 3),
             'sample_age_max_periods': _fixed(w.age_max, 3),
             'realtime': realtime_value(realtime_refused),
+            'dds_transport': dds_transport(),
             'command_age_s': _age(sup.command_ns, now_ns),
             'command_watchdog': 'armed' if sup.command_armed else 'disarmed (test ended)',
             'reference_age_s': _age(sup.reference_ns, now_ns),

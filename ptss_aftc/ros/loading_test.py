@@ -52,6 +52,7 @@ from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
 from ptss_aftc.loading.record_checks import rate_warnings, window_problem
 from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
                                          load_csv_scenario)
+from ptss_aftc.ros import dds
 from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
 from ptss_aftc.ros.loading_phases import hold_simulator, preflight, refuse_a_second_rig
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
@@ -288,6 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     els/joint_states appeared, or too few samples were recorded inside its window for
     the metrics (the bag is marked invalid),
     128 + N stopped by signal N (SIGINT, SIGTERM)."""
+    own_command_line = argv is None  # an entry point: no participant yet (ptss_aftc.ros.dds)
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(remove_ros_args(['loading_test', *argv])[1:])
     if not (math.isfinite(args.wait) and args.wait > 0.0):
@@ -315,6 +317,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'loading_test: error: {bag_path} exists already; not overwriting',
               file=sys.stderr)
         return 2
+    if own_command_line:
+        print(f'loading_test: {dds.apply().line()}', flush=True)
     with StopSignals() as stop:
         try:
             return _run(args, scenario, bag_path, ['loading_test', *argv], stop)

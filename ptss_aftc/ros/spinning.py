@@ -18,6 +18,7 @@ import time
 from typing import Any, TypeVar
 
 import rclpy
+import rclpy.logging
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor
@@ -27,6 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from ptss_aftc.params.spec import ParameterError
+from ptss_aftc.ros import dds
 
 N = TypeVar('N', bound=Node)
 
@@ -142,8 +144,16 @@ def run_node(prog: str, make_node: Callable[[], N], run: Callable[[N, StopSignal
     handlers, the node built by ``make_node`` (exit status 1 and one line on stderr,
     ``<prog>: bad parameter: …``, if a start-up parameter is refused), ``run(node, stop)``
     within :class:`StopSignals`, then ``before_destroy(node)``, the node destroyed and
-    the context shut down, whatever ``run`` raised. Exit status 0."""
+    the context shut down, whatever ``run`` raised. Exit status 0.
+
+    With ``args`` None (the process's own command line: an entry point, before any
+    participant of its own) the package's DDS transport default is applied first
+    (:mod:`ptss_aftc.ros.dds`) and logged once; a caller that passes ``args`` may
+    already have participants, and keeps its environment."""
+    choice = dds.apply() if args is None else None
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if choice is not None:
+        rclpy.logging.get_logger(prog).info(choice.line())
     with StopSignals() as stop:
         try:
             node = make_node()
