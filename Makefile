@@ -68,11 +68,13 @@ graph-evidence: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m bench.run
 
-## Soak (not part of make test): 10 min, two real-time processes, loading tests repeating → results/soak.md
+## Soak (not part of make test): 10 min, two real-time processes, loading tests repeating, a participant joining every SOAK_VISITORS s (0: none) → results/soak.md
 SOAK_PROFILE ?= rt
 SOAK_DRIVER ?= loading_test
+SOAK_VISITORS ?= 10
 soak: $(STAMP)
-	$(PY) -m bench.soak --minutes 10 --profile $(SOAK_PROFILE) --driver $(SOAK_DRIVER)
+	$(PY) -m bench.soak --minutes 10 --profile $(SOAK_PROFILE) --driver $(SOAK_DRIVER) \
+		--visitors $(SOAK_VISITORS)
 
 ## The extra-torque test in the real loop, 5 runs against the lockstep figure → results/real_loop.md
 real-loop: $(STAMP)

@@ -23,6 +23,7 @@ from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE, ELS_JOINT_STATES,
                                  MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.params.spec import REALTIME_PARAMS, table
+from ptss_aftc.ros import dds
 from ptss_aftc.ros.params import declare_table
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
@@ -84,6 +85,7 @@ class FloorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    dds.apply()  # an entry point of a child process, as the nodes' run_node does
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     with StopSignals() as stop:
         node = FloorNode()

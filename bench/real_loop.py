@@ -137,7 +137,9 @@ def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DIS
     from ptss_aftc.ros.cdr import parse_joint_state
     from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
     from ptss_aftc.ros.spinning import StopSignals, spin_until
+    from ptss_aftc.ros import dds
 
+    dds.apply()  # an entry point of a child process, as the nodes' run_node does
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     with StopSignals() as stop:
         helper = Node('real_loop_reset')

@@ -75,10 +75,32 @@ SCENARIO = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
 TIMEOUT_ARGS: tuple[str, ...] = ('-p', 'sensor_timeout:=0.05', '-p', 'aftc.preset:=latency_tolerant')
 
 
+TRANSPORTS = ('default', 'shm')
+"""--transport: the package's DDS default (ptss_aftc.ros.dds: UDP on the loopback) or
+Fast DDS's shared memory + UDP, which rmw_fastrtps sets for LOCALHOST discovery
+(PTSS_DDS_DEFAULTS=0, passed to every child)."""
+
+
+def use_transport(name: str) -> str:
+    """Select ``name`` (:data:`TRANSPORTS`) for this process and, through
+    :func:`clean_env`, its children; apply it to this process before its first
+    participant (:func:`ptss_aftc.ros.dds.apply`). The choice's log line."""
+    from ptss_aftc.ros import dds
+
+    if name not in TRANSPORTS:
+        raise ValueError(f'unknown transport {name!r}; known: {", ".join(TRANSPORTS)}')
+    if name == 'shm':
+        os.environ[dds.OPT_OUT] = '0'
+    else:
+        os.environ.pop(dds.OPT_OUT, None)
+    return dds.apply().line()
+
+
 def clean_env() -> dict[str, str]:
     """The environment for a child node: no inherited ROS-wheel bootstrap variables,
-    this process's ROS_DOMAIN_ID, localhost-only discovery."""
-    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR')
+    this process's ROS_DOMAIN_ID, localhost-only discovery (and PTSS_DDS_DEFAULTS, the
+    transport choice of :func:`use_transport`; the nodes apply it themselves)."""
+    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR', 'PTSS_DDS_DEFAULTS')
     env = {k: os.environ[k] for k in keep if k in os.environ}
     env.update(ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '0'),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONPATH=str(ROOT),
@@ -428,9 +450,11 @@ def drive() -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    from ptss_aftc.ros import dds
     from ptss_aftc.ros.scenario_driver import ScenarioDriver
     from ptss_aftc.ros.spinning import StopSignals, spin
 
+    dds.apply()  # a child process's entry point, as the nodes' run_node does
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     with StopSignals() as stop:
         node = ScenarioDriver(SCENARIO)
@@ -451,10 +475,12 @@ def host(executor: str, args: list[str] | None = None) -> int:
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
+    from ptss_aftc.ros import dds
     from ptss_aftc.ros.controller_node import ControllerNode
     from ptss_aftc.ros.spinning import StopSignals, spin_until
     from ptss_sim.ros.simulator_node import SimulatorNode
 
+    dds.apply()
     rclpy.init(args=['--ros-args', '--params-file', str(CONTROLLER_YAML),
                      '--params-file', str(SIMULATOR_YAML), *TIMEOUT_ARGS, *(args or [])],
                signal_handler_options=SignalHandlerOptions.NO)
@@ -486,11 +512,15 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument('mode', choices=('one_process', 'two_processes', 'floor'))
     r.add_argument('--seconds', type=float, default=5.0)
     r.add_argument('--executor', choices=EXECUTORS, default='events')
+    r.add_argument('--transport', choices=TRANSPORTS, default='default',
+                   help="every participant's DDS transport: the package default (UDP) or "
+                        "shared memory (Fast DDS's, PTSS_DDS_DEFAULTS=0)")
     args, ros_args = parser.parse_known_args(argv)
     if args.command == 'host':
         return host(args.executor, ros_args)
     if args.command == 'drive':
         return drive()
+    print(use_transport(args.transport))
     print(run_realtime(args.mode, args.seconds, args.executor, ctl_extra=tuple(ros_args)))
     return 0
 

@@ -14,9 +14,21 @@ percentiles. ``results/soak.md``: per minute, the late-window share (loop rate b
 0.95 · rate_hz), sample-age p50/p99/max (periods), eM/eF of the tests that ended in that
 minute, RSS of each process; at the end RSS growth from minute 1 (start-up excluded)
 against the 2 MB target; trip causes, and the last line of each loading test that did not
-measure. Usage: ``python -m bench.soak [--minutes 10] [--profile rt|no_rt]
-[--driver loading_test|lean] [--output F]`` (``make soak SOAK_PROFILE=no_rt
-SOAK_DRIVER=lean``).
+measure.
+
+Visitors (``--visitors S``, default 10; 0: none): every S s a new participant joins, as
+a user's tools do while a test runs, alternately a ``ros2 node list``-like call (a node
+that lists the nodes and exits) and a monitor (subscribes to /diagnostics and the loop
+topics, and holds a publisher on ``load/torque_reference`` for :data:`MONITOR_HOLD` s:
+a matched writer joining is what stalled Fast DDS's shared-memory transport). Visitors
+are plain rclpy (LOCALHOST: shared memory on their side); the nodes run the package's
+DDS default (``ptss_aftc.ros.dds``; ``--transport shm`` for Fast DDS's). The report
+adds: visitors joined, trips, the bags missing a sample (els/joint_states header
+stamps inside the test window more than one period apart) and the verdict against the
+targets (0 trips, no bag missing a sample, RSS growth ≤ 2 MB). Usage: ``python -m
+bench.soak [--minutes 10] [--profile rt|no_rt] [--driver loading_test|lean]
+[--visitors 10] [--transport default|shm] [--output F]`` (``make soak SOAK_PROFILE=no_rt
+SOAK_DRIVER=lean SOAK_VISITORS=0``).
 """
 from __future__ import annotations
 
@@ -30,9 +42,9 @@ import tempfile
 import time
 
 from bench.output import load_average, private_domain, publish, table_head
-from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, check_children, clean_env,
-                            start_children, stop_and_read_first_log,
-                            stop_children)
+from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, TRANSPORTS, check_children,
+                            clean_env, start_children, stop_and_read_first_log,
+                            stop_children, use_transport)
 
 RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
 PROFILES = {'rt': CONTROLLER_YAML, 'no_rt': CONTROLLER_YAML.with_name('aftc_controller_no_rt.yaml')}
@@ -43,6 +55,37 @@ RSS_EVERY = 10.0
 TEST_SECONDS = 20.0
 METRICS = re.compile(r'eM = ([0-9.]+) N·m, eF = ([0-9.]+) N·m')
 TRIP_CAUSE = re.compile(r'TRIPPED at 0 V by (\w+)')
+PERIOD_NS = 500_000  # the loop's sample period at rate_hz 2000
+MONITOR_HOLD = 4.0   # s a monitor visitor keeps its publisher on load/torque_reference
+LIST_VISITOR = '''
+import time
+import rclpy
+from rclpy.node import Node
+rclpy.init()
+node = Node('soak_visitor_list')
+end = time.monotonic() + 2.0  # as ros2 node list without its daemon: wait, list, exit
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(sorted(name for name, _ in node.get_node_names_and_namespaces()))
+'''
+MONITOR_VISITOR = f'''
+import time
+import rclpy
+from rclpy.node import Node
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+rclpy.init()
+node = Node('soak_visitor_monitor')
+for topic, kind in (('/diagnostics', DiagnosticArray), ('els/joint_states', JointState),
+                    ('els/motor_voltage', Float64), ('aftc/internal', Float64MultiArray)):
+    node.create_subscription(kind, topic, lambda m: None, 10, raw=True)
+node.create_publisher(Float64, 'load/torque_reference', 10)  # matched, never publishing
+end = time.monotonic() + {MONITOR_HOLD}
+while time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.05)
+'''
+VISITORS = (('list', LIST_VISITOR), ('monitor', MONITOR_VISITOR))
 
 
 def rss_kb(pid: int) -> int:
@@ -59,7 +102,26 @@ def rt_nodes(profile: str) -> list[list[str]]:
              '--params-file', str(SIMULATOR_YAML), *RT]]
 
 
-def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> str:
+def missing_samples(bag_path: Path) -> int:
+    """Samples missing from a loading test's bag: els/joint_states header stamps inside
+    its test window more than :data:`PERIOD_NS` apart, counted in periods.
+
+    Raises:
+        ptss_aftc.loading.bag_reader.BagError: no such bag, or not readable.
+    """
+    from ptss_aftc.loading.bag_reader import read_bag
+
+    bag = read_bag(bag_path)
+    window = bag.metadata.get('test_window') or {}
+    stamps = bag.topic('els/joint_states').stamp_ns
+    if 'start_ns' in window:
+        stamps = stamps[(stamps >= window['start_ns']) & (stamps <= window['end_ns'])]
+    steps = [int(d) for d in stamps[1:] - stamps[:-1]]
+    return sum(round(d / PERIOD_NS) - 1 for d in steps if d > 1.5 * PERIOD_NS)
+
+
+def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
+         visit: float = 10.0, transport: str = 'default') -> str:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
@@ -72,6 +134,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
     from ptss_aftc.ros.qos import PUBLISHER_QOS
     from ptss_aftc.ros.spinning import StopSignals, spin_until
 
+    chosen = use_transport(transport)  # the nodes' (through clean_env) and this process's
     env = clean_env()
     nodes, logs = start_children(rt_nodes(profile))
     ctx = rclpy.Context()
@@ -101,6 +164,10 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
     failed: list[tuple[int, int, str]] = []
     scratch = tempfile.TemporaryDirectory()
     npz = Path(scratch.name) / 'run.npz'
+    bags: list[Path] = []
+    visitor = None
+    visits: dict[str, int] = defaultdict(int)
+    next_visit = visit if visit > 0 else float('inf')
 
     def measured(out: str) -> tuple[float, float] | None:
         """eM, eF of the test that ended: loading_test's line, or the lean run's data."""
@@ -117,7 +184,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
     def supervise() -> bool:
         """Between callbacks: start the next loading test when one ended (keeping its
         numbers), read the RSS when due, check the nodes still run. Never done."""
-        nonlocal test, tests, next_rss
+        nonlocal test, tests, next_rss, visitor, next_visit
         if test is None or test.poll() is not None:
             if test is not None:
                 out = test.stdout.read()
@@ -126,6 +193,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
                 if test.returncode != 0:
                     last = [ln for ln in out.splitlines() if ln.strip()][-1:] or ['(no output)']
                     failed.append((minute() + 1, test.returncode, last[0][-240:]))
+                bags.append(Path(scratch.name) / f'bag{tests}')  # a test that ended
             tests += 1
             npz.unlink(missing_ok=True)
             cmd = ([sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque',
@@ -136,6 +204,14 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
                     str(TEST_SECONDS), '--rate', str(LEAN_RATE), '--npz', str(npz)])
             test = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, text=True)
+        if visitor is not None and visitor.poll() is not None:
+            visitor = None
+        if visitor is None and time.monotonic() - t0 >= next_visit:
+            kind, code = VISITORS[sum(visits.values()) % len(VISITORS)]
+            visitor = subprocess.Popen([sys.executable, '-c', code], env=env, cwd=ROOT,
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            visits[kind] += 1
+            next_visit += visit
         if time.monotonic() - t0 >= next_rss:
             rss.append((time.monotonic() - t0, rss_kb(nodes[0].pid), rss_kb(nodes[1].pid)))
             next_rss += RSS_EVERY
@@ -147,19 +223,35 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test') -> s
         with StopSignals() as stop:
             spin_until(executor, supervise, timeout=minutes * 60.0, stop=stop)
     finally:
-        if test is not None:
-            stop_children([test])
+        stop_children([p for p in (test, visitor) if p is not None])
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
         ctl_log = stop_and_read_first_log(nodes, logs)
+        gaps = bag_gaps(bags if driver == 'loading_test' else [])
         scratch.cleanup()
-    return report(minutes, per_min, rss, tests, ctl_log, profile, failed, driver)
+    return report(minutes, per_min, rss, tests, ctl_log, profile, failed, driver,
+                  dict(visits), visit, chosen, gaps)
+
+
+def bag_gaps(bags: list[Path]) -> list[int | None]:
+    """:func:`missing_samples` of each bag (None: no bag, or not readable)."""
+    from ptss_aftc.loading.bag_reader import BagError
+
+    out: list[int | None] = []
+    for bag in bags:
+        try:
+            out.append(missing_samples(bag))
+        except BagError:
+            out.append(None)
+    return out
 
 
 def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str = 'rt',
-           failed: list[tuple[int, int, str]] = (), driver: str = 'loading_test') -> str:
+           failed: list[tuple[int, int, str]] = (), driver: str = 'loading_test',
+           visits: dict[str, int] | None = None, visit: float = 0.0, chosen: str = '',
+           gaps: list[int | None] = ()) -> str:
     load = load_average()
     how = ('`loading_test extra_torque --reset` (eM/eF of the sensor torque, its bag)'
            if driver == 'loading_test' else
@@ -170,7 +262,7 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
              f'Controller parameters: `config/{PROFILES[profile].name}` (`--profile {profile}`), '
              f'with `{" ".join(RT[1::2])}`. Tests: {how} (`--driver {driver}`).', '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
-             f'{load}; {tests} tests started.', '',
+             f'{load}; {tests} tests started. {chosen}.', '',
              *table_head('minute', 'windows', 'late windows (< 0.95 · rate)', 'trips',
                          'sample age p50 / p99 / max (periods, worst window)',
                          'tests: eM / eF (N·m)', 'RSS controller / simulator')]
@@ -205,10 +297,32 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
     lines += ['', f'Controller log lines with a trip: {len(trips)}' +
               (' (' + ', '.join(f'{c}: {n}' for c, n in sorted(causes.items())) + ')' if trips else '') +
               (f'; first: `{trips[0][-200:]}`' if trips else '')]
+    lines += visitors_summary(visits, visit, per_min, gaps, rss, driver)
     if failed:
         lines += ['', 'Loading tests that did not measure (minute, exit code, last line):', '']
         lines += [f'- {m}, exit {rc}: `{last}`' for m, rc, last in failed]
     return '\n'.join(lines) + '\n'
+
+
+def visitors_summary(visits: dict[str, int] | None, visit: float, per_min,
+                     gaps: list[int | None], rss, driver: str) -> list[str]:
+    """The visitors check: participants joined, trips, bags missing a sample, RSS growth,
+    against the targets (0 trips, no bag missing a sample, RSS growth ≤ 2 MB)."""
+    trips = max((int(w['trips']) for m in per_min.values() for w in m['windows']), default=0)
+    read = [g for g in gaps if g is not None]
+    short = [g for g in read if g > 0]
+    after = [r for r in rss if r[0] >= 60.0] or rss
+    grow = max(((after[-1][i] - after[0][i]) / 1024 for i in (1, 2)), default=0.0) if after else 0.0
+    joined = ', '.join(f'{n} {k}' for k, n in sorted((visits or {}).items())) or 'none'
+    bag_cell = (f'{len(short)} of {len(read)} bags read missing a sample'
+                + (f' ({sum(short)} samples)' if short else '')
+                + (f'; {len(gaps) - len(read)} tests left no readable bag' if len(read) < len(gaps) else '')
+                if driver == 'loading_test' else 'no bags (lean driver)')
+    met = trips == 0 and not short and grow <= 2.0
+    return ['', f'Visitors (a new participant every {visit:g} s): {joined}. Controller trips '
+            f'(its /diagnostics count): {trips}. {bag_cell}. RSS growth (largest): '
+            f'{grow:+.2f} MB. Targets (0 trips, no bag missing a sample, RSS growth ≤ 2 MB): '
+            f'{"met" if met else "**not met**"}.']
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -220,10 +334,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--driver', choices=('loading_test', 'lean'), default='loading_test',
                         help="the repeating test: the lab's loading_test, or bench.real_loop's "
                              'lean driver (no bag)')
+    parser.add_argument('--visitors', type=float, default=10.0, metavar='S',
+                        help='a new participant joins every S s (0: none), alternately a '
+                             'node list call and a monitor holding a publisher')
+    parser.add_argument('--transport', choices=TRANSPORTS, default='default',
+                        help="the nodes' DDS transport: the package default (UDP) or shm")
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'soak.md')
     args = parser.parse_args(argv)
     private_domain()
-    publish(soak(args.minutes, args.profile, args.driver), args.output)
+    publish(soak(args.minutes, args.profile, args.driver, args.visitors, args.transport),
+            args.output)
     return 0
 
 

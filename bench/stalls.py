@@ -28,7 +28,10 @@ the discovery traffic on ``lo`` meanwhile (``bench.rtps_sniff``) and reports, fo
 stall, the age of the youngest participant that sent a packet in the 80 ms before it.
 
 Usage: ``python -m bench.stalls [--seconds 300] [--announcement 3] [--visit 4]
-[--visitor loop|bare] [--env NAME=VALUE ...] [--sniff] [--output results/stalls.md]``.
+[--visitor loop|bare] [--env NAME=VALUE ...] [--transport default|shm] [--priority N] [--sniff]
+[--output results/stalls.md]``. ``--transport shm`` runs the nodes and the observer
+with Fast DDS's shared memory (``PTSS_DDS_DEFAULTS=0``) instead of the package's UDP
+default (``ptss_aftc.ros.dds``).
 """
 from __future__ import annotations
 
@@ -133,7 +136,8 @@ def faults_in(gap: tuple[float, float], series: list[tuple[float, int, int]]) ->
 
 
 def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = VISITOR,
-         sniff_log: Path | None = None, env: dict[str, str] | None = None) -> dict:
+         sniff_log: Path | None = None, env: dict[str, str] | None = None,
+         transport: str = 'default', priority: int = 0) -> dict:
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
@@ -142,6 +146,10 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
     from std_msgs.msg import Float64
 
     env_extra: dict[str, str] = dict(env or {})
+    os.environ.update(env or {})  # the observer too, before its participant exists
+    # The nodes and the observer; the visitors are plain rclpy, as a user's tools are.
+    chosen = realtime.use_transport(transport)
+    rt = ['-p', f'realtime.priority:={priority}'] if priority else []
     tmp = tempfile.TemporaryDirectory()
     if announcement != FASTDDS_DEFAULT_ANNOUNCEMENT:
         xml = Path(tmp.name) / 'announce.xml'
@@ -160,12 +168,11 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
     try:
         procs, logs = start_children([
             [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-             '--params-file', str(CONTROLLER_NO_RT)],
+             '--params-file', str(CONTROLLER_NO_RT), *rt],
             [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-             '--params-file', str(SIMULATOR_YAML)]])
+             '--params-file', str(SIMULATOR_YAML), *rt]])
     finally:
         realtime.clean_env = base_env
-    os.environ.update(env or {})  # the observer too, before its participant exists
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     samples: list[tuple[float, bytes]] = []
@@ -219,7 +226,8 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
     # Samples stamped on time but heard late: the observer itself stalled.
     observer = [g for g in gaps(received) if not overlaps(g, simulator)]
     return {'seconds': seconds, 'announcement': announcement, 'visits': visits, 't0': t0,
-            'env': dict(env or {}),
+            'env': dict(env or {}), 'transport': transport, 'chosen': chosen,
+            'priority': priority,
             'samples': len(samples), 'voltages': len(voltages),
             'simulator': simulator,
             'controller': [g for g in gaps([t - t0 for t in voltages])
@@ -238,7 +246,12 @@ def report(r: dict) -> str:
              f'{r["visits"]} visitor processes. A stall: no output for > {STALL_S * 1e3:.0f} ms. '
              f'Onsets count from CLOCK_MONOTONIC {r["t0"]:.6f} s (to align other records).'
              + ''.join(f' Every participant ran with `{k}={v}`.'
-                       for k, v in r.get('env', {}).items()),
+                       for k, v in r.get('env', {}).items())
+             + (f' `--transport {r["transport"]}`: the nodes and the observer had '
+                f'"{r["chosen"]}"; the visitors are plain rclpy (LOCALHOST: shared memory).'
+                if 'transport' in r else '')
+             + (f' The nodes ran at SCHED_FIFO priority {r["priority"]} (`--priority`).'
+                if r.get('priority') else ''),
              '', *table_head('process', 'stalls', 'lengths (ms)', 'onsets (s)',
                              'onset spacing from the first, mod its announcement period (s)',
                              'page faults in each stall (minor/major)', 'major faults, whole run')]
@@ -294,6 +307,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--env', action='append', default=[], metavar='NAME=VALUE',
                         help='an environment variable for every participant (the nodes, '
                         'the visitors, the observer), e.g. FASTDDS_BUILTIN_TRANSPORTS=UDPv4')
+    parser.add_argument('--transport', choices=realtime.TRANSPORTS, default='default',
+                        help="the nodes' and the observer's DDS transport: the package "
+                        "default (ptss_aftc.ros.dds, UDP) or shm (Fast DDS's shared memory)")
+    parser.add_argument('--priority', type=int, default=0,
+                        help="the nodes' realtime.priority (SCHED_FIFO; 0: none): a loaded "
+                        "machine then cannot starve them, and what stalls them is DDS")
     parser.add_argument('--sniff', action='store_true',
                         help='log the discovery traffic on lo meanwhile (root)')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'stalls.md')
@@ -307,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / 'rtps.log' if args.sniff else None
         publish(report(hunt(args.seconds, args.announcement, args.visit,
-                            VISITORS[args.visitor], log, env)), args.output)
+                            VISITORS[args.visitor], log, env, args.transport,
+                            args.priority)), args.output)
     return 0
 
 
