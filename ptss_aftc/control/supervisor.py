@@ -19,7 +19,8 @@ tick is the voltage (V) to publish: the law's when every input can be trusted, e
   core) and ``loss_of_control`` (ptss_aftc.control.loss_of_control; a reset does not
   check it: the law restarts from rest);
 * a reference older than ``reference_timeout`` gives xd = 0 without a trip; before
-  the first sample the output is 0 V (waiting).
+  the first sample the output is 0 V (waiting); with ``reference_mode`` scenario, xd
+  is :attr:`Supervisor.played_xd`, set by the node before each tick.
 
 Plain Python; no ROS.
 """
@@ -107,6 +108,9 @@ class Supervisor:
         self._last_tick_ns: int | None = None
         self.internals = [0.0] * len(INTERNAL_LABELS)  # this tick's, in INTERNAL_LABELS order
         self._pending: tuple[LoopConfig, Mover] | None = None
+        # reference.mode scenario: the xd (N·m) the node's scenario player gives this
+        # tick (ptss_aftc.loading.play), 0 while none plays.
+        self.played_xd = 0.0
 
     def retune(self, config: LoopConfig,
                move: Mover) -> None:
@@ -335,6 +339,8 @@ class Supervisor:
         theta_d = self.theta_d
         if cfg.reference_mode == 'gradient':
             xd = cfg.reference_gradient * theta_d
+        elif cfg.reference_mode == 'scenario':
+            xd = self.played_xd
         elif self.reference_ns is not None and _age(self.reference_ns, now_ns) > \
                 cfg.reference_timeout:
             if self.command_armed:  # after an orderly end xd = 0 is the plan, not a fault

@@ -1,11 +1,13 @@
 """Checks of a loading test's record made while it is still being written, so that
 their verdict goes into the bag's ``validity`` (``loading_test``). No rclpy.
 
-:func:`rate_warnings` flags a starved driver or loop (the result is degraded, still
-valid); :func:`window_problem` flags a test window the recorder did not fill: the
-samples that carry a torque reference cover too little of it for the metrics, so the
-result is INVALID (a loading-test process or loop that stalled for a large part of the
-test on a loaded machine; the record itself is kept).
+:func:`rate_warnings` names a starved set-point source (the driver or the nodes'
+players) or loop, :func:`loop_problems` a loop that was not held inside the test
+window (samples or voltages missing, or a gap in either), :func:`window_problem` a test
+window the recorder did not fill (the samples that carry a torque reference cover too
+little of it for the metrics). Each makes the result INVALID: a torque error measured
+while the loop was not held is the machine's, not the controller's, and a "degraded"
+result reported as valid gets used. The record itself is kept.
 """
 from __future__ import annotations
 
@@ -13,9 +15,20 @@ from collections.abc import Sequence
 
 import numpy as np
 
-RATE_WARN = 0.9
-"""A test whose set-points or samples came at less than this fraction of rate_hz is
-reported with a warning (a starved real-time loop: the result is degraded)."""
+MAX_MISSING = 0.01
+"""Fraction of the expected set-points, els/joint_states samples or els/motor_voltage
+messages of a test window that may be missing before the result is INVALID. A loop
+that holds its rate loses none in lockstep and about 1 % in real time with both nodes
+SCHED_FIFO (1982 Hz of 2000, measured on a 2-core machine); without priority it loses
+3 % or more, and its eF then measures the stalls."""
+MAX_GAP_PERIODS = 10
+"""Longest gap (in control periods, 1/rate_hz) between two consecutive samples (by
+header stamp) or voltages (by receive time) inside the test window of a valid result.
+The latency_tolerant preset is designed for a 6-sample loop delay; over 10 periods the
+plant ran on a held voltage (or held θd) longer than any delay the AFTC's margins
+cover, so the torque error then is not the controller's."""
+RATE_WARN = 1.0 - MAX_MISSING
+"""Set-points or samples below this fraction of the expected count: INVALID."""
 MIN_WINDOW_COVERAGE = 0.5
 """A test whose recorded samples (with a torque reference) stamped inside its window
 number less than this fraction of duration · rate_hz is INVALID."""
@@ -23,19 +36,20 @@ number less than this fraction of duration · rate_hz is INVALID."""
 
 def rate_warnings(duration: float, rate: float, ticks: int, samples: int, span_ns: int,
                   end_phase: float) -> list[str]:
-    """Warnings when the driver's ``ticks`` set-points or the ``samples`` recorded fell
-    short of ``rate`` (Hz) over a test of ``duration`` s plus its ``end_phase`` s
-    (``span_ns``: the test window, 0 if it never started)."""
+    """Reasons (INVALID) when the ``ticks`` set-points played or the ``samples``
+    recorded fell short of ``rate`` (Hz) by more than MAX_MISSING over a test of
+    ``duration`` s plus its ``end_phase`` s (``span_ns``: the test window, 0 if it never
+    started)."""
     out = []
     expected = (duration + end_phase) * rate
     if ticks < RATE_WARN * expected:
         out.append(f'{ticks} set-points published of {expected:.0f} at rate_hz {rate:g} '
-                   f'({100.0 * ticks / expected:.0f} %): the driver was starved, the '
-                   'result is degraded')
+                   f'({100.0 * ticks / expected:.0f} %): the set-point source was '
+                   'starved, the loop was not held')
     if span_ns > 0 and samples < RATE_WARN * expected:
         out.append(f'{samples} els/joint_states samples recorded of about {expected:.0f} '
-                   f'({100.0 * samples / expected:.0f} %): the loop was starved, the result '
-                   'is degraded')
+                   f'({100.0 * samples / expected:.0f} %): the loop was starved, it was not '
+                   'held')
     return out
 
 
@@ -61,3 +75,69 @@ def window_problem(stamps_ns: Sequence[int] | np.ndarray, start_ns: int, end_ns:
             f'({100.0 * inside.size / max(expected, 1.0):.0f} %), spanning {span:.3g} s '
             f'(the metrics need {2.0 * period:.3g} s): the recorder or the loop was starved, '
             'no metrics')
+
+
+def _gaps(times_ns: np.ndarray, limit_ns: float) -> tuple[int, float]:
+    """(number of gaps longer than ``limit_ns``, the longest gap in ns) of sorted times."""
+    if times_ns.size < 2:
+        return 0, 0.0
+    d = np.diff(times_ns)
+    return int(np.count_nonzero(d > limit_ns)), float(d.max())
+
+
+def loop_problems(joint_stamps: Sequence[int] | np.ndarray,
+                  joint_received: Sequence[int] | np.ndarray,
+                  voltage_received: Sequence[int] | np.ndarray, start_ns: int, end_ns: int,
+                  rate: float, voltage_gaps: bool = True) -> list[str]:
+    """Why the loop was not held inside the test window [``start_ns``, ``end_ns``]
+    (node-clock ns), as reasons (empty: it was).
+
+    ``joint_stamps`` and ``joint_received`` are the header stamps and receive times
+    (ns, the recorder's wall clock) of the els/joint_states samples recorded,
+    ``voltage_received`` the receive times of the els/motor_voltage messages; ``rate``
+    (Hz) the control rate. The samples are judged by stamp; the voltages (which carry
+    no stamp) are those received between the first and the last sample of the window,
+    judged by receive time, so a stall of the recorder counts as a gap too: the record
+    cannot show that the loop was held then. ``voltage_gaps=False`` (lockstep, where
+    wall time says nothing of the loop's timing) judges the voltages by count only.
+    """
+    period_ns = 1e9 / rate
+    limit_ns = MAX_GAP_PERIODS * period_ns
+    expected = (end_ns - start_ns) * 1e-9 * rate
+    stamps = np.asarray(joint_stamps, dtype=np.int64)
+    received = np.asarray(joint_received, dtype=np.int64)
+    inside = (stamps >= start_ns) & (stamps <= end_ns)
+    out = []
+    if not np.any(inside):
+        return [f'no els/joint_states sample stamped inside the {expected / rate:.3g} s test '
+                'window']
+    win = np.sort(stamps[inside])
+    # Stamps of the window's edges count as samples: a loop stopped before its end
+    # leaves a gap to end_ns.
+    edges = np.concatenate(([start_ns], win, [end_ns]))
+    counts = {'els/joint_states samples': win.size}
+    gaps = {'els/joint_states samples (by header stamp)': _gaps(edges, limit_ns)}
+    r = received[inside]
+    volts = np.sort(np.asarray(voltage_received, dtype=np.int64))
+    volts = volts[(volts >= r.min()) & (volts <= r.max())]
+    # The window's samples span a little less than the window: voltages are expected
+    # for the span of their receive times.
+    counts['els/motor_voltage messages'] = volts.size
+    v_expected = (int(r.max()) - int(r.min())) * 1e-9 * rate if voltage_gaps else \
+        (int(win[-1]) - int(win[0])) * 1e-9 * rate
+    if voltage_gaps:
+        gaps['els/motor_voltage messages (by receive time at the recorder)'] = \
+            _gaps(volts, limit_ns)
+    for what, n in counts.items():
+        want = expected if what.startswith('els/joint') else max(v_expected, 1.0)
+        missing = 1.0 - n / want
+        if missing > MAX_MISSING:
+            out.append(f'{n} {what} inside the test window of about {want:.0f} expected '
+                       f'({100.0 * missing:.1f} % missing > {100.0 * MAX_MISSING:g} %): the '
+                       'loop was not held')
+    for what, (n, longest) in gaps.items():
+        if n:
+            out.append(f'{n} gap(s) in the {what} longer than {MAX_GAP_PERIODS} periods '
+                       f'({limit_ns * 1e-6:.3g} ms), the longest {longest * 1e-6:.3g} ms: '
+                       'the loop was not held')
+    return out

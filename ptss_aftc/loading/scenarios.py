@@ -241,3 +241,31 @@ def load_csv_scenario(path: str, period: float, name: str | None = None) -> Scen
     return Scenario(name or f'csv:{path}', f'table from {path}', duration, period,
                     theta_d_signal=Table(tuple(t), tuple(th)) if moves else Signal(),
                     reference=Table(tuple(t), tuple(xd)), fixed_shaft=not moves)
+
+
+def table_scenario(t, theta_d, xd, period: float, name: str) -> Scenario:
+    """A scenario from columns t, theta_d, xd (s, rad, N·m), as :func:`load_csv_scenario`
+    builds one from a file (a loading test sends a CSV's table inline to the nodes that
+    play it, ``ptss_aftc.loading.play``).
+
+    Raises:
+        ScenarioError: columns of different lengths, fewer than two rows, non-finite
+            values, non-increasing t, a span shorter than two periods.
+    """
+    t, th, x = (np.atleast_1d(np.asarray(c, dtype=float)) for c in (t, theta_d, xd))
+    if not (t.ndim == th.ndim == x.ndim == 1 and t.size == th.size == x.size):
+        raise ScenarioError('scenario table: columns t, theta_d, xd must be of one length')
+    if t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ScenarioError('scenario table: column t must hold >= 2 finite, increasing times')
+    if not (np.all(np.isfinite(th)) and np.all(np.isfinite(x))):
+        raise ScenarioError('scenario table: theta_d and xd must be finite')
+    if not (math.isfinite(period) and period > 0.0):
+        raise ScenarioError(f'scenario table: period must be > 0 s, got {period!r}')
+    duration = float(t[-1])
+    if duration < 2 * period:
+        raise ScenarioError(f'scenario table: spans {duration} s, shorter than two periods '
+                            f'of {period} s')
+    moves = bool(np.any(th != 0.0))
+    return Scenario(name, 'table sent inline', duration, period,
+                    theta_d_signal=Table(tuple(t), tuple(th)) if moves else Signal(),
+                    reference=Table(tuple(t), tuple(x)), fixed_shaft=not moves)

@@ -75,8 +75,10 @@ _NODE_PARAMS: tuple[ParamSpec, ...] = (
               low=0.0, high=1.0),
     ParamSpec('adapt', True, '', 'AFTC adaptive laws on (false: λ̂ frozen at λ0)'),
     ParamSpec('reference.mode', 'topic', '', 'torque reference: topic = load/torque_reference, '
-              'gradient = reference.gradient · θd from actuator/command',
-              choices=('topic', 'gradient')),
+              'gradient = reference.gradient · θd from actuator/command, scenario = played by '
+              'this node from a loading/play request on its own ticks and published on '
+              'load/torque_reference (0 N·m while none plays; ptss_aftc.loading.play)',
+              choices=('topic', 'gradient', 'scenario')),
     ParamSpec('reference.gradient', K_TG, 'N·m/rad', 'gradient-loading coefficient',
               low=-1e5, high=1e5),
 )

@@ -75,6 +75,10 @@ class BagTap(Node):
         self.referenced_stamps = array('q')
         """Header stamps (ns) of the els/joint_states recorded since the first recorded
         load/torque_reference (those the analysis can use; unreadable ones left out)."""
+        self.joint_stamps, self.joint_received = array('q'), array('q')
+        """Header stamps and receive times (ns) of every els/joint_states recorded."""
+        self.voltage_received = array('q')
+        """Receive times (ns) of every els/motor_voltage recorded (record_checks)."""
         self._referenced = False
         self._only: frozenset[str] | None = None
         self._subs = {
@@ -90,15 +94,22 @@ class BagTap(Node):
             if self.bag is None or (self._only is not None and topic not in self._only):
                 self.ignored += 1
                 return
-            self.bag.write_raw(name, time.time_ns(), data)
+            received = time.time_ns()
+            self.bag.write_raw(name, received, data)
             self.counts[topic] += 1
-            if topic == MOTOR_VOLTAGE and self.saturation is not None:
-                self.saturation.update_raw(data)
-            elif topic == ELS_JOINT_STATES and self._referenced:
+            if topic == MOTOR_VOLTAGE:
+                self.voltage_received.append(received)
+                if self.saturation is not None:
+                    self.saturation.update_raw(data)
+            elif topic == ELS_JOINT_STATES:
                 try:
-                    self.referenced_stamps.append(header_stamp_ns(data))
+                    stamp = header_stamp_ns(data)
                 except CdrError:
-                    pass  # recorded as it came; the analysis rejects it
+                    return  # recorded as it came; the analysis rejects it
+                self.joint_stamps.append(stamp)
+                self.joint_received.append(received)
+                if self._referenced:
+                    self.referenced_stamps.append(stamp)
             elif topic == TORQUE_REFERENCE:
                 self._referenced = True
         return on_message

@@ -42,9 +42,11 @@ from ptss_aftc.params.controller_params import (ControllerConfig, controller_tab
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.cdr import CdrError, PreparedDoubles, parse_float64, parse_joint_state
 from ptss_aftc.ros.diagnostics import LoopReport, publish, realtime_problems
+from ptss_aftc.loading.play import ROLE_XD, xd_problem
 from ptss_aftc.ros.param_updates import (add_preset_gains, checked_update,
                                         refused_while_active)
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
+from ptss_aftc.ros.player_endpoint import PlayEndpoint
 from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.rclpy_shim import clock_reader, lifecycle_state, refuse_invalid_transitions
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
@@ -88,6 +90,10 @@ class ControllerNode(LifecycleNode):
         self._voltage_cdr = PreparedDoubles(Float64(), 1)
         self._internal_cdr = PreparedDoubles(internal, len(INTERNAL_LABELS))
         self.create_service(Trigger, '~/reset', self._on_reset)
+        # reference.mode scenario: xd played here from a loading/play request, on the
+        # ticks (ptss_aftc.ros.player_endpoint).
+        self.player = PlayEndpoint(self, ROLE_XD, TORQUE_REFERENCE, self._play_problem)
+        self._period_ns = int(1e9 / config.rate_hz)  # rate_hz is read-only
         refuse_invalid_transitions(self, self._log_refused_transition)
         # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
         self.get_logger().info(f'{config.controller} at {config.rate_hz:g} Hz, law '
@@ -245,10 +251,19 @@ class ControllerNode(LifecycleNode):
         if self.supervisor.sample_stale(self._now()):
             self._tick()
 
+    def _play_problem(self, scenario) -> str | None:
+        cfg = self.supervisor.config
+        if cfg.reference_mode != 'scenario':
+            return f'reference.mode is {cfg.reference_mode}, not scenario'
+        return xd_problem(scenario, cfg.torque_limit)
+
     def _tick(self) -> None:
         sup = self.supervisor
         sup.apply_retune()
-        u = sup.tick(self._now())
+        now = self._now()
+        played = self.player.tick(now, self._period_ns)
+        sup.played_xd = 0.0 if played is None else played[1]
+        u = sup.tick(now)
         self._voltage_pub.publish(self._voltage_cdr.pack(u))
         if sup.ticks % self._values['internal_decimation'] == 0:
             self._internal_pub.publish(self._internal_cdr.pack(*sup.internals))

@@ -49,11 +49,12 @@ from ptss_aftc.interface import CLOCK, ELS_JOINT_STATES
 from ptss_aftc.loading.bag_messages import DIAGNOSTICS_TOPIC
 from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
-from ptss_aftc.loading.record_checks import rate_warnings, window_problem
+from ptss_aftc.loading.record_checks import loop_problems, rate_warnings, window_problem
 from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
                                          load_csv_scenario)
 from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
 from ptss_aftc.ros.loading_phases import hold_simulator, preflight, refuse_a_second_rig
+from ptss_aftc.ros.loading_play import PlayClient, request_scenario
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.ros.spinning import StopSignals, spin_until
 from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerWatch, PublisherWatch,
@@ -88,6 +89,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='realtime',
                    help='lockstep: follow the simulator\'s /clock (use_sim_time); realtime: '
                    'wall clock, for the real-time simulator or a rig (default)')
+    p.add_argument('--player', choices=('auto', 'nodes', 'driver'), default='auto',
+                   help='who plays the set-points: nodes = the simulator (θd) and the '
+                   'controller (xd, reference.mode scenario) on their own clocks, armed by one '
+                   'request on loading/play (real time only); driver = this process publishes '
+                   'them at rate_hz; auto (default): nodes in real time against a controller '
+                   'with reference.mode scenario, else driver')
     p.add_argument('--controller-node', default='aftc_controller', metavar='NAME',
                    help='node whose parameters are stored in the bag (default: %(default)s)')
     p.add_argument('--reset', action='store_true', help='clear a latched trip of the '
@@ -135,6 +142,14 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return scenario
 
 
+def _nodes_play(args: argparse.Namespace, parameters: dict) -> bool:
+    """Whether the nodes play the scenario (--player, or auto: real time against a
+    controller with reference.mode scenario)."""
+    if args.player == 'auto':
+        return args.mode == 'realtime' and parameters.get('reference.mode') == 'scenario'
+    return args.player == 'nodes'
+
+
 def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int,
                    reasons: Sequence[str] = ()) -> None:
     m = analysis.metrics
@@ -157,6 +172,9 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
     watch = ControllerWatch(tap, args.controller_node)
     executor.add_node(tap)
     driver: ScenarioDriver | None = None
+    client: PlayClient | None = None
+    start_ns: int | None = None
+    not_done: str | None = None
     try:
         def spin(done: Callable[[], bool], timeout: float) -> bool:
             return spin_until(executor, done, timeout=timeout, stop=stop)
@@ -167,57 +185,86 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             if stop.signum is None:
                 raise LoadingTestError(f'no publisher on {tap.names[ELS_JOINT_STATES]} within '
                                        f'{args.wait:g} s: is the simulator or the rig running?')
+        if _nodes_play(args, parameters):
+            # Matched before the preflight: a publisher the controller matches joining a
+            # running loop has stalled it for 0.33 s (shared notes), so not mid-test.
+            client = PlayClient(tap)
+            if not spin(client.matched, args.wait) and stop.signum is None:
+                raise LoadingTestError(f'no scenario players on loading/play within '
+                                       f'{args.wait:g} s: --player nodes needs the simulator '
+                                       'in real time and the controller with reference.mode '
+                                       'scenario')
         before = preflight(tap, watch, spin, args.controller_node, args.reset, args.wait)
         js_topic = tap.names[ELS_JOINT_STATES]
         refuse_a_second_rig(tap, spin, joined)
         rate = float(parameters.get('rate_hz', 2000.0))
         tap.saturation = SaturationCounter(float(parameters.get('voltage_limit', 10.0)))
         pubs = PublisherWatch(tap, js_topic)
+        if client is not None and stop.signum is None:
+            start_ns = client.arm(spin, request_scenario(scenario, args.csv),
+                                  EndPhase(args.end_ramp, args.end_hold))
         with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
                          parameters=parameters) as rec:
-            driver = ScenarioDriver(scenario, rate, end=EndPhase(args.end_ramp, args.end_hold),
-                                    autostart=False, context=context,
-                                    parameter_overrides=sim_time)
-            executor.add_node(driver)
-            if lockstep and not hold_simulator(driver, tap, spin, args.wait):
+            if client is not None:  # the nodes play; this process only records
+                tap.attach(rec)
+                watch.watching = True
+                print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
+                      f'{args.mode}, played by the nodes) into {bag_path}', flush=True)
+                spin(lambda: (pubs.poll(), client.done())[1],
+                     scenario.duration + args.end_ramp + args.end_hold + args.wait)
+                if not client.done():  # a signal, or a player that went silent
+                    not_done = f'the scenario players did not report done ({client.progress()})'
+                    client.abort()
+                    spin_until(executor, client.done,
+                               timeout=10.0 * (args.end_ramp + args.end_hold) + 1.0)
+                finished_ns = tap.get_clock().now().nanoseconds
+                ticks = client.ticks()
+                end_ns = None if start_ns is None else \
+                    start_ns + int(round(scenario.duration * 1e9))
+            else:
+                driver = ScenarioDriver(scenario, rate,
+                                        end=EndPhase(args.end_ramp, args.end_hold), autostart=False, context=context,
+                                        parameter_overrides=sim_time)
+                executor.add_node(driver)
+                if lockstep and not hold_simulator(driver, tap, spin, args.wait):
+                    if stop.signum is None:
+                        raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
+                                               'simulator running with lockstep: true?')
+                tap.attach(rec)
+                watch.watching = True
                 if stop.signum is None:
-                    raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
-                                           'simulator running with lockstep: true?')
-            tap.attach(rec)
-            watch.watching = True
-            if stop.signum is None:
-                driver.start(tick_now=lockstep)
-            print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
-                  f'{args.mode}) into {bag_path}', flush=True)
-            # The scenario, then its end phase: set-points ramped to 0 and held, then
-            # actuator/command_active false (the controller disarms its command watchdog).
-            def finished() -> bool:
-                pubs.poll()
-                return driver.finished
-            spin(finished, (scenario.duration + args.end_ramp + args.end_hold) * 100.0
-                 + args.wait)
-            if stop.signum is not None and driver.start_ns is not None:
-                # Stopped early: still unload orderly (ramp from where it is, hold,
-                # actuator/command_active false), not leave the rig loaded and tripping.
-                driver.end_now()
-                spin_until(executor, lambda: driver.finished,
-                           timeout=10.0 * (args.end_ramp + args.end_hold) + 1.0)
-            driver.stop()  # publish nothing more
-            finished_ns = driver.get_clock().now().nanoseconds
-            if lockstep:
-                # The simulator holds for the next command: the loop's last messages are
-                # in once none comes. Released, it steps as fast as the controller answers
-                # again, faster than this process records: from then on only the
-                # controller's /diagnostics, for its state after the test.
-                spin(tap.quiet, 1.0)
-                tap.record_only([DIAGNOSTICS_TOPIC])
-            ticks, start_ns, end_ns = driver.ticks, driver.start_ns, driver.end_ns
-            # Gone, the driver no longer holds a lockstep simulator back waiting for its
-            # commands; actuator/command_active false is delivered first.
-            driver.wait_for_ended(1.0)
-            executor.remove_node(driver)
-            driver.destroy_node()
-            driver = None
+                    driver.start(tick_now=lockstep)
+                print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
+                      f'{args.mode}) into {bag_path}', flush=True)
+                # The scenario, then its end phase: set-points ramped to 0 and held, then
+                # actuator/command_active false (the controller disarms its command watchdog).
+                def finished() -> bool:
+                    pubs.poll()
+                    return driver.finished
+                spin(finished, (scenario.duration + args.end_ramp + args.end_hold) * 100.0
+                     + args.wait)
+                if stop.signum is not None and driver.start_ns is not None:
+                    # Stopped early: still unload orderly (ramp from where it is, hold,
+                    # actuator/command_active false), not leave the rig loaded and tripping.
+                    driver.end_now()
+                    spin_until(executor, lambda: driver.finished,
+                               timeout=10.0 * (args.end_ramp + args.end_hold) + 1.0)
+                driver.stop()  # publish nothing more
+                finished_ns = driver.get_clock().now().nanoseconds
+                if lockstep:
+                    # The simulator holds for the next command: the loop's last messages are
+                    # in once none comes. Released, it steps as fast as the controller answers
+                    # again, faster than this process records: from then on only the
+                    # controller's /diagnostics, for its state after the test.
+                    spin(tap.quiet, 1.0)
+                    tap.record_only([DIAGNOSTICS_TOPIC])
+                ticks, start_ns, end_ns = driver.ticks, driver.start_ns, driver.end_ns
+                # Gone, the driver no longer holds a lockstep simulator back waiting for its
+                # commands; actuator/command_active false is delivered first.
+                driver.wait_for_ended(1.0)
+                executor.remove_node(driver)
+                driver.destroy_node()
+                driver = None
             # The first /diagnostics from after the end phase: did the controller trip?
             if stop.signum is None:
                 spin(lambda: watch.latest is not None and watch.latest.stamp_ns >= finished_ns,
@@ -234,9 +281,14 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             window = (None if start_ns is None else
                       window_problem(tap.referenced_stamps, start_ns, end_ns, rate,
                                      scenario.period))
-            for problem in (sat.problem(rate, args.max_saturation), pubs.problem(), window):
+            for problem in (sat.problem(rate, args.max_saturation), pubs.problem(), window,
+                            not_done):
                 if problem is not None:
                     reasons.append(problem)
+            if start_ns is not None:
+                reasons += loop_problems(tap.joint_stamps, tap.joint_received,
+                                         tap.voltage_received, start_ns, end_ns, rate,
+                                         voltage_gaps=not lockstep)
             rec.annotate('saturation', {
                 'voltage_limit': sat.limit, 'fraction': SATURATION_FRACTION,
                 'ticks': sat.ticks, 'saturated_ticks': sat.saturated,
@@ -252,8 +304,9 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             warnings = rate_warnings(scenario.duration, rate, ticks, tap.counts[ELS_JOINT_STATES],
                                      end_ns - start_ns if start_ns is not None else 0,
                                      args.end_ramp + args.end_hold)
+            reasons += warnings  # a starved source or loop: not held, never "degraded"
             rec.annotate('validity', {'valid': not reasons, 'reasons': reasons,
-                                      'warnings': warnings})
+                                      'warnings': []})
         if stop.signum is not None:
             print(f'loading_test: stopped by {signal.Signals(stop.signum).name}; bag {bag_path} '
                   f'closed with {rec.message_count} messages', file=sys.stderr)
@@ -265,8 +318,6 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                   f'messages): {exc}', file=sys.stderr)
             if not reasons:
                 return 1
-        for w in warnings:
-            print(f'loading_test: warning: {w}', file=sys.stderr)
         if reasons:
             print(f'loading_test: INVALID result, do not use it: {"; ".join(reasons)}',
                   file=sys.stderr)

@@ -24,7 +24,6 @@ evaluates the scenario at its own time.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 from rclpy.duration import Duration
@@ -35,22 +34,12 @@ from ptss_aftc.interface import ACTUATOR_COMMAND, COMMAND_ACTIVE, TORQUE_REFEREN
 from ptss_aftc.ros.cdr import PreparedDoubles
 from ptss_aftc.ros.qos import LATCHED_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.rclpy_shim import clock_reader
+from ptss_aftc.loading.play import EndPhase
 from ptss_aftc.loading.scenarios import Scenario
 
+__all__ = ['EndPhase', 'GRID_BLOCK', 'ScenarioDriver']  # EndPhase: ptss_aftc.loading.play
+
 GRID_BLOCK = 2000  # grid ticks of set-points evaluated at once (1 s at 2 kHz)
-
-
-@dataclass(frozen=True)
-class EndPhase:
-    """How a test ends: ramp to 0 over ``ramp`` s, hold 0 for ``hold`` s (both ≥ 0)."""
-
-    ramp: float = 0.2
-    hold: float = 0.2
-
-    def __post_init__(self) -> None:
-        if not (self.ramp >= 0.0 and self.hold >= 0.0):
-            raise ValueError(f'end phase ramp and hold must be >= 0 s, got {self.ramp!r}, '
-                             f'{self.hold!r}')
 
 
 class ScenarioDriver(Node):

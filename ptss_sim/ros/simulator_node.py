@@ -46,6 +46,8 @@ from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
 from ptss_aftc.ros.rclpy_shim import clock_reader
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.params import declare_table
+from ptss_aftc.ros.player_endpoint import PlayEndpoint
+from ptss_aftc.loading.play import ROLE_THETA_D
 from ptss_aftc.ros.spinning import run_node, spin
 from ptss_sim.plant import Measurement
 
@@ -109,6 +111,11 @@ class SimulatorNode(Node):
             self.create_timer(min(0.05, self._timeout / 4.0), self._watch)
         else:
             self.create_timer(self._dt, self._tick_real_time)
+        # Real time: plays θd of a loading test itself, on its own clock, as the rig's
+        # flight-control stand-in (ptss_aftc.ros.player_endpoint). Not in lockstep: a
+        # publisher of actuator/command there would hold every step for its commands.
+        self.player = None if self.lockstep else PlayEndpoint(
+            self, ROLE_THETA_D, ACTUATOR_COMMAND, lambda scenario: None, announce=True)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
         self.create_timer(REPORT_PERIOD, self._report)
         # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
@@ -167,6 +174,9 @@ class SimulatorNode(Node):
                                > self._voltage_timeout_ns):
             self._u = 0.0
             self.absent_voltages += 1
+        self.player.tick(self._now(), self.period_ns)
+        if self.player.ahead is not None:  # θd(s + T), held over [s, s + T], as published
+            self._theta_d = self.player.ahead[0]
         m = self.plant.step(self._applied(), self._theta_d, self._dt)
         self.steps += 1
         self._publish(m, self._now())

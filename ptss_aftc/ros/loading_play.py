@@ -1,0 +1,132 @@
+"""``loading_test --player nodes``: the nodes play the scenario, the test only arms them.
+
+:class:`PlayClient` is the test's side of ``ptss_aftc.loading.play``: it sends one play
+request on ``loading/play`` with a start :data:`PLAY_LEAD` s ahead on its clock (the
+nodes' clock: wall time in real time), collects each node's answer and progress from
+``loading/progress`` by role (the simulator plays θd, the controller xd), and aborts
+a play it cannot finish (refused by one node, a signal). It publishes no set-point:
+nothing at the control rate runs in the test's process.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+import json
+import os
+import time
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from ptss_aftc.loading.play import (PLAY_TOPIC, PROGRESS_TOPIC, ROLE_THETA_D, ROLE_XD,
+                                    EndPhase, abort_document, play_document,
+                                    scenario_description)
+from ptss_aftc.loading.scenarios import Scenario
+from ptss_aftc.ros.bag_tap import LoadingTestError
+from ptss_aftc.ros.player_endpoint import PLAY_QOS, PROGRESS_QOS
+
+Spin = Callable[[Callable[[], bool], float], bool]
+
+ROLES = (ROLE_THETA_D, ROLE_XD)
+ROLE_NODES = {ROLE_THETA_D: 'the simulator (real time) or the rig\'s command source',
+              ROLE_XD: 'the controller with reference.mode scenario'}
+PLAY_LEAD = 0.8
+"""s from sending a play request to its start: time for both nodes to answer (an
+answer takes milliseconds; a loaded machine has delayed one by some hundreds) and for
+the test to open its bag, before the first set-point."""
+ANSWER_WAIT = 0.6
+"""s within which both nodes must have answered a request; later, the test is
+called off (aborted) before its start."""
+
+
+class PlayClient:
+    """The play publisher and progress subscription of ``node`` (the test's tap)."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self._pub = node.create_publisher(String, PLAY_TOPIC, PLAY_QOS)
+        self._sub = node.create_subscription(String, PROGRESS_TOPIC, self._on_progress,
+                                             PROGRESS_QOS)
+        self.test_id: str | None = None
+        self.start_ns = 0
+        self.answers: dict[str, dict[str, Any]] = {}   # role → first answer to test_id
+        self.latest: dict[str, dict[str, Any]] = {}    # role → newest report on test_id
+
+    def matched(self) -> bool:
+        """Both players discovered: their play subscriptions and progress publishers."""
+        return (self._pub.get_subscription_count() >= len(ROLES)
+                and self._sub.get_publisher_count() >= len(ROLES))
+
+    def _on_progress(self, msg: String) -> None:
+        try:
+            doc = json.loads(msg.data)
+        except ValueError:
+            return
+        if not isinstance(doc, dict) or doc.get('test_id') != self.test_id \
+                or doc.get('role') not in ROLES:
+            return
+        role = doc['role']
+        if doc.get('state') in ('armed', 'refused'):
+            self.answers.setdefault(role, doc)
+        self.latest[role] = doc
+
+    def arm(self, spin: Spin, scenario: dict[str, Any], end: EndPhase) -> int:
+        """Send the play request; the start time (ns, node clock) once both nodes armed.
+
+        Raises:
+            LoadingTestError: a node refused it (its reason), or not both answered
+                within ANSWER_WAIT s (the request is aborted in both cases).
+        """
+        self.test_id = f'lt-{time.strftime("%Y%m%d-%H%M%S")}-{os.getpid()}'
+        self.answers, self.latest = {}, {}
+        self.start_ns = self.node.get_clock().now().nanoseconds + int(PLAY_LEAD * 1e9)
+        self._pub.publish(String(data=play_document(self.test_id, scenario, self.start_ns,
+                                                    end)))
+        spin(lambda: len(self.answers) == len(ROLES), ANSWER_WAIT)
+        refused = [f'{a.get("node", role)}: {a.get("reason", "?")}'
+                   for role, a in self.answers.items() if a.get('state') == 'refused']
+        silent = [f'{role} ({ROLE_NODES[role]})' for role in ROLES if role not in self.answers]
+        if refused or silent:
+            self.abort()
+            if refused:
+                raise LoadingTestError('refused: the scenario players refused the play '
+                                       'request: ' + '; '.join(refused))
+            raise LoadingTestError(f'no answer to the play request within {ANSWER_WAIT:g} s '
+                                   f'from the player of {", ".join(silent)}')
+        return self.start_ns
+
+    def abort(self) -> None:
+        """End the play now through its end phase, in every node that runs it."""
+        if self.test_id is not None:
+            self._pub.publish(String(data=abort_document(self.test_id)))
+
+    def done(self) -> bool:
+        """Both nodes reported the play done (its end phase over)."""
+        return all(self.latest.get(r, {}).get('state') == 'done' for r in ROLES)
+
+    def ticks(self) -> int:
+        """The fewer set-points either node played (0 if one has not reported done)."""
+        return min(int(self.latest.get(r, {}).get('ticks') or 0) for r in ROLES)
+
+    def progress(self) -> str:
+        """Each node's newest report, in words (for a test that did not finish)."""
+        return '; '.join(f'{r}: {self.latest[r].get("state")}' if r in self.latest
+                         else f'{r}: no report' for r in ROLES)
+
+
+def request_scenario(scenario: Scenario, csv: str | None) -> dict[str, Any]:
+    """The ``scenario`` of a play request: a built-in by name (with its duration and
+    period), or the CSV file's table inline (the nodes may not see the test's files).
+
+    Raises:
+        LoadingTestError: the CSV cannot be read again.
+    """
+    if csv is None:
+        return scenario_description(scenario)
+    try:
+        data = np.genfromtxt(csv, delimiter=',', names=True)
+    except (OSError, ValueError) as exc:
+        raise LoadingTestError(f'cannot read scenario CSV {csv}: {exc}') from exc
+    return scenario_description(scenario, {k: np.atleast_1d(data[k])
+                                           for k in ('t', 'theta_d', 'xd')})
