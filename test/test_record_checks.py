@@ -43,3 +43,60 @@ def test_rate_warnings_name_a_starved_driver_and_a_starved_loop():
     assert '1000 els/joint_states samples recorded of about 2400' in loop
     # A test that never started (no window) warns about its driver only.
     assert len(rate_warnings(1.0, RATE, 0, 0, 0, 0.2)) == 1
+
+
+def _loop(stamps: np.ndarray, voltages: np.ndarray | None = None) -> list[str]:
+    """loop_problems of samples ``stamps`` (received 0.1 ms after their stamp) and
+    voltages received 0.2 ms after each sample (or at ``voltages``), window 1 s."""
+    from ptss_aftc.loading.record_checks import loop_problems
+    volts = stamps + 200_000 if voltages is None else voltages
+    return loop_problems(stamps, stamps + 100_000, volts, T0, T0 + 10 ** 9, RATE)
+
+
+def test_a_held_loop_and_half_a_percent_missing_are_valid():
+    full = _stamps(-0.1, 1.1)
+    assert _loop(full) == []
+    # 0.5 % of the window's samples and voltages missing, spread out: valid.
+    inside = (full >= T0) & (full <= T0 + 10 ** 9)
+    drop = np.flatnonzero(inside)[::200]
+    kept = np.delete(full, drop)
+    assert 0.004 < drop.size / inside.sum() < 0.006
+    assert _loop(kept) == []
+
+
+def test_two_percent_missing_samples_or_voltages_is_invalid():
+    from ptss_aftc.loading.record_checks import MAX_MISSING
+    full = _stamps(-0.1, 1.1)
+    kept = np.delete(full, np.arange(0, full.size, 50))  # 2 % spread out, no long gap
+    (problem,) = _loop(kept, full + 200_000)
+    assert 'els/joint_states samples' in problem and '% missing > 1 %' in problem
+    assert MAX_MISSING == 0.01
+    # The samples all there, 2 % of the voltages missing.
+    volts = np.delete(full + 200_000, np.arange(0, full.size, 50))
+    (problem,) = _loop(full, volts)
+    assert 'els/motor_voltage messages' in problem and '2.0 % missing' in problem
+
+
+def test_a_gap_of_eleven_periods_is_invalid_and_one_of_ten_is_not():
+    full = _stamps(-0.1, 1.1)
+    i = int(np.searchsorted(full, T0 + 500_000_000))
+    ten = np.delete(full, np.arange(i, i + 9))      # 10 periods between two samples
+    eleven = np.delete(full, np.arange(i, i + 10))  # 11 periods
+    assert _loop(ten, full + 200_000) == []
+    problems = _loop(eleven, full + 200_000)
+    assert len(problems) == 1 and '1 gap(s) in the els/joint_states samples' in problems[0]
+    assert 'the longest 5.5 ms' in problems[0]
+    # The same gap in the voltages alone (by receive time at the recorder).
+    problems = _loop(full, eleven + 200_000)
+    assert len(problems) == 1 and 'els/motor_voltage messages (by receive time' in problems[0]
+    # In lockstep wall time says nothing of the loop: voltages judged by count only.
+    from ptss_aftc.loading.record_checks import loop_problems
+    assert loop_problems(full, full + 100_000, eleven + 200_000, T0, T0 + 10 ** 9, RATE,
+                         voltage_gaps=False) == []
+
+
+def test_a_loop_that_stopped_before_the_window_ended_is_invalid():
+    problems = _loop(_stamps(-0.1, 0.9))
+    assert any('gap(s) in the els/joint_states' in p and '100 ms' in p for p in problems)
+    assert any('% missing' in p for p in problems)
+    assert 'no els/joint_states sample' in _loop(_stamps(1.2, 1.5))[0]
