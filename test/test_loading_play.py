@@ -1,0 +1,178 @@
+"""``loading_test --player nodes`` against a real-time simulator and controller in their
+own processes: the nodes play θd and xd from one play request, the test process
+publishes no set-point, and what was recorded follows the scenario.
+
+A stand-in rig at REALTIME_RATE (as test_loading_test.py: three Python processes at
+2 kHz starve each other on a 2-core machine; the rate is not what is tested here).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+import threading
+import time
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from node_procs import clean_env, stop  # noqa: E402
+from ptss_aftc.interface import ACTUATOR_COMMAND, TORQUE_REFERENCE  # noqa: E402
+from ptss_aftc.loading.bag_reader import read_bag  # noqa: E402
+from ptss_aftc.loading.play import PROGRESS_TOPIC  # noqa: E402
+from ptss_aftc.loading.record_checks import loop_problems  # noqa: E402
+from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
+from ptss_aftc.ros.loading_play import PlayClient  # noqa: E402
+from ptss_aftc.ros.player_endpoint import PROGRESS_QOS  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+REALTIME_RATE = 250.0
+DURATION = 1.0
+
+
+@pytest.fixture(scope='module')
+def play_loop():
+    """Controller (no-real-time profile, reference.mode scenario) and simulator in real
+    time, REALTIME_RATE (loop_delay 1 sample, as test_loading_test.py)."""
+    rate = ['-p', f'rate_hz:={REALTIME_RATE}']
+    cmds = [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
+             '--params-file', str(ROOT / 'config' / 'aftc_controller_no_rt.yaml'), *rate,
+             '-p', 'aftc.loop_delay:=1', '-p', 'reference.mode:=scenario'],
+            [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args', *rate]]
+    procs = [subprocess.Popen(c, env=clean_env(), cwd=ROOT, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL) for c in cmds]
+    yield os.environ['ROS_DOMAIN_ID']
+    stop(procs)
+
+
+class GraphWatch:
+    """A node in this process that lists, while it runs, every node that publishes
+    actuator/command or load/torque_reference, and keeps the progress reports."""
+
+    def __init__(self) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node('graph_watch', context=self.context)
+        self.publishers: dict[str, set[str]] = {ACTUATOR_COMMAND: set(), TORQUE_REFERENCE: set()}
+        self.progress: list[str] = []
+        self.node.create_subscription(String, PROGRESS_TOPIC,
+                                      lambda m: self.progress.append(m.data), PROGRESS_QOS)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run)
+        self._thread.start()
+
+    def _run(self) -> None:
+        ex = SingleThreadedExecutor(context=self.context)
+        ex.add_node(self.node)
+        last = 0.0
+        while not self._stop.is_set():
+            ex.spin_once(timeout_sec=0.01)
+            if time.monotonic() - last > 0.02:
+                last = time.monotonic()
+                for topic, seen in self.publishers.items():
+                    for info in self.node.get_publishers_info_by_topic('/' + topic):
+                        seen.add(info.node_name)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _on_curve(values: np.ndarray, receive_ns: np.ndarray, start_ns: int, f, before: float,
+              after: float) -> float:
+    """The largest distance of each recorded value from the scenario signal ``f`` over
+    scenario times from ``before`` s before to ``after`` s after it was received."""
+    worst = 0.0
+    for v, r in zip(values, receive_ns):
+        s = (int(r) - start_ns) * 1e-9
+        grid = np.arange(s - before, s + after, 1e-5)
+        worst = max(worst, float(np.min(np.abs(np.asarray(f(grid)) - v))))
+    return worst
+
+
+def test_the_nodes_play_the_scenario_and_loading_test_publishes_no_set_point(play_loop,
+                                                                             tmp_path):
+    watch = GraphWatch()
+    bag_path = tmp_path / 'nodes'
+    try:
+        proc = subprocess.run(
+            [sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'gradient', '--duration',
+             str(DURATION), '--reset', '--wait', '30', '--bag', str(bag_path)],
+            env=clean_env(play_loop), cwd=ROOT, capture_output=True, text=True, timeout=120.0)
+    finally:
+        watch.close()
+    assert proc.returncode in (0, 3), proc.stdout + proc.stderr
+    assert 'played by the nodes' in proc.stdout
+    # Only the nodes published set-points, never the test's process (loading_test).
+    assert watch.publishers[ACTUATOR_COMMAND] == {'els_simulator'}, watch.publishers
+    assert watch.publishers[TORQUE_REFERENCE] == {'aftc_controller'}, watch.publishers
+    states = {(d['role'], d['state']) for d in map(__import__('json').loads, watch.progress)}
+    assert {('theta_d', 'armed'), ('xd', 'armed'), ('theta_d', 'done'), ('xd', 'done')} <= states
+    bag = read_bag(bag_path)
+    window = bag.metadata['test_window']
+    sc = get_scenario('gradient').with_duration(DURATION)
+    cmd, ref = bag.topic(ACTUATOR_COMMAND), bag.topic(TORQUE_REFERENCE)
+    # Each set-point is the scenario's value for a time at most one period after it was
+    # sent (played one period ahead) and no later than it was received; the lag allowed
+    # before is a loaded machine's delivery delay.
+    for topic, f in ((cmd, sc.theta_d), (ref, sc.xd)):
+        during = (topic.receive_ns >= window['start_ns']) & (topic.receive_ns <= window['end_ns'])
+        assert during.sum() > 0.3 * DURATION * REALTIME_RATE
+        scale = float(np.max(np.abs(f(np.linspace(0, DURATION, 1000)))))
+        off = _on_curve(topic.fields['data'][during], topic.receive_ns[during],
+                        window['start_ns'], f, before=0.5, after=2.0 / REALTIME_RATE)
+        assert off < 1e-3 * scale, (off, scale)
+        assert float(np.max(np.abs(topic.fields['data'][during]))) > 0.5 * scale
+        # The end phase: the last set-point sent is 0 (ramped down and held).
+        assert topic.fields['data'][-1] == 0.0
+    # The bag's verdict agrees with the loop checks recomputed from what it holds.
+    js, volts = bag.topic('els/joint_states'), bag.topic('els/motor_voltage')
+    problems = loop_problems(js.stamp_ns, js.receive_ns, volts.receive_ns,
+                             window['start_ns'], window['end_ns'], REALTIME_RATE)
+    validity = bag.metadata['validity']
+    assert validity['valid'] == (proc.returncode == 0) and validity['warnings'] == []
+    if problems:
+        assert not validity['valid'], problems
+
+
+def test_a_second_play_while_one_runs_and_a_bad_request_are_refused_with_a_reason(play_loop):
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = Node('play_probe', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+
+    def spin(done, timeout):
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        return done()
+    try:
+        client = PlayClient(node)
+        assert spin(client.matched, 30.0)
+        desc = {'name': 'extra_torque', 'duration': 2.0}
+        from ptss_aftc.loading.play import EndPhase
+        client.arm(spin, desc, EndPhase(0.1, 0.1))
+        first = client.test_id
+        time.sleep(1.1)  # ids carry the second
+        with pytest.raises(Exception, match="refused.*'" + first + "' is running"):
+            client.arm(spin, desc, EndPhase(0.1, 0.1))
+        # The refused request left the first play running: abort it, then a bad one.
+        client.test_id = first
+        client.abort()
+        client.latest = {}
+        assert spin(client.done, 10.0), client.progress()
+        with pytest.raises(Exception, match='unknown scenario'):
+            client.arm(spin, {'name': 'no_such'}, EndPhase())
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
