@@ -4,14 +4,19 @@ Issue 12's real-loop target. The controller and the simulator run as two process
 (their entry points, the shipped parameter files, ``realtime.priority`` 50 and memory
 lock as in ``make soak``); a third process drives the test, one run after another:
 
-- ``--driver lean`` (default): :func:`drive`, the package's ``ScenarioDriver`` (with its
+- ``--driver nodes`` (default): ``loading_test extra_torque --reset --player nodes``
+  against a controller with ``reference.mode`` scenario: the simulator plays θd and the
+  controller xd on their own clocks from one play request; the test's process only
+  records (and publishes nothing at the control rate);
+- ``--driver lean``: :func:`drive`, the package's ``ScenarioDriver`` (with its
   end phase) at ``--rate`` Hz and one raw subscription that keeps the
   ``actuator/joint_states`` bytes, parsed after the run;
 - ``--driver loading_test``: ``loading_test extra_torque --reset``, the lab's command,
   which also records every topic into a bag (on a 2-core machine beside two
   SCHED_FIFO nodes it can be starved of CPU: it says so, and the run is INVALID).
 
-Each run is judged on the **true** torque, the simulator's ground truth
+Each run's validity (the bag's ``validity``, ``loading_test``'s exit status 3 when the
+loop was not held) is a column of its own. Each run is judged on the **true** torque, the simulator's ground truth
 (``actuator/joint_states`` effort, Ks (θm − θa)), at its header stamps inside the
 test window (the driver's first set-point to the scenario's end):
 
@@ -23,7 +28,7 @@ test window (the driver's first set-point to the scenario's end):
 ``results/real_loop.md``: one row per run and the count of runs that met both.
 A trip during a run makes it fail (the controller's 0 V is not a loading test); the
 next run clears it with ~/reset. Usage: ``python -m bench.real_loop [--runs 5]
-[--duration 10] [--rate 1000] [--driver lean|loading_test] [--profile rt|no_rt]
+[--duration 10] [--rate 1000] [--driver nodes|lean|loading_test] [--profile rt|no_rt]
 [--output F]``.
 """
 from __future__ import annotations
@@ -220,14 +225,16 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
                '--priority', str(priority)]
     else:
         cmd = [sys.executable, '-m', 'ptss_aftc.ros.loading_test', SCENARIO, '--duration',
-               str(duration), '--reset', '--wait', '30', '--bag', str(where)]
+               str(duration), '--reset', '--wait', '30', '--bag', str(where), '--player',
+               'nodes' if driver == 'nodes' else 'driver']
     try:
         proc = subprocess.run(cmd, env=clean_env(), cwd=ROOT, capture_output=True, text=True,
                               timeout=duration + 120.0)
     except subprocess.TimeoutExpired:
         return -1, 'timed out', None
     lines = (proc.stdout + proc.stderr).strip().splitlines()
-    note = next((ln.strip() for ln in lines if 'trip' in ln.lower() or 'starved' in ln), '')
+    note = next((ln.strip() for ln in lines if 'trip' in ln.lower() or 'starved' in ln
+                 or 'INVALID result' in ln), '')
     try:
         if driver == 'lean':
             t, e, ticks = lean_error(out)
@@ -242,7 +249,19 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
         return proc.returncode, f'{str(exc)[:160]}; last line: `{last[-200:]}`', None
 
 
-def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
+def validity(bag: Path) -> str:
+    """'valid', or 'INVALID (n reasons)' with the first reason shortened, from the bag;
+    '' when there is no bag (the lean driver)."""
+    if not (bag / 'metadata.yaml').exists():
+        return ''
+    v = read_bag(bag).metadata.get('validity') or {}
+    if v.get('valid'):
+        return 'valid'
+    reasons = v.get('reasons') or ['?']
+    return f'INVALID ({len(reasons)}: {reasons[0][:90]}...)'
+
+
+def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
               rate_hz: float = LEAN_RATE, keep: Path | None = None,
               settle: float = SETTLE_DISCOVERY, priority: int = 0, law: str = 'compiled') -> str:
     """The report of ``runs`` runs; each run's data (.npz or bag) under ``keep`` if
@@ -250,10 +269,12 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
     controller with PTSS_NO_JIT=1 (its law as Python; the simulator unchanged)."""
     ref = lockstep_reference(profile, duration)
     period = get_scenario(SCENARIO).period
-    nodes, logs = start_children(rt_nodes(profile),
-                                 {'PTSS_NO_JIT': '1'} if law == 'python' else None)
+    cmds = rt_nodes(profile)
+    if driver == 'nodes':  # the controller plays xd itself (ptss_aftc.loading.play)
+        cmds[0] = [*cmds[0], '-p', 'reference.mode:=scenario']
+    nodes, logs = start_children(cmds, {'PTSS_NO_JIT': '1'} if law == 'python' else None)
     rows = []
-    met = 0
+    met = valid = 0
     started = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
     try:
         with tempfile.TemporaryDirectory() as scratch:
@@ -262,24 +283,31 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
             for i in range(runs):
                 rc, note, series = one_run(driver, duration, rate_hz, Path(tmp) / f'run{i + 1}',
                                             settle, priority)
+                load = load_average()
+                verdict = validity(Path(tmp) / f'run{i + 1}') if driver != 'lean' else ''
+                valid += verdict == 'valid'
                 if series is None:
-                    rows.append(f'| {i + 1} | {rc} | | | | **not measured**: {note} |')
+                    rows.append(f'| {i + 1} | {rc} | {verdict} | | | | **not measured**: '
+                                f'{note} | {load} |')
                     continue
                 v = judge(*series, period, ref.eF)
                 ok = v.met and rc == 0
                 met += ok
-                rows.append(f'| {i + 1} | {rc} | {v.eF:.3f} | {v.eF / ref.eF:.2f} | '
+                rows.append(f'| {i + 1} | {rc} | {verdict} | {v.eF:.3f} | {v.eF / ref.eF:.2f} | '
                             f'{v.late_max:.2f} | {"met" if ok else "**not met**"}'
-                            f'{"; " + note[:200] if note else ""} |')
+                            f'{"; " + note[:200] if note else ""} | {load} |')
     finally:
         ctl_log = stop_and_read_first_log(nodes, logs)
     trips = [ln for ln in ctl_log.splitlines() if 'TRIPPED' in ln]
     fifo = f', SCHED_FIFO {priority}' if priority > 0 else ''
     law_text = ('as Python (PTSS_NO_JIT=1)' if law == 'python'
                 else 'compiled where numba is installed')
-    how = (f'the lean driver (`python -m bench.real_loop drive`, set-points at {rate_hz:g} Hz, '
-           f'first set-point {settle:g} s after its endpoints matched{fifo})'
-           if driver == 'lean' else f'`loading_test {SCENARIO} --reset`')
+    how = {'lean': f'the lean driver (`python -m bench.real_loop drive`, set-points at '
+                   f'{rate_hz:g} Hz, first set-point {settle:g} s after its endpoints matched'
+                   f'{fifo})',
+           'nodes': f'`loading_test {SCENARIO} --reset --player nodes` (the simulator plays '
+                    'θd, the controller, `reference.mode:=scenario`, plays xd)',
+           'loading_test': f'`loading_test {SCENARIO} --reset --player driver`'}[driver]
     lines = [f'# Real loop: {runs} extra-torque tests of {duration:g} s, two processes, '
              'real-time settings', '',
              f'Controller parameters `config/{PROFILES[profile].name}` (`--profile {profile}`) '
@@ -292,10 +320,12 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'lean',
              f'Target per run: eF ≤ {RATIO:g} × lockstep = {RATIO * ref.eF:.3f} N·m and '
              f'|e| ≤ {BOUND:g} N·m after {SETTLE:g} s, true torque (actuator/joint_states), '
              'and the third process ended normally (exit 0).', '',
-             *table_head('run', 'driver exit', 'eF (N·m)', '× lockstep',
-                         f'largest |e| after {SETTLE:g} s (N·m)', 'verdict'),
+             *table_head('run', 'driver exit', 'validity', 'eF (N·m)', '× lockstep',
+                         f'largest |e| after {SETTLE:g} s (N·m)', 'verdict',
+                         'load average after the run'),
              *rows, '',
-             f'**{met} of {runs} runs met the target.** Controller log lines with a trip: '
+             f'**{met} of {runs} runs met the target; {valid} of {runs} were valid.** '
+             'Controller log lines with a trip: '
              f'{len(trips)}' + (f'; first: `{trips[0][-200:]}`' if trips else '') + '.']
     return '\n'.join(lines) + '\n'
 
@@ -317,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--runs', type=int, default=5)
     parser.add_argument('--rate', type=float, default=LEAN_RATE,
                         help=f'set-point rate of the lean driver (Hz; default {LEAN_RATE:g})')
-    parser.add_argument('--driver', choices=('lean', 'loading_test'), default='lean')
+    parser.add_argument('--driver', choices=('nodes', 'lean', 'loading_test'), default='nodes')
     parser.add_argument('--settle', type=float, default=SETTLE_DISCOVERY, metavar='S',
                         help='lean driver: s from its endpoints matched to its first set-point '
                              f'(default {SETTLE_DISCOVERY:g})')

@@ -20,6 +20,7 @@ answers on ``loading/progress`` (:data:`PROGRESS_TOPIC`) with :func:`progress_do
 """
 from __future__ import annotations
 
+from array import array
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 import json
@@ -38,6 +39,15 @@ ROLE_XD = 'xd'
 MAX_START_AHEAD = 60.0
 """s: a start further ahead of the node's clock than this is refused (a start time in
 the wrong clock or unit: sim time against wall time, s for ns)."""
+TABLE_STEP = 1e-4
+"""s between the points at which a player evaluates its scenario once, when it accepts
+it; a tick interpolates linearly between them (about 1 µs against 50 µs for the numpy
+signals evaluated per tick, a tenth of a 2 kHz period). The error is at most
+TABLE_STEP²/8 · max|f''|: 1e-7 rad for the extra-torque θd, 1.4e-4 N·m for the
+static 6 Hz xd of 40 N·m, far below the torque sensor's noise."""
+MAX_TABLE_POINTS = 2_000_000
+"""A longer scenario is tabulated at a coarser step (duration / this), so that the
+table stays within 32 MB."""
 MAX_REQUEST_BYTES = 4_000_000
 """A request longer than this is refused unread (an inline table of about 100 000 rows
 fits; a scenario beyond that belongs in the controller's parameters, not a message)."""
@@ -198,6 +208,9 @@ class ScenarioPlayer:
         self.events: list[tuple[str, dict[str, Any]]] = []
         self._last = (0.0, 0.0)
         self._ending: tuple[float, float, float] | None = None  # began (s), θd, xd from
+        # The scenario's θd and xd at 0, _step, 2·_step, ... (the last ones at its end).
+        self._step = TABLE_STEP
+        self._table: tuple[array, array] = (array('d'), array('d'))
 
     @property
     def busy(self) -> bool:
@@ -224,6 +237,12 @@ class ScenarioPlayer:
         problem = self._check(req.scenario) if self._check is not None else None
         if problem is not None:
             return 'refused', {'reason': problem, 'test_id': req.test_id}
+        sc = req.scenario
+        self._step = max(TABLE_STEP, sc.duration / MAX_TABLE_POINTS)
+        grid = np.minimum(np.arange(int(math.ceil(sc.duration / self._step)) + 2) * self._step,
+                          sc.duration)
+        self._table = (array('d', np.asarray(sc.theta_d(grid), dtype=float).tobytes()),
+                       array('d', np.asarray(sc.xd(grid), dtype=float).tobytes()))
         self.play, self.state, self.last_id = req, 'armed', req.test_id
         self.ticks, self.first_ns, self.scenario_time = 0, None, 0.0
         self._ending, self._last = None, (0.0, 0.0)
@@ -238,15 +257,23 @@ class ScenarioPlayer:
             return None
         sc, ending = p.scenario, self._ending
         if ending is None and s <= sc.duration:
-            return float(sc.theta_d(s)), float(sc.xd(s))
+            return self._at(s)
         if ending is None:
-            ending = (sc.duration, float(sc.theta_d(sc.duration)), float(sc.xd(sc.duration)))
+            ending = (sc.duration, *self._at(sc.duration))
         began, theta_from, xd_from = ending
         past = s - began
         if past > p.end.length:
             return None
         scale = max(0.0, 1.0 - past / p.end.ramp) if p.end.ramp > 0.0 else 0.0
         return scale * theta_from, scale * xd_from
+
+    def _at(self, s: float) -> tuple[float, float]:
+        """θd, xd of the scenario at ``s`` (0 ≤ s ≤ its duration), from the table."""
+        x = s / self._step
+        i = int(x)
+        f = x - i
+        th, xd = self._table
+        return th[i] + f * (th[i + 1] - th[i]), xd[i] + f * (xd[i + 1] - xd[i])
 
     def peek(self, now_ns: int) -> tuple[float, float] | None:
         """The set-points at ``now_ns`` without counting a tick or changing state."""
@@ -265,8 +292,7 @@ class ScenarioPlayer:
             self.state = 'playing'
             self.events.append(('playing', {'test_id': p.test_id, 'T': sc.duration}))
         if self._ending is None and s > sc.duration:
-            self._ending = (sc.duration, float(sc.theta_d(sc.duration)),
-                            float(sc.xd(sc.duration)))
+            self._ending = (sc.duration, *self._at(sc.duration))
         if self._ending is not None and s - self._ending[0] > p.end.length:
             self.play, self.state = None, 'done'
             self.events.append(('done', {

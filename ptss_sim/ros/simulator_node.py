@@ -11,7 +11,10 @@ els/joint_states (the rig's sensors) and actuator/joint_states (ground truth) ea
 sample, stamped with the sample's time.
 
 Real time (``lockstep: false``): a wall timer at ``rate_hz`` advances the plant one
-period and publishes the new sample stamped with the node clock.
+period and publishes the new sample stamped with the node clock. It also plays θd of
+a loading test from a ``loading/play`` request on that clock, as the rig's
+flight-control stand-in (ptss_aftc.ros.player_endpoint): the plant holds θd(s + T)
+over [s, s + T] and the node publishes it on actuator/command.
 
 Lockstep (``lockstep: true``): the node owns /clock. Sample k is valid at clock time
 τk = (k + 1)·T, T the period (the first /clock must be a forward jump from the 0
