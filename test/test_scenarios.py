@@ -148,3 +148,15 @@ def test_bad_csv_scenario_is_refused_with_the_reason(tmp_path, text, match):
 def test_missing_csv_is_a_scenario_error(tmp_path):
     with pytest.raises(ScenarioError, match='cannot read'):
         load_csv_scenario(str(tmp_path / 'absent.csv'), period=1.0)
+
+
+def test_a_table_scenario_interpolates_its_columns_and_refuses_bad_ones():
+    from ptss_aftc.loading.scenarios import table_scenario
+    sc = table_scenario([0.0, 1.0, 2.0], [0.0, 0.1, 0.0], [0.0, 10.0, 0.0], 1.0, 'csv:x')
+    assert sc.moves_actuator and sc.duration == 2.0 and sc.theta_d(0.5) == pytest.approx(0.05)
+    assert sc.xd(1.5) == pytest.approx(5.0)
+    for bad, match in ((([0, 1], [0], [0, 0]), 'one length'), (([0, 0], [0, 0], [0, 0]),
+                       'increasing'), (([0, 1], [0, float('nan')], [0, 0]), 'finite'),
+                       (([0, 1], [0, 0], [0, 0]), 'two periods')):
+        with pytest.raises(ScenarioError, match=match):
+            table_scenario(*bad, 1.0, 'bad')

@@ -236,6 +236,19 @@ def test_gradient_mode_takes_xd_from_the_command():
     assert core.inputs[-1][0].xd == 300.0 * 0.05
 
 
+def test_scenario_mode_takes_the_played_xd_and_ignores_the_topic():
+    sup, core = make(**{'reference.mode': 'scenario'})
+    sup.reference(99.0, 0)
+    run(sup, 1, 1)
+    assert core.inputs[-1][0].xd == 0.0  # nothing plays: unloaded
+    sup.played_xd = 12.5
+    run(sup, 2, 2)
+    assert core.inputs[-1][0].xd == 12.5
+    # Never stale: the node sets it each tick (a topic reference would be by now).
+    run(sup, 3, 400)
+    assert core.inputs[-1][0].xd == 12.5 and sup.reference_stale_ticks == 0
+
+
 @pytest.mark.parametrize('fault', ['raises', 'nan', 'beyond_limit', 'nan_internal'])
 def test_a_core_failure_trips_controller_fault_at_0_V_and_latches(fault):
     sup, core = make()
