@@ -253,6 +253,8 @@ class ControllerNode(LifecycleNode):
 
     def _play_problem(self, scenario) -> str | None:
         cfg = self.supervisor.config
+        if self.lifecycle_state != 'active':
+            return f'controller is {self.lifecycle_state}, not active'
         if cfg.reference_mode != 'scenario':
             return f'reference.mode is {cfg.reference_mode}, not scenario'
         return xd_problem(scenario, cfg.torque_limit)

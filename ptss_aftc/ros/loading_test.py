@@ -8,7 +8,10 @@ and, at the end, prints the tracking metrics of the finished bag
 
 - the simulator in lockstep (``--mode lockstep``: the simulator owns /clock, this
   process follows it with ``use_sim_time``, scenario time starts at its first tick);
-- the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock).
+- the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock);
+  against a controller with ``reference.mode`` scenario (``--player auto|nodes``) it
+  publishes no set-point: the simulator plays θd and the controller xd on their own
+  clocks from one play request (``ptss_aftc.ros.loading_play``).
 
 The bag also stores the scenario, the controller node's parameters (fetched from it
 with a parameter client) and the package version.
@@ -18,8 +21,8 @@ end phase: set-points ramped to 0, held, actuator/command_active false), the bag
 closed cleanly, the exit status is 128 + the signal number. A test is INVALID (exit
 3, bag ``validity``) when the controller tripped or was not active during it, when its
 voltage sat at the limit for longer than ``--max-saturation``, when a second
-publisher of els/joint_states appeared during it (``ptss_aftc.ros.watch``), or when too
-few samples were recorded inside its window for the metrics (``record_checks``); one is
+publisher of els/joint_states appeared during it (``ptss_aftc.ros.watch``), or when the
+loop was not held or too few samples were recorded for the metrics (``record_checks``); one is
 refused on a controller that is tripped (unless ``--reset``) or not active, and when
 els/joint_states has more than one publisher (another rig or simulator on the domain).
 SIGKILL leaves a bag that opens and holds all but the last ≤ 0.6 s (bag_writer).
@@ -63,8 +66,8 @@ from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerWatch, Publisher
 EXIT_INVALID = 3
 """Exit status of a test that ran but whose result must not be used (the controller
 tripped, was not active or saturated for longer than --max-saturation during it, a
-second publisher of els/joint_states appeared, or too few samples were recorded inside
-its window for the metrics)."""
+second publisher of els/joint_states appeared, too few samples were recorded inside
+its window for the metrics, or the loop was not held: ``record_checks``)."""
 MAX_SATURATION = 0.05
 """Default --max-saturation (s): a test whose voltage sat at the limit for a longer
 unbroken stretch is INVALID (the controller's own loss_of_control.saturation_time is
