@@ -176,3 +176,9 @@ def test_a_second_play_while_one_runs_and_a_bad_request_are_refused_with_a_reaso
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_player_nodes_is_refused_in_lockstep_as_a_bad_argument(capsys):
+    from ptss_aftc.ros.loading_test import main
+    assert main(['extra_torque', '--player', 'nodes', '--mode', 'lockstep']) == 2
+    assert 'real time only' in capsys.readouterr().err

@@ -352,6 +352,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print('loading_test: error: --max-saturation must be a finite number >= 0 s, got '
               f'{args.max_saturation!r}', file=sys.stderr)
         return 2
+    if args.player == 'nodes' and args.mode == 'lockstep':
+        print('loading_test: error: --player nodes is real time only (in lockstep the '
+              'simulator waits for the driver\'s commands)', file=sys.stderr)
+        return 2
     for name in ('end_ramp', 'end_hold'):
         value = getattr(args, name)
         if not (math.isfinite(value) and 0.0 <= value <= 60.0):
