@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Mapping
+import os
 from pathlib import Path
 import textwrap
 
@@ -66,15 +67,15 @@ def parameter_listing(table: Mapping[str, ParamSpec], width: int = 92) -> str:
 
 
 def installed_config() -> Path | None:
-    """share/ptss_aftc/config of the installed package found through the ament index
-    (``AMENT_PREFIX_PATH``, set by sourcing an install's setup.bash), or None (none
-    found, or without that directory)."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        config = Path(get_package_share_directory(PACKAGE, print_warning=False)) / 'config'
-    except (ImportError, LookupError, OSError, ValueError):
-        return None
-    return config if config.is_dir() else None
+    """share/ptss_aftc/config of the first install prefix of ``AMENT_PREFIX_PATH`` (set by
+    sourcing an install's setup.bash) whose ament index has the package, or None (none,
+    or without that directory): the look-up of ament_index_python, without needing it."""
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        share = Path(prefix) / 'share'
+        if prefix and (share / 'ament_index' / 'resource_index' / 'packages' / PACKAGE).is_file():
+            config = share / PACKAGE / 'config'
+            return config if config.is_dir() else None
+    return None
 
 
 def node_parser(prog: str, description: str, table: Mapping[str, ParamSpec],
