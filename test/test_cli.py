@@ -75,7 +75,8 @@ def test_a_node_help_gives_usage_params_files_ros_arguments_and_every_parameter(
     assert 'What my node does.' in out
     assert '  my_node.yaml: the defaults\n  my_node_slow.yaml: slow machines\n' in out
     assert '$(ros2 pkg prefix --share ptss_aftc)/config/ (share/ptss_aftc/config/' in out
-    assert f'source tree: {SOURCE_CONFIG}/' in out and (SOURCE_CONFIG / 'els_simulator.yaml').is_file()
+    assert f'source tree: {SOURCE_CONFIG}/' in out
+    assert (SOURCE_CONFIG / 'els_simulator.yaml').is_file()
     for line in ('--ros-args --params-file FILE', '--ros-args -p NAME:=VALUE',
                  '--ros-args -r __ns:=/rig1', 'keys, /**/my_node,',
                  '--params-file $(ros2 pkg prefix --share ptss_aftc)/config/my_node.yaml'):
