@@ -197,6 +197,13 @@ def test_a_node_executables_short_help_lists_its_parameters_and_params_files(
     assert set(table) <= listed
 
 
+def test_loading_tests_help_says_how_to_set_the_namespace_and_what_it_looks_for(runs):
+    out = runs[0][('loading_test', ('--help',))].out
+    for needle in ('--ros-args -r __ns:=/rig1', 'NS/aftc_controller', '--controller-node NAME',
+                   'NS/els/joint_states', '/clock', 'NS/loading_test'):
+        assert needle in out
+
+
 @pytest.mark.parametrize('name, args', REFUSED)
 def test_a_node_executable_refuses_an_unknown_argument_in_one_line_and_exits_2(
         runs, name, args):

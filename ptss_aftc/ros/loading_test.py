@@ -78,9 +78,9 @@ what it looks for, in its own namespace (the root one unless --ros-args -r __ns:
                         and its status "aftc_controller: torque loop" on /diagnostics
   NS/els/joint_states   exactly one publisher: the simulator (els_simulator) or the rig
   /clock                --mode lockstep: the simulator with lockstep: true
-It plays on NS/actuator/command and NS/load/torque_reference and records NS/els/*,
-NS/actuator/*, NS/aftc/internal and /diagnostics; its own nodes are NS/loading_test and
-NS/scenario_driver.
+It plays on NS/actuator/command and NS/load/torque_reference, records them with
+NS/els/joint_states, NS/els/motor_voltage, NS/actuator/joint_states, NS/aftc/internal and
+/diagnostics; its own nodes are NS/loading_test and NS/scenario_driver.
 
 ROS arguments (everything after --ros-args goes to ROS), e.g. the rig in namespace /rig1:
   loading_test extra_torque --bag results/rig1_et --ros-args -r __ns:=/rig1
