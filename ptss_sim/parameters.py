@@ -13,8 +13,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ptss_aftc.params.controller_params import NO_RT_PROFILE, controller_table, profile_values
-from ptss_aftc.params.spec import (POSITIVE, REALTIME_PARAMS, ParameterError, ParamSpec, checked,
-                                   from_group, group, markdown_table, ros_yaml)
+from ptss_aftc.params.spec import (POSITIVE, REALTIME_PARAMS, UNIT_CONVENTION, ParameterError,
+                                   ParamSpec, checked, from_group, group, markdown_table,
+                                   ros_yaml)
 
 from ptss_sim.actuator import G5_DEN, G5_NUM, Actuator
 from ptss_sim.plant import ElsPlant, FrictionParams, PlantParams
@@ -32,14 +33,16 @@ SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
     ParamSpec('voltage_timeout', 0.01, 's', 'real time: a voltage older than this (no '
               'els/motor_voltage since) is taken as 0 V, counted and logged', **POSITIVE,
               high=10.0, read_only=True),
-    ParamSpec('seed', 0, '', 'seed of the sensor noise', low=0, high=2 ** 31 - 1,
-              read_only=True),
+    ParamSpec('seed', 0, '1', 'seed of the random generator of the torque-sensor noise',
+              low=0, high=2 ** 31 - 1, read_only=True),
     ParamSpec('fixed_shaft', False, '', 'actuator held at θa = 0 (static loading tests)',
               read_only=True),
-    ParamSpec('actuator.num', tuple(G5_NUM), '', 'true actuator θa/θd numerator, highest '
-              'power of s first', read_only=True),
-    ParamSpec('actuator.den', tuple(G5_DEN), '', 'true actuator θa/θd denominator, highest '
-              'power of s first; must be stable', read_only=True),
+    ParamSpec('actuator.num', tuple(G5_NUM), 's^k', 'true actuator θa/θd numerator, '
+              'coefficient of s^k in s^k units, highest power of s first', length=(1, 11),
+              read_only=True),
+    ParamSpec('actuator.den', tuple(G5_DEN), 's^k', 'true actuator θa/θd denominator, highest '
+              'power of s first; must be stable, of higher degree than num', length=(2, 11),
+              read_only=True),
     *group('plant', PlantParams(), skip=('friction',), read_only=True),
     ParamSpec('plant.voltage_delay', 0, 'periods', 'sample-to-voltage latency of the loop '
               'under test: the voltage received for step k is applied d periods later (FIFO '
@@ -50,15 +53,42 @@ SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
 ]}
 
 
+def rk4_growth(params: PlantParams, dt: float) -> float:
+    """|R(hλ)| of the faster mode of the motor on its shaft with viscous damping,
+    Jm θm'' = -Bm θm' - Ks θm, for the sub-step h RK4 takes over a period of dt s; above
+    1 the integration diverges (to NaN within a few hundred steps). R(z) = 1 + z + z²/2
+    + z³/6 + z⁴/24 is RK4's stability function. The friction's steep slope near zero
+    velocity is left out: tanh saturates, so a sub-step too long for it gives a bounded
+    chatter within ±ε, not a divergence."""
+    h = dt / params.substeps(dt)
+    damping = params.Bm / params.Jm
+    disc = complex(damping * damping - 4.0 * params.Ks / params.Jm) ** 0.5
+    growth = 0.0
+    for lam in ((-damping + disc) / 2.0, (-damping - disc) / 2.0):
+        z = h * lam
+        growth = max(growth, abs(1.0 + z + z * z / 2.0 + z ** 3 / 6.0 + z ** 4 / 24.0))
+    return growth
+
+
 def plant_from_values(values: Mapping[str, Any]) -> ElsPlant:
     """An ElsPlant (with its actuator) from a full or partial parameter dict.
 
     Raises:
-        ParameterError: a bad name or value, or an actuator model that cannot be built.
+        ParameterError: a bad name or value, an actuator model that cannot be built, or
+            a plant the RK4 sub-step cannot integrate (:func:`rk4_growth` above 1).
     """
     v = checked(SIMULATOR_PARAMS, values)
     params = replace(from_group('plant', PlantParams(), v),
                      friction=from_group('friction', FrictionParams(), v))
+    dt = 1.0 / v['rate_hz']
+    growth = rk4_growth(params, dt)
+    if not growth <= 1.0:
+        raise ParameterError(
+            f"parameter plant.substep = {v['plant.substep']!r} rejected: RK4 sub-steps of "
+            f"{dt / params.substeps(dt):.3g} s diverge (growth {growth:.3g} a step) on the "
+            f"shaft mode of plant.Ks/plant.Jm = {params.Ks / params.Jm:.4g} 1/s² and "
+            f"plant.Bm/plant.Jm = {params.Bm / params.Jm:.4g} 1/s; allowed a sub-step that "
+            f"resolves it (shorter, or a softer shaft or heavier motor)")
     try:
         actuator = Actuator(v['actuator.num'], v['actuator.den'], fixed_shaft=v['fixed_shaft'])
     except ValueError as exc:
@@ -69,7 +99,8 @@ def plant_from_values(values: Mapping[str, Any]) -> ElsPlant:
 def parameters_markdown() -> str:
     """docs/parameters.md: both nodes' parameter tables."""
     return ('# Parameters\n\nGenerated from the tables in code by `python -m ptss_sim.parameters` '
-            '(which also writes `config/*.yaml`); a test holds all three equal.\n\n'
+            '(which also writes `config/*.yaml`); a test holds all three equal. '
+            + UNIT_CONVENTION + '\n\n'
             '## aftc_controller\n\n' + markdown_table(controller_table()) +
             '\n## els_simulator\n\n' + markdown_table(SIMULATOR_PARAMS))
 

@@ -38,13 +38,18 @@ class FrictionParams:
     smoothing velocity ε (rad/s)."""
 
     Tc: float = field(default=3.3, metadata=dict(
-        unit='N·m', low=0.0, description='Coulomb friction Tc'))
+        unit='N·m', low=0.0, high=1e3, description='Coulomb friction level Tc of the Stribeck '
+                                                'curve'))
     Ts: float = field(default=4.6, metadata=dict(
-        unit='N·m', low=0.0, description='static friction Ts'))
+        unit='N·m', low=0.0, high=1e3, description='static (break-away) friction level Ts of '
+                                                'the Stribeck curve'))
     omega_s: float = field(default=0.05, metadata=dict(
-        unit='rad/s', low=0.0, low_open=True, description='Stribeck velocity ωs'))
+        unit='rad/s', low=0.0, low_open=True, high=1e3,
+        description='Stribeck velocity ωs: Tf falls from Ts to Tc over about ωs'))
     epsilon: float = field(default=0.01, metadata=dict(
-        unit='rad/s', low=0.0, low_open=True, description='smoothing velocity ε of tanh(ω/ε)'))
+        unit='rad/s', low=0.0, low_open=True, high=1e3,
+        description='smoothing velocity ε of tanh(ω/ε) at zero velocity; the RK4 sub-step must '
+                    'resolve its slope Ts/(ε·Jm)'))
 
 
 @dataclass(frozen=True)
@@ -52,29 +57,38 @@ class PlantParams:
     """Table 1 values and the simulated instrumentation."""
 
     Km: float = field(default=37.7, metadata=dict(
-        unit='N·m/V', low=0.0, low_open=True, description='motor torque constant Km, Eq. (14)'))
+        unit='N·m/V', low=0.0, low_open=True, high=1e4,
+        description='motor torque constant Km, Eq. (14)'))
     Ks: float = field(default=1964.7, metadata=dict(
-        unit='N·m/rad', low=0.0, low_open=True, description='shaft stiffness Ks, Eq. (16)'))
+        unit='N·m/rad', low=0.0, low_open=True, high=1e9,
+        description='shaft stiffness Ks, Eq. (16)'))
     Jm: float = field(default=0.045, metadata=dict(
-        unit='kg·m²', low=0.0, low_open=True, description='motor inertia Jm, Eq. (15)'))
+        unit='kg·m²', low=0.0, low_open=True, high=1e3,
+        description='motor inertia Jm, Eq. (15)'))
     Bm: float = field(default=2.16, metadata=dict(
-        unit='N·m·s/rad', low=0.0, description='motor damping Bm, Eq. (15)'))
+        unit='N·m·s/rad', low=0.0, high=1e4, description='motor viscous damping Bm, Eq. (15)'))
     friction: FrictionParams = FrictionParams()
     voltage_limit: float = field(default=10.0, metadata=dict(
-        unit='V', low=0.0, low_open=True,
+        unit='V', low=0.0, low_open=True, high=1e3,
         description='DA card range: the applied voltage is clipped to it'))
     substep: float = field(default=50e-6, metadata=dict(
-        unit='s', low=0.0, low_open=True, description='RK4 integration step'))
+        unit='s', low=1e-6, high=1e-3,
+        description='longest RK4 integration sub-step; it must resolve the stiffest plant mode'))
     torque_noise_std: float = field(default=0.0, metadata=dict(
-        unit='N·m', low=0.0, description='torque-sensor Gaussian noise dn (std)'))
+        unit='N·m', low=0.0, high=300.0,
+        description='standard deviation of the torque-sensor Gaussian noise dn'))
     torque_range: float = field(default=300.0, metadata=dict(
-        unit='N·m', low=0.0, low_open=True, description='torque-sensor full scale'))
+        unit='N·m', low=0.0, low_open=True, high=1e5,
+        description='torque-sensor full scale ±torque_range'))
     torque_bits: int = field(default=16, metadata=dict(
-        low=0.0, description='torque AD resolution over ±range (0: none)'))
+        unit='bits', low=0, high=32,
+        description='torque AD resolution over ±torque_range (0: not quantized)'))
     encoder_counts: int = field(default=2 ** 18, metadata=dict(
-        unit='counts/rev', low=0.0, description='encoder resolution (0: ideal)'))
+        unit='counts/rev', low=0, high=2 ** 40,
+        description='motor encoder resolution (0: ideal, not quantized)'))
     disturbance: float = field(default=0.0, metadata=dict(
-        unit='N·m', description='constant disturbance torque Td, Eq. (15)'))
+        unit='N·m', low=-1e3, high=1e3,
+        description='constant disturbance torque Td at the motor, Eq. (15)'))
 
     def substeps(self, dt: float) -> int:
         """RK4 sub-steps per held interval of dt s: ceil(dt/substep), at least 1, so each

@@ -49,9 +49,11 @@ def test_nominal_model_holds_table_1_and_the_exact_compensation_bounds():
 
 
 def test_divisor_gains_exclude_zero_in_their_metadata():
-    # γi, ρi and the D3 scales divide in the law: their parameters must refuse 0.
-    meta = {f.name: f.metadata for f in fields(AftcGains)}
-    for name in ('gamma1', 'gamma2', 'rho1', 'rho2', 'torque_scale', 'rate_scale', 'w2_scale',
-                 'e1_scale', 'e2_scale', 'span_x1', 'span_e1', 'span_x2', 'span_dmu', 'span_xd',
-                 'span_w2'):
-        assert meta[name]['low'] == 0.0 and meta[name]['low_open'], name
+    # γi, ρi, σi, εf, the D3 scales, the fuzzy universes and the nominal model divide in
+    # the law: their parameters must refuse 0.
+    meta = {f.name: f.metadata for f in fields(AftcGains) + fields(NominalModel)}
+    for name in ('gamma1', 'gamma2', 'rho1', 'rho2', 'sigma1', 'sigma2', 'friction_smoothing',
+                 'torque_scale', 'rate_scale', 'w2_scale', 'e1_scale', 'e2_scale', 'span_x1',
+                 'span_e1', 'span_x2', 'span_dmu', 'span_xd', 'span_w2', 'Km', 'Ks', 'Jm',
+                 'g1_min', 'g2_min'):
+        assert meta[name]['low'] > 0.0 or meta[name].get('low_open'), name

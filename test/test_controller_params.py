@@ -42,7 +42,7 @@ def test_the_default_config_builds_the_default_aftc_on_the_nominal_model():
 
 
 @pytest.mark.parametrize('name, value, words', [
-    ('aftc.gamma1', 0.0, ['aftc.gamma1', '0.0', '(0, inf]']),
+    ('aftc.gamma1', 0.0, ['aftc.gamma1', '0.0', '[0.001, 1000]']),
     ('voltage_limit', 500.0, ['voltage_limit', '500.0', '100', 'V']),
     ('controller', 'lqr', ['controller', 'lqr', 'aftc', 'open_loop']),
     ('reference.mode', 'ramp', ['reference.mode', 'topic, gradient']),

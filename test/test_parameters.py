@@ -37,7 +37,7 @@ def test_plant_parameters_reach_the_plant_and_its_friction():
 
 
 @pytest.mark.parametrize('name, value, words', [
-    ('plant.Jm', 0.0, ['plant.Jm', '0.0', '(0, inf]', 'kg·m²']),
+    ('plant.Jm', 0.0, ['plant.Jm', '0.0', '(0, 1000]', 'kg·m²']),
     ('friction.omega_s', -0.1, ['friction.omega_s', '-0.1', 'rad/s']),
     ('plant.encoder_counts', 1.5, ['plant.encoder_counts', 'int']),
 ])

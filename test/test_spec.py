@@ -33,7 +33,9 @@ def test_group_reads_unit_range_and_description_from_the_field_metadata():
     assert (jm.default, jm.unit, jm.low, jm.low_open, jm.description) == (
         0.045, 'kg·m²', 0.0, True, 'inertia')
     assert jm.read_only and specs['motor.poles'].kind is int
-    assert specs['motor.on'].description == 'Motor.on (see the core dataclass)'
+    # A field without metadata gets no description, and a bool the unit "-" (not a
+    # quantity); test_parameter_table.py names what such an entry lacks.
+    assert (specs['motor.on'].description, specs['motor.on'].unit) == ('', '-')
 
 
 def test_from_group_sets_the_fields_whose_parameters_are_given():
@@ -91,5 +93,5 @@ def test_markdown_table_has_one_row_per_parameter_and_escapes_pipes():
                    ParamSpec('b', (1.0, 2.0), '', 'array')])
     rows = markdown_table(specs).splitlines()
     assert rows[2] == '| `a` | 1.5 | V | [0, inf] | yes | x \\| y |'
-    assert rows[3] == '| `b` | 1, 2 |  | finite numbers in [-inf, inf] |  | array |'
+    assert rows[3] == '| `b` | 1, 2 |  | finite numbers |  | array |'
     assert len(rows) == 4

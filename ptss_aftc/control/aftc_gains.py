@@ -15,6 +15,15 @@ GA_NUM: tuple[float, ...] = (7328.0,)
 GA_DEN: tuple[float, ...] = (1.0, 108.0, 7372.0)  # Eq. (71), the identified actuator
 
 
+# Ranges: a divisor is bounded away from 0 (and a squared one from overflow: in Python
+# x ** 2 raises OverflowError above 1.3e154), a gain, rate or leakage of the adaptive laws
+# is >= 0 (a negative one reverses the sign its Lyapunov derivative needs), and the upper
+# bounds lie decades beyond any tuning the loop can use, where the law's arithmetic still
+# stays finite (test_parameter_table.py runs it at both ends of every range).
+TORQUE_RESOLUTION = 1e-2  # N·m: the torque sensor's step, 600 N·m / 2^16 = 0.009 N·m
+PSI_WEIGHT = dict(unit='1', low=1e-3, high=1e3)  # γi, ρi: they divide, squared, in ψi
+
+
 @dataclass(frozen=True)
 class NominalModel:
     """Off-line identified plant values (Table 1) and the gain bounds g1min, g2min.
@@ -24,28 +33,33 @@ class NominalModel:
     """
 
     Km: float = field(default=37.7, metadata=dict(
-        unit='N·m/V', low=0.0, low_open=True,
-        description='nominal motor torque constant Km (Table 1)'))
+        unit='N·m/V', low=0.01, high=1e4,
+        description='nominal motor torque constant Km_hat (Table 1); divides the model '
+                    'compensation of u'))
     Ks: float = field(default=1964.7, metadata=dict(
-        unit='N·m/rad', low=0.0, low_open=True,
-        description='nominal shaft stiffness Ks (Table 1)'))
+        unit='N·m/rad', low=1.0, high=1e8,
+        description='nominal shaft stiffness Ks_hat (Table 1); divides xd\'/Ks_hat and the '
+                    'actuator-angle measurement θm - Tl/Ks_hat'))
     Jm: float = field(default=0.045, metadata=dict(
-        unit='kg·m²', low=0.0, low_open=True, description='nominal motor inertia Jm (Table 1)'))
+        unit='kg·m²', low=1e-6, high=1e3,
+        description='nominal motor inertia Jm_hat (Table 1); divides u2 of Eq. (44)'))
     Bm: float = field(default=2.16, metadata=dict(
-        unit='N·m·s/rad', low=0.0, description='nominal motor damping Bm (Table 1)'))
+        unit='N·m·s/rad', low=0.0, high=1e4,
+        description='nominal motor viscous damping Bm_hat (Table 1)'))
     g1_min: float = field(default=1964.7, metadata=dict(
-        unit='N·m/rad', low=0.0, low_open=True,
-        description='lower bound g1min of g1 = Ks, Eq. (28)'))
+        unit='N·m/rad', low=1.0, high=1e8,
+        description='lower bound g1min of g1 = Ks, Eq. (28); μ2 = (Ks_hat/g1min)·ω̂a'))
     g2_min: float = field(default=37.7 / 0.045, metadata=dict(
-        unit='rad/(V·s²)', low=0.0, low_open=True,
-        description='lower bound g2min of g2 = Km/Jm, Eq. (44)'))
+        unit='rad/(V·s²)', low=1e-2, high=1e10,
+        description='lower bound g2min of g2 = Km/Jm, Eq. (44); divides u2'))
     actuator_num: tuple[float, ...] = field(default=GA_NUM, metadata=dict(
-        parameter='actuator_model.num',
-        description='identified actuator model numerator, highest power of s first, Eq. (71)'))
+        parameter='actuator_model.num', unit='s^k', length=(1, 11),
+        description='identified actuator model θa/θd numerator, coefficient of s^k in s^k '
+                    'units, highest power of s first, Eq. (71)'))
     actuator_den: tuple[float, ...] = field(default=GA_DEN, metadata=dict(
-        parameter='actuator_model.den',
-        description='identified actuator model denominator, highest power of s first; must be '
-                    'stable, of higher degree than num'))
+        parameter='actuator_model.den', unit='s^k', length=(2, 11),
+        description='identified actuator model θa/θd denominator, highest power of s first; '
+                    'must be stable, of higher degree than num'))
 
 
 @dataclass(frozen=True)
@@ -56,31 +70,53 @@ class AftcGains:
     """
 
     k1: float = field(metadata=dict(
-        unit='rad/(s·N·m)', low=0.0, description='torque-loop gain k1, Eq. (36)'))
+        unit='rad/(s·N·m)', low=0.0, high=100.0,
+        description='k1, static torque-loop gain of μ1 = -(k1 + λ̂1ψ1)·e1, Eq. (36)'))
     k2: float = field(metadata=dict(
-        unit='V/(rad/s)', low=0.0, description='velocity-loop gain k2, Eq. (55)'))
+        unit='V/(rad/s)', low=0.0, high=100.0,
+        description='k2, static velocity-loop gain of u1 = -(k2 + λ̂2ψ2)·e2, Eq. (55)'))
     Gamma1: float = field(metadata=dict(
-        unit='1/s', low=0.0, description='adaptation rate Γ1 of λ̂1, Eq. (37)'))
+        unit='1/s', low=0.0, high=1e3,
+        description='Γ1, adaptation gain of λ̂1, Eq. (37); 0 freezes λ̂1'))
     Gamma2: float = field(metadata=dict(
-        unit='1/s', low=0.0, description='adaptation rate Γ2 of λ̂2, Eq. (56)'))
-    sigma1: float = field(metadata=dict(low=0.0, description='leakage σ1 of λ̂1, Eq. (37)'))
-    sigma2: float = field(metadata=dict(low=0.0, description='leakage σ2 of λ̂2, Eq. (56)'))
+        unit='1/s', low=0.0, high=1e3,
+        description='Γ2, adaptation gain of λ̂2, Eq. (56); 0 freezes λ̂2'))
+    sigma1: float = field(metadata=dict(
+        unit='1', low=1e-6, high=1e3,
+        description='σ1, σ-modification leakage of λ̂1 towards λ10, Eq. (37); it divides '
+                    '(λ̂1 tends to λ10 + ψ1·e1²/σ1), so > 0'))
+    sigma2: float = field(metadata=dict(
+        unit='1', low=1e-6, high=1e3,
+        description='σ2, σ-modification leakage of λ̂2 towards λ20, Eq. (56); it divides '
+                    '(λ̂2 tends to λ20 + ψ2·e2²/σ2), so > 0'))
     gamma1: float = field(metadata=dict(
-        low=0.0, low_open=True, description='robust-term weight γ1 of ψ1 (divides)'))
+        **PSI_WEIGHT, description='γ1, weight of the fuzzy part ||ξ1||²/(4γ1²) of the robust '
+                                  'term ψ1, Eq. (36)'))
     gamma2: float = field(metadata=dict(
-        low=0.0, low_open=True, description='robust-term weight γ2 of ψ2 (divides)'))
+        **PSI_WEIGHT, description='γ2, weight of the fuzzy part ||ξ2||²/(4γ2²) of the robust '
+                                  'term ψ2, Eq. (55)'))
     rho1: float = field(metadata=dict(
-        low=0.0, low_open=True, description='robust-term weight ρ1 of ψ1 (divides)'))
+        **PSI_WEIGHT, description='ρ1, weight of the bound part q1²/(4ρ1²) of the robust term '
+                                  'ψ1, Eq. (36)'))
     rho2: float = field(metadata=dict(
-        low=0.0, low_open=True, description='robust-term weight ρ2 of ψ2 (divides)'))
+        **PSI_WEIGHT, description='ρ2, weight of the bound part q2²/(4ρ2²) of the robust term '
+                                  'ψ2, Eq. (55)'))
     lambda10: float = field(metadata=dict(
-        low=0.0, description='initial value and leakage target λ10 of λ̂1'))
+        unit='1', low=0.0, high=1e3,
+        description='λ10, initial value of λ̂1 and target of its leakage, Eq. (37); at most '
+                    'lambda_max'))
     lambda20: float = field(metadata=dict(
-        low=0.0, description='initial value and leakage target λ20 of λ̂2'))
+        unit='1', low=0.0, high=1e3,
+        description='λ20, initial value of λ̂2 and target of its leakage, Eq. (56); at most '
+                    'lambda_max'))
     phi1: float = field(default=0.0, metadata=dict(
-        low=0.0, description='constant bound φ1 of Eq. (24)'))
+        unit='1', low=0.0, high=1e3,
+        description='φ1, constant part of the bound of the step-1 uncertainty, Eq. (24), '
+                    'added to q1 of Eq. (35)'))
     phi2: float = field(default=0.0, metadata=dict(
-        low=0.0, description='constant bound φ2 of Eq. (24)'))
+        unit='1', low=0.0, high=1e3,
+        description='φ2, constant part of the bound of the step-2 uncertainty, Eq. (24), '
+                    'added to q2 of Eq. (54)'))
     bound_gains: bool = field(default=False, metadata=dict(
         description='keep K1 = k1 + λ̂1ψ1 and K2 = k2 + λ̂2ψ2 in the box derived from the '
                     'sampled-data margins at loop_delay (D2); false: unbounded (paper)'))
@@ -96,47 +132,70 @@ class AftcGains:
         unit='deg', low=0.0, high=80.0,
         description='phase margin every corner of the loop-gain box keeps at loop_delay (D2)'))
     lambda_max: float = field(default=math.inf, metadata=dict(
-        low=0.0, description='projection bound of λ̂1, λ̂2 (D5)'))
+        unit='1', low=0.0,
+        description='projection bound of λ̂1, λ̂2: both kept in [0, lambda_max] (D5); '
+                    'inf: no projection (the paper)'))
     dead_zone_e1: float = field(default=0.0, metadata=dict(
-        unit='N·m', low=0.0,
+        unit='N·m', low=0.0, high=300.0,
         description='|e1| below this does not drive λ̂1 (D5; about 3σ of the torque-sensor '
                     'noise)'))
     dead_zone_e2: float = field(default=0.0, metadata=dict(
-        unit='rad/s', low=0.0,
+        unit='rad/s', low=0.0, high=100.0,
         description='|e2| below this drives neither λ̂2 nor the adapted model (D5, D8)'))
     torque_scale: float = field(default=1.0, metadata=dict(
-        unit='N·m', low=0.0, low_open=True,
-        description='torque normalization of the robust terms (D3)'))
+        unit='N·m', low=TORQUE_RESOLUTION, high=1e4,
+        description='torque normalization of |xd| in the robust terms q1, q2 (D3; divides)'))
     rate_scale: float = field(default=1.0, metadata=dict(
-        unit='N·m/s', low=0.0, low_open=True, description='torque-rate normalization of q1 (D3)'))
+        unit='N·m/s', low=TORQUE_RESOLUTION, high=1e7,
+        description='torque-rate normalization of |xd\'| in q1 (D3; divides)'))
     w2_scale: float = field(default=1.0, metadata=dict(
-        unit='rad/s²', low=0.0, low_open=True, description='w2 normalization of q2 (D3)'))
+        unit='rad/s²', low=1e-3, high=1e7,
+        description='normalization of |w2| in q2 (D3; divides)'))
     e1_scale: float = field(default=1.0, metadata=dict(
-        unit='N·m', low=0.0, low_open=True, description='e1 normalization in Eq. (37) (D3)'))
+        unit='N·m', low=TORQUE_RESOLUTION, high=1e4,
+        description='normalization of e1 in the adaptive law Eq. (37) (D3; divides)'))
     e2_scale: float = field(default=1.0, metadata=dict(
-        unit='rad/s', low=0.0, low_open=True, description='e2 normalization in Eq. (56) (D3)'))
+        unit='rad/s', low=1e-3, high=1e3,
+        description='normalization of e2 in the adaptive law Eq. (56) (D3; divides)'))
     feedforward: bool = field(default=False, metadata=dict(
         description='certainty-equivalence feed-forward terms (D4)'))
     observer_bandwidth: float = field(default=0.0, metadata=dict(
-        unit='rad/s', low=0.0,
+        unit='rad/s', low=0.0, high=1e4,
         description='actuator-model observer bandwidth (D6); 0 = open-loop model'))
-    friction_rate: float = 0.0       # D7 Γf (N·m per rad/s per s): 0 = no friction estimate
-    friction_max: float = 10.0       # D7 bound of the Coulomb friction estimate (N·m)
-    friction_smoothing: float = 0.05  # D7 ε_f (rad/s) of tanh(μ_ff/ε_f)
+    friction_rate: float = field(default=0.0, metadata=dict(
+        unit='N·m/rad', low=0.0, high=1e4,
+        description='Γf, adaptation gain of the Coulomb friction estimate, '
+                    'T̂c\' = -Γf·e2·tanh(μ_ff/εf) (D7); 0: no friction compensation'))
+    friction_max: float = field(default=10.0, metadata=dict(
+        unit='N·m', low=0.0, high=300.0,
+        description='projection bound of the Coulomb friction estimate: T̂c kept in '
+                    '[0, friction_max] (D7)'))
+    friction_smoothing: float = field(default=0.05, metadata=dict(
+        unit='rad/s', low=1e-4, high=100.0,
+        description='εf, velocity scale of the switching function tanh(μ_ff/εf) of the '
+                    'friction compensation (D7); it divides, so > 0'))
     # D8: the identified inertia, damping and torque constant of f2 (21) adapted online.
     # Ĵm' = -Γ_J·μ_ff'·e2, B̂m' = -Γ_B·μ_ff·e2, κ̂' = -Γ_κ·x1·e2 (κ̂ scales u2 = κ̂·x1/Km_hat).
     adapt_rate_Jm: float = field(default=0.0, metadata=dict(
-        low=0.0, description='adaptation rate of the motor inertia estimate Ĵm (D8)'))
+        unit='kg·m²·s²/rad²', low=0.0, high=1e3,
+        description='Γ_J, adaptation gain of the motor inertia estimate, '
+                    'Ĵm\' = -Γ_J·μ_ff\'·e2 (D8); 0: Ĵm stays Jm_hat'))
     adapt_rate_Bm: float = field(default=0.0, metadata=dict(
-        low=0.0, description='adaptation rate of the motor damping estimate B̂m (D8)'))
+        unit='N·m·s²/rad³', low=0.0, high=1e4,
+        description='Γ_B, adaptation gain of the motor damping estimate, '
+                    'B̂m\' = -Γ_B·μ_ff·e2 (D8); 0: B̂m stays Bm_hat'))
     adapt_rate_Km: float = field(default=0.0, metadata=dict(
-        low=0.0,
-        description='adaptation rate of κ̂, the scale of u2 = κ̂·x1/Km_hat (a torque-constant '
-                    'error) (D8)'))
+        unit='1/(V·rad)', low=0.0, high=1e3,
+        description='Γ_κ, adaptation gain of κ̂, the scale of u2 = κ̂·x1/Km_hat (a '
+                    'torque-constant error), κ̂\' = -Γ_κ·(x1/Km_hat)·e2 (D8)'))
     model_bound: float = field(default=0.6, metadata=dict(
-        low=0.0, high=0.95, description='Ĵm, B̂m, κ̂ projected onto nominal·[1 - b, 1 + b] (D8)'))
+        unit='1', low=0.0, high=0.95,
+        description='Ĵm, B̂m, κ̂ projected onto nominal·[1 - b, 1 + b] (D8); below 1, so the '
+                    'estimates stay positive'))
     model_leakage: float = field(default=0.0, metadata=dict(
-        unit='1/s', low=0.0, description='leakage of Ĵm, B̂m, κ̂ back to nominal (D8)'))
+        unit='1/(Γ·s)', low=0.0, high=1e3,
+        description='σm, leakage of Ĵm, B̂m, κ̂ back to nominal (D8): each estimate gets '
+                    '-Γ·σm·(estimate - nominal), Γ its adapt_rate, so Γ·σm is a rate in 1/s'))
     velocity_sync: bool = field(default=True, metadata=dict(
         description='velocity synchronization μ2, Eq. (28) (off: ablation only)'))
     fuzzy_basis: bool = field(default=True, metadata=dict(
@@ -150,23 +209,23 @@ class AftcGains:
                     'loop_delay samples (D9)'))
     # Universes of the fuzzy inputs (decision 3): physical span mapped onto [-3, 3].
     span_x1: float = field(default=300.0, metadata=dict(
-        unit='N·m', low=0.0, low_open=True,
-        description='fuzzy universe of x1 mapped onto [-3, 3]'))
+        unit='N·m', low=TORQUE_RESOLUTION, high=1e4,
+        description='fuzzy universe of x1 mapped onto [-3, 3] (decision 3; divides)'))
     span_e1: float = field(default=30.0, metadata=dict(
-        unit='N·m', low=0.0, low_open=True,
-        description='fuzzy universe of e1 mapped onto [-3, 3]'))
+        unit='N·m', low=TORQUE_RESOLUTION, high=1e4,
+        description='fuzzy universe of e1 mapped onto [-3, 3] (decision 3; divides)'))
     span_x2: float = field(default=10.0, metadata=dict(
-        unit='rad/s', low=0.0, low_open=True,
-        description='fuzzy universe of x2 mapped onto [-3, 3]'))
+        unit='rad/s', low=1e-3, high=1e4,
+        description='fuzzy universe of x2 mapped onto [-3, 3] (decision 3; divides)'))
     span_dmu: float = field(default=2.0, metadata=dict(
-        unit='rad/(s·N·m)', low=0.0, low_open=True,
-        description='fuzzy universe of ∂μ/∂x1 mapped onto [-3, 3]'))
+        unit='rad/(s·N·m)', low=1e-4, high=1e3,
+        description='fuzzy universe of ∂μ/∂x1 mapped onto [-3, 3] (decision 3; divides)'))
     span_xd: float = field(default=300.0, metadata=dict(
-        unit='N·m', low=0.0, low_open=True,
-        description='fuzzy universe of xd mapped onto [-3, 3]'))
+        unit='N·m', low=TORQUE_RESOLUTION, high=1e4,
+        description='fuzzy universe of xd mapped onto [-3, 3] (decision 3; divides)'))
     span_w2: float = field(default=500.0, metadata=dict(
-        unit='rad/s²', low=0.0, low_open=True,
-        description='fuzzy universe of w2 mapped onto [-3, 3]'))
+        unit='rad/s²', low=1e-3, high=1e7,
+        description='fuzzy universe of w2 mapped onto [-3, 3] (decision 3; divides)'))
 
 
 PAPER_GAINS = AftcGains(

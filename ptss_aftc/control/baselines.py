@@ -84,11 +84,18 @@ class PidGains:
     """kp (V/N·m), ki (V/(N·m·s)), kd (V·s/N·m); derivative low-pass cut-off (Hz)."""
 
     kp: float = field(metadata=dict(
-        unit='V/(N·m)', low=0.0, description='PID proportional gain on xd - Tl'))
-    ki: float = field(metadata=dict(unit='V/(N·m·s)', low=0.0, description='PID integral gain'))
-    kd: float = field(metadata=dict(unit='V·s/(N·m)', low=0.0, description='PID derivative gain'))
+        unit='V/(N·m)', low=0.0, high=100.0,
+        description='PID proportional gain on the torque error xd - Tl; >= 0, as a '
+                    'negative gain is positive feedback'))
+    ki: float = field(metadata=dict(
+        unit='V/(N·m·s)', low=0.0, high=1e5,
+        description='PID integral gain on the torque error xd - Tl; >= 0'))
+    kd: float = field(metadata=dict(
+        unit='V·s/(N·m)', low=0.0, high=10.0,
+        description='PID derivative gain on the filtered rate of xd - Tl; >= 0'))
     derivative_cutoff_hz: float = field(default=200.0, metadata=dict(
-        unit='Hz', low=0.0, low_open=True, description='PID derivative low-pass cut-off'))
+        unit='Hz', low=0.0, low_open=True, high=1e5,
+        description='cut-off of the first-order low-pass on the PID error rate'))
 
 
 PID_PRESETS: dict[str, PidGains] = {
@@ -139,15 +146,18 @@ class FuzzyGains:
     """
 
     e_span: float = field(default=30.0, metadata=dict(
-        unit='N·m', low=0.0, low_open=True,
-        description='fuzzy PD: error universe mapped onto [-3, 3]'))
+        unit='N·m', low=1e-2, high=1e4,
+        description='fuzzy PD: the torque-error universe mapped onto [-3, 3] (divides)'))
     de_span: float = field(default=6000.0, metadata=dict(
-        unit='N·m/s', low=0.0, low_open=True,
-        description='fuzzy PD: error-rate universe mapped onto [-3, 3]'))
+        unit='N·m/s', low=1e-2, high=1e8,
+        description='fuzzy PD: the error-rate universe mapped onto [-3, 3] (divides)'))
     u_scale: float = field(default=4.0, metadata=dict(
-        unit='V', low=0.0, description='fuzzy PD: output scale'))
+        unit='V', low=0.0, high=100.0,
+        description='fuzzy PD: voltage of a defuzzified output of 1; >= 0, as a negative '
+                    'scale is positive feedback'))
     derivative_cutoff_hz: float = field(default=200.0, metadata=dict(
-        unit='Hz', low=0.0, low_open=True, description='fuzzy PD: derivative low-pass cut-off'))
+        unit='Hz', low=0.0, low_open=True, high=1e5,
+        description='fuzzy PD: cut-off of the first-order low-pass on the error rate'))
 
 
 FUZZY_PRESETS: dict[str, FuzzyGains] = {'default': FuzzyGains()}

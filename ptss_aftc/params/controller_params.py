@@ -36,8 +36,8 @@ _LOSS = LossOfControlLimits()
 _NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('rate_hz', 2000.0, 'Hz', 'control rate (timer); read-only: the discretization '
               'and the timer are built for it', low=10.0, high=20000.0, read_only=True),
-    ParamSpec('voltage_limit', 10.0, 'V', 'output voltage clamp', low=0.0, low_open=True,
-              high=100.0),
+    ParamSpec('voltage_limit', 10.0, 'V', 'clamp of the voltage u published on '
+              'els/motor_voltage: |u| <= voltage_limit', low=0.0, low_open=True, high=100.0),
     ParamSpec('autostart', True, '', 'configure and activate the lifecycle node at start-up '
               '(false: wait in unconfigured for lifecycle transitions)', read_only=True),
     ParamSpec('internal_decimation', 1, 'ticks', 'aftc/internal is published every this many '
@@ -67,8 +67,9 @@ _NODE_PARAMS: tuple[ParamSpec, ...] = (
               'when |e1| = |Tl - xd| has stayed above this for longer than '
               'loss_of_control.error_time, lapses up to loss_of_control.gap_time bridged; '
               '0 disables', low=0.0, high=300.0),
-    ParamSpec('loss_of_control.error_time', _LOSS.error_time, 's', 'see '
-              'loss_of_control.error_limit', **POSITIVE, high=10.0),
+    ParamSpec('loss_of_control.error_time', _LOSS.error_time, 's', 'how long |e1| must stay '
+              'above loss_of_control.error_limit before loss_of_control trips', **POSITIVE,
+              high=10.0),
     ParamSpec('loss_of_control.gap_time', _LOSS.gap_time, 's', 'longest lapse that does not '
               'end a saturation or large-error episode (a ±limit limit cycle swings rail to '
               'rail in 0.5-3.5 ms at 2 kHz); shorter than the enabled conditions\' times',
@@ -77,16 +78,17 @@ _NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('reference.mode', 'topic', '', 'torque reference: topic = load/torque_reference, '
               'gradient = reference.gradient · θd from actuator/command',
               choices=('topic', 'gradient')),
-    ParamSpec('reference.gradient', K_TG, 'N·m/rad', 'gradient-loading coefficient',
-              low=-1e5, high=1e5),
+    ParamSpec('reference.gradient', K_TG, 'N·m/rad', 'gradient-loading coefficient of '
+              'reference.mode gradient: xd = reference.gradient · θd', low=-1e5, high=1e5),
 )
 
 
 def controller_table() -> dict[str, ParamSpec]:
     """The controller node's parameter table, by name, for the controllers registered now
     (the first is the default ``controller``)."""
-    specs = [ParamSpec('controller', controller_names()[0], '', 'control law',
-                       choices=controller_names()), *_NODE_PARAMS]
+    specs = [ParamSpec('controller', controller_names()[0], '', 'the control law the node '
+                       'runs (ptss_aftc.control.registry)', choices=controller_names()),
+             *_NODE_PARAMS]
     for entry in controller_entries():
         if entry.preset_parameter:
             specs.append(ParamSpec(f'{entry.name}.preset', next(iter(entry.presets)), '',
@@ -187,6 +189,13 @@ class ControllerConfig:
                     f'shorter than loss_of_control.{name} {t:g} s (or that condition disabled)')
         gains = {e.name: from_group(e.name, e.default_gains, v) for e in controller_entries()
                  if e.default_gains is not None}
+        for name in ('aftc.lambda10', 'aftc.lambda20'):
+            # D5 projects λ̂ onto [0, lambda_max]: a start and leakage target outside it
+            # is not a state the law can hold.
+            if name in v and v[name] > v['aftc.lambda_max']:
+                raise ParameterError(
+                    f"parameter {name} = {v[name]!r} rejected: allowed at most "
+                    f"aftc.lambda_max {v['aftc.lambda_max']:g}, the projection bound of λ̂")
         cfg = cls(v['controller'], v['rate_hz'], v['voltage_limit'], v['sensor_timeout'],
                   v['command_timeout'], v['reference_timeout'], v['torque_limit'], loss,
                   v['adapt'], v['reference.mode'], v['reference.gradient'], gains, model)

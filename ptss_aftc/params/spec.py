@@ -2,12 +2,19 @@
 default, unit, range or choices, description, read-only), checks, and the YAML and
 Markdown generated from a table. ROS-free; ``ptss_aftc.ros.params`` declares a table
 on a node.
+
+A string or an array may carry a :class:`Validator` (a rule a range cannot state, such
+as ``realtime.cpus``'s CPU list) and an array a length rule.
+
+Units (:data:`UNIT_CONVENTION`): SI as in the paper; ``1`` for a dimensionless number;
+``-`` for a value that is not a quantity (a switch, a choice, a text), which is what
+an empty unit of a bool or string parameter becomes.
 """
 from __future__ import annotations
 
 from dataclasses import Field, dataclass, fields, replace
 import math
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 
@@ -20,12 +27,29 @@ class ParameterError(PtssError, ValueError):
     """A parameter value outside what its table entry allows."""
 
 
+NO_UNIT = '-'
+UNIT_CONVENTION = ('Units are SI, as in the paper; `1` marks a dimensionless number and `-` a '
+                   'value that is not a quantity (a switch, a choice, a text).')
+
+
+@dataclass(frozen=True)
+class Validator:
+    """A rule a range cannot state: ``text`` says what is allowed (it follows
+    "allowed"), ``problem(value)`` what is wrong with a value of the right type, or
+    None when it is allowed."""
+
+    text: str
+    problem: Callable[[Any], str | None]
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """One ROS parameter.
 
-    ``low``/``high`` bound numbers (inclusive; ``low_open`` makes the lower bound
-    exclusive, for divisors); ``choices`` lists the allowed strings.
+    ``low``/``high`` bound numbers and the elements of arrays (inclusive; ``low_open``
+    makes the lower bound exclusive); ``choices`` lists the allowed strings; ``length``
+    the (fewest, most) elements of an array; ``validator`` a rule beyond these (checked
+    after them). A bool or string parameter given no unit has :data:`NO_UNIT`.
     """
 
     name: str
@@ -37,6 +61,12 @@ class ParamSpec:
     low_open: bool = False
     choices: tuple[str, ...] = ()
     read_only: bool = False
+    length: tuple[int, int] | None = None
+    validator: Validator | None = None
+
+    def __post_init__(self) -> None:
+        if not self.unit and self.kind in (bool, str):
+            object.__setattr__(self, 'unit', NO_UNIT)
 
     @property
     def kind(self) -> type:
@@ -45,16 +75,25 @@ class ParamSpec:
 
     def allowed(self) -> str:
         """The allowed values, in words."""
+        rule = f'; {self.validator.text}' if self.validator else ''
         if self.choices:
             return 'one of ' + ', '.join(self.choices)
         if self.kind is bool:
             return 'true or false'
+        if self.kind is str:
+            return self.validator.text if self.validator else 'any text'
         lo = '(' if self.low_open else '['
         rng = f'{lo}{self.low:g}, {self.high:g}]'
-        return f'finite numbers in {rng}' if self.kind is tuple else f'{rng}'
+        if self.kind is not tuple:
+            return rng + rule
+        n = '' if self.length is None else (
+            f'{self.length[0]} to {self.length[1]} ' if self.length[0] != self.length[1]
+            else f'{self.length[0]} ')
+        within = '' if math.isinf(self.low) and math.isinf(self.high) else f' in {rng}'
+        return f'{n}finite numbers{within}{rule}'
 
     def full_description(self) -> str:
-        unit = f' [{self.unit}]' if self.unit else ''
+        unit = f' [{self.unit}]' if self.unit and self.unit != NO_UNIT else ''
         return f'{self.description}{unit}; allowed: {self.allowed()}'
 
     def coerce(self, value: Any) -> Value:
@@ -99,11 +138,15 @@ class ParamSpec:
         elif self.kind in (int, float):
             bad = not self._in_range(value)
         elif self.kind is tuple:
-            bad = not value or not all(math.isfinite(v) and self._in_range(v) for v in value)
-        if bad:
+            lo, hi = self.length or (1, math.inf)
+            bad = not (lo <= len(value) <= hi
+                       and all(math.isfinite(v) and self._in_range(v) for v in value))
+        reason = None if bad or self.validator is None else self.validator.problem(value)
+        if bad or reason:
+            unit = f' {self.unit}' if self.unit not in ('', '1', NO_UNIT) else ''
             raise ParameterError(
-                f'parameter {self.name} = {value!r} rejected: allowed {self.allowed()}'
-                + (f' {self.unit}' if self.unit and not self.choices else ''))
+                f'parameter {self.name} = {value!r} rejected: {reason + "; " if reason else ""}'
+                f'allowed {self.allowed()}{unit}')
         return value
 
     def _in_range(self, v: float) -> bool:
@@ -114,6 +157,39 @@ class ParamSpec:
 
 POSITIVE = dict(low=0.0, low_open=True)
 NON_NEGATIVE = dict(low=0.0)
+CPU_SETSIZE = 1024  # CPUs a Linux affinity mask (glibc's cpu_set_t) can name
+
+
+def parse_cpus(text: str) -> tuple[int, ...]:
+    """``'1'``, ``'0,1'``, ``'2-3'`` → CPU numbers; ``''`` → () (affinity unchanged).
+
+    Raises:
+        ParameterError: not a list of CPU numbers (below :data:`CPU_SETSIZE`) and ranges.
+    """
+    cpus: set[int] = set()
+    try:
+        for part in filter(None, (p.strip() for p in text.split(','))):
+            lo, dash, hi = part.partition('-')
+            first, last = int(lo), int(hi if dash else lo)
+            if first < 0 or last < first or last >= CPU_SETSIZE:
+                raise ValueError(part)
+            cpus.update(range(first, last + 1))
+    except ValueError:
+        raise ParameterError(f'parameter realtime.cpus = {text!r} rejected: allowed {CPUS.text}'
+                             ) from None
+    return tuple(sorted(cpus))
+
+
+def _cpus_problem(text: str) -> str | None:
+    try:
+        parse_cpus(text)
+    except ParameterError:
+        return 'not a list of CPU numbers and ranges'
+    return None
+
+
+CPUS = Validator(f'CPU numbers 0-{CPU_SETSIZE - 1} and ranges separated by commas (e.g. "1" or '
+                 f'"0,2-3"), or "" for no change', _cpus_problem)
 
 
 def parameter_name(prefix: str, f: Field) -> str:
@@ -126,15 +202,16 @@ def group(prefix: str, obj: Any, skip: Sequence[str] = (),
           read_only: bool = False) -> list[ParamSpec]:
     """One parameter per field of the dataclass instance ``obj`` (see
     :func:`parameter_name`; default: the field's value), with the unit, range
-    (``low``, ``high``, ``low_open``) and description of the field's metadata (a field
-    without a description gets a generic one); fields in ``skip`` are left out."""
+    (``low``, ``high``, ``low_open``), ``length`` and ``validator`` and description of
+    the field's metadata (a field without a unit or description gets none:
+    test_parameter_table.py names it); fields in ``skip`` are left out."""
     specs = []
     for f in fields(obj):
         if f.name in skip:
             continue
         m = f.metadata
-        desc = m.get('description', f'{type(obj).__name__}.{f.name} (see the core dataclass)')
-        bounds = {k: m[k] for k in ('low', 'high', 'low_open') if k in m}
+        desc = m.get('description', '')
+        bounds = {k: m[k] for k in ('low', 'high', 'low_open', 'length', 'validator') if k in m}
         specs.append(ParamSpec(parameter_name(prefix, f), getattr(obj, f.name), m.get('unit', ''),
                                desc, read_only=read_only, **bounds))
     return specs
@@ -154,11 +231,11 @@ def table(specs: Sequence[ParamSpec]) -> dict[str, ParamSpec]:
 
 # Both nodes: applied once at start-up (ptss_aftc.ros.realtime), so read-only.
 REALTIME_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('realtime.priority', 0, '', 'SCHED_FIFO priority of every thread of the process '
+    ParamSpec('realtime.priority', 0, '1', 'SCHED_FIFO priority of every thread of the process '
               '(1-99; 0: the default scheduler); not permitted: a WARN on /diagnostics',
               low=0, high=99, read_only=True),
     ParamSpec('realtime.cpus', '', '', 'CPU affinity of the process, CPU numbers and ranges '
-              '("1", "0,2-3"; "": unchanged)', read_only=True),
+              '("1", "0,2-3"; "": unchanged)', read_only=True, validator=CPUS),
     ParamSpec('realtime.lock_memory', False, '', 'mlockall(MCL_CURRENT | MCL_FUTURE): no page '
               'faults in the loop; not permitted: a WARN on /diagnostics', read_only=True),
     ParamSpec('realtime.gc', 'manual', '', 'garbage collector: manual = start-up heap frozen, '

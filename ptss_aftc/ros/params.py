@@ -9,11 +9,11 @@ import math
 from typing import Any, Mapping
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+                                ParameterType, SetParametersResult)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ptss_aftc.params.spec import ParamSpec, Value
+from ptss_aftc.params.spec import ParameterError, ParamSpec, Value
 from ptss_aftc.ros.rclpy_shim import parameter_overrides
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
@@ -29,6 +29,8 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
                             description=spec.full_description(), read_only=spec.read_only)
     if spec.choices:
         d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    elif spec.validator is not None or spec.kind is tuple:
+        d.additional_constraints = spec.allowed()
     elif spec.kind is float:
         d.floating_point_range = [FloatingPointRange(from_value=spec.low, to_value=spec.high)]
     elif spec.kind is int:
@@ -57,6 +59,20 @@ def integers_as_doubles(node: Node, params: list[Parameter]) -> list[Parameter]:
             p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
         out.append(p)
     return out
+
+
+def checked_set(table: Mapping[str, ParamSpec], params: list[Parameter]) -> SetParametersResult:
+    """An on-set callback's answer: each of ``params`` in ``table`` checked against its
+    entry (the exclusive bounds, validators and array rules a ROS descriptor cannot
+    state); refused with the entry's reason, which names parameter, value and what is
+    allowed. Names outside the table (``use_sim_time``) are left to rclpy."""
+    for p in params:
+        if p.name in table:
+            try:
+                table[p.name].check(p.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+    return SetParametersResult(successful=True)
 
 
 def _override_as_double(node: Node, name: str, spec: ParamSpec) -> None:

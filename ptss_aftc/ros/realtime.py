@@ -27,32 +27,11 @@ from dataclasses import dataclass
 import gc
 import os
 
-from ptss_aftc.params.spec import ParameterError
+from ptss_aftc.params.spec import parse_cpus
 
 MCL_CURRENT, MCL_FUTURE = 1, 2  # <sys/mman.h> on Linux
 GC_MODES = ('manual', 'auto')
 FULL_EVERY = 20  # GcControl.collect calls per full collection (10 s at 2 Hz)
-
-
-def parse_cpus(text: str) -> tuple[int, ...]:
-    """``'1'``, ``'0,1'``, ``'2-3'`` → CPU numbers; ``''`` → () (affinity unchanged).
-
-    Raises:
-        ParameterError: not a list of CPU numbers and ranges.
-    """
-    cpus: set[int] = set()
-    try:
-        for part in filter(None, (p.strip() for p in text.split(','))):
-            lo, dash, hi = part.partition('-')
-            first, last = int(lo), int(hi if dash else lo)
-            if first < 0 or last < first:
-                raise ValueError(part)
-            cpus.update(range(first, last + 1))
-    except ValueError:
-        raise ParameterError(f'parameter realtime.cpus = {text!r} rejected: allowed CPU numbers '
-                             f'and ranges separated by commas (e.g. "1" or "0,2-3"), or "" '
-                             f'for no change') from None
-    return tuple(sorted(cpus))
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ from ptss_aftc.ros.diagnostics import publish, realtime_problems, realtime_value
 from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS, SUBSCRIBER_QOS
 from ptss_aftc.ros.rclpy_shim import clock_reader
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
-from ptss_aftc.ros.params import declare_table
+from ptss_aftc.ros.params import checked_set, declare_table, integers_as_doubles
 from ptss_aftc.ros.spinning import run_node, spin
 from ptss_sim.plant import Measurement
 
@@ -69,6 +69,11 @@ class SimulatorNode(Node):
     def __init__(self, *, autostart: bool = True, **kwargs) -> None:
         super().__init__('els_simulator', **kwargs)
         v = declare_table(self, SIMULATOR_PARAMS)
+        # A whole number for a double (ros2 param set ... lockstep_timeout 3), the table's
+        # check, then the one parameter that is not read-only applied live.
+        self.add_pre_set_parameters_callback(lambda params: integers_as_doubles(self, params))
+        self.add_on_set_parameters_callback(lambda params: checked_set(SIMULATOR_PARAMS, params))
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.plant = plant_from_values(v)
         self.lockstep: bool = v['lockstep']
         self._timeout = v['lockstep_timeout']
@@ -106,7 +111,7 @@ class SimulatorNode(Node):
         if self.lockstep:
             self._clock_pub = self.create_publisher(Clock, CLOCK, CLOCK_QOS)
             self._autostart = autostart
-            self.create_timer(min(0.05, self._timeout / 4.0), self._watch)
+            self._watch_timer = self.create_timer(min(0.05, self._timeout / 4.0), self._watch)
         else:
             self.create_timer(self._dt, self._tick_real_time)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
@@ -125,6 +130,17 @@ class SimulatorNode(Node):
     def destroy_node(self) -> None:
         self._gc.stop()
         super().destroy_node()
+
+    def _apply_parameters(self, params: list) -> None:
+        """Post-set: a new ``lockstep_timeout`` counts from now on (the watch timer at a
+        quarter of it, at most 50 ms)."""
+        for p in params:
+            if p.name == 'lockstep_timeout':
+                self._timeout = float(p.value)
+                if self.lockstep:
+                    self.destroy_timer(self._watch_timer)
+                    self._watch_timer = self.create_timer(min(0.05, self._timeout / 4.0),
+                                                          self._watch)
 
     @property
     def clock_ns(self) -> int:
