@@ -174,7 +174,7 @@ def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reas
             assert not r.successful, name
             assert name in r.reason or 'read-only' in r.reason.lower() or 'read only' in r.reason.lower(), r.reason
         (r,) = _set(graph, client, [Parameter('aftc.gamma1', value=0.0)])
-        assert '0.0' in r.reason and '(0' in r.reason
+        assert '0.0' in r.reason and 'Min: 0.001' in r.reason  # the descriptor's range
 
         # Switching the law takes effect at the next tick: open loop gives 0 V.
         (r,) = _set(graph, client, [Parameter('controller', value='open_loop')])
