@@ -145,7 +145,8 @@ def test_each_law_runs_at_either_end_of_every_range_it_reads(controller, preset,
 @pytest.mark.parametrize('values, words', [
     # Divisors of the AFTC law (aftc.py, aftc_kernel.py): tanh(μ_ff/εf), 1/(4γ²), 1/(4ρ²),
     # the D3 normalizations, the fuzzy universes, the leakage target drive/σ.
-    ({'aftc.friction_smoothing': 0.0}, ['aftc.friction_smoothing', '0.0', '[0.0001, 100]', 'rad/s']),
+    ({'aftc.friction_smoothing': 0.0},
+     ['aftc.friction_smoothing', '0.0', '[0.0001, 100]', 'rad/s']),
     ({'aftc.friction_smoothing': -1.0}, ['aftc.friction_smoothing', '-1.0']),
     ({'aftc.gamma1': 0.0}, ['aftc.gamma1', '[0.001, 1000]']),
     ({'aftc.gamma2': 1e-200}, ['aftc.gamma2']),   # 4γ² underflows to 0

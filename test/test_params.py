@@ -14,7 +14,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from fake_rig import Probe  # noqa: E402
-from ptss_aftc.params.spec import ParameterError, ParamSpec  # noqa: E402
+from ptss_aftc.params.spec import ParameterError, ParamSpec, Validator  # noqa: E402
 from ptss_aftc.ros.params import declare_table, descriptor, integers_as_doubles  # noqa: E402
 
 TABLE = {s.name: s for s in (
@@ -100,3 +100,15 @@ def test_descriptor_of_a_choice_has_no_numeric_range():
     d = descriptor(TABLE['mode'])
     assert d.type == ParameterType.PARAMETER_STRING
     assert not d.floating_point_range and not d.integer_range
+
+
+def test_descriptor_states_a_validator_or_array_rule_beside_the_numeric_range():
+    rule = Validator('odd whole numbers', lambda v: None if v % 2 == 1 else 'even')
+    odd = ParamSpec('odd', 1.0, '1', 'an odd whole number', low=0.0, high=9.0, validator=rule)
+    d = descriptor(odd)
+    assert d.additional_constraints == '[0, 9]; odd whole numbers'
+    assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (0.0, 9.0)
+    den = descriptor(ParamSpec('den', (1.0, 2.0), 's^k', 'a polynomial', length=(2, 4)))
+    assert den.additional_constraints == '2 to 4 finite numbers'
+    with pytest.raises(ParameterError, match='odd = 2.0 rejected: even; allowed'):
+        odd.check(2.0)

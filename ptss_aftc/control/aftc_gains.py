@@ -195,7 +195,8 @@ class AftcGains:
     model_leakage: float = field(default=0.0, metadata=dict(
         unit='1/(Γ·s)', low=0.0, high=1e3,
         description='σm, leakage of Ĵm, B̂m, κ̂ back to nominal (D8): each estimate gets '
-                    '-Γ·σm·(estimate - nominal), Γ its adapt_rate, so Γ·σm is a rate in 1/s'))
+                    '-Γ·σm·(estimate - nominal), Γ its adapt_rate, so Γ·σm is a rate in '
+                    '1/s'))
     velocity_sync: bool = field(default=True, metadata=dict(
         description='velocity synchronization μ2, Eq. (28) (off: ablation only)'))
     fuzzy_basis: bool = field(default=True, metadata=dict(

@@ -30,8 +30,8 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     if spec.choices:
         d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
     elif spec.validator is not None or spec.kind is tuple:
-        d.additional_constraints = spec.allowed()
-    elif spec.kind is float:
+        d.additional_constraints = spec.allowed()  # what a numeric range cannot state
+    if spec.kind is float:
         d.floating_point_range = [FloatingPointRange(from_value=spec.low, to_value=spec.high)]
     elif spec.kind is int:
         lo = -_INT_LIMIT if math.isinf(spec.low) else int(spec.low)
