@@ -3,8 +3,10 @@
 Defaults, units, ranges and descriptions come from the fields of ``PlantParams()`` and
 ``FrictionParams()`` (their metadata) and the 5th-order actuator model;
 ``config/els_simulator.yaml`` holds the same values (a test keeps them equal).
-The plant parameters are read-only: the simulated rig is rebuilt by restarting the
-node, as a real one would be. This module imports no rclpy.
+Every parameter but ``lockstep_timeout`` (which the node applies live) is read-only:
+the simulated rig is rebuilt by restarting the node, as a real one would be. Beyond
+each entry's range, :func:`plant_from_values` refuses a plant whose shaft mode the RK4
+sub-step cannot integrate. This module imports no rclpy.
 """
 from __future__ import annotations
 
