@@ -15,6 +15,7 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from fake_rig import Probe, Rig  # noqa: E402
+from test_parameter_table import BREAKING  # noqa: E402
 from ptss_aftc.interface import MOTOR_VOLTAGE  # noqa: E402
 from ptss_aftc.params.spec import ParameterError  # noqa: E402
 from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
@@ -37,33 +38,19 @@ def _ticking_untripped(rig: Rig) -> None:
     assert rig.sup.trip is None and rig.sup.core_errors == 0
 
 
-@pytest.mark.parametrize('name, value, words', [
-    # Outside the descriptor's range rclpy answers before the table: 'Parameter <name> out
-    # of range Min: .., Max: .., value: ..'; the rest is the table's reason.
-    ('aftc.friction_smoothing', 0.0, ['aftc.friction_smoothing', '0.0', 'Min: 0.0001']),
-    ('aftc.friction_smoothing', -1.0, ['aftc.friction_smoothing', '-1.0']),
-    ('aftc.friction_max', -5.0, ['aftc.friction_max', '-5.0', 'Max: 300']),
-    ('aftc.friction_rate', -20.0, ['aftc.friction_rate', '-20.0']),
-    ('aftc.gamma1', 0.0, ['aftc.gamma1', 'Min: 0.001']),
-    ('aftc.rho2', 1e200, ['aftc.rho2']),
-    ('aftc.sigma1', 0.0, ['aftc.sigma1']),
-    ('aftc.e2_scale', 0.0, ['aftc.e2_scale']),
-    ('aftc.k1', -0.1, ['aftc.k1']),
-    ('aftc.Gamma2', -0.6, ['aftc.Gamma2']),
-    ('aftc.lambda10', 12.0, ['aftc.lambda10', 'aftc.lambda_max']),
-    ('model.Jm', 0.0, ['model.Jm']),
-    ('pid.kp', -1.0, ['pid.kp']),
-    ('fuzzy.e_span', 0.0, ['fuzzy.e_span']),
-    ('actuator_model.den', [1.0], ['actuator_model.den', '2 to 11']),
-])
-def test_the_controller_refuses_each_breaking_value_and_keeps_ticking(rig, name, value, words):
+@pytest.mark.parametrize('values, words', [c for c in BREAKING
+                                            if 'realtime.cpus' not in c[0]])  # read-only
+def test_the_controller_refuses_each_breaking_value_and_keeps_ticking(rig, values, words):
+    # Outside the descriptor's range rclpy answers before the table ('Parameter <name>
+    # out of range Min: .., Max: .., value: ..'); otherwise the table's reason does.
+    # Both name the parameter.
+    params = [Parameter(n, value=list(v) if isinstance(v, tuple) else v)
+              for n, v in values.items() if n != 'controller']
     rig.step(10.0, reference=20.0)
-    before = rig.ctl.get_parameter(name).value
-    (result,) = rig.set_parameters([Parameter(name, value=value)])
-    assert not result.successful
-    for w in words:
-        assert w in result.reason, f'{w!r} not in {result.reason!r}'
-    assert rig.ctl.get_parameter(name).value == before
+    before = {p.name: rig.ctl.get_parameter(p.name).value for p in params}
+    result = rig.set_parameters(params, atomically=True)
+    assert not result.successful and words[0] in result.reason, result.reason
+    assert {n: rig.ctl.get_parameter(n).value for n in before} == before
     _ticking_untripped(rig)
 
 

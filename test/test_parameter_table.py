@@ -142,7 +142,9 @@ def test_each_law_runs_at_either_end_of_every_range_it_reads(controller, preset,
     assert not bad, f'{name} = {value!r}: non-finite internals {bad}'
 
 
-@pytest.mark.parametrize('values, words', [
+# (values, words): each set breaks the law it reaches; words[0] is the parameter the
+# refusal names (test_parameter_service.py sends the same sets to a running controller).
+BREAKING = [
     # Divisors of the AFTC law (aftc.py, aftc_kernel.py): tanh(μ_ff/εf), 1/(4γ²), 1/(4ρ²),
     # the D3 normalizations, the fuzzy universes, the leakage target drive/σ.
     ({'aftc.friction_smoothing': 0.0},
@@ -194,7 +196,10 @@ def test_each_law_runs_at_either_end_of_every_range_it_reads(controller, preset,
     ({'actuator_model.num': tuple([1.0] * 12)}, ['actuator_model.num', '1 to 11']),
     ({'actuator_model.num': (math.nan,)}, ['actuator_model.num']),
     ({'realtime.cpus': 'abc'}, ['realtime.cpus', "'abc'"]),
-])
+]
+
+
+@pytest.mark.parametrize('values, words', BREAKING)
 def test_values_that_divide_by_zero_overflow_or_flip_a_sign_are_refused(values, words):
     with pytest.raises(ParameterError) as exc:
         ControllerConfig.from_values(values)
