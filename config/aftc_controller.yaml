@@ -15,6 +15,7 @@
       error_limit: 40.0
       error_time: 0.05
       gap_time: 0.01
+    input_conflict: trip
     adapt: true
     reference:
       mode: topic

@@ -19,16 +19,19 @@ tick is the voltage (V) to publish: the law's when every input can be trusted, e
   core) and ``loss_of_control`` (ptss_aftc.control.loss_of_control; a reset does not
   check it: the law restarts from rest);
 * a reference older than ``reference_timeout`` gives xd = 0 without a trip; before
-  the first sample the output is 0 V (waiting).
-
-Plain Python; no ROS.
+  the first sample the output is 0 V (waiting);
+* an input with more than one publisher (ptss_aftc.control.input_conflict) reaches
+  no law: ``input_conflict`` trip latches that trip, hold gives 0 V until one is left,
+  then restarts from rest; a stamp out of order gives 0 V until one in order.
 """
 from __future__ import annotations
 
 import math
 from typing import Callable, Mapping, Protocol, Sequence
 
+from ptss_aftc.control.clock_check import ClockSource
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
+from ptss_aftc.control.input_conflict import InputConflict
 from ptss_aftc.control.loop_window import LoopWindow
 from ptss_aftc.control.loss_of_control import LossOfControlLimits, LossOfControlMonitor
 from ptss_aftc.interface import LOAD_MOTOR_JOINT
@@ -36,9 +39,10 @@ from ptss_aftc.interface import LOAD_MOTOR_JOINT
 # Why an input was dropped, by topic.
 REJECT_REASONS: tuple[str, ...] = (
     'joint_states.malformed', 'joint_states.wrong_joint', 'joint_states.array_length',
-    'joint_states.non_finite', 'joint_states.stamp_backwards', 'joint_states.stamp_future',
-    'command.malformed', 'command.non_finite', 'reference.malformed', 'reference.non_finite',
-    'reference.out_of_range')
+    'joint_states.non_finite', 'joint_states.stamp_backwards', 'joint_states.stamp_repeated',
+    'joint_states.stamp_future', 'joint_states.conflict', 'command.malformed',
+    'command.non_finite', 'command.conflict', 'reference.malformed', 'reference.non_finite',
+    'reference.out_of_range', 'reference.conflict')
 MALFORMED_TOPICS = ('joint_states', 'command', 'reference')
 
 
@@ -55,6 +59,7 @@ class LoopConfig(Protocol):
     reference_mode: str
     reference_gradient: float
     loss_of_control: LossOfControlLimits
+    input_conflict: str
 
 
 class Core(Protocol):
@@ -78,8 +83,9 @@ class Supervisor:
 
     ``report_period`` (s) sizes the sample-age buffer of :attr:`window`. The counts
     (``ticks``, ``waiting_ticks``, ``stale_ticks``, ``tripped_ticks``,
-    ``saturated_ticks``, ``reference_stale_ticks``, ``core_errors``, ``trips``,
-    ``rejected`` by reason) are cumulative. ``trip`` is None or (cause, detail).
+    ``saturated_ticks``, ``reference_stale_ticks``, ``conflict_ticks``, ``core_errors``,
+    ``trips``, ``rejected`` by reason) are cumulative. ``trip`` is None or (cause,
+    detail). The node keeps :attr:`conflict` and :attr:`clock` up to date.
     """
 
     def __init__(self, config: LoopConfig, core: Core, report_period: float) -> None:
@@ -100,16 +106,18 @@ class Supervisor:
         self._command_ended_ns: int | None = None
         self.ticks = self.waiting_ticks = self.stale_ticks = self.tripped_ticks = 0
         self.saturated_ticks = self.reference_stale_ticks = self.core_errors = self.trips = 0
+        self.conflict_ticks = 0  # ticks at 0 V for a second publisher or a stamp out of order
+        self.conflict, self.clock = InputConflict(), ClockSource()
+        self._suspect = self._holding = False
         self.rejected: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)
-        self.max_sample_age = 0.0
+        self.max_sample_age = self.last_age = 0.0  # s; last_age: the last finite sample's
         self.trip: tuple[str, str] | None = None
         self.running = False
         self._last_tick_ns: int | None = None
         self.internals = [0.0] * len(INTERNAL_LABELS)  # this tick's, in INTERNAL_LABELS order
         self._pending: tuple[LoopConfig, Mover] | None = None
 
-    def retune(self, config: LoopConfig,
-               move: Mover) -> None:
+    def retune(self, config: LoopConfig, move: Mover) -> None:
         """Run with ``config`` from the next :meth:`apply_retune` on, the core moved to it
         by ``move(core, old, new)`` (ptss_aftc.params.controller_params.retune)."""
         self._pending = (config, move)
@@ -133,7 +141,8 @@ class Supervisor:
         return {'ticks': self.ticks, 'stale_ticks': self.stale_ticks,
                 'saturated_ticks': self.saturated_ticks,
                 'reference_stale_ticks': self.reference_stale_ticks,
-                'core_errors': self.core_errors, 'trips': self.trips,
+                'conflict_ticks': self.conflict_ticks, 'core_errors': self.core_errors,
+                'trips': self.trips,
                 **{f'rejected.{k}': v for k, v in self.rejected.items()}}
 
     # Inputs: a bad one is counted and dropped ----------------------------------------------
@@ -149,9 +158,11 @@ class Supervisor:
 
     def joint_states(self, names: Sequence[str], position: Sequence[float],
                      velocity: Sequence[float], effort: Sequence[float], stamp_ns: int,
-                     now_ns: int) -> bool:
-        """An els/joint_states sample (rad, rad/s, N·m; header stamp ns): whether it was
-        kept as the newest valid one."""
+                     now_ns: int, publishers: int = 1) -> bool:
+        """An els/joint_states sample (rad, rad/s, N·m; header stamp ns) that arrived
+        while ``publishers`` were matched: whether it was kept as the newest valid one."""
+        if not self.conflict.arrival('joint_states', publishers):
+            return self._reject('joint_states.conflict')
         if LOAD_MOTOR_JOINT not in names:
             return self._reject('joint_states.wrong_joint')
         n = len(names)
@@ -161,18 +172,27 @@ class Supervisor:
         tl, theta, omega = effort[i], position[i], velocity[i]
         if not (math.isfinite(tl) and math.isfinite(theta) and math.isfinite(omega)):
             return self._reject('joint_states.non_finite')
-        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns:
-            return self._reject('joint_states.stamp_backwards')
-        if _age(now_ns, stamp_ns) > self.config.sensor_timeout:
+        self.last_age = _age(stamp_ns, now_ns)
+        last = self._last_stamp_ns
+        if last is not None and stamp_ns <= last:
+            if stamp_ns == last and (tl, theta, omega) == self.sample[1:]:
+                return self._reject('joint_states.stamp_repeated')  # the same sample again
+            self._suspect = True  # two streams interleaved? the newest may be the other's
+            return self._reject('joint_states.stamp_backwards' if stamp_ns < last
+                                else 'joint_states.stamp_repeated')
+        if -self.last_age > self.config.sensor_timeout:
             # Ahead of the clock: accepting it would make every true sample after it
             # "go backwards" until the clock caught up.
             return self._reject('joint_states.stamp_future')
         self._last_stamp_ns = stamp_ns
         self.sample = (stamp_ns, tl, theta, omega)
+        self._suspect = False
         return True
 
-    def command(self, theta_d: float, now_ns: int) -> bool:
-        """An actuator/command θd (rad) received at ``now_ns``: whether it was kept."""
+    def command(self, theta_d: float, now_ns: int, publishers: int = 1) -> bool:
+        """An actuator/command θd (rad) at ``now_ns``, ``publishers`` matched: whether kept."""
+        if not self.conflict.arrival('command', publishers):
+            return self._reject('command.conflict')
         if not math.isfinite(theta_d):
             return self._reject('command.non_finite')
         self.theta_d, self.command_ns = theta_d, now_ns
@@ -185,13 +205,13 @@ class Supervisor:
         """actuator/command_active: true arms the command watchdog (from the first command
         of the new test on), false disarms it."""
         self.command_armed = active
-        if active:
-            self.command_ns = self._command_ended_ns = None
-        else:
-            self._command_ended_ns = now_ns
+        self.command_ns, self._command_ended_ns = (None, None) if active else (
+            self.command_ns, now_ns)
 
-    def reference(self, xd: float, now_ns: int) -> bool:
-        """A load/torque_reference xd (N·m) received at ``now_ns``: whether it was kept."""
+    def reference(self, xd: float, now_ns: int, publishers: int = 1) -> bool:
+        """A load/torque_reference xd (N·m) at ``now_ns``, ``publishers`` matched: whether kept."""
+        if not self.conflict.arrival('reference', publishers):
+            return self._reject('reference.conflict')
         if not math.isfinite(xd):
             return self._reject('reference.non_finite')
         if abs(xd) > self.config.torque_limit:
@@ -207,7 +227,7 @@ class Supervisor:
         age, limit = _age(self.sample[0], now_ns), self.config.sensor_timeout
         if age > limit:
             return (f'newest valid els/joint_states sample {age:.6f} s old > sensor_timeout '
-                    f'{limit:g} s')
+                    f'{limit:g} s{self.clock.hint(age)}')
         return None
 
     def _torque_limit(self) -> str | None:
@@ -239,8 +259,7 @@ class Supervisor:
         """The loop starts from rest: core reset, no trip, fresh inputs needed."""
         self._restart(now_ns)
         self.sample = self._last_stamp_ns = self.command_ns = self.reference_ns = None
-        self.xd = 0.0
-        self._last_tick_ns = None
+        self.xd, self._last_tick_ns = 0.0, None
         self.window.restart()
         self.running = True
 
@@ -257,7 +276,15 @@ class Supervisor:
             causes.append(f'torque_limit: {detail}')
         if command_has_publisher and (detail := self._command_timeout(now_ns)) is not None:
             causes.append(f'command_timeout: {detail}; actuator/command still has a publisher')
+        if self.conflict.active and self.config.input_conflict == 'trip':
+            causes.append(f'input_conflict: {self.conflict.describe()}')
         return causes
+
+    def input_publishers(self, topic: str, resolved: str, publishers: Sequence[str]) -> None:
+        """The graph check's publishers of ``topic`` (InputConflict.graph); a trip names them."""
+        self.conflict.graph(topic, resolved, publishers)
+        if self.trip is not None and self.trip[0] == 'input_conflict' and self.conflict.active:
+            self.trip = ('input_conflict', self.conflict.describe())
 
     def reset(self, now_ns: int, command_has_publisher: bool) -> tuple[bool, str]:
         """Clear a trip and reset the core, unless a cause persists: (done, what happened)."""
@@ -315,6 +342,15 @@ class Supervisor:
         if self.trip is not None:
             self.tripped_ticks += 1
             return 0.0, None
+        if self.conflict.active:
+            if cfg.input_conflict == 'trip':
+                return self._trip('input_conflict', self.conflict.describe()), None
+            self.conflict_ticks, self._holding = self.conflict_ticks + 1, True
+            return 0.0, None
+        if self._holding:  # one publisher left: from rest, on samples that come from now on
+            self._holding = False
+            self._restart(now_ns)
+            self.sample = self._last_stamp_ns = None
         sample = self.sample
         if sample is None:
             self.waiting_ticks += 1
@@ -323,6 +359,9 @@ class Supervisor:
         if detail is not None:
             self.stale_ticks += 1
             return (0.0 if stalled else self._trip('sensor_timeout', detail)), None
+        if self._suspect:
+            self.conflict_ticks += 1
+            return 0.0, None
         age = _age(sample[0], now_ns)
         self.max_sample_age = max(self.max_sample_age, age)
         self.window.add_age(age * cfg.rate_hz if age > 0.0 else 0.0)  # ahead: 0 periods

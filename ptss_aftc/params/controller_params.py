@@ -23,6 +23,7 @@ from typing import Any, Mapping
 
 from ptss_aftc.control.aftc_gains import NominalModel
 from ptss_aftc.control.contract import Controller, LoopSettings
+from ptss_aftc.control.input_conflict import MODE_DESCRIPTION, MODES
 from ptss_aftc.control.lti import LtiError, TransferFunction
 from ptss_aftc.control.registry import (RegistryError, controller_entries, controller_entry,
                                         controller_names)
@@ -73,6 +74,7 @@ _NODE_PARAMS: tuple[ParamSpec, ...] = (
               'end a saturation or large-error episode (a ±limit limit cycle swings rail to '
               'rail in 0.5-3.5 ms at 2 kHz); shorter than the enabled conditions\' times',
               low=0.0, high=1.0),
+    ParamSpec('input_conflict', MODES[0], '', MODE_DESCRIPTION, choices=MODES),
     ParamSpec('adapt', True, '', 'AFTC adaptive laws on (false: λ̂ frozen at λ0)'),
     ParamSpec('reference.mode', 'topic', '', 'torque reference: topic = load/torque_reference, '
               'gradient = reference.gradient · θd from actuator/command',
@@ -159,6 +161,7 @@ class ControllerConfig:
     reference_gradient: float
     gains: Mapping[str, Any]
     model: NominalModel
+    input_conflict: str = MODES[0]
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> 'ControllerConfig':
@@ -189,7 +192,8 @@ class ControllerConfig:
                  if e.default_gains is not None}
         cfg = cls(v['controller'], v['rate_hz'], v['voltage_limit'], v['sensor_timeout'],
                   v['command_timeout'], v['reference_timeout'], v['torque_limit'], loss,
-                  v['adapt'], v['reference.mode'], v['reference.gradient'], gains, model)
+                  v['adapt'], v['reference.mode'], v['reference.gradient'], gains, model,
+                  input_conflict=v['input_conflict'])
         try:
             tf = TransferFunction.from_coefficients(model.actuator_num, model.actuator_den)
         except LtiError as exc:

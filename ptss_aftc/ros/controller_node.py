@@ -7,6 +7,8 @@ sample with ``trigger: sample``, publishes the supervisor's voltage on
 els/motor_voltage and the core's internals on aftc/internal; ``~/reset``
 (std_srvs/Trigger) asks the supervisor to clear a trip; /diagnostics
 (ptss_aftc.ros.diagnostics) and the log lines come from a 2 Hz timer, never the tick.
+A second publisher on an input is counted at each arrival and named from the graph
+(ptss_aftc.ros.input_watch); ``input_conflict`` says whether the loop trips or holds.
 Parameter updates (ptss_aftc.ros.param_updates) run from the next tick.
 
 Lifecycle: unconfigured → (configure: publishers, subscriptions, /diagnostics) →
@@ -42,6 +44,7 @@ from ptss_aftc.params.controller_params import (ControllerConfig, controller_tab
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.cdr import CdrError, PreparedDoubles, parse_float64, parse_joint_state
 from ptss_aftc.ros.diagnostics import LoopReport, publish, realtime_problems
+from ptss_aftc.ros.input_watch import InputWatch
 from ptss_aftc.ros.param_updates import (add_preset_gains, checked_update,
                                         refused_while_active)
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
@@ -79,6 +82,8 @@ class ControllerNode(LifecycleNode):
         """Called after every tick (spinning.spin_until_ticked); None: nothing."""
         self._voltage_pub = self._internal_pub = self._diag_pub = None
         self._input_subs: list = []
+        self._matched: list[Callable[[], int]] = []  # publishers matched, per input
+        self._input_watch: InputWatch | None = None
         self._tick_timer = self._report_timer = None
         self._report = LoopReport(f'{self.get_name()}: torque loop')
         internal = Float64MultiArray(data=[0.0] * len(INTERNAL_LABELS))
@@ -132,16 +137,24 @@ class ControllerNode(LifecycleNode):
             self.create_subscription(JointState, ELS_JOINT_STATES, self._on_joint_states,
                                      INPUT_QOS, raw=True),
             self.create_subscription(Float64, ACTUATOR_COMMAND, lambda cdr: self._on_double(
-                cdr, 'command', sup.command), INPUT_QOS, raw=True),
+                cdr, 'command', sup.command, 1), INPUT_QOS, raw=True),
             self.create_subscription(Float64, TORQUE_REFERENCE, lambda cdr: self._on_double(
-                cdr, 'reference', sup.reference), INPUT_QOS, raw=True),
+                cdr, 'reference', sup.reference, 2), INPUT_QOS, raw=True),
             self.create_subscription(Bool, COMMAND_ACTIVE, lambda m: sup.command_active(
                 bool(m.data), self._now()), LATCHED_QOS)]
         self._report_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_report)
+        # A second publisher on an input (ptss_aftc.ros.input_watch): counted at each
+        # arrival (1.1 µs), named from the graph on a steady timer.
+        self._matched = [sub.get_publisher_count for sub in self._input_subs[:3]]
+        self._input_watch = InputWatch(self, sup, self._diag_pub, self._report.name,
+                                       lambda: self.lifecycle_state,
+                                       dict(zip(('joint_states', 'command', 'reference'),
+                                                self._matched)))
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start from rest: controller reset, no trip, fresh inputs required; start the loop."""
+        self._input_watch.check()  # the graph and the clock as they are now, for the first tick
         self.supervisor.start(self._now())
         if self._values['trigger'] == 'timer':
             self._tick_timer = self.create_timer(1.0 / self.supervisor.config.rate_hz, self._tick)
@@ -195,8 +208,10 @@ class ControllerNode(LifecycleNode):
             self.destroy_subscription(sub)
         if self._report_timer is not None:
             self.destroy_timer(self._report_timer)
+        if self._input_watch is not None:
+            self._input_watch.destroy()
         self._voltage_pub = self._internal_pub = self._diag_pub = self._report_timer = None
-        self._input_subs = []
+        self._input_subs, self._matched, self._input_watch = [], [], None
 
     # Parameters ---------------------------------------------------------------------------
 
@@ -227,17 +242,18 @@ class ControllerNode(LifecycleNode):
         except CdrError:
             self.supervisor.malformed('joint_states')
             return
-        if self.supervisor.joint_states(names, position, velocity, effort, stamp,
-                                        self._now()) and self._sample_triggered:
+        if self.supervisor.joint_states(names, position, velocity, effort, stamp, self._now(),
+                                        self._matched[0]()) and self._sample_triggered:
             self._tick()
 
-    def _on_double(self, cdr: bytes, topic: str, take: Callable[[float, int], bool]) -> None:
+    def _on_double(self, cdr: bytes, topic: str, take: Callable[[float, int, int], bool],
+                   index: int) -> None:
         try:
             value = parse_float64(cdr)
         except CdrError:
             self.supervisor.malformed(topic)
             return
-        take(value, self._now())
+        take(value, self._now(), self._matched[index]())
 
     def _watchdog(self) -> None:
         """trigger: sample: a tick (0 V, then the sensor_timeout trip) when there is no

@@ -5,8 +5,10 @@ supervisor, and the message both publish.
 (ptss_aftc.control.loop_window) into the controller's DiagnosticStatus: level OK /
 WARN / ERROR, a message giving the reason, and the keys docs/interface.md lists
 (lifecycle state, trip cause and detail, loop rate, input ages, sample-age
-percentiles in periods, counts, λ̂1, λ̂2). :func:`status` and :func:`publish` are the
-parts the simulator's status shares.
+percentiles in periods, counts, λ̂1, λ̂2, the publishers of each input when there is
+more than one). :func:`clock_wait_status` is the one status of a node on simulated
+time that has no /clock yet. :func:`status` and :func:`publish` are the parts the
+simulator's status shares.
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock
 from rclpy.publisher import Publisher
 
+from ptss_aftc.control.input_conflict import TOPICS
 from ptss_aftc.control.supervisor import REJECT_REASONS, Supervisor
 from ptss_aftc.params.controller_params import ControllerConfig
 
@@ -47,8 +50,25 @@ def publish(publisher: Publisher, clock: Clock, one: DiagnosticStatus) -> None:
     publisher.publish(msg)
 
 
+def clock_wait_status(name: str, state: str, clock_publishers: int) -> DiagnosticStatus:
+    """The status of a controller on simulated time before its first /clock message
+    (its loop and its 2 Hz report run on that clock: neither has run yet)."""
+    return status(DiagnosticStatus.WARN, name, 'els',
+                  f'waiting for /clock (use_sim_time is true): {state}, nothing published on '
+                  f'els/motor_voltage; /clock has {clock_publishers} publisher(s)',
+                  {'state': state, 'clock': 'waiting for /clock',
+                   'clock_publishers': clock_publishers})
+
+
 def _age(stamp_ns: int | None, now_ns: int) -> str:
     return 'never' if stamp_ns is None else f'{(now_ns - stamp_ns) * 1e-9:.6f}'
+
+
+def _publishers(sup: Supervisor, topic: str) -> str:
+    """The publishers of input ``topic`` as the graph check named them (their count
+    when only the arrivals showed more than one)."""
+    listed, matched = sup.conflict.listed[topic], sup.conflict.matched[topic]
+    return ', '.join(listed) if len(listed) >= matched else f'{matched} (not yet named)'
 
 
 def _fixed(value: float, digits: int) -> str:
@@ -61,7 +81,7 @@ class LoopReport:
 
     def __init__(self, name: str) -> None:
         self.name = name
-        self._reported_trips = 0
+        self._reported_trips = self._reported_conflicts = 0
 
     def build(self, sup: Supervisor, now_ns: int, state: str, trigger: str,
               realtime_refused: Sequence[str]) -> tuple[DiagnosticStatus, str | None]:
@@ -81,6 +101,13 @@ class LoopReport:
                             + ', '.join(f'{k} {v}' for k, v in rejected_now.items()))
         if d['saturated_ticks']:
             problems.append(f'saturated {d["saturated_ticks"]} of {d["ticks"]} ticks')
+        if d['conflict_ticks'] and not sup.conflict.active:
+            problems.append(f'0 V for {d["conflict_ticks"]} ticks: a second publisher, or '
+                            'els/joint_states stamps out of order (two interleaved streams?)')
+        clock_hint = sup.clock.hint(sup.last_age)
+        if clock_hint and (sup.trip is None or sup.trip[0] != 'sensor_timeout'):  # not twice
+            problems.append(f'last els/joint_states sample {sup.last_age:.6f} s old by the '
+                            f'node clock{clock_hint}')
         if d['reference_stale_ticks']:
             problems.append(f'load/torque_reference stale: xd = 0 for '
                             f'{d["reference_stale_ticks"]} ticks')
@@ -95,6 +122,10 @@ class LoopReport:
         elif sup.trip is not None:
             level = DiagnosticStatus.ERROR
             message = f'TRIPPED at 0 V by {sup.trip[0]}: {sup.trip[1]}; call ~/reset'
+        elif sup.conflict.active:
+            level = DiagnosticStatus.ERROR
+            message = (f'holding 0 V (input_conflict {cfg.input_conflict}): '
+                       f'{sup.conflict.describe()}')
         elif sup.sample is None:
             level, message = DiagnosticStatus.WARN, 'waiting for els/joint_states (0 V)'
         else:
@@ -102,9 +133,10 @@ class LoopReport:
         if problems:
             message += '; ' + '; '.join(problems)
         log = None
-        if rejected_now or d['reference_stale_ticks'] or sup.trips != self._reported_trips:
+        if (rejected_now or d['reference_stale_ticks'] or sup.trips != self._reported_trips
+                or sup.conflict.episodes != self._reported_conflicts):
             log = f'last {w.span:.2f} s: {message}'
-        self._reported_trips = sup.trips
+        self._reported_trips, self._reported_conflicts = sup.trips, sup.conflict.episodes
         sample_age = (now_ns - sup.sample[0]) * 1e-9 if sup.sample else math.inf
         internals = sup.core.internals()
         values = {
@@ -128,6 +160,9 @@ class LoopReport:
             'stale_ticks': sup.stale_ticks, 'tripped_ticks': sup.tripped_ticks,
             'saturated_ticks': sup.saturated_ticks,
             'reference_stale_ticks': sup.reference_stale_ticks,
+            'conflict_ticks': sup.conflict_ticks, 'input_conflict': cfg.input_conflict,
+            'input_conflicts': sup.conflict.episodes,
+            **{f'publishers.{sup.conflict.topic_names[t]}': _publishers(sup, t) for t in TOPICS},
             'core_errors': sup.core_errors,
             **{f'rejected.{k}': v for k, v in sup.rejected.items()},
             'lambda1_hat': f'{internals["lambda1_hat"]:.6g}',
