@@ -7,8 +7,8 @@ hands the supervisor (ptss_aftc.control.supervisor) the publishers of each input
 topic (:meth:`Supervisor.input_publishers`; named by node and gid when there is more
 than one) and what it knows of the clock (``use_sim_time``, the publishers of /clock:
 ``Supervisor.clock``, for the cause a ``sensor_timeout`` detail names). On simulated
-time before the first /clock message it logs that it waits for /clock (at once, then
-every CLOCK_WAIT_LOG s) and says so on /diagnostics: the node's loop and its 2 Hz
+time with no /clock message yet it logs that it waits for /clock (after
+CLOCK_WAIT_GRACE s, then every CLOCK_WAIT_LOG s) and says so on /diagnostics: the node's loop and its 2 Hz
 report run on the node clock, so neither has run.
 
 Cost, per run: count_publishers about 6 µs a topic; get_publishers_info_by_topic
@@ -32,6 +32,10 @@ from ptss_aftc.ros.diagnostics import clock_wait_status, publish
 
 GRAPH_PERIOD = 0.5
 """s of steady time between two looks at the graph."""
+CLOCK_WAIT_GRACE = 2.0
+"""s of steady time without /clock before the first 'waiting for /clock' line and
+status: a lockstep simulator started with the controller sends its first /clock within
+this (it waits for the controller's subscriptions)."""
 CLOCK_WAIT_LOG = 10.0
 """s of steady time between two 'waiting for /clock' log lines after the first."""
 INPUT_TOPICS: dict[str, str] = {'joint_states': ELS_JOINT_STATES, 'command': ACTUATOR_COMMAND,
@@ -77,6 +81,8 @@ class InputWatch:
         clock.clock_publishers = node.count_publishers(CLOCK)
         waiting = clock.sim_time and node.get_clock().now().nanoseconds == 0
         now = time.monotonic()
+        if waiting and now - self._since < CLOCK_WAIT_GRACE:
+            return
         if not waiting:
             if self._waiting_logged is not None:
                 node.get_logger().info(f'/clock arrived after {now - self._since:.1f} s')
