@@ -424,6 +424,8 @@ def test_simulator_destroyed_mid_run_trips_and_reset_brings_back_tracking():
 
     r = Rig()
     try:
+        # The simulator is the one publisher of els/joint_states (a second trips input_conflict).
+        r.node.destroy_publisher(r.joint_pub)
         sim = simulator(r.context)
         r.executor.add_node(sim)
         r.wait_voltage_matched()

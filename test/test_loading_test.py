@@ -278,7 +278,9 @@ def _reset(domain: str) -> None:
 
 def _inject_torque(domain: str, torque: float = 299.0, readers: int = 1) -> None:
     """els/joint_states samples of ``torque``, as a faulty sensor would send them, once
-    ``readers`` subscriptions (the controller's, and a loading test's) are matched."""
+    ``readers`` subscriptions (the controller's, and a loading test's) are matched. The
+    injector is a second publisher of els/joint_states: the controller trips
+    input_conflict on it and none of its samples reaches the law."""
     from rclpy.duration import Duration
     from sensor_msgs.msg import JointState
     from ptss_aftc.interface import ELS_JOINT_STATES
@@ -387,17 +389,17 @@ def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_r
         if status['trip_cause'] != 'sensor_timeout':
             break
         _reset(no_rt_loop)  # a stall of this shared machine tripped it first: again
-    assert status['trip_cause'] == 'torque_limit', status
+    assert status['trip_cause'] == 'input_conflict', status
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '0.5', '--bag',
                          str(tmp_path / 'refused'), '--wait', '30')
     out, err = proc.communicate(timeout=60.0)
     assert proc.returncode == 1, out + err
-    assert 'refused' in err and 'torque_limit' in err and '--reset' in err
+    assert 'refused' in err and 'input_conflict' in err and '--reset' in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'refused').exists()
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '1.0', '--bag',
                          str(tmp_path / 'reset'), '--wait', '30', '--reset')
     out, err = proc.communicate(timeout=60.0)
-    assert 'reset; was tripped by torque_limit' in out, out + err
+    assert 'reset; was tripped by input_conflict' in out, out + err
     # The test ran; on this shared machine a real-time stall may still trip it (3).
     assert proc.returncode in (0, 3), err
     assert read_bag(tmp_path / 'reset').metadata['validity']['valid'] == (proc.returncode == 0)

@@ -133,6 +133,8 @@ class LockstepGraph:
             simulator rates.
     """
 
+    _closed = False
+
     def __init__(self, scenario: Scenario, controller_params: Mapping[str, Any] | None = None,
                  sim_params: Mapping[str, Any] | None = None, *,
                  domain_id: int | None = None, record: bool = True) -> None:
@@ -260,12 +262,19 @@ class LockstepGraph:
             wall_time=self._wall)
 
     def close(self) -> None:
-        """Destroy the nodes and shut the context down."""
+        """Destroy the nodes, the executor and the context."""
         for node in self._nodes:
             self.executor.remove_node(node)
             node.destroy_node()
         self._nodes.clear()
-        rclpy.try_shutdown(context=self.context)
+        # Until the executor and the context are destroyed, the nodes' publishers stay on
+        # the domain (the executor holds them); a graph kept by a failed test's traceback
+        # was then a second els/joint_states publisher for the tests after it.
+        if not self._closed:
+            self._closed = True
+            self.executor.shutdown()
+            rclpy.try_shutdown(context=self.context)
+            self.context.destroy()
 
     def __enter__(self) -> 'LockstepGraph':
         return self
