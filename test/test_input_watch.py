@@ -100,9 +100,18 @@ class Rogue(Node):
         super().__init__('rogue_rig', parameter_overrides=SIM_TIME, **kwargs)
         self.pub = self.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
         self.sent, self.created = 0, time.monotonic()
-        self.create_timer(0.05, self._send, clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+        self.timer = self.create_timer(0.05, self._send,
+                                       clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
+
+    def leave(self) -> None:
+        """Stop and take the publisher off the graph (the node stays, without it)."""
+        self.timer.cancel()
+        self.destroy_publisher(self.pub)
+        self.pub = None
 
     def _send(self) -> None:
+        if self.pub is None:  # a timer event queued before leave()
+            return
         ns = self.get_clock().now().nanoseconds + 100_000
         msg = JointState(name=['load_motor'], position=[ROGUE[0]], velocity=[ROGUE[1]],
                          effort=[ROGUE[2]])
@@ -146,12 +155,6 @@ def _graph(mode: str):
     return graph, sup, core, diagnostics, reset
 
 
-def _remove(graph: LockstepGraph, node: Node) -> None:
-    graph.executor.remove_node(node)
-    graph._nodes.remove(node)  # noqa: SLF001 - the graph destroys what is left at close
-    node.destroy_node()
-
-
 def test_a_rogue_publisher_trips_input_conflict_named_and_none_of_its_samples_reach_the_law():
     graph, sup, core, diagnostics, reset = _graph('trip')
     with graph:
@@ -175,7 +178,7 @@ def test_a_rogue_publisher_trips_input_conflict_named_and_none_of_its_samples_re
         assert not answer.success and 'input_conflict' in answer.message
         assert '/rogue_rig' in answer.message, answer.message
         assert rogue.sent >= 3 and sup.rejected['joint_states.conflict'] >= 3
-        _remove(graph, rogue)
+        rogue.leave()
         deadline = time.monotonic() + 10.0
         while not (answer := _call(graph, reset)).success and time.monotonic() < deadline:
             graph.spin_until(lambda: False, GRAPH_PERIOD / 2)
@@ -206,7 +209,7 @@ def test_hold_gives_0_V_while_the_rogue_publishes_and_resumes_from_rest_once_it_
         assert graph.spin_until(lambda: any('holding 0 V (input_conflict hold)' in st.message
                                             and '/rogue_rig (gid ' in st.message
                                             for st in _controller_statuses(diagnostics)), 10.0)
-        _remove(graph, rogue)
+        rogue.leave()
         assert graph.spin_until(lambda: len(core.inputs) > stepped, 10.0), 'did not resume'
         assert core.resets == resets + 1  # from rest
         graph.run(500)
