@@ -150,3 +150,50 @@ def test_status_and_publish_make_one_stamped_array_of_string_values(values):
     assert (one.level, one.name, one.hardware_id, one.message) == (
         DiagnosticStatus.WARN, 'n: rig', 'hw', 'msg')
     assert {kv.key: kv.value for kv in one.values} == {k: str(v) for k, v in values.items()}
+
+
+def test_the_input_publishers_are_keys_and_a_hold_is_an_error_naming_them_logged_once():
+    sup = running(input_conflict='hold')
+    one, values, log = build(sup)
+    assert values['input_conflict'] == 'hold' and values['input_conflicts'] == '0'
+    assert values['publishers.els/joint_states'] == '' and values['conflict_ticks'] == '0'
+    report = LoopReport('aftc_controller: torque loop')
+    sup.input_publishers('joint_states', '/els/joint_states', ['/sim (gid 0a)', '/rogue (gid 0b)'])
+    sup.tick((WINDOW + 1) * T_NS)
+    one, values, log = build(sup, report, now_ns=(WINDOW + 2) * T_NS)
+    assert one.level == DiagnosticStatus.ERROR
+    assert one.message.startswith('holding 0 V (input_conflict hold): 2 publishers on '
+                                  '/els/joint_states: /sim (gid 0a), /rogue (gid 0b)')
+    assert values['publishers./els/joint_states'] == '/sim (gid 0a), /rogue (gid 0b)'
+    assert values['input_conflicts'] == '1' and values['conflict_ticks'] == '1'
+    assert log is not None and '/rogue (gid 0b)' in log
+    assert build(sup, report, now_ns=(WINDOW + 3) * T_NS)[2] is None  # the same episode
+
+
+def test_a_count_at_arrival_not_yet_named_says_so():
+    sup = running()
+    sup.command(0.0, (WINDOW + 1) * T_NS, 2)
+    values = build(sup)[1]
+    assert values['publishers.actuator/command'] == '2 (not yet named)'
+
+
+def test_samples_from_another_clock_name_the_cause_without_a_trip():
+    # use_sim_time true, samples stamped with wall time: refused as ahead of the clock.
+    sup = running()
+    sup.clock.sim_time, sup.clock.clock_publishers = True, 1
+    now = (WINDOW + 1) * T_NS
+    assert not sup.joint_states(['load_motor'], [0.0], [0.0], [0.0], now + 1797922080 * 10**9,
+                                now)
+    one, values, log = build(sup)
+    assert one.level == DiagnosticStatus.WARN and sup.trip is None
+    assert 'joint_states.stamp_future 1' in one.message
+    assert 'use_sim_time is true' in one.message and 'use_sim_time:=false' in one.message
+
+
+def test_the_clock_wait_status_is_a_warning_naming_use_sim_time():
+    from ptss_aftc.ros.diagnostics import clock_wait_status
+    one = clock_wait_status('aftc_controller: torque loop', 'active', 0)
+    values = {kv.key: kv.value for kv in one.values}
+    assert one.level == DiagnosticStatus.WARN
+    assert one.message.startswith('waiting for /clock (use_sim_time is true)')
+    assert values == {'state': 'active', 'clock': 'waiting for /clock', 'clock_publishers': '0'}
