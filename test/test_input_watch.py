@@ -60,7 +60,7 @@ def quiet_domain(monkeypatch):
             node = Node('domain_check', context=ctx)
             executor = EventsExecutor(context=ctx)
             executor.add_node(node)
-            busy = spin_until(executor, lambda: len(node.get_node_names_and_namespaces()) > 1,
+            busy = spin_until(executor, lambda n=node: len(n.get_node_names_and_namespaces()) > 1,
                               1.5)
             executor.remove_node(node)
             node.destroy_node()
@@ -194,7 +194,7 @@ def test_a_rogue_publisher_trips_input_conflict_named_and_none_of_its_samples_re
 
 
 def test_hold_gives_0_V_while_the_rogue_publishes_and_resumes_from_rest_once_it_is_gone():
-    graph, sup, core, diagnostics, reset = _graph('hold')
+    graph, sup, core, diagnostics, _ = _graph('hold')
     with graph:
         resets = core.resets
         rogue = graph.add_node(Rogue(context=graph.context))

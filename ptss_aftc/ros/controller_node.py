@@ -149,7 +149,7 @@ class ControllerNode(LifecycleNode):
         self._input_watch = InputWatch(self, sup, self._diag_pub, self._report.name,
                                        lambda: self.lifecycle_state,
                                        dict(zip(('joint_states', 'command', 'reference'),
-                                                self._matched)))
+                                                self._matched, strict=True)))
         return super().on_configure(state)
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:

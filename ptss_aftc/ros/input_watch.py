@@ -8,8 +8,8 @@ topic (:meth:`Supervisor.input_publishers`; named by node and gid when there is 
 than one) and what it knows of the clock (``use_sim_time``, the publishers of /clock:
 ``Supervisor.clock``, for the cause a ``sensor_timeout`` detail names). On simulated
 time with no /clock message yet it logs that it waits for /clock (after
-CLOCK_WAIT_GRACE s, then every CLOCK_WAIT_LOG s) and says so on /diagnostics: the node's loop and its 2 Hz
-report run on the node clock, so neither has run.
+CLOCK_WAIT_GRACE s, then every CLOCK_WAIT_LOG s) and says so on /diagnostics: the
+node's loop and its 2 Hz report run on the node clock, so neither has run.
 
 Cost, per run: count_publishers about 6 µs a topic; get_publishers_info_by_topic
 about 65 µs, only for a topic with more than one publisher; nothing in the tick.
