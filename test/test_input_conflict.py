@@ -22,7 +22,10 @@ def test_one_publisher_is_no_conflict_and_two_at_an_arrival_is_one():
     assert c.active and c.episodes == 1 and c.topics() == ['joint_states']
     assert '2 publishers on els/joint_states: not yet named' in c.describe()
     assert not c.arrival('joint_states', 3) and c.episodes == 1  # the same episode
-    assert c.arrival('joint_states', 1) and not c.active
+    # Back at one: the other's queued messages may follow; only the graph check ends it.
+    assert not c.arrival('joint_states', 1) and not c.arrival('command', 1) and c.active
+    c.graph('joint_states', '/els/joint_states', ['/sim (gid 01)'])
+    assert not c.active and c.arrival('joint_states', 1) and c.matched['joint_states'] == 0
 
 
 def test_the_graph_names_the_publishers_and_one_left_clears_the_arrivals():
@@ -150,3 +153,13 @@ def test_a_core_retuned_keeps_the_conflict_mode_of_the_new_config():
     feed(sup, 1)
     assert sup.tick(T_NS) == 0.0 and sup.trip is None
     assert isinstance(sup.core, ScriptedCore)
+
+
+def test_a_graph_check_naming_one_publisher_while_two_are_counted_ends_nothing():
+    # The subscription counts the second writer before the graph lists it.
+    c = InputConflict()
+    c.arrival('joint_states', 2)
+    c.graph('joint_states', '/els/joint_states', ['/sim (gid 01)'], count=2)
+    assert c.active and c.matched['joint_states'] == 2
+    c.graph('joint_states', '/els/joint_states', [], count=1)
+    assert not c.active

@@ -46,6 +46,10 @@ SIM_TIME = [Parameter('use_sim_time', value=True)]
 # the next arrival (the simulator's next sample, or the rogue's first) sees it at once,
 # the graph check within GRAPH_PERIOD; a loaded machine may hold the executor that long.
 REACTION = 2.0
+LOADED = 90.0
+"""s of wall time at most for what takes a second or two on an idle machine (a run of
+1000 lockstep ticks, a child process's start): this 2-core machine is shared, and at a
+load average of 30 such a run took 15 s."""
 
 
 @pytest.fixture(autouse=True)
@@ -149,7 +153,7 @@ def _graph(mode: str):
                                PUBLISHER_QOS)
     reset = helper.create_client(Trigger, 'aftc_controller/reset')
     graph.start()
-    graph.run(1000)
+    graph.run(1000, timeout=LOADED)
     assert sup.trip is None and len(core.inputs) > 900, sup.trip
     assert reset.wait_for_service(timeout_sec=10.0)
     return graph, sup, core, diagnostics, reset
@@ -185,7 +189,7 @@ def test_a_rogue_publisher_trips_input_conflict_named_and_none_of_its_samples_re
         assert answer.success, answer.message
         assert 'was tripped by input_conflict' in answer.message
         stepped = len(core.inputs)
-        graph.run(500)
+        graph.run(500, timeout=LOADED)
         assert sup.trip is None and len(core.inputs) >= stepped + 450
         assert _rogue_reached_the_law(core) == []
         print(f'input_conflict trip {reaction * 1e3:.0f} ms of wall time after the rogue came; '
@@ -203,7 +207,7 @@ def test_hold_gives_0_V_while_the_rogue_publishes_and_resumes_from_rest_once_it_
         assert reaction < REACTION
         held = sup.conflict_ticks
         stepped = len(core.inputs)
-        graph.run(1000)  # 0.5 s of simulated time with the rogue there
+        graph.run(1000, timeout=LOADED)  # 0.5 s of simulated time with the rogue there
         assert sup.trip is None and sup.conflict.active
         assert sup.conflict_ticks >= held + 1000 and len(core.inputs) == stepped
         assert graph.spin_until(lambda: any('holding 0 V (input_conflict hold)' in st.message
@@ -212,7 +216,7 @@ def test_hold_gives_0_V_while_the_rogue_publishes_and_resumes_from_rest_once_it_
         rogue.leave()
         assert graph.spin_until(lambda: len(core.inputs) > stepped, 10.0), 'did not resume'
         assert core.resets == resets + 1  # from rest
-        graph.run(500)
+        graph.run(500, timeout=LOADED)
         assert sup.trip is None and not sup.conflict.active
         assert _rogue_reached_the_law(core) == []
 
@@ -243,7 +247,7 @@ def test_a_wall_clock_controller_on_a_lockstep_simulator_names_use_sim_time():
         for node in (sim, ctl, driver):
             executor.add_node(node)
         sup = ctl.supervisor
-        assert spin_until(executor, lambda: sup.trip is not None, 30.0), 'no trip'
+        assert spin_until(executor, lambda: sup.trip is not None, LOADED), 'no trip'
         cause, detail = sup.trip
         assert cause == 'sensor_timeout' and 's old > sensor_timeout' in detail
         hint = 'the simulator publishes /clock (lockstep); start the controller with ' \
@@ -272,7 +276,7 @@ def test_a_sim_time_controller_without_clock_says_it_waits_for_clock_then_runs_o
             volts = probe.record(MOTOR_VOLTAGE)
             assert probe.spin_until(lambda: any(
                 st.message.startswith('waiting for /clock (use_sim_time is true)')
-                for st in statuses), 30.0), [st.message for st in statuses]
+                for st in statuses), LOADED), [st.message for st in statuses]
             status = next(st for st in statuses if st.message.startswith('waiting for /clock'))
             values = {kv.key: kv.value for kv in status.values}
             assert values['state'] == 'active' and values['clock_publishers'] == '0'

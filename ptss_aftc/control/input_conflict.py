@@ -41,8 +41,9 @@ MODE_DESCRIPTION = (
 class InputConflict:
     """What is known of extra publishers on each of :data:`TOPICS`.
 
-    ``matched[topic]``: the publisher count at the last arrival when it was more than
-    one (0 otherwise); ``listed[topic]``: the publishers the last graph check listed
+    ``matched[topic]``: the largest publisher count an arrival saw since the last graph
+    check that found one publisher (0: none above one); ``listed[topic]``: the
+    publishers the last graph check listed
     (names with gids); ``topic_names[topic]``: the resolved topic name, for messages.
     :attr:`active`: whether any input has more than one publisher now (kept up to
     date, read each tick); ``episodes`` counts the times a conflict began.
@@ -59,19 +60,25 @@ class InputConflict:
 
     def arrival(self, topic: str, publishers: int) -> bool:
         """A message on ``topic`` arrived while ``publishers`` were matched: whether it
-        may be used (one publisher, or an unknown count < 1)."""
-        extra = publishers if publishers > 1 else 0
-        if extra != self.matched[topic]:  # the common case, one publisher, costs a compare
-            self.matched[topic] = extra
-            self._note()
-        return not extra
+        may be used (no input has more than one publisher).
 
-    def graph(self, topic: str, resolved: str, publishers: Sequence[str]) -> None:
-        """The graph check's ``publishers`` of ``topic`` (resolved name ``resolved``);
-        one or none also clears what the arrivals showed (the extra writer left)."""
+        A count back at one does not end a conflict: the messages the other writer sent
+        before it left may still be queued, and reach the callback with that count.
+        Only the graph check ends it (:meth:`graph`), a timer event that comes after
+        the messages queued before it."""
+        if publishers > self.matched[topic] and publishers > 1:  # one: a compare or two
+            self.matched[topic] = publishers
+            self._note()
+        return not self.active
+
+    def graph(self, topic: str, resolved: str, publishers: Sequence[str],
+              count: int = 0) -> None:
+        """The graph check's ``publishers`` of ``topic`` (resolved name ``resolved``;
+        the node names them when the graph or its subscription counts ``count`` > 1);
+        one or none ends what the arrivals showed (the extra writer left)."""
         self.topic_names[topic] = resolved
         self.listed[topic] = tuple(publishers)
-        if len(publishers) <= 1:
+        if max(len(publishers), count) <= 1:
             self.matched[topic] = 0
         self._note()
 

@@ -280,9 +280,10 @@ class Supervisor:
             causes.append(f'input_conflict: {self.conflict.describe()}')
         return causes
 
-    def input_publishers(self, topic: str, resolved: str, publishers: Sequence[str]) -> None:
+    def input_publishers(self, topic: str, resolved: str, publishers: Sequence[str],
+                         count: int = 0) -> None:
         """The graph check's publishers of ``topic`` (InputConflict.graph); a trip names them."""
-        self.conflict.graph(topic, resolved, publishers)
+        self.conflict.graph(topic, resolved, publishers, count)
         if self.trip is not None and self.trip[0] == 'input_conflict' and self.conflict.active:
             self.trip = ('input_conflict', self.conflict.describe())
 

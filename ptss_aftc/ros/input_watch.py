@@ -75,7 +75,8 @@ class InputWatch:
         for key, topic in self._topics.items():
             # The graph lists publishers of any QoS, the subscription counts its matches.
             n = max(node.count_publishers(topic), self._matched[key]())
-            sup.input_publishers(key, topic, describe_publishers(node, topic) if n > 1 else [])
+            sup.input_publishers(key, topic, describe_publishers(node, topic) if n > 1 else [],
+                                 n)
         clock = sup.clock
         clock.sim_time = bool(node.get_parameter('use_sim_time').value)
         clock.clock_publishers = node.count_publishers(CLOCK)
