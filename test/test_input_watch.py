@@ -42,10 +42,11 @@ from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
 
 ROGUE = (123.0, 45.0, 200.0)  # θm rad, ωm rad/s, Tl N·m
 SIM_TIME = [Parameter('use_sim_time', value=True)]
-# Wall time (s) allowed from the rogue's creation to the trip or the hold: the count at
-# the next arrival (the simulator's next sample, or the rogue's first) sees it at once,
-# the graph check within GRAPH_PERIOD; a loaded machine may hold the executor that long.
-REACTION = 2.0
+# Control periods (node time) from the rogue's first sample to the trip or the hold: the
+# count at arrival withholds that sample, and the next tick acts; one more for the
+# order in which the executor hands over the sample and the next /clock. (It usually
+# comes before: the count shows the rogue's publisher at the simulator's next sample.)
+REACTION_TICKS = 2
 LOADED = 90.0
 """s of wall time at most for what takes a second or two on an idle machine (a run of
 1000 lockstep ticks, a child process's start): this 2-core machine is shared, and at a
@@ -98,12 +99,13 @@ class RecordingCore:
 
 class Rogue(Node):
     """A second els/joint_states publisher (see the module docstring); ``sent`` counts
-    its samples, ``created`` is the wall time (monotonic s) it was made."""
+    its samples, ``created`` is the wall time (monotonic s) it was made, ``first_tick``
+    ``ticks()`` when it sent its first sample."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, ticks, **kwargs) -> None:
         super().__init__('rogue_rig', parameter_overrides=SIM_TIME, **kwargs)
         self.pub = self.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
-        self.sent, self.created = 0, time.monotonic()
+        self.sent, self.created, self.first_tick, self._ticks = 0, time.monotonic(), None, ticks
         self.timer = self.create_timer(0.05, self._send,
                                        clock=RclpyClock(clock_type=ClockType.STEADY_TIME))
 
@@ -122,6 +124,8 @@ class Rogue(Node):
         msg.header.stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         self.pub.publish(msg)
         self.sent += 1
+        if self.first_tick is None:
+            self.first_tick = self._ticks()
 
 
 def _rogue_reached_the_law(core: RecordingCore) -> list:
@@ -162,11 +166,13 @@ def _graph(mode: str):
 def test_a_rogue_publisher_trips_input_conflict_named_and_none_of_its_samples_reach_the_law():
     graph, sup, core, diagnostics, reset = _graph('trip')
     with graph:
-        rogue = graph.add_node(Rogue(context=graph.context))
-        assert graph.spin_until(lambda: sup.trip is not None, 20.0), 'no trip'
+        rogue = graph.add_node(Rogue(lambda: sup.ticks, context=graph.context))
+        assert graph.spin_until(lambda: sup.trip is not None, LOADED), 'no trip'
         reaction = time.monotonic() - rogue.created
         assert sup.trip[0] == 'input_conflict', sup.trip
-        assert reaction < REACTION, f'tripped {reaction:.2f} s after the rogue came'
+        trip_tick = sup.ticks - sup.tripped_ticks
+        assert rogue.first_tick is None or trip_tick <= rogue.first_tick + REACTION_TICKS, \
+            (trip_tick, rogue.first_tick)
         # Named (node and gid) in the trip detail on /diagnostics within a graph check.
         n = len(diagnostics)
         assert graph.spin_until(lambda: any(
@@ -192,7 +198,8 @@ def test_a_rogue_publisher_trips_input_conflict_named_and_none_of_its_samples_re
         graph.run(500, timeout=LOADED)
         assert sup.trip is None and len(core.inputs) >= stepped + 450
         assert _rogue_reached_the_law(core) == []
-        print(f'input_conflict trip {reaction * 1e3:.0f} ms of wall time after the rogue came; '
+        print(f'input_conflict trip at tick {trip_tick} ({reaction * 1e3:.0f} ms of wall time '
+              f'after the rogue came), its first sample sent at tick {rogue.first_tick}; '
               f'{rogue.sent} rogue samples sent, {sup.rejected["joint_states.conflict"]} '
               'samples withheld')
 
@@ -201,11 +208,13 @@ def test_hold_gives_0_V_while_the_rogue_publishes_and_resumes_from_rest_once_it_
     graph, sup, core, diagnostics, _ = _graph('hold')
     with graph:
         resets = core.resets
-        rogue = graph.add_node(Rogue(context=graph.context))
-        assert graph.spin_until(lambda: sup.conflict.active, 20.0)
-        reaction = time.monotonic() - rogue.created
-        assert reaction < REACTION
+        rogue = graph.add_node(Rogue(lambda: sup.ticks, context=graph.context))
+        assert graph.spin_until(lambda: sup.conflict.active, LOADED)
+        graph.run(1, timeout=LOADED)
         held = sup.conflict_ticks
+        hold_tick = sup.ticks - held + 1  # held since, every tick
+        assert rogue.first_tick is None or hold_tick <= rogue.first_tick + REACTION_TICKS, \
+            (hold_tick, rogue.first_tick)
         stepped = len(core.inputs)
         graph.run(1000, timeout=LOADED)  # 0.5 s of simulated time with the rogue there
         assert sup.trip is None and sup.conflict.active
