@@ -478,7 +478,11 @@ def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_ne
                              str(tmp_path / 'before'), '--mode', 'lockstep', '--wait', '30')
         out, err = proc.communicate(timeout=60.0)
         assert proc.returncode == 1, out + err
-        assert 'refused: 2 publishers on /els/joint_states: /els_simulator, /rogue_rig' in err
+        # The controller tripped input_conflict on the rogue; either refusal names both.
+        assert ('refused: 2 publishers on /els/joint_states: /els_simulator, /rogue_rig' in err
+                or 'refused: controller \'aftc_controller\' is tripped by input_conflict: 2 '
+                'publishers on /els/joint_states: /els_simulator (gid ' in err
+                and '/rogue_rig (gid ' in err), err
         assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'before').exists()
     finally:
         if rogue is not None:
