@@ -515,13 +515,17 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument('--transport', choices=TRANSPORTS, default='default',
                    help="every participant's DDS transport: the package default (UDP) or "
                         "shared memory (Fast DDS's, PTSS_DDS_DEFAULTS=0)")
+    r.add_argument('--priority', action='store_true',
+                   help='the controller and the simulator with RT_ARGS (SCHED_FIFO 50)')
     args, ros_args = parser.parse_known_args(argv)
     if args.command == 'host':
         return host(args.executor, ros_args)
     if args.command == 'drive':
         return drive()
     print(use_transport(args.transport))
-    print(run_realtime(args.mode, args.seconds, args.executor, ctl_extra=tuple(ros_args)))
+    rt = RT_ARGS if args.priority else ()
+    print(run_realtime(args.mode, args.seconds, args.executor, ctl_extra=(*ros_args, *rt),
+                       sim_extra=rt))
     return 0
 
 

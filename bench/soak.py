@@ -165,7 +165,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
     scratch = tempfile.TemporaryDirectory()
     npz = Path(scratch.name) / 'run.npz'
     bags: list[Path] = []
-    visitor = None
+    visitors: list[subprocess.Popen] = []
     visits: dict[str, int] = defaultdict(int)
     next_visit = visit if visit > 0 else float('inf')
 
@@ -184,7 +184,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
     def supervise() -> bool:
         """Between callbacks: start the next loading test when one ended (keeping its
         numbers), read the RSS when due, check the nodes still run. Never done."""
-        nonlocal test, tests, next_rss, visitor, next_visit
+        nonlocal test, tests, next_rss, next_visit
         if test is None or test.poll() is not None:
             if test is not None:
                 out = test.stdout.read()
@@ -204,12 +204,12 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
                     str(TEST_SECONDS), '--rate', str(LEAN_RATE), '--npz', str(npz)])
             test = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, text=True)
-        if visitor is not None and visitor.poll() is not None:
-            visitor = None
-        if visitor is None and time.monotonic() - t0 >= next_visit:
+        visitors[:] = [v for v in visitors if v.poll() is None]
+        if time.monotonic() - t0 >= next_visit:  # on time, even if the last one still runs
             kind, code = VISITORS[sum(visits.values()) % len(VISITORS)]
-            visitor = subprocess.Popen([sys.executable, '-c', code], env=env, cwd=ROOT,
-                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            visitors.append(subprocess.Popen([sys.executable, '-c', code], env=env, cwd=ROOT,
+                                             stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.DEVNULL))
             visits[kind] += 1
             next_visit += visit
         if time.monotonic() - t0 >= next_rss:
@@ -223,7 +223,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
         with StopSignals() as stop:
             spin_until(executor, supervise, timeout=minutes * 60.0, stop=stop)
     finally:
-        stop_children([p for p in (test, visitor) if p is not None])
+        stop_children([p for p in (test, *visitors) if p is not None])
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()
@@ -319,10 +319,12 @@ def visitors_summary(visits: dict[str, int] | None, visit: float, per_min,
                 + (f'; {len(gaps) - len(read)} tests left no readable bag' if len(read) < len(gaps) else '')
                 if driver == 'loading_test' else 'no bags (lean driver)')
     met = trips == 0 and not short and grow <= 2.0
+    verdict = ('**not met**' if not met else 'met' if read or driver != 'loading_test'
+               else 'not shown (no loading test ended)')
     return ['', f'Visitors (a new participant every {visit:g} s): {joined}. Controller trips '
             f'(its /diagnostics count): {trips}. {bag_cell}. RSS growth (largest): '
             f'{grow:+.2f} MB. Targets (0 trips, no bag missing a sample, RSS growth ≤ 2 MB): '
-            f'{"met" if met else "**not met**"}.']
+            f'{verdict}.']
 
 
 def main(argv: list[str] | None = None) -> int:
