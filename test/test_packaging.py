@@ -68,6 +68,8 @@ def test_colcon_build_installs_an_aftc_controller_that_starts_with_the_params_fi
     share = tmp_path / 'install' / 'ptss_aftc' / 'share' / 'ptss_aftc' / 'config'
     params = share / 'aftc_controller.yaml'
     assert params.exists(), 'config/*.yaml not installed'
+    profile = share / 'fastdds_udp_localhost.xml'
+    assert profile.exists(), 'config/*.xml not installed'
 
     env = {'PATH': '/usr/bin:/bin', 'HOME': str(tmp_path),
            'ROS_DOMAIN_ID': os.environ['ROS_DOMAIN_ID'],
@@ -83,6 +85,8 @@ def test_colcon_build_installs_an_aftc_controller_that_starts_with_the_params_fi
         out, _ = proc.communicate(timeout=10.0)
         assert proc.returncode == 0, out
         assert 'Traceback' not in out, out
+        # The installed package finds its own loopback profile (ptss_aftc.ros.dds).
+        assert f'FASTRTPS_DEFAULT_PROFILES_FILE={profile}' in out, out
     finally:
         if proc.poll() is None:
             proc.kill()
