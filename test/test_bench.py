@@ -184,3 +184,34 @@ def test_the_stalls_report_names_the_environment_every_participant_ran_with():
     assert 'Every participant ran with `FASTDDS_BUILTIN_TRANSPORTS=UDPv4`' in text
     assert '| simulator | 1 | 334 | 1.000 |' in text
     assert 'Discovery traffic' not in text  # no --sniff
+
+
+def test_the_stalls_report_names_the_transport_of_the_nodes_and_the_priority():
+    from bench.stalls import report
+
+    r = {'seconds': 10.0, 'announcement': 3.0, 'visits': 2, 't0': 100.0, 'samples': 1,
+         'voltages': 1, 'simulator': [], 'controller': [], 'observer': [], 'faults': {},
+         'trips': [], 'packets': None, 'env': {}, 'transport': 'shm', 'priority': 50,
+         'chosen': "DDS transport: Fast DDS's; PTSS_DDS_DEFAULTS=0"}
+    text = report(r)
+    assert '`--transport shm`' in text and 'PTSS_DDS_DEFAULTS=0' in text
+    assert 'SCHED_FIFO priority 50' in text
+
+
+@pytest.mark.parametrize('trips, gaps, rss_mb, verdict', [
+    (0, [0, 0], 0.5, 'met'),
+    (1, [0, 0], 0.5, '**not met**'),
+    (0, [0, 3], 0.5, '**not met**'),
+    (0, [0, 0], 2.5, '**not met**'),
+    (0, [None], 0.5, 'not shown (no loading test ended)'),
+])
+def test_the_soak_visitors_check_holds_its_targets(trips, gaps, rss_mb, verdict):
+    from bench.soak import visitors_summary
+
+    per_min = {0: {'windows': [{'trips': '0'}, {'trips': str(trips)}]}}
+    rss = [(60.0, 100_000, 90_000), (600.0, 100_000 + int(rss_mb * 1024), 90_000)]
+    text = visitors_summary({'list': 30, 'monitor': 29}, 10.0, per_min, gaps, rss,
+                            'loading_test')[-1]
+    assert 'every 10 s): 30 list, 29 monitor' in text
+    assert f'trips (its /diagnostics count): {trips}' in text
+    assert text.endswith(f'{verdict}.'), text
