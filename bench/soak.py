@@ -19,8 +19,11 @@ measure.
 Visitors (``--visitors S``, default 10; 0: none): every S s a new participant joins, as
 a user's tools do while a test runs, alternately a ``ros2 node list``-like call (a node
 that lists the nodes and exits) and a monitor (subscribes to /diagnostics and the loop
-topics, and holds a publisher on ``load/torque_reference`` for :data:`MONITOR_HOLD` s:
-a matched writer joining is what stalled Fast DDS's shared-memory transport). Visitors
+topics, and lists the controller's parameters through its parameter service, as
+``ros2 param list`` does, staying :data:`MONITOR_HOLD` s: a joining writer that the
+controller's readers match, here the service request's, is what stalled Fast DDS's
+shared-memory transport; a writer on an input topic would be a second rig, which the
+controller trips on, ``input_conflict``). Visitors
 are plain rclpy (LOCALHOST: shared memory on their side); the nodes run the package's
 DDS default (``ptss_aftc.ros.dds``; ``--transport shm`` for Fast DDS's). The report
 adds: visitors joined, trips, the bags missing a sample (els/joint_states header
@@ -56,7 +59,7 @@ TEST_SECONDS = 20.0
 METRICS = re.compile(r'eM = ([0-9.]+) N·m, eF = ([0-9.]+) N·m')
 TRIP_CAUSE = re.compile(r'TRIPPED at 0 V by (\w+)')
 PERIOD_NS = 500_000  # the loop's sample period at rate_hz 2000
-MONITOR_HOLD = 4.0   # s a monitor visitor keeps its publisher on load/torque_reference
+MONITOR_HOLD = 4.0   # s a monitor visitor stays on the graph
 LIST_VISITOR = '''
 import time
 import rclpy
@@ -74,16 +77,21 @@ import rclpy
 from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
+from rcl_interfaces.srv import ListParameters
 from std_msgs.msg import Float64, Float64MultiArray
 rclpy.init()
 node = Node('soak_visitor_monitor')
 for topic, kind in (('/diagnostics', DiagnosticArray), ('els/joint_states', JointState),
                     ('els/motor_voltage', Float64), ('aftc/internal', Float64MultiArray)):
     node.create_subscription(kind, topic, lambda m: None, 10, raw=True)
-node.create_publisher(Float64, 'load/torque_reference', 10)  # matched, never publishing
+client = node.create_client(ListParameters, '/aftc_controller/list_parameters')
 end = time.monotonic() + {MONITOR_HOLD}
+future = None
 while time.monotonic() < end:
+    if future is None and client.service_is_ready():
+        future = client.call_async(ListParameters.Request())
     rclpy.spin_once(node, timeout_sec=0.05)
+print('listed' if future is not None and future.done() else 'no answer')
 '''
 VISITORS = (('list', LIST_VISITOR), ('monitor', MONITOR_VISITOR))
 
@@ -95,11 +103,13 @@ def rss_kb(pid: int) -> int:
 
 def rt_nodes(profile: str) -> list[list[str]]:
     """The command lines of the controller (``profile``'s parameter file) and the
-    simulator as their entry points, both with the real-time settings :data:`RT`."""
+    simulator as their entry points; with the ``rt`` profile both get the real-time
+    settings :data:`RT`, with ``no_rt`` neither (an ordinary machine: default scheduler)."""
+    rt = RT if profile == 'rt' else []
     return [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-             '--params-file', str(PROFILES[profile]), *RT],
+             '--params-file', str(PROFILES[profile]), *rt],
             [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-             '--params-file', str(SIMULATOR_YAML), *RT]]
+             '--params-file', str(SIMULATOR_YAML), *rt]]
 
 
 def missing_samples(bag_path: Path) -> int:
