@@ -19,11 +19,11 @@ measure.
 Visitors (``--visitors S``, default 10; 0: none): every S s a new participant joins, as
 a user's tools do while a test runs, alternately a ``ros2 node list``-like call (a node
 that lists the nodes and exits) and a monitor (subscribes to /diagnostics and the loop
-topics, and lists the controller's parameters through its parameter service, as
-``ros2 param list`` does, staying :data:`MONITOR_HOLD` s: a joining writer that the
-controller's readers match, here the service request's, is what stalled Fast DDS's
-shared-memory transport; a writer on an input topic would be a second rig, which the
-controller trips on, ``input_conflict``). Visitors
+topics, lists the controller's parameters through its parameter service, as ``ros2
+param list`` does, and holds a writer, never used, on ``loading/play``, as a second
+``loading_test`` would, staying :data:`MONITOR_HOLD` s: a joining writer that the nodes'
+readers match is what stalled Fast DDS's shared-memory transport; a writer on an input
+topic would be a second rig, which the controller trips on, ``input_conflict``). Visitors
 are plain rclpy (LOCALHOST: shared memory on their side); the nodes run the package's
 DDS default (``ptss_aftc.ros.dds``; ``--transport shm`` for Fast DDS's). The report
 adds: visitors joined, trips, the bags missing a sample (els/joint_states header
@@ -78,13 +78,16 @@ from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from rcl_interfaces.srv import ListParameters
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, String
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 rclpy.init()
 node = Node('soak_visitor_monitor')
 for topic, kind in (('/diagnostics', DiagnosticArray), ('els/joint_states', JointState),
                     ('els/motor_voltage', Float64), ('aftc/internal', Float64MultiArray)):
     node.create_subscription(kind, topic, lambda m: None, 10, raw=True)
 client = node.create_client(ListParameters, '/aftc_controller/list_parameters')
+node.create_publisher(String, 'loading/play', QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
 end = time.monotonic() + {MONITOR_HOLD}
 future = None
 while time.monotonic() < end:
