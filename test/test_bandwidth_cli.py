@@ -6,15 +6,12 @@ the controllers in the batch loop and through the ROS graph.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import pytest
 
-import pytest  # noqa: E402
-
-from bandwidth_fixtures import ARGS, write_known_bag  # noqa: E402
-from ptss_sim.ros.bandwidth_cli import main  # noqa: E402
+from bandwidth_fixtures import ARGS, write_known_bag
+from ptss_sim.ros.bandwidth_cli import main
 
 
 @pytest.fixture(scope='module')

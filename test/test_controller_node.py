@@ -5,22 +5,19 @@ presets load through the parameter service, and a bad startup parameter ends the
 process. The safety behaviour itself: test_supervisor.py and test_faults.py."""
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+from diagnostic_msgs.msg import DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+import pytest
+from rclpy.parameter import Parameter
+from std_msgs.msg import Bool, Float64MultiArray
 
-from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
-from lifecycle_msgs.msg import Transition  # noqa: E402
-import pytest  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from std_msgs.msg import Bool, Float64MultiArray  # noqa: E402
-
-from fake_rig import Rig, controller_process  # noqa: E402
-from node_procs import stop  # noqa: E402
-from ptss_aftc.control.control_input import INTERNAL_LABELS  # noqa: E402
-from ptss_aftc.interface import AFTC_INTERNAL, COMMAND_ACTIVE  # noqa: E402
-from ptss_aftc.params.controller_params import preset_values  # noqa: E402
-from ptss_aftc.ros.qos import LATCHED_QOS  # noqa: E402
+from fake_rig import Rig, controller_process
+from node_procs import stop
+from ptss_aftc.control.control_input import INTERNAL_LABELS
+from ptss_aftc.interface import AFTC_INTERNAL, COMMAND_ACTIVE
+from ptss_aftc.params.controller_params import preset_values
+from ptss_aftc.ros.qos import LATCHED_QOS
 
 
 @pytest.fixture

@@ -7,21 +7,18 @@ controller as a process, as its entry point runs it, fed from this process.
 from __future__ import annotations
 
 import math
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from lifecycle_msgs.msg import Transition  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-
-from fake_rig import (T_NS, Probe, Rig, controller_process, feed, sample,  # noqa: E402
+from fake_rig import (T_NS, Probe, Rig, controller_process, feed, sample,
                       stamp)
-from node_procs import stop  # noqa: E402
-from ptss_aftc.control.control_input import ControlInput  # noqa: E402
-from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
-from ptss_aftc.params.controller_params import ControllerConfig  # noqa: E402
+from node_procs import stop
+from ptss_aftc.control.control_input import ControlInput
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE
+from ptss_aftc.params.controller_params import ControllerConfig
 
 
 def _diag_values(status) -> dict[str, str]:

@@ -4,13 +4,12 @@ conftest.py) and embedded in the report.
 """
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'  # in-process graph only
+import pytest
 
-import pytest  # noqa: E402
+from ptss_sim.ros.demo import main, paper_figures_markdown, write_paper_figures
 
-from ptss_sim.ros.demo import main, paper_figures_markdown, write_paper_figures  # noqa: E402
+ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'  # in-process graph only (conftest.py's ros_domain)
 
 
 @pytest.mark.parametrize('args, message', [

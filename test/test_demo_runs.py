@@ -14,18 +14,17 @@ sample, a relative 1/(2n).
 """
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'  # in-process graph only
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import pytest
+from rosbags.highlevel import AnyReader
 
-from mcap.reader import make_reader  # noqa: E402
-from mcap_ros2.decoder import DecoderFactory  # noqa: E402
-import pytest  # noqa: E402
-from rosbags.highlevel import AnyReader  # noqa: E402
+from ptss_aftc.loading.bag_messages import jazzy_typestore
+from ptss_sim.batch import run as batch_run
+from ptss_sim.ros.demo_runs import plan
 
-from ptss_aftc.loading.bag_messages import jazzy_typestore  # noqa: E402
-from ptss_sim.batch import run as batch_run  # noqa: E402
-from ptss_sim.ros.demo_runs import plan  # noqa: E402
+ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'  # in-process graph only (conftest.py's ros_domain)
 
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m
 

@@ -11,32 +11,30 @@ import math
 import os
 import signal
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Bool, Float64
+from std_srvs.srv import Trigger
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from lifecycle_msgs.msg import Transition  # noqa: E402
-from lifecycle_msgs.srv import ChangeState  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
-from std_msgs.msg import Bool, Float64  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-
-from fake_rig import (T, T_NS, Probe, Rig, controller_process, feed, sample)  # noqa: E402
-from node_procs import stop  # noqa: E402
-from ptss_aftc.control.loss_of_control import LossOfControlLimits, first_trip  # noqa: E402
-from ptss_aftc.control.control_input import INTERNAL_LABELS  # noqa: E402
-from ptss_aftc.control.registry import make_controller  # noqa: E402
-from ptss_aftc.interface import ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, MOTOR_VOLTAGE  # noqa: E402
-from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
-from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
-from ptss_aftc.ros.qos import LATCHED_QOS, PUBLISHER_QOS  # noqa: E402
-from ptss_sim.batch import simulate  # noqa: E402
-from ptss_sim.ros.graph import LockstepGraph  # noqa: E402
-from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
+from fake_rig import (T, T_NS, Probe, Rig, controller_process, feed, sample)
+from node_procs import stop
+from ptss_aftc.control.loss_of_control import LossOfControlLimits, first_trip
+from ptss_aftc.control.control_input import INTERNAL_LABELS
+from ptss_aftc.control.registry import make_controller
+from ptss_aftc.interface import ACTUATOR_COMMAND, CLOCK, COMMAND_ACTIVE, MOTOR_VOLTAGE
+from ptss_aftc.loading.scenarios import get_scenario
+from ptss_aftc.ros.controller_node import ControllerNode
+from ptss_aftc.ros.qos import LATCHED_QOS, PUBLISHER_QOS
+from ptss_sim.batch import simulate
+from ptss_sim.ros.graph import LockstepGraph
+from ptss_sim.ros.simulator_node import SimulatorNode
 
 LIMIT = 10.0  # V, the default voltage_limit
 SENSOR_TIMEOUT = 0.005  # s, the default

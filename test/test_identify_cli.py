@@ -8,21 +8,18 @@ limited only by aliasing (|G| < 1e-4 above 1 kHz), far inside the 2 % asked for.
 """
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import numpy as np
+import pytest
+import yaml
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import yaml  # noqa: E402
-
-from ptss_aftc.control.registry import make_controller  # noqa: E402
-from ptss_aftc.lab.identify_cli import main, read_io  # noqa: E402
-from ptss_aftc.control.lti import TransferFunction  # noqa: E402
-from ptss_aftc.loading.scenarios import Chirp, Scenario, get_scenario  # noqa: E402
-from ptss_sim.actuator import G5_DEN, G5_NUM, Actuator  # noqa: E402
-from ptss_sim.batch import RunResult, simulate  # noqa: E402
-from ptss_sim.run_bag import write_run_bag  # noqa: E402
+from ptss_aftc.control.registry import make_controller
+from ptss_aftc.lab.identify_cli import main, read_io
+from ptss_aftc.control.lti import TransferFunction
+from ptss_aftc.loading.scenarios import Chirp, Scenario, get_scenario
+from ptss_sim.actuator import G5_DEN, G5_NUM, Actuator
+from ptss_sim.batch import RunResult, simulate
+from ptss_sim.run_bag import write_run_bag
 
 # A known order-2 actuator unlike the paper's Ga (wn 95 rad/s, zeta 0.63, DC gain 0.975).
 G2_NUM, G2_DEN = (8800.0,), (1.0, 120.0, 9025.0)

@@ -15,40 +15,37 @@ from __future__ import annotations
 
 from dataclasses import replace
 import math
-import os
 from pathlib import Path
 import subprocess
 import sys
 import time
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.node import Node
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.experimental import EventsExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-
-from ptss_aftc.control.control_input import ControlInput  # noqa: E402
-from ptss_sim.ros.graph import LockstepGraph, run_lockstep  # noqa: E402
-from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
-from ptss_aftc.ros.cdr import parse_float64, parse_joint_state  # noqa: E402
-from ptss_aftc.ros.qos import SUBSCRIBER_QOS  # noqa: E402
-from ptss_aftc.loading.metrics import tracking_metrics  # noqa: E402
-from ptss_aftc.params.controller_params import ControllerConfig  # noqa: E402
-from ptss_aftc.ros.scenario_driver import ScenarioDriver  # noqa: E402
-from ptss_aftc.loading.scenarios import K_TG, Sine, get_scenario  # noqa: E402
-from ptss_aftc.control.registry import make_controller  # noqa: E402
-from ptss_sim.batch import simulate  # noqa: E402
-from ptss_sim.parameters import plant_from_values  # noqa: E402
-from ptss_sim.plant import PlantParams  # noqa: E402
-from node_procs import clean_env, stop  # noqa: E402
+from ptss_aftc.control.control_input import ControlInput
+from ptss_sim.ros.graph import LockstepGraph, run_lockstep
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE
+from ptss_aftc.ros.cdr import parse_float64, parse_joint_state
+from ptss_aftc.ros.qos import SUBSCRIBER_QOS
+from ptss_aftc.loading.metrics import tracking_metrics
+from ptss_aftc.params.controller_params import ControllerConfig
+from ptss_aftc.ros.scenario_driver import ScenarioDriver
+from ptss_aftc.loading.scenarios import K_TG, Sine, get_scenario
+from ptss_aftc.control.registry import make_controller
+from ptss_sim.batch import simulate
+from ptss_sim.parameters import plant_from_values
+from ptss_sim.plant import PlantParams
+from node_procs import clean_env, stop
 
 ROOT = Path(__file__).resolve().parent.parent
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m, the simulated sensor's quantization

@@ -6,26 +6,23 @@ step with it once it starts; a second publisher of els/joint_states refuses a te
 """
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import time
 
-import time  # noqa: E402
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-import pytest  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
-
-from fake_rig import Probe  # noqa: E402
-from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE  # noqa: E402
-from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
-from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError  # noqa: E402
-from ptss_aftc.ros.loading_phases import hold_simulator, refuse_a_second_rig  # noqa: E402
-from ptss_aftc.ros.qos import PUBLISHER_QOS  # noqa: E402
-from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver  # noqa: E402
-from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
+from fake_rig import Probe
+from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE
+from ptss_aftc.loading.scenarios import get_scenario
+from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError
+from ptss_aftc.ros.loading_phases import hold_simulator, refuse_a_second_rig
+from ptss_aftc.ros.qos import PUBLISHER_QOS
+from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
+from ptss_sim.ros.simulator_node import SimulatorNode
 
 SIM_TIME = [Parameter('use_sim_time', value=True)]
 

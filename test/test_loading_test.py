@@ -15,17 +15,15 @@ import subprocess
 import sys
 import time
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import pytest
 
-import pytest  # noqa: E402
+from ptss_aftc import __version__
+from ptss_aftc.loading.bag_reader import read_bag
+from ptss_aftc.ros.bag_tap import RECORDED_TOPICS
+from ptss_aftc.ros.loading_test import main
 
-from ptss_aftc import __version__  # noqa: E402
-from ptss_aftc.loading.bag_reader import read_bag  # noqa: E402
-from ptss_aftc.ros.bag_tap import RECORDED_TOPICS  # noqa: E402
-from ptss_aftc.ros.loading_test import main  # noqa: E402
-
-from ros_domains import next_domain  # noqa: E402
-from node_procs import clean_env, stop  # noqa: E402
+from ros_domains import next_domain
+from node_procs import clean_env, stop
 
 ROOT = Path(__file__).resolve().parent.parent
 LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']

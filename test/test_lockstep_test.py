@@ -10,16 +10,15 @@ bag drops sample 0 (no torque reference received yet): one sample fewer.
 """
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'  # in-process graph only
+import pytest
 
-import pytest  # noqa: E402
+from ptss_aftc.loading.bag_messages import BagError
+from ptss_aftc.loading.scenarios import get_scenario
+from ptss_sim.batch import run as batch_run
+from ptss_sim.ros.lockstep_test import record_lockstep
 
-from ptss_aftc.loading.bag_messages import BagError  # noqa: E402
-from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
-from ptss_sim.batch import run as batch_run  # noqa: E402
-from ptss_sim.ros.lockstep_test import record_lockstep  # noqa: E402
+ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'  # in-process graph only (conftest.py's ros_domain)
 
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m
 

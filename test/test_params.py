@@ -3,19 +3,16 @@ types, ranges and read-only in the descriptors, what the node then refuses, over
 and whole numbers for doubles."""
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+from rcl_interfaces.msg import ParameterType
+import pytest
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
 
-from rcl_interfaces.msg import ParameterType  # noqa: E402
-import pytest  # noqa: E402
-from rclpy.exceptions import ParameterException  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-
-from fake_rig import Probe  # noqa: E402
-from ptss_aftc.params.spec import ParameterError, ParamSpec  # noqa: E402
-from ptss_aftc.ros.params import declare_table, descriptor, integers_as_doubles  # noqa: E402
+from fake_rig import Probe
+from ptss_aftc.params.spec import ParameterError, ParamSpec
+from ptss_aftc.ros.params import declare_table, descriptor, integers_as_doubles
 
 TABLE = {s.name: s for s in (
     ParamSpec('gain', 0.5, '1/s', 'a gain', low=0.0, high=2.0),

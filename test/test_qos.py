@@ -1,16 +1,13 @@
 """The QoS profiles on real DDS: who matches whom, and what a reader's depth keeps."""
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import pytest
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64
 
-import pytest  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
-
-from fake_rig import Probe  # noqa: E402
-from ptss_aftc.ros.qos import (INPUT_DEPTH, INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS,  # noqa: E402
+from fake_rig import Probe
+from ptss_aftc.ros.qos import (INPUT_DEPTH, INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS,
                                SUBSCRIBER_QOS)
 
 RELIABLE_SUBSCRIBER = PUBLISHER_QOS  # a bag recorder asking for reliable

@@ -2,20 +2,17 @@
 rclpy upgrade moves one, this file says which."""
 from __future__ import annotations
 
-import os
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+import pytest
+from rclpy.lifecycle import LifecycleNode
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
 
-from lifecycle_msgs.msg import Transition  # noqa: E402
-from lifecycle_msgs.srv import ChangeState  # noqa: E402
-import pytest  # noqa: E402
-from rclpy.lifecycle import LifecycleNode  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.time import Time  # noqa: E402
-
-from fake_rig import Probe  # noqa: E402
-from ptss_aftc.ros.rclpy_shim import (RCLError, clock_reader, lifecycle_state,  # noqa: E402
+from fake_rig import Probe
+from ptss_aftc.ros.rclpy_shim import (RCLError, clock_reader, lifecycle_state,
                                       parameter_overrides, refuse_invalid_transitions)
 
 

@@ -3,24 +3,21 @@
 with its /clock time; its plant parameters are read-only; /diagnostics says how it runs."""
 from __future__ import annotations
 
-import os
 import time
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import pytest
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-import pytest  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
-
-from fake_rig import Probe  # noqa: E402
-from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, ELS_JOINT_STATES,  # noqa: E402
+from fake_rig import Probe
+from ptss_aftc.interface import (ACTUATOR_COMMAND, CLOCK, ELS_JOINT_STATES,
                                  MOTOR_VOLTAGE)
-from ptss_aftc.ros.qos import PUBLISHER_QOS  # noqa: E402
-from ptss_sim.ros.simulator_node import COMMAND_HOLD, SimulatorNode  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
+from ptss_aftc.ros.qos import PUBLISHER_QOS
+from ptss_sim.ros.simulator_node import COMMAND_HOLD, SimulatorNode
+from rclpy.serialization import serialize_message
 
 NS = '/sim_node'
 PERIOD_NS = 500_000
