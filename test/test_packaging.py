@@ -122,4 +122,4 @@ def test_package_xml_has_a_rosdep_key_for_every_third_party_import():
     readme = (ROOT / 'README.md').read_text()
     for m in third_party:
         if ROSDEP_KEYS[m] is None:
-            assert f'pip install' in readme and m in readme, m
+            assert 'pip install' in readme and m in readme, m

@@ -15,7 +15,7 @@ import pytest
 
 from node_procs import ROOT, clean_env, stop
 from ptss_aftc.params.spec import ParameterError
-from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply, parse_cpus
+from ptss_aftc.ros.realtime import GcControl, parse_cpus
 
 
 @pytest.mark.parametrize('text, cpus', [('', ()), ('1', (1,)), ('0,1', (0, 1)),

@@ -58,14 +58,14 @@ from rosbags.interfaces import (Connection, Qos, QosDurability, QosHistory, QosL
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import TypesysError
 import yaml
-_Loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml: metadata.yaml, rewritten
-_Dumper = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # twice a second, held the GIL in Python
 
 from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, METADATA_TOPIC, STRING, BagError,
                                             absolute_topic, is_cdr, jazzy_typestore, one_line,
                                             self_description, string_msg)
 from ptss_aftc.loading.scenarios import Scenario
 
+_Loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml: metadata.yaml, rewritten
+_Dumper = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # twice a second, held the GIL in Python
 SEGMENT_DURATION = 0.5
 """Age (s, wall clock) of a segment's first message at which the segment is closed."""
 DRAIN_PAUSE = 0.005

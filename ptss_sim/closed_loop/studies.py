@@ -218,8 +218,8 @@ def evidence(duration: float = 120.0, delays=(0, 1, 2, 3, 4, 6), noise: float = 
                 jobs.append(Job(g, sc, duration, cond, delay=d))
                 keys.append((d, designed, sc))
     res = dict(zip(keys, run_all(jobs, workers)))
-    lines = [f'| actual delay | loop_delay | extra torque eF | removed | static 6 Hz eF (% of 40 N·m) '
-             f'| bounded | saturated |', '|---|---|---|---|---|---|---|']
+    lines = ['| actual delay | loop_delay | extra torque eF | removed | static 6 Hz eF (% of 40 N·m) '
+             '| bounded | saturated |', '|---|---|---|---|---|---|---|']
     for d in delays:
         for designed in (d, d - 1):
             if designed < 0:
