@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: all venv test demo paper-batch paper-rates calibrate bench acceptance margins study \
+.PHONY: all venv test test-fast test-realtime demo paper-batch paper-rates calibrate bench acceptance margins study \
         study-integrity studies graph-evidence soak real-loop colcon-check clean
 
 all: test
@@ -22,6 +22,15 @@ venv: $(STAMP)
 ## The tests: unit, batch acceptance, ROS integration, faults, bags, packaging (colcon).
 test: $(STAMP)
 	$(PY) -m pytest -q --durations=20 test
+
+## The tests that start no ROS participant, judge no wall time and take < 5 s each (the
+## lanes are the markers in test/conftest.py).
+test-fast: $(STAMP)
+	$(PY) -m pytest -q --durations=10 -m "not ros and not realtime and not slow" test
+
+## The tests that judge wall time or real-time behaviour.
+test-realtime: $(STAMP)
+	$(PY) -m pytest -q --durations=10 -m realtime test
 
 ## The main job: the paper's experiments through the ROS graph (lockstep) → results/report.md
 demo: $(STAMP)

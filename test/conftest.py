@@ -1,14 +1,159 @@
-"""Every test module runs on its own ROS domain with localhost-only discovery.
+"""Test lanes (markers), the ROS-participant check, and ROS domains.
 
-Module scope (and autouse) so that module-scoped fixtures that start nodes or
-processes already see it; the domains come from the ranges safe on Linux. A module that
-runs its whole graph in this process sets ``ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'`` at
-module level and the fixture applies it.
+Lanes: every test that starts DDS participants is marked ``ros``, every test that judges
+wall time is marked ``realtime``, every test over about 5 s is marked ``slow``
+(``MARKERS`` below is the one list; setup.cfg's ``--strict-markers`` refuses any other
+name). ``make test-fast`` runs what is none of these.
+
+The ``ros`` marker is checked, not trusted: a test not marked ``ros`` that initializes an
+rclpy context or starts a child process that may start nodes fails at teardown, naming
+what it started. ``pytest --lanes-report`` also lists unmarked tests that took over
+``SLOW_S`` (a report only: durations depend on the machine's load).
+
+Every test module runs on its own ROS domain with localhost-only discovery, set by a
+module-scoped autouse fixture so that module-scoped fixtures that start nodes or
+processes already see it; a module that runs its whole graph in this process sets
+``ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'`` at module level and the fixture applies it.
 """
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
 import pytest
 
 from ros_domains import next_domain
 
+MARKERS = {
+    'ros': 'starts DDS participants: an rclpy context in the test process, or a child '
+           'process that may start nodes (checked: see conftest.py)',
+    'realtime': 'judges wall time or real-time behaviour (make test-realtime)',
+    'slow': 'takes more than about 5 s on a quiet 2-core machine',
+}
+SLOW_S = 5.0  # s, the ``slow`` marker's threshold
+
+# python -c code that may start nodes: it imports rclpy or a module under a ros package.
+_ROS_CODE = re.compile(r'\b(import|from)\s+rclpy\b|\bptss_(aftc|sim)\.ros\b')
+
+_RUN = {'item': None}
+_ROS_USE: dict[str, list[str]] = {}
+_DURATIONS: dict[str, float] = {}
+
+
+def pytest_addoption(parser):
+    parser.addoption('--lanes-report', action='store_true',
+                     help=f'list tests not marked slow that took over {SLOW_S:g} s')
+
+
+def pytest_configure(config):
+    for name, doc in MARKERS.items():
+        config.addinivalue_line('markers', f'{name}: {doc}')
+    _install_ros_check()
+
+
+# The ros check -------------------------------------------------------------------------
+
+def _python_child_may_start_nodes(args: list[str]) -> bool:
+    """``python -c CODE`` may start nodes if CODE imports rclpy or a ROS module (else it is
+    an import check); ``python -m MODULE`` if MODULE is one of this repository's (not ruff,
+    pip); ``python SCRIPT`` if the script imports rclpy or a ROS module."""
+    rest = args[1:]
+    for flag in ('-c', '-m'):
+        if flag in rest:
+            i = rest.index(flag) + 1
+            value = rest[i] if i < len(rest) else ''
+            if flag == '-c':
+                return bool(_ROS_CODE.search(value))
+            return value.split('.')[0] in ('ptss_aftc', 'ptss_sim', 'bench')
+    script = next((a for a in rest if not a.startswith('-')), None)
+    try:
+        text = Path(script).read_text(errors='replace') if script else ''
+    except OSError:
+        return True
+    return bool(_ROS_CODE.search(text))
+
+
+def _child_may_start_nodes(args) -> bool:
+    argv = [str(a) for a in ([args] if isinstance(args, (str, bytes, os.PathLike)) else args)]
+    if not argv:
+        return False
+    exe = os.path.basename(argv[0])
+    if exe.startswith('python') or argv[0] == sys.executable:
+        return _python_child_may_start_nodes(argv)
+    # A shell, colcon or an entry point that names the workspace or the package (fc-list,
+    # git and the like do not).
+    return any(word in ' '.join(argv) for word in ('ptss', 'ros', 'colcon', 'setup.bash'))
+
+
+def _record_ros_use(what: str) -> None:
+    item = _RUN['item']
+    if item is not None:
+        _ROS_USE.setdefault(item.nodeid, []).append(what)
+
+
+def _install_ros_check() -> None:
+    from rclpy.context import Context
+
+    if getattr(Context.init, '_lanes_checked', False):
+        return
+    context_init = Context.init
+    popen_init = subprocess.Popen.__init__
+
+    def checked_context_init(self, *args, **kwargs):
+        _record_ros_use('an rclpy context (rclpy.init)')
+        return context_init(self, *args, **kwargs)
+
+    def checked_popen_init(self, args, *rest, **kwargs):
+        popen_init(self, args, *rest, **kwargs)
+        if _child_may_start_nodes(args):
+            _record_ros_use(f'a child process {args!r:.120}')
+
+    checked_context_init._lanes_checked = True
+    Context.init = checked_context_init
+    subprocess.Popen.__init__ = checked_popen_init
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _RUN['item'] = item
+    yield
+    _RUN['item'] = None
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    _DURATIONS[item.nodeid] = _DURATIONS.get(item.nodeid, 0.0) + call.duration
+    used = _ROS_USE.get(item.nodeid)
+    if call.when == 'teardown' and used and item.get_closest_marker('ros') is None \
+            and report.passed:
+        report.outcome = 'failed'
+        report.longrepr = (f'{item.nodeid} is not marked ros but started '
+                           f'{"; ".join(sorted(set(used)))}: mark it (pytest.mark.ros)')
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    if not config.getoption('--lanes-report'):
+        return
+    slow = sorted(((d, n) for n, d in _DURATIONS.items() if d > SLOW_S), reverse=True)
+    items = {i.nodeid: i for i in getattr(config, '_lanes_items', [])}
+    unmarked = [(d, n) for d, n in slow
+                if n in items and items[n].get_closest_marker('slow') is None]
+    terminalreporter.section('lanes report')
+    terminalreporter.write_line(f'tests over {SLOW_S:g} s not marked slow: {len(unmarked)}')
+    for d, n in unmarked:
+        terminalreporter.write_line(f'  {d:6.1f} s  {n}')
+
+
+def pytest_collection_finish(session):
+    session.config._lanes_items = list(session.items)
+
+
+# ROS domains -----------------------------------------------------------------------------
 
 @pytest.fixture(scope='module', autouse=True)
 def ros_domain(request):

@@ -24,6 +24,8 @@ from ptss_aftc.ros.qos import PUBLISHER_QOS
 from ptss_aftc.ros.spinning import spin_until
 from ptss_aftc.ros.watch import SaturationCounter
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture
 def graph():

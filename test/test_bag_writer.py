@@ -305,6 +305,7 @@ def test_sigkill_of_an_idle_recorder_keeps_everything(tmp_path):
 @pytest.mark.parametrize('script, sig', [(_RECORDER, signal.SIGINT),
                                          (_RCLPY_RECORDER, signal.SIGTERM)],
                          ids=['ctrl-c', 'sigterm-under-rclpy'])
+@pytest.mark.ros
 def test_interrupt_closes_the_bag_cleanly(tmp_path, script, sig):
     path = tmp_path / 'run'
     args = (str(path), 'mcap', str(10**9)) if script is _RECORDER else (str(path),)

@@ -37,6 +37,8 @@ def test_batch_run_and_its_bag_give_the_same_report(tmp_path, capsys):
     assert table[0] == table[1]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_lockstep_graph_run_matches_the_batch_loop(tmp_path):
     # The graph and the batch loop agree to one torque LSB per sample (test_integration).
     args = ['--controller', 'aftc', '--frequencies', '10', '40', '--periods', '3']

@@ -90,6 +90,7 @@ def test_every_controller_reports_every_label_as_a_float_before_and_after_a_step
     assert got['u'] == u and got['x1'] == 5.0 and got['xd'] == 20.0 and got['e1'] == -15.0
 
 
+@pytest.mark.ros
 def test_the_node_publishes_the_labels_with_the_controllers_loop_gains_and_estimates():
     # A lockstep graph on real DDS: aftc/internal's layout names INTERNAL_LABELS, and its
     # K1, K2 are the law's k + λ̂ψ (Eq. 36, 55) with λ̂ of the tick before (the gains use

@@ -19,6 +19,8 @@ from ptss_aftc.interface import AFTC_INTERNAL, COMMAND_ACTIVE
 from ptss_aftc.params.controller_params import preset_values
 from ptss_aftc.ros.qos import LATCHED_QOS
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture
 def rig():

@@ -10,6 +10,7 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from lifecycle_msgs.msg import Transition
+import pytest
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
@@ -19,6 +20,8 @@ from node_procs import stop
 from ptss_aftc.control.control_input import ControlInput
 from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE
 from ptss_aftc.params.controller_params import ControllerConfig
+
+pytestmark = pytest.mark.ros
 
 
 def _diag_values(status) -> dict[str, str]:
@@ -61,6 +64,7 @@ def _feed_controller(params: list[str], seconds: float, bad_after_each: bool):
     return volts, diags, proc.stdout.read()
 
 
+@pytest.mark.realtime
 def test_interleaved_inf_velocity_samples_in_real_time_never_trip_sensor_timeout():
     # sensor_timeout 50 ms: what is tested is masking (with it every valid sample was
     # lost, and the trip came within 50 ms), not this shared machine's stalls.
@@ -136,6 +140,7 @@ def test_trigger_sample_publishes_the_laws_voltage_in_the_sample_callback():
         r.close()
 
 
+@pytest.mark.realtime
 def test_trigger_sample_trips_a_silent_sensor_within_sensor_timeout_and_a_half():
     r = Rig({'trigger': 'sample'})
     try:

@@ -9,6 +9,8 @@ import pytest
 
 from ptss_sim.ros.demo import main, paper_figures_markdown, write_paper_figures
 
+pytestmark = pytest.mark.ros
+
 ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'  # in-process graph only (conftest.py's ros_domain)
 
 

@@ -24,6 +24,8 @@ from ptss_aftc.loading.bag_messages import jazzy_typestore
 from ptss_sim.batch import run as batch_run
 from ptss_sim.ros.demo_runs import plan
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'  # in-process graph only (conftest.py's ros_domain)
 
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m

@@ -36,6 +36,8 @@ from ptss_sim.batch import simulate
 from ptss_sim.ros.graph import LockstepGraph
 from ptss_sim.ros.simulator_node import SimulatorNode
 
+pytestmark = pytest.mark.ros
+
 LIMIT = 10.0  # V, the default voltage_limit
 SENSOR_TIMEOUT = 0.005  # s, the default
 

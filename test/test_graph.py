@@ -14,6 +14,8 @@ from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.ros.graph import GraphError, LockstepGraph, run_lockstep
 
+pytestmark = pytest.mark.ros
+
 T = 1.0 / 2000.0
 
 

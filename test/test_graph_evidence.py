@@ -2,7 +2,11 @@
 simulator's voltage delay and sensor noise, judged on the simulator's true torque."""
 import math
 
+import pytest
+
 from ptss_sim.ros.graph_evidence import CASES, main, run_case
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_a_delayed_noisy_lockstep_run_is_measured_on_the_true_torque():

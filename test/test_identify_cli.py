@@ -57,6 +57,8 @@ def g5_bag(tmp_path_factory):
                      get_scenario('multisine').with_duration(6.0))
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_order2_fit_of_a_graph_recorded_bag_recovers_the_order2_actuator_within_2_percent(
         graph_bag, tmp_path, capsys):
     out = tmp_path / 'model.yaml'
@@ -69,6 +71,8 @@ def test_order2_fit_of_a_graph_recorded_bag_recovers_the_order2_actuator_within_
     assert (tmp_path / 'bode.png').stat().st_size > 10_000
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_graph_bag_and_batch_bag_give_the_same_record(graph_bag, tmp_path):
     # The batch loop has the graph's timing and run_bag its message order: the aligned
     # (u, y) records agree to float rounding of the scenario time.

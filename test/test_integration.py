@@ -47,6 +47,8 @@ from ptss_sim.parameters import plant_from_values
 from ptss_sim.plant import PlantParams
 from node_procs import clean_env, stop
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parent.parent
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m, the simulated sensor's quantization
 T = 1.0 / 2000.0
@@ -276,6 +278,7 @@ def _stamp_and_torque(sample) -> tuple[int, float]:
     return stamp_ns, effort[0]
 
 
+@pytest.mark.realtime
 def test_two_processes_in_real_time_voltages_flow_and_torque_tracks():
     """Controller and simulator as separate processes (as the entry points run them),
     a driver and a listener here: static loading xd = 20 sin(2π t) N·m on the fixed

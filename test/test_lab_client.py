@@ -10,7 +10,11 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from node_procs import ROOT, clean_env, stop
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_readme_interface_client_drives_controller_and_simulator():

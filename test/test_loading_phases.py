@@ -24,6 +24,8 @@ from ptss_aftc.ros.qos import PUBLISHER_QOS
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_sim.ros.simulator_node import SimulatorNode
 
+pytestmark = pytest.mark.ros
+
 SIM_TIME = [Parameter('use_sim_time', value=True)]
 
 
@@ -33,6 +35,7 @@ def _steps_over(probe: Probe, sim: SimulatorNode, seconds: float) -> int:
     return sim.steps - before
 
 
+@pytest.mark.realtime
 def test_a_free_running_simulator_is_held_for_the_first_command_then_steps_with_the_driver():
     with Probe('phases_probe', '/held') as probe:
         sim = probe.add(SimulatorNode(autostart=False, context=probe.context, namespace='/held',
@@ -62,6 +65,7 @@ def test_a_free_running_simulator_is_held_for_the_first_command_then_steps_with_
         assert sim.timeouts == 0
 
 
+@pytest.mark.realtime
 def test_without_a_clock_the_hold_says_so_within_the_wait():
     with Probe('phases_noclock', '/noclock') as probe:
         tap = probe.add(BagTap(context=probe.context, namespace='/noclock',

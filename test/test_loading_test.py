@@ -25,6 +25,8 @@ from ptss_aftc.ros.loading_test import main
 from ros_domains import next_domain
 from node_procs import clean_env, stop
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parent.parent
 LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
 
@@ -92,6 +94,7 @@ def _check_topics_and_description(bag) -> None:
     assert bag.metadata['controller_parameters']['sensor_timeout'] == 0.05
 
 
+@pytest.mark.realtime
 def test_realtime_run_records_every_topic_stores_its_description_and_prints_metrics(
         realtime_loop, tmp_path):
     bag_path = tmp_path / 'rt'
@@ -117,6 +120,7 @@ def test_realtime_run_records_every_topic_stores_its_description_and_prints_metr
     assert len(bag.topic('els/joint_states')) > 0.5 * REALTIME_RATE
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp_path, sig):
     bag_path = tmp_path / 'sig'
@@ -142,6 +146,7 @@ def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp
     _check_topics_and_description(bag)
 
 
+@pytest.mark.realtime
 def test_sigkill_leaves_a_bag_that_opens_with_all_but_the_last_second(realtime_loop, tmp_path):
     bag_path = tmp_path / 'kill'
     proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '60', '--bag',
@@ -373,6 +378,7 @@ def no_rt_loop():
         stop(procs)
 
 
+@pytest.mark.realtime
 def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_rt_loop,
                                                                               tmp_path):
     assert _status(no_rt_loop) is not None
@@ -401,6 +407,7 @@ def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_r
     assert read_bag(tmp_path / 'reset').metadata['validity']['valid'] == (proc.returncode == 0)
 
 
+@pytest.mark.realtime
 def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_rt_loop,
                                                                               tmp_path):
     from ptss_aftc.loading.report import main as bag_report

@@ -6,6 +6,8 @@ import pytest
 
 from bench.lockstep_floor import PERIOD_NS, FloorGraph, floor_lockstep
 
+pytestmark = pytest.mark.ros
+
 
 def test_the_floor_graph_steps_its_simulated_clock_once_per_controller_tick():
     with FloorGraph() as graph:

@@ -18,6 +18,8 @@ from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.batch import run as batch_run
 from ptss_sim.ros.lockstep_test import record_lockstep
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROS_AUTOMATIC_DISCOVERY_RANGE = 'OFF'  # in-process graph only (conftest.py's ros_domain)
 
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m

@@ -18,6 +18,8 @@ import time
 
 import pytest
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parent.parent
 COLCON = Path(sys.executable).with_name('colcon')
 

@@ -14,6 +14,8 @@ from fake_rig import Probe
 from ptss_aftc.params.spec import ParameterError, ParamSpec
 from ptss_aftc.ros.params import declare_table, descriptor, integers_as_doubles
 
+pytestmark = pytest.mark.ros
+
 TABLE = {s.name: s for s in (
     ParamSpec('gain', 0.5, '1/s', 'a gain', low=0.0, high=2.0),
     ParamSpec('count', 3, '', 'a count', low=1, high=10),

@@ -10,6 +10,8 @@ from fake_rig import Probe
 from ptss_aftc.ros.qos import (INPUT_DEPTH, INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS,
                                SUBSCRIBER_QOS)
 
+pytestmark = pytest.mark.ros
+
 RELIABLE_SUBSCRIBER = PUBLISHER_QOS  # a bag recorder asking for reliable
 
 

@@ -15,6 +15,8 @@ from fake_rig import Probe
 from ptss_aftc.ros.rclpy_shim import (RCLError, clock_reader, lifecycle_state,
                                       parameter_overrides, refuse_invalid_transitions)
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture
 def probe():

@@ -17,6 +17,8 @@ from node_procs import ROOT, clean_env, stop
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.realtime import GcControl, parse_cpus
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.mark.parametrize('text, cpus', [('', ()), ('1', (1,)), ('0,1', (0, 1)),
                                         ('2-4', (2, 3, 4)), (' 3, 0-1 ', (0, 1, 3))])

@@ -152,6 +152,7 @@ def test_example_runs_in_the_batch_runner_from_the_node_parameters(example):
     assert (direct.voltage == r.voltage).all()
 
 
+@pytest.mark.ros
 def test_example_runs_in_the_controller_node_on_real_dds_as_in_the_batch_runner(example,
                                                                                 monkeypatch):
     pytest.importorskip('rclpy')

@@ -25,6 +25,8 @@ from ptss_aftc.ros import scenario_driver
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.ros.spinning import spin_until
 
+pytestmark = pytest.mark.ros
+
 RATE = 2000.0
 T = 1.0 / RATE
 T0_NS = 1_000_000_000  # the clock's first time: 1 s (0 is "no time yet")

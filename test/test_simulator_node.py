@@ -19,6 +19,8 @@ from ptss_aftc.ros.qos import PUBLISHER_QOS
 from ptss_sim.ros.simulator_node import COMMAND_HOLD, SimulatorNode
 from rclpy.serialization import serialize_message
 
+pytestmark = pytest.mark.ros
+
 NS = '/sim_node'
 PERIOD_NS = 500_000
 

@@ -18,6 +18,8 @@ from rclpy.signals import SignalHandlerOptions
 
 from ptss_aftc.ros.spinning import SPIN_STEP, StopSignals, spin, spin_until, spin_until_ticked
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture
 def node():
@@ -42,6 +44,7 @@ def test_spin_until_runs_the_timers_until_the_condition_holds(node):
     assert len(ticks) == 20  # checked after every callback: not one tick more
 
 
+@pytest.mark.realtime
 def test_spin_until_gives_up_after_its_timeout(node):
     t0 = time.monotonic()
     assert not spin_until(_executor(node), lambda: False, timeout=0.2)
@@ -79,6 +82,7 @@ def test_spin_until_ticked_stops_right_after_the_tick_that_makes_it_true(node):
     assert ticker.ticks == 50
 
 
+@pytest.mark.realtime
 def test_spin_until_ticked_gives_up_after_its_timeout_on_a_busy_executor(node):
     ticker = _Ticker(node)
     executor = _executor(node)
@@ -121,6 +125,7 @@ def test_stop_signals_restores_the_previous_handlers():
         signal.signal(signal.SIGTERM, previous)
 
 
+@pytest.mark.realtime
 def test_a_context_shut_down_ends_the_loop(node):
     executor = _executor(node)
     node.create_timer(0.05, lambda: rclpy.try_shutdown(context=node.context))
@@ -131,6 +136,7 @@ def test_a_context_shut_down_ends_the_loop(node):
     assert time.monotonic() - t0 < 1.0
 
 
+@pytest.mark.realtime
 def test_spin_ends_on_until_and_leaves_the_node_spinnable_again(node):
     ticks: list[int] = []
     node.create_timer(0.001, lambda: ticks.append(1))

@@ -22,6 +22,8 @@ from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerStatus, Controll
                                  PublisherWatch, SaturationCounter, controller_problems, named,
                                  publishers_of)
 
+pytestmark = pytest.mark.ros
+
 LIMIT = 10.0  # V, the controller's default voltage_limit
 
 
