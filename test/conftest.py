@@ -1,4 +1,4 @@
-"""Test lanes (markers), the ROS-participant check, and ROS domains.
+"""Test lanes (markers), the ROS-participant check, ROS domains and the per-test timeout.
 
 Lanes: every test that starts DDS participants is marked ``ros``, every test that judges
 wall time is marked ``realtime``, every test over about 5 s is marked ``slow``
@@ -20,8 +20,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 import re
+import signal
 import subprocess
 import sys
+import threading
 
 import pytest
 
@@ -34,12 +36,16 @@ MARKERS = {
     'slow': 'takes more than about 5 s on a quiet 2-core machine',
 }
 SLOW_S = 5.0  # s, the ``slow`` marker's threshold
+# s after pytest-timeout's limit: the test is stuck where SIGALRM cannot reach it (a wait
+# in C with no timeout); its child processes are killed and the run ends.
+TIMEOUT_BACKSTOP_S = 60.0
 
 # python -c code that may start nodes: it imports rclpy or a module under a ros package.
 _ROS_CODE = re.compile(r'\b(import|from)\s+rclpy\b|\bptss_(aftc|sim)\.ros\b')
 
 _RUN = {'item': None}
 _ROS_USE: dict[str, list[str]] = {}
+_CHILDREN: list[subprocess.Popen] = []
 _DURATIONS: dict[str, float] = {}
 
 
@@ -108,6 +114,7 @@ def _install_ros_check() -> None:
 
     def checked_popen_init(self, args, *rest, **kwargs):
         popen_init(self, args, *rest, **kwargs)
+        _CHILDREN[:] = [p for p in _CHILDREN if p.returncode is None] + [self]
         if _child_may_start_nodes(args):
             _record_ros_use(f'a child process {args!r:.120}')
 
@@ -151,6 +158,40 @@ def pytest_terminal_summary(terminalreporter, config):
 
 def pytest_collection_finish(session):
     session.config._lanes_items = list(session.items)
+
+
+# The timeout: pytest-timeout's signal method, with a backstop ---------------------------
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_timeout_set_timer(item, settings):
+    """SIGALRM at the limit (the test fails and its fixtures stop their processes), and a
+    thread TIMEOUT_BACKSTOP_S later for a test that SIGALRM cannot interrupt: it kills the
+    child processes still running (pytest-timeout's thread method would leave them
+    behind, as orphans that keep their DDS participants) and ends the run."""
+    if settings.method != 'signal' or threading.current_thread() is not threading.main_thread():
+        return None
+    import pytest_timeout
+
+    def backstop():
+        for p in _CHILDREN:
+            if p.poll() is None:
+                p.kill()
+        pytest_timeout.timeout_timer(item, settings)
+
+    timer = threading.Timer(settings.timeout + TIMEOUT_BACKSTOP_S, backstop)
+    timer.daemon = True
+
+    def cancel():
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        timer.cancel()
+
+    item.cancel_timeout = cancel
+    signal.signal(signal.SIGALRM,
+                  lambda signum, frame: pytest_timeout.timeout_sigalrm(item, settings))
+    signal.setitimer(signal.ITIMER_REAL, settings.timeout)
+    timer.start()
+    return True
 
 
 # ROS domains -----------------------------------------------------------------------------
