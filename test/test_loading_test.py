@@ -16,9 +16,11 @@ import sys
 import time
 
 import pytest
+import yaml
 
 from ptss_aftc import __version__
 from ptss_aftc.loading.bag_reader import read_bag
+from ptss_aftc.loading.bag_writer import SEGMENT_DURATION
 from ptss_aftc.ros.bag_tap import RECORDED_TOPICS
 from ptss_aftc.ros.loading_test import main
 
@@ -146,21 +148,53 @@ def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp
     _check_topics_and_description(bag)
 
 
+CLOSE_ALLOWANCE = 0.1
+"""s: how late past SEGMENT_DURATION a segment reaches the disk when the recorder keeps
+up (its storage thread polls every 5 ms; closing a segment took 20-45 ms: bag_writer)."""
+
+
+def _on_disk_newest_ns(bag_path: Path) -> int | None:
+    """Receive time (ns) of the newest message in the bag's closed segments, by its
+    metadata.yaml (what a reader opening the bag now gets); None before one closed."""
+    try:
+        text = (bag_path / 'metadata.yaml').read_text()  # replaced atomically
+    except FileNotFoundError:
+        return None
+    files = yaml.safe_load(text)['rosbag2_bagfile_information']['files']
+    return max((f['starting_time']['nanoseconds_since_epoch'] + f['duration']['nanoseconds']
+                for f in files if f['message_count']), default=None)
+
+
 @pytest.mark.realtime
-def test_sigkill_leaves_a_bag_that_opens_with_all_but_the_last_second(realtime_loop, tmp_path):
+def test_sigkill_loses_only_what_had_not_reached_the_disk(realtime_loop, tmp_path):
+    """SIGKILL loses the open segment and what was still queued. On a machine where the
+    recorder keeps up, the bag on disk is at most SEGMENT_DURATION + CLOSE_ALLOWANCE
+    (0.6 s) old; on a loaded one the recorder falls behind the messages it receives and
+    the bag on disk is older, so the loss is judged against how old the bag on disk was
+    seen to get in this run, over at least four segment closes: the kill must lose
+    nothing that had reached the disk, and the bag must open."""
     bag_path = tmp_path / 'kill'
-    proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '60', '--bag',
+    proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '600', '--bag',
                          str(bag_path), '--wait', '30', '--reset')
     _wait_recording(proc)
-    time.sleep(2.0)
+    closes, staleness = set(), [SEGMENT_DURATION + CLOSE_ALLOWANCE]
+    deadline = time.monotonic() + 120.0
+    while len(closes) < 4 and time.monotonic() < deadline:
+        newest = _on_disk_newest_ns(bag_path)
+        if newest is not None:
+            closes.add(newest)
+            staleness.append((time.time_ns() - newest) * 1e-9)
+        time.sleep(0.02)
+    assert len(closes) >= 4, f'{len(closes)} segments closed in 120 s of recording'
     killed_ns = time.time_ns()  # receive times are wall clock, ns since the epoch
     proc.kill()
     proc.communicate(timeout=10.0)
     bag = read_bag(bag_path)
     assert any('did not close cleanly' in w for w in bag.warnings)
+    bound = max(staleness) + CLOSE_ALLOWANCE
     for topic in LOOP_TOPICS:
         newest = int(bag.topic(topic).receive_ns[-1])
-        assert killed_ns - newest < 1_000_000_000, (topic, (killed_ns - newest) * 1e-9)
+        assert (killed_ns - newest) * 1e-9 < bound, (topic, (killed_ns - newest) * 1e-9, bound)
 
 
 def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_path):
