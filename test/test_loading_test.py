@@ -470,19 +470,24 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
 # --- a second publisher of els/joint_states; sustained saturation -------------------------
 
 class _RoguePublisher:
-    """A plain rclpy node publishing on els/joint_states (another rig or simulator on
-    the same domain), in this process, on ``domain``; nothing is sent (it need not be:
-    its existence on the graph is what the test counts)."""
+    """A plain rclpy node on els/joint_states (another rig or simulator on the same
+    domain), in this process, on ``domain``; nothing is sent (it need not be: its
+    existence on the graph is what the test counts). Its participant joins the domain
+    at once; its publisher comes with :meth:`publish` (a new writer of a known
+    participant is announced at once, where a new participant may wait for discovery)."""
 
     def __init__(self, domain: str, name: str = 'rogue_rig') -> None:
         import rclpy
         from rclpy.context import Context
-        from sensor_msgs.msg import JointState
-        from ptss_aftc.interface import ELS_JOINT_STATES
-        from ptss_aftc.ros.qos import PUBLISHER_QOS
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=int(domain))
         self.node = rclpy.create_node(name, context=self.ctx)
+        self.pub = None
+
+    def publish(self) -> None:
+        from sensor_msgs.msg import JointState
+        from ptss_aftc.interface import ELS_JOINT_STATES
+        from ptss_aftc.ros.qos import PUBLISHER_QOS
         self.pub = self.node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
 
     def close(self) -> None:
@@ -494,14 +499,18 @@ class _RoguePublisher:
 def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_next(tmp_path):
     domain = str(next_domain())
     procs = _start_loop(domain, lockstep=True)
-    rogue = None
+    # On the domain before the test starts, publishing only once it records: then the
+    # publisher is seen within the run however fast the run goes, and the run can be short
+    # (each lockstep step waits on three processes, so on a loaded machine every second
+    # of scenario takes tens of seconds of wall time).
+    rogue = _RoguePublisher(domain)
     try:
         # It appears during the run: the run is INVALID, with the publishers named.
         bag_path = tmp_path / 'during'
-        proc = _loading_test(domain, 'static_6hz', '--duration', '3.0', '--bag',
+        proc = _loading_test(domain, 'static_6hz', '--duration', '1.0', '--bag',
                              str(bag_path), '--mode', 'lockstep', '--wait', '30')
         _wait_recording(proc)
-        rogue = _RoguePublisher(domain)
+        rogue.publish()
         out, err = proc.communicate(timeout=120.0)
         assert proc.returncode == 3, out + err
         assert 'INVALID' in out and 'INVALID result, do not use it' in err
@@ -518,8 +527,7 @@ def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_ne
         assert 'refused: 2 publishers on /els/joint_states: /els_simulator, /rogue_rig' in err
         assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'before').exists()
     finally:
-        if rogue is not None:
-            rogue.close()
+        rogue.close()
         stop(procs)
 
 
