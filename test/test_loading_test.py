@@ -85,7 +85,7 @@ def _wait_recording(proc: subprocess.Popen, timeout: float = 30.0) -> None:
         line = proc.stdout.readline()
 
 
-def _check_topics_and_description(bag) -> None:
+def _check_topics_and_description(bag, sensor_timeout: float = 0.05) -> None:
     for topic in RECORDED_TOPICS:
         assert len(bag.topic(topic)) > 0, topic
     assert bag.metadata['package_version'] == __version__
@@ -93,25 +93,40 @@ def _check_topics_and_description(bag) -> None:
     assert bag.metadata['controller_parameters']['controller'] == 'aftc'
     # The real-time loop runs the no-real-time profile (its preset: latency_tolerant).
     assert bag.metadata['controller_parameters']['aftc.preset'] == 'latency_tolerant'
-    assert bag.metadata['controller_parameters']['sensor_timeout'] == 0.05
+    assert bag.metadata['controller_parameters']['sensor_timeout'] == sensor_timeout
+
+
+UNTRIPPABLE = ('-p', 'sensor_timeout:=1.0', '-p', 'command_timeout:=10.0',
+               '-p', 'loss_of_control.saturation_time:=0.0',
+               '-p', 'loss_of_control.error_limit:=0.0')
+"""Controller arguments: watchdogs at their longest and loss_of_control off, so that no
+stall of a loaded machine trips the controller during a 1 s test (a trip during a test
+makes it INVALID: test_a_trip_during_the_test_makes_it_invalid_... asserts that)."""
+
+
+@pytest.fixture(scope='module')
+def untrippable_realtime_loop():
+    """Controller (UNTRIPPABLE) and simulator in real time, on their own domain."""
+    domain = str(next_domain())
+    procs = _start_loop(domain, lockstep=False, controller_args=UNTRIPPABLE)
+    yield domain
+    stop(procs)
 
 
 @pytest.mark.realtime
-def test_realtime_run_records_every_topic_stores_its_description_and_prints_metrics(
-        realtime_loop, tmp_path):
+def test_a_realtime_run_nothing_trips_is_valid_records_every_topic_and_prints_metrics(
+        untrippable_realtime_loop, tmp_path):
     bag_path = tmp_path / 'rt'
-    # --reset: a stall of this shared machine may have tripped the idle controller.
-    proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '1.0', '--bag',
-                         str(bag_path), '--wait', '30', '--reset')
+    proc = _loading_test(untrippable_realtime_loop, 'extra_torque', '--duration', '1.0',
+                         '--bag', str(bag_path), '--wait', '30', '--reset')
     out, err = proc.communicate(timeout=60.0)
-    # 3: the run tripped (a stall here): recorded all the same, and marked INVALID.
-    assert proc.returncode in (0, 3), err
+    assert proc.returncode == 0, out + err
     (last,) = [line for line in out.splitlines() if 'eM =' in line]
+    assert 'INVALID' not in last
     bag = read_bag(bag_path)
-    assert bag.metadata['validity']['valid'] == (proc.returncode == 0)
-    assert ('INVALID' in last) == (proc.returncode == 3)
+    assert bag.metadata['validity']['valid'] is True, bag.metadata['validity']
     assert bag.warnings == ()
-    _check_topics_and_description(bag)
+    _check_topics_and_description(bag, sensor_timeout=1.0)
     # Every set-point the test published is in the bag (its own publications, over DDS).
     ticks = int(last.split(' set-points published')[0].rsplit(' ', 1)[1])
     assert len(bag.topic('actuator/command')) == ticks
