@@ -3,11 +3,18 @@ serialize it."""
 from __future__ import annotations
 
 import math
+import struct
 
+from hypothesis import given, settings, strategies as st
+import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
-from ptss_aftc.ros.cdr import PreparedDoubles
+from ptss_aftc.ros.cdr import (CdrError, PreparedDoubles, PreparedJointState, PreparedTime,
+                               header_stamp_ns, parse_float64, parse_float64_array,
+                               parse_joint_state)
 
 
 def test_a_float64_is_repacked_with_each_value():
@@ -29,17 +36,6 @@ def test_an_array_keeps_its_layout_and_takes_the_new_doubles():
 
 
 # Taken raw: the parsers against rclpy's own serialization -------------------------------
-
-import struct  # noqa: E402
-
-from hypothesis import given, settings, strategies as st  # noqa: E402
-import pytest  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from ptss_aftc.ros.cdr import (CdrError, PreparedJointState, PreparedTime,  # noqa: E402
-                               header_stamp_ns, parse_float64, parse_float64_array,
-                               parse_joint_state)
 
 _names = st.lists(st.text(max_size=12).filter(lambda s: '\x00' not in s), max_size=4)
 _doubles = st.lists(st.floats(allow_nan=False), max_size=5)
