@@ -11,6 +11,8 @@ import pytest
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.closed_loop import acceptance
 
+pytestmark = pytest.mark.slow  # its module fixture runs a whole acceptance study
+
 SHORT = {'multisine': 6.0, 'extra_torque': 1.5}  # s: 2 s skipped + 2 periods; 6 periods
 
 
