@@ -530,11 +530,12 @@ def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_ne
         # It appears during the run: the run is INVALID, with the publishers named.
         bag_path = tmp_path / 'during'
         # --wait 90: the loop's processes starting beside a loaded test run (as no_rt_loop).
-        proc = _loading_test(domain, 'static_6hz', '--duration', '1.0', '--bag',
+        proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
                              str(bag_path), '--mode', 'lockstep', '--wait', '90')
         _wait_recording(proc, timeout=180.0)
         rogue.publish()
-        out, err = proc.communicate(timeout=120.0)
+        # A lockstep run takes the wall time the machine needs; this only guards a hang.
+        out, err = proc.communicate(timeout=300.0)
         assert proc.returncode == 3, out + err
         assert 'INVALID' in out and 'INVALID result, do not use it' in err
         assert '2 publishers on /els/joint_states' in err
