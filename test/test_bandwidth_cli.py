@@ -13,6 +13,8 @@ import pytest
 from bandwidth_fixtures import ARGS, write_known_bag
 from ptss_sim.ros.bandwidth_cli import main
 
+pytestmark = pytest.mark.slow  # closed-loop runs of the bandwidth test in every test
+
 
 @pytest.fixture(scope='module')
 def known_bag(tmp_path_factory):

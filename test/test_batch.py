@@ -19,6 +19,7 @@ def open_loop_ef():
     return run('open_loop', 'extra_torque').metrics.eF
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('delay, noise', [(0, 0.0), (3, 0.0), (0, 0.2), (3, 0.2)])
 def test_default_aftc_removes_at_least_85_percent_of_extra_torque(open_loop_ef, delay, noise):
     r = run('aftc', 'extra_torque', delay_samples=delay, noise=noise)
@@ -26,6 +27,7 @@ def test_default_aftc_removes_at_least_85_percent_of_extra_torque(open_loop_ef, 
     assert np.all(np.abs(r.voltage) <= 10.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('scenario, amplitude, share', [
     ('static_1hz', 80.0, 0.02), ('static_6hz', 40.0, 0.05), ('gradient', 20.0, 0.15)])
 def test_default_aftc_static_and_gradient_loading(scenario, amplitude, share):
