@@ -6,15 +6,14 @@ the controllers in the batch loop and through the ROS graph.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import pytest
 
-import pytest  # noqa: E402
+from bandwidth_fixtures import ARGS, write_known_bag
+from ptss_sim.ros.bandwidth_cli import main
 
-from bandwidth_fixtures import ARGS, write_known_bag  # noqa: E402
-from ptss_sim.ros.bandwidth_cli import main  # noqa: E402
+pytestmark = pytest.mark.slow  # closed-loop runs of the bandwidth test in every test
 
 
 @pytest.fixture(scope='module')
@@ -40,6 +39,8 @@ def test_batch_run_and_its_bag_give_the_same_report(tmp_path, capsys):
     assert table[0] == table[1]
 
 
+@pytest.mark.ros
+@pytest.mark.slow
 def test_lockstep_graph_run_matches_the_batch_loop(tmp_path):
     # The graph and the batch loop agree to one torque LSB per sample (test_integration).
     args = ['--controller', 'aftc', '--frequencies', '10', '40', '--periods', '3']

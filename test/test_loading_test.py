@@ -15,17 +15,19 @@ import subprocess
 import sys
 import time
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+import pytest
+import yaml
 
-import pytest  # noqa: E402
+from ptss_aftc import __version__
+from ptss_aftc.loading.bag_reader import read_bag
+from ptss_aftc.loading.bag_writer import SEGMENT_DURATION
+from ptss_aftc.ros.bag_tap import RECORDED_TOPICS
+from ptss_aftc.ros.loading_test import main
 
-from ptss_aftc import __version__  # noqa: E402
-from ptss_aftc.loading.bag_reader import read_bag  # noqa: E402
-from ptss_aftc.ros.bag_tap import RECORDED_TOPICS  # noqa: E402
-from ptss_aftc.ros.loading_test import main  # noqa: E402
+from ros_domains import next_domain
+from node_procs import clean_env, stop
 
-from ros_domains import next_domain  # noqa: E402
-from node_procs import clean_env, stop  # noqa: E402
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parent.parent
 LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
@@ -83,7 +85,7 @@ def _wait_recording(proc: subprocess.Popen, timeout: float = 30.0) -> None:
         line = proc.stdout.readline()
 
 
-def _check_topics_and_description(bag) -> None:
+def _check_topics_and_description(bag, sensor_timeout: float = 0.05) -> None:
     for topic in RECORDED_TOPICS:
         assert len(bag.topic(topic)) > 0, topic
     assert bag.metadata['package_version'] == __version__
@@ -91,24 +93,46 @@ def _check_topics_and_description(bag) -> None:
     assert bag.metadata['controller_parameters']['controller'] == 'aftc'
     # The real-time loop runs the no-real-time profile (its preset: latency_tolerant).
     assert bag.metadata['controller_parameters']['aftc.preset'] == 'latency_tolerant'
-    assert bag.metadata['controller_parameters']['sensor_timeout'] == 0.05
+    assert bag.metadata['controller_parameters']['sensor_timeout'] == sensor_timeout
 
 
-def test_realtime_run_records_every_topic_stores_its_description_and_prints_metrics(
-        realtime_loop, tmp_path):
+UNTRIPPABLE = ('-p', 'sensor_timeout:=1.0', '-p', 'command_timeout:=10.0',
+               '-p', 'loss_of_control.saturation_time:=0.0',
+               '-p', 'loss_of_control.error_limit:=0.0')
+"""Controller arguments: watchdogs at their longest and loss_of_control off, so that no
+stall of a loaded machine trips the controller during a 1 s test (a trip during a test
+makes it INVALID: test_a_trip_during_the_test_makes_it_invalid_... asserts that)."""
+
+
+@pytest.fixture(scope='module')
+def untrippable_realtime_loop():
+    """Controller (UNTRIPPABLE) and simulator in real time, on their own domain."""
+    domain = str(next_domain())
+    procs = _start_loop(domain, lockstep=False, controller_args=UNTRIPPABLE)
+    yield domain
+    stop(procs)
+
+
+@pytest.mark.realtime
+def test_a_realtime_run_nothing_trips_is_valid_records_every_topic_and_prints_metrics(
+        untrippable_realtime_loop, tmp_path):
     bag_path = tmp_path / 'rt'
-    # --reset: a stall of this shared machine may have tripped the idle controller.
-    proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '1.0', '--bag',
-                         str(bag_path), '--wait', '30', '--reset')
-    out, err = proc.communicate(timeout=60.0)
-    # 3: the run tripped (a stall here): recorded all the same, and marked INVALID.
-    assert proc.returncode in (0, 3), err
-    (last,) = [line for line in out.splitlines() if 'eM =' in line]
+    proc = _loading_test(untrippable_realtime_loop, 'extra_torque', '--duration', '1.0',
+                         '--bag', str(bag_path), '--wait', '90', '--reset')
+    out, err = proc.communicate(timeout=120.0)
     bag = read_bag(bag_path)
-    assert bag.metadata['validity']['valid'] == (proc.returncode == 0)
-    assert ('INVALID' in last) == (proc.returncode == 3)
+    # A machine that starves the loop (the test's own rate warnings: set-points or samples
+    # short of rate_hz) makes the run INVALID for want of samples; then validity is not
+    # judged here (test_record_checks does, on records of known coverage).
+    starved = bag.metadata['validity']['warnings']
+    if starved:
+        pytest.skip(f'this machine starved the real-time loop: {starved[0]}')
+    assert proc.returncode == 0, out + err
+    (last,) = [line for line in out.splitlines() if 'eM =' in line]
+    assert 'INVALID' not in last
+    assert bag.metadata['validity']['valid'] is True, bag.metadata['validity']
     assert bag.warnings == ()
-    _check_topics_and_description(bag)
+    _check_topics_and_description(bag, sensor_timeout=1.0)
     # Every set-point the test published is in the bag (its own publications, over DDS).
     ticks = int(last.split(' set-points published')[0].rsplit(' ', 1)[1])
     assert len(bag.topic('actuator/command')) == ticks
@@ -119,6 +143,7 @@ def test_realtime_run_records_every_topic_stores_its_description_and_prints_metr
     assert len(bag.topic('els/joint_states')) > 0.5 * REALTIME_RATE
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp_path, sig):
     bag_path = tmp_path / 'sig'
@@ -144,20 +169,54 @@ def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp
     _check_topics_and_description(bag)
 
 
-def test_sigkill_leaves_a_bag_that_opens_with_all_but_the_last_second(realtime_loop, tmp_path):
+CLOSE_ALLOWANCE = 0.1
+"""s: how late past SEGMENT_DURATION a segment reaches the disk when the recorder keeps
+up (its storage thread polls every 5 ms; closing a segment took 20-45 ms: bag_writer)."""
+
+
+def _on_disk_newest_ns(bag_path: Path) -> int | None:
+    """Receive time (ns) of the newest message in the bag's closed segments, by its
+    metadata.yaml (what a reader opening the bag now gets); None before one closed."""
+    try:
+        text = (bag_path / 'metadata.yaml').read_text()  # replaced atomically
+    except FileNotFoundError:
+        return None
+    files = yaml.safe_load(text)['rosbag2_bagfile_information']['files']
+    return max((f['starting_time']['nanoseconds_since_epoch'] + f['duration']['nanoseconds']
+                for f in files if f['message_count']), default=None)
+
+
+@pytest.mark.realtime
+def test_sigkill_loses_only_what_had_not_reached_the_disk(realtime_loop, tmp_path):
+    """SIGKILL loses the open segment and what was still queued. On a machine where the
+    recorder keeps up, the bag on disk is at most SEGMENT_DURATION + CLOSE_ALLOWANCE
+    (0.6 s) old; on a loaded one the recorder falls behind the messages it receives and
+    the bag on disk is older, so the loss is judged against how old the bag on disk was
+    seen to get in this run, over at least four segment closes: the kill must lose
+    nothing that had reached the disk, and the bag must open."""
     bag_path = tmp_path / 'kill'
-    proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '60', '--bag',
-                         str(bag_path), '--wait', '30', '--reset')
-    _wait_recording(proc)
-    time.sleep(2.0)
+    # --wait 90: the loop's processes starting beside a loaded test run (as no_rt_loop).
+    proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '600', '--bag',
+                         str(bag_path), '--wait', '90', '--reset')
+    _wait_recording(proc, timeout=180.0)
+    closes, staleness = set(), [SEGMENT_DURATION + CLOSE_ALLOWANCE]
+    deadline = time.monotonic() + 120.0
+    while len(closes) < 4 and time.monotonic() < deadline:
+        newest = _on_disk_newest_ns(bag_path)
+        if newest is not None:
+            closes.add(newest)
+            staleness.append((time.time_ns() - newest) * 1e-9)
+        time.sleep(0.02)
+    assert len(closes) >= 4, f'{len(closes)} segments closed in 120 s of recording'
     killed_ns = time.time_ns()  # receive times are wall clock, ns since the epoch
     proc.kill()
     proc.communicate(timeout=10.0)
     bag = read_bag(bag_path)
     assert any('did not close cleanly' in w for w in bag.warnings)
+    bound = max(staleness) + CLOSE_ALLOWANCE
     for topic in LOOP_TOPICS:
         newest = int(bag.topic(topic).receive_ns[-1])
-        assert killed_ns - newest < 1_000_000_000, (topic, (killed_ns - newest) * 1e-9)
+        assert (killed_ns - newest) * 1e-9 < bound, (topic, (killed_ns - newest) * 1e-9, bound)
 
 
 def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_path):
@@ -377,6 +436,7 @@ def no_rt_loop():
         stop(procs)
 
 
+@pytest.mark.realtime
 def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_rt_loop,
                                                                               tmp_path):
     assert _status(no_rt_loop) is not None
@@ -405,6 +465,7 @@ def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_r
     assert read_bag(tmp_path / 'reset').metadata['validity']['valid'] == (proc.returncode == 0)
 
 
+@pytest.mark.realtime
 def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_rt_loop,
                                                                               tmp_path):
     from ptss_aftc.loading.report import main as bag_report
@@ -433,19 +494,24 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
 # --- a second publisher of els/joint_states; sustained saturation -------------------------
 
 class _RoguePublisher:
-    """A plain rclpy node publishing on els/joint_states (another rig or simulator on
-    the same domain), in this process, on ``domain``; nothing is sent (it need not be:
-    its existence on the graph is what the test counts)."""
+    """A plain rclpy node on els/joint_states (another rig or simulator on the same
+    domain), in this process, on ``domain``; nothing is sent (it need not be: its
+    existence on the graph is what the test counts). Its participant joins the domain
+    at once; its publisher comes with :meth:`publish` (a new writer of a known
+    participant is announced at once, where a new participant may wait for discovery)."""
 
     def __init__(self, domain: str, name: str = 'rogue_rig') -> None:
         import rclpy
         from rclpy.context import Context
-        from sensor_msgs.msg import JointState
-        from ptss_aftc.interface import ELS_JOINT_STATES
-        from ptss_aftc.ros.qos import PUBLISHER_QOS
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=int(domain))
         self.node = rclpy.create_node(name, context=self.ctx)
+        self.pub = None
+
+    def publish(self) -> None:
+        from sensor_msgs.msg import JointState
+        from ptss_aftc.interface import ELS_JOINT_STATES
+        from ptss_aftc.ros.qos import PUBLISHER_QOS
         self.pub = self.node.create_publisher(JointState, ELS_JOINT_STATES, PUBLISHER_QOS)
 
     def close(self) -> None:
@@ -457,15 +523,21 @@ class _RoguePublisher:
 def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_next(tmp_path):
     domain = str(next_domain())
     procs = _start_loop(domain, lockstep=True)
-    rogue = None
+    # On the domain before the test starts, publishing only once it records: then the
+    # publisher is seen within the run however fast the run goes, and the run can be short
+    # (each lockstep step waits on three processes, so on a loaded machine every second
+    # of scenario takes tens of seconds of wall time).
+    rogue = _RoguePublisher(domain)
     try:
         # It appears during the run: the run is INVALID, with the publishers named.
         bag_path = tmp_path / 'during'
-        proc = _loading_test(domain, 'static_6hz', '--duration', '3.0', '--bag',
-                             str(bag_path), '--mode', 'lockstep', '--wait', '30')
-        _wait_recording(proc)
-        rogue = _RoguePublisher(domain)
-        out, err = proc.communicate(timeout=120.0)
+        # --wait 90: the loop's processes starting beside a loaded test run (as no_rt_loop).
+        proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
+                             str(bag_path), '--mode', 'lockstep', '--wait', '90')
+        _wait_recording(proc, timeout=180.0)
+        rogue.publish()
+        # A lockstep run takes the wall time the machine needs; this only guards a hang.
+        out, err = proc.communicate(timeout=300.0)
         assert proc.returncode == 3, out + err
         assert 'INVALID' in out and 'INVALID result, do not use it' in err
         assert '2 publishers on /els/joint_states' in err
@@ -485,8 +557,7 @@ def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_ne
                 and '/rogue_rig (gid ' in err), err
         assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'before').exists()
     finally:
-        if rogue is not None:
-            rogue.close()
+        rogue.close()
         stop(procs)
 
 

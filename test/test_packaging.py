@@ -18,6 +18,8 @@ import time
 
 import pytest
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parent.parent
 COLCON = Path(sys.executable).with_name('colcon')
 
@@ -126,4 +128,4 @@ def test_package_xml_has_a_rosdep_key_for_every_third_party_import():
     readme = (ROOT / 'README.md').read_text()
     for m in third_party:
         if ROSDEP_KEYS[m] is None:
-            assert f'pip install' in readme and m in readme, m
+            assert 'pip install' in readme and m in readme, m
