@@ -34,6 +34,8 @@ from ptss_aftc.params.controller_params import controller_table
 from ptss_aftc.ros.spinning import spin_until
 from ptss_sim.parameters import SIMULATOR_PARAMS
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 RUN_TIMEOUT = 400.0  # s of wall time for all the runs side by side (imports) on a loaded machine
 START_WAIT = 120.0  # s of wall time for a node process to come up
 PROBE = 2.0  # s a domain must show no other node to be taken

@@ -125,6 +125,7 @@ def _threads(pid: int) -> set[str]:
 
 
 @pytest.mark.parametrize('opt_out', [False, True])
+@pytest.mark.ros
 def test_a_node_entry_point_and_a_plain_localhost_node_exchange_messages(opt_out):
     """The simulator as its entry point runs (LOCALHOST, as the tests' nodes) on UDP only,
     or with PTSS_DDS_DEFAULTS=0 on shared memory; either way this process's plain

@@ -40,6 +40,8 @@ from ptss_aftc.ros.qos import CLOCK_QOS, PUBLISHER_QOS  # noqa: E402
 from ptss_sim.ros.graph import LockstepGraph  # noqa: E402
 from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROGUE = (123.0, 45.0, 200.0)  # θm rad, ωm rad/s, Tl N·m
 SIM_TIME = [Parameter('use_sim_time', value=True)]
 # Control periods (node time) from the rogue's first sample to the trip or the hold: the

@@ -32,6 +32,8 @@ from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_aftc.ros.loading_play import PlayClient  # noqa: E402
 from ptss_aftc.ros.player_endpoint import PROGRESS_QOS  # noqa: E402
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 ROOT = Path(__file__).resolve().parent.parent
 REALTIME_RATE = 250.0
 DURATION = 1.0

@@ -5,23 +5,21 @@ table's reason and keeps ticking untripped; both nodes take a whole number for a
 double; the simulator applies its one writable parameter live and refuses the rest."""
 from __future__ import annotations
 
-import os
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Float64
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+from fake_rig import Probe, Rig
+from test_parameter_table import BREAKING
+from ptss_aftc.interface import MOTOR_VOLTAGE
+from ptss_aftc.params.spec import ParameterError
+from ptss_aftc.ros.controller_node import ControllerNode
+from ptss_aftc.ros.qos import PUBLISHER_QOS
+from ptss_sim.parameters import SIMULATOR_PARAMS
+from ptss_sim.ros.simulator_node import SimulatorNode
 
-import pytest  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
-
-from fake_rig import Probe, Rig  # noqa: E402
-from test_parameter_table import BREAKING  # noqa: E402
-from ptss_aftc.interface import MOTOR_VOLTAGE  # noqa: E402
-from ptss_aftc.params.spec import ParameterError  # noqa: E402
-from ptss_aftc.ros.controller_node import ControllerNode  # noqa: E402
-from ptss_aftc.ros.qos import PUBLISHER_QOS  # noqa: E402
-from ptss_sim.parameters import SIMULATOR_PARAMS  # noqa: E402
-from ptss_sim.ros.simulator_node import SimulatorNode  # noqa: E402
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture(scope='module')

@@ -23,6 +23,8 @@ from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_aftc.ros.player_endpoint import PLAY_QOS, PROGRESS_QOS, PlayEndpoint  # noqa: E402
 from ptss_aftc.ros.qos import LATCHED_QOS, SUBSCRIBER_QOS  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 PERIOD_NS = 4_000_000  # a 250 Hz tick
 
 
