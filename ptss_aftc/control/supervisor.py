@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Mapping, Protocol, Sequence
 
+from ptss_aftc.control.adaptive_state import adaptive_state, format_state
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
 from ptss_aftc.control.loop_window import LoopWindow
 from ptss_aftc.control.loss_of_control import LossOfControlLimits, LossOfControlMonitor
@@ -267,6 +268,16 @@ class Supervisor:
         was = self.trip
         self._restart(now_ns)
         return True, 'reset; was tripped by ' + ': '.join(was) if was else 'reset (was not tripped)'
+
+    def reset_adaptation(self) -> str:
+        """The core back to its initial state (estimates, filters, integrals: its
+        ``reset``), between ticks; a trip stays latched, the counts and the loss-of-control
+        monitor are kept. What happened, with the estimates after and before."""
+        was = adaptive_state(self.core)
+        self.core.reset()
+        kept = f'; still tripped by {self.trip[0]}' if self.trip is not None else ''
+        return (f'adaptation reset to {format_state(adaptive_state(self.core))} '
+                f'(was {format_state(was)}){kept}')
 
     def _restart(self, now_ns: int) -> None:
         """Core back to rest, trip cleared; a command watchdog whose source is gone

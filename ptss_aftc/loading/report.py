@@ -7,10 +7,11 @@ The plots come from :mod:`ptss_aftc.loading.figures`, the numbers from
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 import os
 from pathlib import Path
 import sys
+from typing import Any
 
 from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import OneLineParser
@@ -18,14 +19,46 @@ from ptss_aftc.loading.analysis import BagAnalysis, ReportError, analyze_bag, in
 from ptss_aftc.loading.figures import require_matplotlib, write_plots
 
 
+_START_MODES = {'fresh': 'fresh', 'carried_over': 'carried over'}
+_SYMBOLS = {'lambda1_hat': 'λ̂1', 'lambda2_hat': 'λ̂2', 'Tc_hat': 'T̂c (N·m)',
+            'Jm_hat': 'Ĵm (kg·m²)', 'Bm_hat': 'B̂m (N·m·s/rad)', 'kappa_hat': 'κ̂'}
+
+
 def _num(x: float | None, fmt: str = '.3f') -> str:
     return '—' if x is None else format(x, fmt)
+
+
+def _when(part: Mapping[str, Any], relation: str) -> str:
+    age = part.get('age_s')
+    return part.get('source', '?') + ('' if age is None else f', {age:.4f} s {relation}')
+
+
+def adaptive_section(record: Mapping[str, Any] | None) -> list[str]:
+    """Markdown lines of the bag's ``adaptive_state`` (loading_test, ptss_aftc.ros.fresh_start):
+    fresh or carried over, and each estimate at the start and the end of the test."""
+    if not record:
+        return ['', '## Adaptive state', '', 'Not stored in this bag (loading_test records '
+                'it since --fresh/--carry-over): the start state is unknown.']
+    start, end = record.get('start') or {}, record.get('end') or {}
+    sv, ev = start.get('values') or {}, end.get('values') or {}
+    names = [n for n in record.get('quantities') or sorted({*sv, *ev}) if n in sv or n in ev]
+    mode = _START_MODES.get(record.get('start_mode'), str(record.get('start_mode')))
+    lines = ['', f'## Adaptive state: started {mode}', '',
+             f'Start: {_when(start, "before the first set-point")}. '
+             f'End: {_when(end, "after the end phase")}.', '']
+    if not names:
+        return lines + ['The controller reported no adaptive estimates (a law without them).']
+    lines += ['| quantity | start | end |', '|---|---|---|']
+    lines += [f'| {_SYMBOLS.get(n, n)} | {_num(sv.get(n), ".6g")} | {_num(ev.get(n), ".6g")} |'
+              for n in names]
+    return lines
 
 
 def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[str]] = ()) -> str:
     """The Markdown report of an analysis; ``plots`` are linked by file name."""
     a, m = analysis, analysis.metrics
     scenario = a.metadata.get('scenario') or {}
+    adaptive = a.metadata.get('adaptive_state') or {}
     lines = [
         f'# Loading test report: {a.path.name}', '',
         *([f'**INVALID: {"; ".join(invalid_reasons(a))}.** The numbers below were recorded '
@@ -39,6 +72,8 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
         f'| samples | {m.samples} over {a.t[-1]:.3f} s (time base: {a.time_base}) |',
         f'| period t_p | {a.period:g} s ({a.period_source}) |',
         f'| test frequency | {_num(a.frequency, "g")} Hz ({a.frequency_source}) |',
+        f'| adaptive state at the start | '
+        f'{_START_MODES.get(adaptive.get("start_mode"), "not stored")} |',
     ]
     params = a.metadata.get('controller_parameters')
     if params:
@@ -48,6 +83,7 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
               '| eM | eF (last two periods) | RMS | RMS (last two periods) |',
               '|---|---|---|---|',
               f'| {m.eM:.3f} | {m.eF:.3f} | {m.rms:.3f} | {m.rms_final:.3f} |']
+    lines += adaptive_section(adaptive)
     if a.open_loop is not None:
         ol = a.open_loop.metrics
         lines += ['', f'Open-loop reference `{a.open_loop.path}`: eM = {ol.eM:.3f} N·m, '

@@ -5,7 +5,8 @@ the trips and calls the core (README.md, "Safety under faults and bad input"). E
 tick of a timer at ``rate_hz`` (node clock, so ``use_sim_time`` works), or each valid
 sample with ``trigger: sample``, publishes the supervisor's voltage on
 els/motor_voltage and the core's internals on aftc/internal; ``~/reset``
-(std_srvs/Trigger) asks the supervisor to clear a trip; /diagnostics
+(std_srvs/Trigger) asks the supervisor to clear a trip, ``~/reset_adaptation`` to restart
+the core's adaptive state (a trip stays latched; loading_test --fresh); /diagnostics
 (ptss_aftc.ros.diagnostics) and the log lines come from a 2 Hz timer, never the tick.
 Parameter updates (ptss_aftc.ros.param_updates) run from the next tick.
 
@@ -88,6 +89,7 @@ class ControllerNode(LifecycleNode):
         self._voltage_cdr = PreparedDoubles(Float64(), 1)
         self._internal_cdr = PreparedDoubles(internal, len(INTERNAL_LABELS))
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(Trigger, '~/reset_adaptation', self._on_reset_adaptation)
         refuse_invalid_transitions(self, self._log_refused_transition)
         # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
         self.get_logger().info(f'{config.controller} at {config.rate_hz:g} Hz, law '
@@ -264,6 +266,19 @@ class ControllerNode(LifecycleNode):
             response.success, response.message = self.supervisor.reset(
                 self._now(), self.count_publishers(ACTUATOR_COMMAND) > 0)
             self.get_logger().info(f'~/reset: {response.message}')
+        return response
+
+    def _on_reset_adaptation(self, request: Trigger.Request,
+                             response: Trigger.Response) -> Trigger.Response:
+        """~/reset_adaptation: the core's estimates back to their initial values, between
+        ticks (a trip stays latched); refused unless active. The answer lists the
+        estimates after and before (ptss_aftc.control.adaptive_state.format_state)."""
+        response.success = self.lifecycle_state == 'active'
+        if not response.success:
+            response.message = f'refused: node is {self.lifecycle_state}, not active'
+        else:
+            response.message = self.supervisor.reset_adaptation()
+            self.get_logger().info(f'~/reset_adaptation: {response.message}')
         return response
 
     def _publish_report(self) -> None:

@@ -5,8 +5,8 @@ supervisor, and the message both publish.
 (ptss_aftc.control.loop_window) into the controller's DiagnosticStatus: level OK /
 WARN / ERROR, a message giving the reason, and the keys docs/interface.md lists
 (lifecycle state, trip cause and detail, loop rate, input ages, sample-age
-percentiles in periods, counts, λ̂1, λ̂2). :func:`status` and :func:`publish` are the
-parts the simulator's status shares.
+percentiles in periods, counts, λ̂1, λ̂2, the whole adaptive state). :func:`status`
+and :func:`publish` are the parts the simulator's status shares.
 """
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock
 from rclpy.publisher import Publisher
 
+from ptss_aftc.control.adaptive_state import adaptive_state, format_state
 from ptss_aftc.control.supervisor import REJECT_REASONS, Supervisor
 from ptss_aftc.params.controller_params import ControllerConfig
 
@@ -132,5 +133,6 @@ class LoopReport:
             **{f'rejected.{k}': v for k, v in sup.rejected.items()},
             'lambda1_hat': f'{internals["lambda1_hat"]:.6g}',
             'lambda2_hat': f'{internals["lambda2_hat"]:.6g}',
+            'adaptive_state': format_state(adaptive_state(sup.core)),
         }
         return status(level, self.name, 'els', message, values), log

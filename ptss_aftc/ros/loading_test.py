@@ -11,7 +11,9 @@ and, at the end, prints the tracking metrics of the finished bag
 - the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock).
 
 The bag also stores the scenario, the controller node's parameters (fetched from it
-with a parameter client) and the package version.
+with a parameter client), the package version and the controller's adaptive state at
+the start and the end of the test. By default the test starts fresh: the controller's
+``~/reset_adaptation`` just before the first set-point (``ptss_aftc.ros.fresh_start``).
 
 Ctrl-C and SIGTERM stop the test: the driver ends it orderly from where it is (the
 end phase: set-points ramped to 0, held, actuator/command_active false), the bag is
@@ -53,6 +55,7 @@ from ptss_aftc.loading.record_checks import rate_warnings, window_problem
 from ptss_aftc.loading.scenarios import (SCENARIOS, Scenario, ScenarioError, get_scenario,
                                          load_csv_scenario)
 from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
+from ptss_aftc.ros.fresh_start import CARRIED_OVER, FRESH, adaptive_record, start_state
 from ptss_aftc.ros.loading_phases import hold_simulator, preflight, refuse_a_second_rig
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.ros.spinning import StopSignals, spin_until
@@ -93,6 +96,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--reset', action='store_true', help='clear a latched trip of the '
                    'controller through its ~/reset before the test (default: refuse to run '
                    'on a tripped controller, naming the cause)')
+    start = p.add_mutually_exclusive_group()
+    start.add_argument('--fresh', dest='start', action='store_const', const=FRESH,
+                       default=FRESH, help='reset the controller\'s adaptive state (λ̂, T̂c, '
+                       'Ĵm, B̂m, κ̂; a PID\'s integral) through its ~/reset_adaptation just '
+                       'before the first set-point (default: a loading test is a '
+                       'measurement that must repeat, and the paper\'s experiments start '
+                       'from λ0; a latched trip is not cleared)')
+    start.add_argument('--carry-over', dest='start', action='store_const', const=CARRIED_OVER,
+                       help='start from the adaptive state the previous test left (to study '
+                       'learning across tests); the bag records it either way')
     p.add_argument('--end-ramp', type=float, default=EndPhase.ramp, metavar='S',
                    help='after the scenario, ramp the set-points to 0 over S s '
                    '(default: %(default)s)')
@@ -183,6 +196,8 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 if stop.signum is None:
                     raise LoadingTestError(f'no {CLOCK} within {args.wait:g} s: is the '
                                            'simulator running with lockstep: true?')
+            # Fresh: reset while a lockstep simulator holds (no tick before the first set-point).
+            begun = start_state(args.start, tap, watch, spin, args.controller_node, args.wait)
             tap.attach(rec)
             watch.watching = True
             if stop.signum is None:
@@ -237,6 +252,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             for problem in (sat.problem(rate, args.max_saturation), pubs.problem(), window):
                 if problem is not None:
                     reasons.append(problem)
+            rec.annotate('adaptive_state', adaptive_record(begun, final, start_ns, finished_ns))
             rec.annotate('saturation', {
                 'voltage_limit': sat.limit, 'fraction': SATURATION_FRACTION,
                 'ticks': sat.ticks, 'saturated_ticks': sat.saturated,

@@ -9,14 +9,16 @@ the limit. Each turns into a reason why a test is INVALID (``problem()``), which
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 import struct
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ptss_aftc.control.adaptive_state import parse_state
 
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
@@ -119,8 +121,9 @@ class PublisherWatch:
 @dataclass(frozen=True)
 class ControllerStatus:
     """One /diagnostics status of the controller node: its node-clock stamp (ns), the
-    lifecycle state, the trip cause ('none' when not tripped) and detail, and the
-    cumulative trip count."""
+    lifecycle state, the trip cause ('none' when not tripped) and detail, the
+    cumulative trip count, and the adaptive estimates (its ``adaptive_state`` key;
+    empty from a controller without it)."""
 
     stamp_ns: int
     state: str
@@ -128,6 +131,7 @@ class ControllerStatus:
     trip_detail: str
     trips: int
     message: str
+    adaptive: Mapping[str, float] = field(default_factory=dict, compare=False)
 
     @property
     def tripped(self) -> bool:
@@ -167,7 +171,7 @@ class ControllerWatch:
             self.latest = ControllerStatus(
                 msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                 v.get('state', '?'), v.get('trip_cause', 'none'), v.get('trip_detail', ''),
-                trips, st.message)
+                trips, st.message, parse_state(v.get('adaptive_state', '')))
             if self.watching:
                 self.seen.append(self.latest)
 

@@ -1,0 +1,50 @@
+"""The adaptive state of a controller: what carries over from one loading test to the next
+unless it is reset, and its one-line text form.
+
+:data:`ADAPTIVE_STATE` names the estimates a core may report in ``internals()``;
+:func:`adaptive_state` reads them from a core; :func:`format_state` and
+:func:`parse_state` are the text of ``~/reset_adaptation``'s answer and its reading by
+``loading_test``, written once here so that both sides agree. Plain Python; no ROS.
+"""
+from __future__ import annotations
+
+from typing import Mapping, Protocol
+
+ADAPTIVE_STATE: tuple[str, ...] = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
+                                   'kappa_hat')
+"""λ̂1, λ̂2 (Eq. 37, 56), T̂c (N·m, D7), Ĵm (kg·m²), B̂m (N·m·s/rad), κ̂ (D8), in this
+order. A baseline law reports 0 for those on aftc/internal (INTERNAL_LABELS) and
+nothing for the others; a PID's integral is reset with the rest of its state but not
+reported (it is not among its internals)."""
+
+
+class _HasInternals(Protocol):
+    def internals(self) -> Mapping[str, float]: ...
+
+
+def adaptive_state(core: _HasInternals) -> dict[str, float]:
+    """Those of ADAPTIVE_STATE that ``core.internals()`` holds, as floats, in that order."""
+    values = core.internals()
+    return {k: float(values[k]) for k in ADAPTIVE_STATE if k in values}
+
+
+def format_state(state: Mapping[str, float]) -> str:
+    """``name=value`` pairs, comma-separated, each float exact (``repr``)."""
+    return ', '.join(f'{k}={float(v)!r}' for k, v in state.items())
+
+
+def parse_state(text: str) -> dict[str, float]:
+    """The pairs of :func:`format_state` in ``text`` (words before a name, as in
+    'reset to lambda1_hat=0.4', are skipped) whose name is in ADAPTIVE_STATE and whose
+    value is a number; anything else is left out."""
+    out = {}
+    for pair in text.split(','):
+        words, sep, value = pair.partition('=')
+        name = words.split()[-1] if words.split() else ''
+        if not sep or name not in ADAPTIVE_STATE:
+            continue
+        try:
+            out[name] = float(value)
+        except ValueError:
+            pass
+    return out
