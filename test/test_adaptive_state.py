@@ -20,7 +20,8 @@ DT = T_NS * 1e-9
 
 
 def _initial(gains, model) -> dict[str, float]:
-    """The start values the paper and D7/D8 give: λ̂i = λi0, T̂c = 0, Ĵm, B̂m nominal, κ̂ = 1."""
+    """The start values the paper and D7/D8 give: λ̂i = λi0, T̂c = 0, Ĵm and B̂m
+    nominal, κ̂ = 1."""
     return {'lambda1_hat': gains.lambda10, 'lambda2_hat': gains.lambda20, 'Tc_hat': 0.0,
             'Jm_hat': model.Jm, 'Bm_hat': model.Bm, 'kappa_hat': 1.0}
 
@@ -64,8 +65,12 @@ def test_the_text_form_reads_back_exactly_and_ignores_what_is_not_an_estimate():
     state = {'lambda1_hat': 0.1 + 0.2, 'lambda2_hat': 8.0, 'Tc_hat': 3.5460000000000003,
              'kappa_hat': 1e-17}
     assert parse_state(format_state(state)) == state
-    assert parse_state('lambda1_hat=1.5, bogus=2, lambda2_hat=x, Tc_hat, =3') == {'lambda1_hat': 1.5}
+    assert parse_state('lambda1_hat=1.5, bogus=2, lambda2_hat=x, Tc_hat, =3') == {
+        'lambda1_hat': 1.5}
     assert parse_state('') == {}
+    assert parse_state('to lambda2_hat=2.5 (was kappa_hat=0.5); still') == {'lambda2_hat': 2.5}
+    assert parse_state('x (was lambda1_hat=0.5, kappa_hat=0.25); still tripped') == {
+        'lambda1_hat': 0.5, 'kappa_hat': 0.25}
 
 
 def _supervisor() -> Supervisor:

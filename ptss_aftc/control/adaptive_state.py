@@ -34,17 +34,17 @@ def format_state(state: Mapping[str, float]) -> str:
 
 
 def parse_state(text: str) -> dict[str, float]:
-    """The pairs of :func:`format_state` in ``text`` (words before a name, as in
-    'reset to lambda1_hat=0.4', are skipped) whose name is in ADAPTIVE_STATE and whose
-    value is a number; anything else is left out."""
+    """The pairs of :func:`format_state` in ``text`` whose name is in ADAPTIVE_STATE and
+    whose value is a number; the words around a list (``reset to lambda1_hat=0.4, ...
+    kappa_hat=1.0) ...``) are skipped, anything else is left out."""
     out = {}
     for pair in text.split(','):
         words, sep, value = pair.partition('=')
         name = words.split()[-1] if words.split() else ''
-        if not sep or name not in ADAPTIVE_STATE:
+        if not sep or name not in ADAPTIVE_STATE or not value.split():
             continue
         try:
-            out[name] = float(value)
+            out[name] = float(value.split()[0].rstrip(');'))
         except ValueError:
             pass
     return out

@@ -35,15 +35,18 @@ def _when(part: Mapping[str, Any], relation: str) -> str:
 
 def adaptive_section(record: Mapping[str, Any] | None) -> list[str]:
     """Markdown lines of the bag's ``adaptive_state`` (loading_test, ptss_aftc.ros.fresh_start):
-    fresh or carried over, and each estimate at the start and the end of the test."""
+    fresh or carried over, and each estimate at the start and the end of the test; none
+    for a bag without it (recorded otherwise, e.g. ``ros2 bag record``)."""
     if not record:
-        return ['', '## Adaptive state', '', 'Not stored in this bag (loading_test records '
-                'it since --fresh/--carry-over): the start state is unknown.']
+        return []
     start, end = record.get('start') or {}, record.get('end') or {}
     sv, ev = start.get('values') or {}, end.get('values') or {}
     names = [n for n in record.get('quantities') or sorted({*sv, *ev}) if n in sv or n in ev]
     mode = _START_MODES.get(record.get('start_mode'), str(record.get('start_mode')))
+    why = {'fresh': ' (reset to the initial values through ~/reset_adaptation)',
+           'carried_over': ' (what the previous test and the idle loop since left)'}
     lines = ['', f'## Adaptive state: started {mode}', '',
+             f'Started {mode}{why.get(record.get("start_mode"), "")}. '
              f'Start: {_when(start, "before the first set-point")}. '
              f'End: {_when(end, "after the end phase")}.', '']
     if not names:
@@ -72,8 +75,8 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
         f'| samples | {m.samples} over {a.t[-1]:.3f} s (time base: {a.time_base}) |',
         f'| period t_p | {a.period:g} s ({a.period_source}) |',
         f'| test frequency | {_num(a.frequency, "g")} Hz ({a.frequency_source}) |',
-        f'| adaptive state at the start | '
-        f'{_START_MODES.get(adaptive.get("start_mode"), "not stored")} |',
+        *([f'| adaptive state at the start | {_START_MODES.get(adaptive.get("start_mode"))} |']
+          if adaptive else []),
     ]
     params = a.metadata.get('controller_parameters')
     if params:

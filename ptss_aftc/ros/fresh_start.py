@@ -64,7 +64,7 @@ def reset_adaptation(tap: BagTap, spin: Spin, node: str, wait: float) -> StartSt
         tap.destroy_client(client)
     print(f'loading_test: {name}: {result.message}', flush=True)
     now = parse_state(result.message.split(' (was ', 1)[0])
-    return StartState(FRESH, now, f'{name} answer', tap.get_clock().now().nanoseconds,
+    return StartState(FRESH, now, f'the {name} answer', tap.get_clock().now().nanoseconds,
                       result.message)
 
 
@@ -80,7 +80,7 @@ def start_state(mode: str, tap: BagTap, watch: ControllerWatch, spin: Spin, node
         return reset_adaptation(tap, spin, node, wait)
     st = watch.latest
     return StartState(CARRIED_OVER, dict(st.adaptive) if st else {},
-                      'last /diagnostics before the first set-point' if st else 'none',
+                      "the controller's last /diagnostics" if st else 'none: no /diagnostics',
                       st.stamp_ns if st else None)
 
 
@@ -93,9 +93,9 @@ def adaptive_record(start: StartState, final: ControllerStatus | None, start_ns:
     """The bag's ``adaptive_state``: the start and end estimates, where each came from and
     how old it was against the test (``age_s``: s of node clock from the state to the
     first set-point, from the end of the end phase to the end state)."""
-    end = ({'values': dict(final.adaptive), 'source': 'first /diagnostics after the end phase',
+    end = ({'values': dict(final.adaptive), 'source': "the controller's first /diagnostics",
             'age_s': _age(finished_ns, final.stamp_ns)} if final is not None else
-           {'values': {}, 'source': 'none: no /diagnostics after the end phase', 'age_s': None})
+           {'values': {}, 'source': 'none: no /diagnostics after the test', 'age_s': None})
     return {
         'start_mode': start.mode, 'quantities': list(ADAPTIVE_STATE),
         'start': {'values': dict(start.values), 'source': start.source,
@@ -103,4 +103,6 @@ def adaptive_record(start: StartState, final: ControllerStatus | None, start_ns:
         'end': end, 'reset': start.reset,
         'description': 'the controller\'s adaptive estimates at the start of the test '
                        '(fresh: reset through ~/reset_adaptation; carried_over: what the '
-                       'previous test left) and after its end phase'}
+                       'previous test and the idle loop since left) and after its end '
+                       'phase; age_s: s of node clock from the start state to the first '
+                       'set-point, from the end of the end phase to the end state'}
