@@ -131,6 +131,7 @@ def test_the_report_section_tables_start_against_end_and_names_the_start():
     assert '| T̂c (N·m) | 2.5 | 3.25 |' in text and '| λ̂1 | 0.4 | 0.4 |' in text
     assert 'Start: its /diagnostics, 0.3000 s before the first set-point' in text
     assert adaptive_section(None) == []  # a bag recorded otherwise: no section
+    assert adaptive_section('not a record') == []
 
 
 # --- back-to-back lockstep loading tests ------------------------------------------------

@@ -37,7 +37,7 @@ def adaptive_section(record: Mapping[str, Any] | None) -> list[str]:
     """Markdown lines of the bag's ``adaptive_state`` (loading_test, ptss_aftc.ros.fresh_start):
     fresh or carried over, and each estimate at the start and the end of the test; none
     for a bag without it (recorded otherwise, e.g. ``ros2 bag record``)."""
-    if not record:
+    if not isinstance(record, Mapping) or not record:
         return []
     start, end = record.get('start') or {}, record.get('end') or {}
     sv, ev = start.get('values') or {}, end.get('values') or {}
@@ -61,7 +61,8 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
     """The Markdown report of an analysis; ``plots`` are linked by file name."""
     a, m = analysis, analysis.metrics
     scenario = a.metadata.get('scenario') or {}
-    adaptive = a.metadata.get('adaptive_state') or {}
+    adaptive = a.metadata.get('adaptive_state')
+    adaptive = adaptive if isinstance(adaptive, Mapping) else {}
     lines = [
         f'# Loading test report: {a.path.name}', '',
         *([f'**INVALID: {"; ".join(invalid_reasons(a))}.** The numbers below were recorded '
