@@ -181,3 +181,31 @@ def test_fresh_tests_repeat_where_a_carried_over_one_does_not(tmp_path):
     out = (tmp_path / 'report' / 'report.md').read_text(encoding='utf8')
     assert '## Adaptive state: started carried over' in out and '| T̂c (N·m) |' in out
     assert '| adaptive state at the start | carried over |' in out
+
+
+def test_a_realtime_test_starts_fresh_too_and_says_how_old_its_start_state_was(tmp_path):
+    # The stand-in rig of test_loading_test.py: the no-real-time profile at 250 Hz.
+    domain = str(next_domain())
+    rate = ['-p', 'rate_hz:=250.0']
+    procs = [subprocess.Popen(
+        [sys.executable, '-m', module, '--ros-args', *args], env=clean_env(domain), cwd=ROOT,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for module, args in (
+            ('ptss_aftc.ros.controller_node', [
+                '--params-file', str(ROOT / 'config' / 'aftc_controller_no_rt.yaml'), *rate,
+                '-p', 'aftc.loop_delay:=1']),
+            ('ptss_sim.ros.simulator_node', ['-p', 'lockstep:=false', *rate]))]
+    try:
+        proc = subprocess.run(
+            [sys.executable, '-m', 'ptss_aftc.ros.loading_test', 'extra_torque', '--duration',
+             '1.0', '--wait', '30', '--reset', '--bag', str(tmp_path / 'rt')],
+            env=clean_env(domain), cwd=ROOT, capture_output=True, text=True, timeout=180.0)
+    finally:
+        stop(procs)
+    assert proc.returncode in (0, 3), proc.stderr  # 3: a stall of this machine, INVALID
+    assert 'reset_adaptation: adaptation reset to' in proc.stdout
+    record = read_bag(tmp_path / 'rt').metadata['adaptive_state']
+    assert record['start_mode'] == 'fresh' and record['start']['values']['Tc_hat'] == 0.0
+    # Wall clock: the ticks at rest between the answer and the first set-point.
+    assert 0.0 <= record['start']['age_s'] < 30.0
+    if record['end']['age_s'] is not None:  # a /diagnostics came after the test
+        assert set(record['end']['values']) == set(ADAPTIVE_STATE)
