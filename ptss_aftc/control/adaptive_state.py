@@ -23,8 +23,14 @@ class _HasInternals(Protocol):
 
 
 def adaptive_state(core: _HasInternals) -> dict[str, float]:
-    """Those of ADAPTIVE_STATE that ``core.internals()`` holds, as floats, in that order."""
-    values = core.internals()
+    """Those of ADAPTIVE_STATE that ``core.internals()`` holds, as floats, in that order;
+    one it lacks is taken from the core's ``state`` where that has it (the AFTC's
+    internals after a reset hold only INTERNAL_LABELS until its next step)."""
+    values = dict(core.internals())
+    state = getattr(core, 'state', None)
+    for k in ADAPTIVE_STATE:
+        if k not in values and isinstance(getattr(state, k, None), (int, float)):
+            values[k] = getattr(state, k)
     return {k: float(values[k]) for k in ADAPTIVE_STATE if k in values}
 
 

@@ -122,8 +122,7 @@ class AftcController:
             part.reset()
         self.state = AftcState(g.lambda10, g.lambda20, Tc_hat=0.0, Jm_hat=m.Jm, Bm_hat=m.Bm)
         self.state.internals = {k: 0.0 for k in INTERNAL_LABELS}
-        self.state.internals.update(lambda1_hat=g.lambda10, lambda2_hat=g.lambda20,
-                                    Jm_hat=m.Jm, Bm_hat=m.Bm, kappa_hat=1.0)
+        self.state.internals.update(lambda1_hat=g.lambda10, lambda2_hat=g.lambda20)
 
     def internals(self) -> dict[str, float]:
         """The last step's INTERNAL_LABELS and more (q1, q2, w2, ∂μ/∂x1, Jm_hat, ...)."""
