@@ -13,7 +13,7 @@ import yaml
 
 from ptss_aftc.control.aftc_gains import PRESETS
 from ptss_aftc.control.baselines import PID_PRESETS
-from ptss_aftc.control.supervisor import LossOfControlLimits
+from ptss_aftc.control.loss_of_control import LossOfControlLimits
 from ptss_aftc.params.controller_params import (NO_RT_PROFILE, ControllerConfig, controller_table,
                                                 gain_values, preset_values, profile_values,
                                                 retune)

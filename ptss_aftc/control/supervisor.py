@@ -1,43 +1,35 @@
 """The torque loop's supervisor: every trip condition, the input checks, latching and
-reset, ROS-free.
+reset. Plain Python; no ROS.
 
-:class:`Supervisor` stands between a node's inputs and the core controller. Its
-inputs are plain numbers with nanosecond stamps of the node clock; its output each
-tick is the voltage (V) to publish: the law's when every input can be trusted, else
-0 V. README.md, "Safety under faults and bad input", is the specification:
-
-* an input is checked on arrival (finite, arrays of the length of ``name``, the
-  ``load_motor`` joint, stamps not going backwards nor ahead of the clock by more than
-  ``sensor_timeout``, |xd| within ``torque_limit``); a bad one is counted by reason
-  (``REJECT_REASONS``) and dropped;
-* a trip latches 0 V until :meth:`Supervisor.reset`, which is refused while its
-  cause persists: ``sensor_timeout`` (no valid sample newer than it, by stamp against
-  the clock), ``torque_limit`` (|Tl| above it), ``command_timeout`` (θd older than it
-  while the command watchdog is armed: a command arms it,
-  :meth:`Supervisor.command_active` disarms it at an orderly end),
-  ``controller_fault`` (an exception, non-finite output or non-finite internal of the
-  core) and ``loss_of_control`` (ptss_aftc.control.loss_of_control; a reset does not
-  check it: the law restarts from rest);
-* a reference older than ``reference_timeout`` gives xd = 0 without a trip; before
-  the first sample the output is 0 V (waiting); with ``reference_mode`` scenario, xd
-  is :attr:`Supervisor.played_xd`, set by the node before each tick;
-* an input with more than one publisher (ptss_aftc.control.input_conflict) reaches
-  no law: ``input_conflict`` trip latches that trip, hold gives 0 V until one is left,
-  then restarts from rest; a stamp out of order gives 0 V until one in order.
-
-Plain Python; no ROS.
+:class:`Supervisor` stands between a node's inputs (plain numbers, ns stamps of the node
+clock) and the core controller; each tick gives the voltage (V) to publish: the law's
+when every input can be trusted, else 0 V (README.md, "Safety under faults and bad
+input", is the specification). An input is checked on arrival (finite, array lengths,
+the ``load_motor`` joint, stamps in order and not ahead of the clock by more than
+``sensor_timeout``, |xd| within ``torque_limit``); a bad one is counted by reason
+(``REJECT_REASONS``) and dropped. A trip latches 0 V until :meth:`Supervisor.reset`,
+refused while its cause persists: ``sensor_timeout``, ``torque_limit``,
+``command_timeout`` (armed by a command, disarmed by :meth:`Supervisor.command_active`
+at an orderly end), ``controller_fault`` (an exception or a non-finite output or
+internal of the core), ``loss_of_control`` (ptss_aftc.control.loss_of_control) and
+``input_conflict``: an input with more than one publisher (ptss_aftc.control.
+input_conflict) reaches no law; ``hold`` gives 0 V until one is left instead. A stamp
+out of order gives 0 V until one in order; a reference older than
+``reference_timeout`` gives xd = 0 without a trip; with ``reference_mode`` scenario, xd
+is :attr:`Supervisor.played_xd`, set by the node before each tick.
 """
 from __future__ import annotations
 
 import math
-from typing import Callable, Mapping, Protocol, Sequence
+from typing import Sequence
 
 from ptss_aftc.control.adaptive_state import adaptive_state, format_state
 from ptss_aftc.control.clock_check import ClockSource
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput
 from ptss_aftc.control.input_conflict import InputConflict
 from ptss_aftc.control.loop_window import LoopWindow
-from ptss_aftc.control.loss_of_control import LossOfControlLimits, LossOfControlMonitor
+from ptss_aftc.control.loss_of_control import LossOfControlMonitor
+from ptss_aftc.control.loop_types import Core, LoopConfig, Mover
 from ptss_aftc.interface import LOAD_MOTOR_JOINT
 
 # Why an input was dropped, by topic.
@@ -48,34 +40,6 @@ REJECT_REASONS: tuple[str, ...] = (
     'command.non_finite', 'command.conflict', 'reference.malformed', 'reference.non_finite',
     'reference.out_of_range', 'reference.conflict')
 MALFORMED_TOPICS = ('joint_states', 'command', 'reference')
-
-
-class LoopConfig(Protocol):
-    """What the supervisor reads of a controller configuration
-    (ptss_aftc.params.controller_params.ControllerConfig); times in s, N·m, V."""
-
-    rate_hz: float
-    sensor_timeout: float
-    command_timeout: float
-    reference_timeout: float
-    torque_limit: float
-    voltage_limit: float
-    reference_mode: str
-    reference_gradient: float
-    loss_of_control: LossOfControlLimits
-    input_conflict: str
-
-
-class Core(Protocol):
-    """A core controller (ptss_aftc.control.registry.make_controller's object)."""
-
-    def step(self, inp: ControlInput, dt: float) -> float: ...
-    def internals(self) -> Mapping[str, float]: ...
-    def reset(self) -> None: ...
-
-
-# Moves a core to a new configuration: move(core, old, new) -> core.
-Mover = Callable[[Core, LoopConfig, LoopConfig], Core]
 
 
 def _age(stamp_ns: int, now_ns: int) -> float:

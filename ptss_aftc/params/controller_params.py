@@ -12,7 +12,7 @@ the field's metadata, default from its first preset), then the nominal model
 its ROS parameters from the table and validates updates with :meth:`ParamSpec.check`;
 ``config/aftc_controller.yaml`` holds the same defaults (``python -m
 ptss_sim.parameters`` regenerates it). The ``loss_of_control.*`` defaults come from
-``LossOfControlLimits()`` (ptss_aftc/control/supervisor.py).
+``LossOfControlLimits()`` (ptss_aftc/control/loss_of_control.py).
 
 This module imports no rclpy.
 """
@@ -27,7 +27,7 @@ from ptss_aftc.control.input_conflict import MODE_DESCRIPTION, MODES
 from ptss_aftc.control.lti import LtiError, TransferFunction
 from ptss_aftc.control.registry import (RegistryError, controller_entries, controller_entry,
                                         controller_names)
-from ptss_aftc.control.supervisor import LossOfControlLimits
+from ptss_aftc.control.loss_of_control import LossOfControlLimits
 from ptss_aftc.loading.scenarios import K_TG
 from ptss_aftc.params.spec import (POSITIVE, REALTIME_PARAMS, ParameterError, ParamSpec, Value,
                                    checked, defaults, from_group, group, parameter_name, table)
