@@ -31,11 +31,12 @@ Spin = Callable[[Callable[[], bool], float], bool]
 ROLES = (ROLE_THETA_D, ROLE_XD)
 ROLE_NODES = {ROLE_THETA_D: 'the simulator (real time) or the rig\'s command source',
               ROLE_XD: 'the controller with reference.mode scenario'}
-PLAY_LEAD = 0.8
-"""s from sending a play request to its start: time for both nodes to answer (an
-answer takes milliseconds; a loaded machine has delayed one by some hundreds) and for
-the test to open its bag, before the first set-point."""
-ANSWER_WAIT = 0.6
+PLAY_LEAD = 2.0
+"""s from sending a play request to its start: time for both nodes to answer and for
+the test to open its bag before the first set-point. An answer takes milliseconds on
+an idle machine; on this 2-core machine at load 22, beside two SCHED_FIFO nodes, both
+answers missed a 0.6 s wait (bench.real_loop)."""
+ANSWER_WAIT = 1.5
 """s within which both nodes must have answered a request; later, the test is
 called off (aborted) before its start."""
 
