@@ -34,7 +34,8 @@ from ptss_aftc.ros.player_endpoint import PROGRESS_QOS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 REALTIME_RATE = 250.0
-DURATION = 1.0
+DURATION = 1.5  # three periods of the gradient scenario: its eF needs two
+END = 0.2, 0.2  # loading_test's default end phase: ramp, hold (s)
 
 
 @pytest.fixture(scope='module')
@@ -60,7 +61,9 @@ class GraphWatch:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = Node('graph_watch', context=self.context)
-        self.publishers: dict[str, set[str]] = {ACTUATOR_COMMAND: set(), TORQUE_REFERENCE: set()}
+        # topic → endpoint GID → its node's name, the newest seen (an endpoint discovered
+        # before its node is named _NODE_NAME_UNKNOWN_ for a moment).
+        self._seen: dict[str, dict[bytes, str]] = {ACTUATOR_COMMAND: {}, TORQUE_REFERENCE: {}}
         self.progress: list[str] = []
         self.node.create_subscription(String, PROGRESS_TOPIC,
                                       lambda m: self.progress.append(m.data), PROGRESS_QOS)
@@ -76,9 +79,16 @@ class GraphWatch:
             ex.spin_once(timeout_sec=0.01)
             if time.monotonic() - last > 0.02:
                 last = time.monotonic()
-                for topic, seen in self.publishers.items():
+                for topic, seen in self._seen.items():
                     for info in self.node.get_publishers_info_by_topic('/' + topic):
-                        seen.add(info.node_name)
+                        gid = bytes(info.endpoint_gid)
+                        if info.node_name != '_NODE_NAME_UNKNOWN_' or gid not in seen:
+                            seen[gid] = info.node_name
+
+    @property
+    def publishers(self) -> dict[str, set[str]]:
+        """topic → the names of the nodes of every publisher seen on it."""
+        return {topic: set(seen.values()) for topic, seen in self._seen.items()}
 
     def close(self) -> None:
         self._stop.set()
@@ -87,16 +97,22 @@ class GraphWatch:
         rclpy.try_shutdown(context=self.context)
 
 
-def _on_curve(values: np.ndarray, receive_ns: np.ndarray, start_ns: int, f, before: float,
-              after: float) -> float:
-    """The largest distance of each recorded value from the scenario signal ``f`` over
-    scenario times from ``before`` s before to ``after`` s after it was received."""
-    worst = 0.0
-    for v, r in zip(values, receive_ns):
-        s = (int(r) - start_ns) * 1e-9
-        grid = np.arange(s - before, s + after, 1e-5)
-        worst = max(worst, float(np.min(np.abs(np.asarray(f(grid)) - v))))
-    return worst
+def _follows(values: np.ndarray, f, duration: float, tol: float) -> int:
+    """How many of ``values`` (in the order recorded) lie, in that order, on the
+    played signal: ``f`` up to ``duration``, then ramped to 0 over END[0] s and held
+    (scenario times on a 10 µs grid); the first value off it stops the count. Receive
+    times are not used: a loaded recorder takes the messages seconds late."""
+    ramp, hold = END
+    g = np.arange(0.0, duration + ramp + hold + 1e-3, 1e-5)
+    expected = np.where(g <= duration, np.asarray(f(np.minimum(g, duration)), dtype=float),
+                        float(f(duration)) * np.clip(1.0 - (g - duration) / ramp, 0.0, 1.0))
+    i = 0
+    for n, v in enumerate(values):
+        hits = np.flatnonzero(np.abs(expected[i:] - v) <= tol)
+        if hits.size == 0:
+            return n
+        i += int(hits[0])
+    return len(values)
 
 
 def test_the_nodes_play_the_scenario_and_loading_test_publishes_no_set_point(play_loop,
@@ -121,19 +137,17 @@ def test_the_nodes_play_the_scenario_and_loading_test_publishes_no_set_point(pla
     window = bag.metadata['test_window']
     sc = get_scenario('gradient').with_duration(DURATION)
     cmd, ref = bag.topic(ACTUATOR_COMMAND), bag.topic(TORQUE_REFERENCE)
-    # Each set-point is the scenario's value for a time at most one period after it was
-    # sent (played one period ahead) and no later than it was received; the lag allowed
-    # before is a loaded machine's delivery delay.
+    # Every set-point recorded is the played signal's value, in scenario order, from its
+    # start through the end phase, and the test's whole range of it was played.
     for topic, f in ((cmd, sc.theta_d), (ref, sc.xd)):
-        during = (topic.receive_ns >= window['start_ns']) & (topic.receive_ns <= window['end_ns'])
-        assert during.sum() > 0.3 * DURATION * REALTIME_RATE
+        values = topic.fields['data']
         scale = float(np.max(np.abs(f(np.linspace(0, DURATION, 1000)))))
-        off = _on_curve(topic.fields['data'][during], topic.receive_ns[during],
-                        window['start_ns'], f, before=0.5, after=2.0 / REALTIME_RATE)
-        assert off < 1e-3 * scale, (off, scale)
-        assert float(np.max(np.abs(topic.fields['data'][during]))) > 0.5 * scale
-        # The end phase: the last set-point sent is 0 (ramped down and held).
-        assert topic.fields['data'][-1] == 0.0
+        assert values.size > 0.5 * (DURATION + sum(END)) * REALTIME_RATE
+        assert _follows(values, f, DURATION, 1e-4 * scale) == values.size
+        assert float(np.max(np.abs(values))) > 0.9 * scale
+        assert values[-1] == 0.0  # ramped down and held
+        # A signal that is not the scenario's does not pass (the check can fail).
+        assert _follows(values + 0.01 * scale, f, DURATION, 1e-4 * scale) < values.size
     # The bag's verdict agrees with the loop checks recomputed from what it holds.
     js, volts = bag.topic('els/joint_states'), bag.topic('els/motor_voltage')
     problems = loop_problems(js.stamp_ns, js.receive_ns, volts.receive_ns,
@@ -145,36 +159,27 @@ def test_the_nodes_play_the_scenario_and_loading_test_publishes_no_set_point(pla
 
 
 def test_a_second_play_while_one_runs_and_a_bad_request_are_refused_with_a_reason(play_loop):
+    from ptss_aftc.loading.play import EndPhase
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    node = Node('play_probe', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-
-    def spin(done, timeout):
-        deadline = time.monotonic() + timeout
-        while not done() and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.01)
-        return done()
+    client = PlayClient(ctx, name='play_probe')
     try:
-        client = PlayClient(node)
-        assert spin(client.matched, 30.0)
+        assert client.wait(client.matched, 30.0)
         desc = {'name': 'extra_torque', 'duration': 2.0}
-        from ptss_aftc.loading.play import EndPhase
-        client.arm(spin, desc, EndPhase(0.1, 0.1))
+        client.arm(desc, EndPhase(0.1, 0.1))
         first = client.test_id
         time.sleep(1.1)  # ids carry the second
         with pytest.raises(Exception, match="refused.*'" + first + "' is running"):
-            client.arm(spin, desc, EndPhase(0.1, 0.1))
+            client.arm(desc, EndPhase(0.1, 0.1))
         # The refused request left the first play running: abort it, then a bad one.
         client.test_id = first
         client.abort()
         client.latest = {}
-        assert spin(client.done, 10.0), client.progress()
+        assert client.wait(client.done, 10.0), client.progress()
         with pytest.raises(Exception, match='unknown scenario'):
-            client.arm(spin, {'name': 'no_such'}, EndPhase())
+            client.arm({'name': 'no_such'}, EndPhase())
     finally:
-        node.destroy_node()
+        client.destroy()
         rclpy.try_shutdown(context=ctx)
 
 

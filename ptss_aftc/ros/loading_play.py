@@ -6,6 +6,11 @@ nodes' clock: wall time in real time), collects each node's answer and progress 
 ``loading/progress`` by role (the simulator plays θd, the controller xd), and aborts
 a play it cannot finish (refused by one node, a signal). It publishes no set-point:
 nothing at the control rate runs in the test's process.
+
+The client is a node of its own on an executor of its own: the test's recorder
+subscribes the 2 kHz topics, and on a loaded machine their messages queue up in its
+executor for seconds, in front of any answer (measured: both nodes armed within 3 ms,
+their answers not seen by the test within 1.5 s).
 """
 from __future__ import annotations
 
@@ -16,6 +21,8 @@ import time
 from typing import Any
 
 import numpy as np
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import String
 
@@ -25,8 +32,6 @@ from ptss_aftc.loading.play import (PLAY_TOPIC, PROGRESS_TOPIC, ROLE_THETA_D, RO
 from ptss_aftc.loading.scenarios import Scenario
 from ptss_aftc.ros.bag_tap import LoadingTestError
 from ptss_aftc.ros.player_endpoint import PLAY_QOS, PROGRESS_QOS
-
-Spin = Callable[[Callable[[], bool], float], bool]
 
 ROLES = (ROLE_THETA_D, ROLE_XD)
 ROLE_NODES = {ROLE_THETA_D: 'the simulator (real time) or the rig\'s command source',
@@ -42,10 +47,16 @@ called off (aborted) before its start."""
 
 
 class PlayClient:
-    """The play publisher and progress subscription of ``node`` (the test's tap)."""
+    """The play publisher and progress subscription, on a node ``name`` of its own in
+    ``context``; :meth:`poll` takes the answers that have come. ``stopped()`` cuts its
+    waits short (a signal)."""
 
-    def __init__(self, node: Node) -> None:
-        self.node = node
+    def __init__(self, context: Context | None = None, name: str = 'loading_test_play',
+                 stopped: Callable[[], bool] = lambda: False) -> None:
+        self.node = node = Node(name, context=context)
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(node)
+        self._stopped = stopped
         self._pub = node.create_publisher(String, PLAY_TOPIC, PLAY_QOS)
         self._sub = node.create_subscription(String, PROGRESS_TOPIC, self._on_progress,
                                              PROGRESS_QOS)
@@ -53,6 +64,23 @@ class PlayClient:
         self.start_ns = 0
         self.answers: dict[str, dict[str, Any]] = {}   # role → first answer to test_id
         self.latest: dict[str, dict[str, Any]] = {}    # role → newest report on test_id
+
+    def poll(self, timeout: float = 0.0) -> None:
+        """Handle what has arrived (waiting up to ``timeout`` s for the first of it)."""
+        self._executor.spin_once(timeout_sec=timeout)
+        for _ in range(20):  # a burst of reports: up to 20 more, none waited for
+            self._executor.spin_once(timeout_sec=0.0)
+
+    def wait(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Poll until ``done()`` or ``timeout`` s of wall time or a signal; done()."""
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline and not self._stopped():
+            self.poll(0.01)
+        return done()
+
+    def destroy(self) -> None:
+        self._executor.remove_node(self.node)
+        self.node.destroy_node()
 
     def matched(self) -> bool:
         """Both players discovered: their play subscriptions and progress publishers."""
@@ -72,7 +100,7 @@ class PlayClient:
             self.answers.setdefault(role, doc)
         self.latest[role] = doc
 
-    def arm(self, spin: Spin, scenario: dict[str, Any], end: EndPhase) -> int:
+    def arm(self, scenario: dict[str, Any], end: EndPhase) -> int:
         """Send the play request; the start time (ns, node clock) once both nodes armed.
 
         Raises:
@@ -84,7 +112,7 @@ class PlayClient:
         self.start_ns = self.node.get_clock().now().nanoseconds + int(PLAY_LEAD * 1e9)
         self._pub.publish(String(data=play_document(self.test_id, scenario, self.start_ns,
                                                     end)))
-        spin(lambda: len(self.answers) == len(ROLES), ANSWER_WAIT)
+        self.wait(lambda: len(self.answers) == len(ROLES), ANSWER_WAIT)
         refused = [f'{a.get("node", role)}: {a.get("reason", "?")}'
                    for role, a in self.answers.items() if a.get('state') == 'refused']
         silent = [f'{role} ({ROLE_NODES[role]})' for role in ROLES if role not in self.answers]
@@ -103,7 +131,8 @@ class PlayClient:
             self._pub.publish(String(data=abort_document(self.test_id)))
 
     def done(self) -> bool:
-        """Both nodes reported the play done (its end phase over)."""
+        """Both nodes reported the play done (its end phase over), after a :meth:`poll`."""
+        self.poll()
         return all(self.latest.get(r, {}).get('state') == 'done' for r in ROLES)
 
     def ticks(self) -> int:

@@ -191,7 +191,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
         if _nodes_play(args, parameters):
             # Matched before the preflight: a publisher the controller matches joining a
             # running loop has stalled it for 0.33 s (shared notes), so not mid-test.
-            client = PlayClient(tap)
+            client = PlayClient(context, stopped=lambda: stop.signum is not None)
             if not spin(client.matched, args.wait) and stop.signum is None:
                 raise LoadingTestError(f'no scenario players on loading/play within '
                                        f'{args.wait:g} s: --player nodes needs the simulator '
@@ -204,7 +204,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
         tap.saturation = SaturationCounter(float(parameters.get('voltage_limit', 10.0)))
         pubs = PublisherWatch(tap, js_topic)
         if client is not None and stop.signum is None:
-            start_ns = client.arm(spin, request_scenario(scenario, args.csv),
+            start_ns = client.arm(request_scenario(scenario, args.csv),
                                   EndPhase(args.end_ramp, args.end_hold))
         with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
                          parameters=parameters) as rec:
@@ -329,6 +329,8 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
     finally:
         if driver is not None:
             driver.destroy_node()
+        if client is not None:
+            client.destroy()
         tap.destroy_node()
         rclpy.try_shutdown(context=context)
 
