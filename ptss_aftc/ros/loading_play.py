@@ -36,12 +36,14 @@ from ptss_aftc.ros.player_endpoint import PLAY_QOS, PROGRESS_QOS
 ROLES = (ROLE_THETA_D, ROLE_XD)
 ROLE_NODES = {ROLE_THETA_D: 'the simulator (real time) or the rig\'s command source',
               ROLE_XD: 'the controller with reference.mode scenario'}
-PLAY_LEAD = 2.0
+PLAY_LEAD = 6.0
 """s from sending a play request to its start: time for both nodes to answer and for
 the test to open its bag before the first set-point. An answer takes milliseconds on
-an idle machine; on this 2-core machine at load 22, beside two SCHED_FIFO nodes, both
-answers missed a 0.6 s wait (bench.real_loop)."""
-ANSWER_WAIT = 1.5
+an idle machine; on this 2-core machine at load 13-22, beside two SCHED_FIFO nodes,
+the test's own process (its DDS threads busy with the recorder's 2 kHz topics) saw
+neither answer within 1.5 s, though both nodes had armed within 3 ms
+(bench.real_loop)."""
+ANSWER_WAIT = 5.0
 """s within which both nodes must have answered a request; later, the test is
 called off (aborted) before its start."""
 
