@@ -220,6 +220,11 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                     client.abort()
                     spin_until(executor, client.done,
                                timeout=10.0 * (args.end_ramp + args.end_hold) + 1.0)
+                # The answers come on their own executor, the recorder's topics may still
+                # be queued: record until the end phase's samples are in.
+                last_ns = start_ns + int((scenario.duration + args.end_ramp) * 1e9) \
+                    if start_ns is not None else 0
+                spin(lambda: bool(tap.joint_stamps) and tap.joint_stamps[-1] >= last_ns, args.wait)
                 finished_ns = tap.get_clock().now().nanoseconds
                 ticks = client.ticks()
                 end_ns = None if start_ns is None else \
