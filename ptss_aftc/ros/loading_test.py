@@ -224,7 +224,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
         if _nodes_play(args, parameters):
             # Matched before the preflight: a publisher the controller matches joining a
             # running loop has stalled it for 0.33 s (shared notes), so not mid-test.
-            client = PlayClient(tap)
+            client = PlayClient(context, stopped=lambda: stop.signum is not None)
             if not spin(client.matched, args.wait) and stop.signum is None:
                 raise LoadingTestError(f'no scenario players on loading/play within '
                                        f'{args.wait:g} s: --player nodes needs the simulator '
@@ -239,7 +239,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
         begun = None
         if client is not None and stop.signum is None:
             begun = start_state(args.start, tap, watch, spin, args.controller_node, args.wait)
-            start_ns = client.arm(spin, request_scenario(scenario, args.csv),
+            start_ns = client.arm(request_scenario(scenario, args.csv),
                                   EndPhase(args.end_ramp, args.end_hold))
         with BagRecorder(bag_path, storage=args.storage, scenario=scenario,
                          parameters=parameters) as rec:
@@ -255,6 +255,11 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                     client.abort()
                     spin_until(executor, client.done,
                                timeout=10.0 * (args.end_ramp + args.end_hold) + 1.0)
+                # The answers come on their own executor, the recorder's topics may still
+                # be queued: record until the end phase's samples are in.
+                last_ns = start_ns + int((scenario.duration + args.end_ramp) * 1e9) \
+                    if start_ns is not None else 0
+                spin(lambda: bool(tap.joint_stamps) and tap.joint_stamps[-1] >= last_ns, args.wait)
                 finished_ns = tap.get_clock().now().nanoseconds
                 ticks = client.ticks()
                 end_ns = None if start_ns is None else \
@@ -371,6 +376,8 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
     finally:
         if driver is not None:
             driver.destroy_node()
+        if client is not None:
+            client.destroy()
         tap.destroy_node()
         rclpy.try_shutdown(context=context)
 
