@@ -121,9 +121,19 @@ class BagTap(Node):
             BagError: the bag is not open.
         """
         for topic, msgtype in RECORDED_TOPICS.items():
-            bag.add_topic(self.names[topic], msgtype)
+            if topic in self._subs:
+                bag.add_topic(self.names[topic], msgtype)
         self.bag = bag
         self._only = None
+
+    def drop(self, topics: Sequence[str]) -> None:
+        """Unsubscribe ``topics`` (interface names) for good: neither received nor
+        declared in a bag attached later (a real-time test that records the loop's own
+        topics only)."""
+        for topic in topics:
+            sub = self._subs.pop(topic, None)
+            if sub is not None:
+                self.destroy_subscription(sub)
 
     def record_only(self, topics: Sequence[str]) -> None:
         """From now on record only ``topics`` (interface names) until the next attach."""
@@ -140,7 +150,7 @@ class BagTap(Node):
 
     def unmatched(self, topics: Sequence[str]) -> list[str]:
         """Those of ``topics`` (interface names) that no publisher serves yet."""
-        return [t for t in topics if self._subs[t].get_publisher_count() == 0]
+        return [t for t in topics if t in self._subs and self._subs[t].get_publisher_count() == 0]
 
 
 def _json_value(value: Any) -> Any:

@@ -55,7 +55,11 @@ class PlayEndpoint:
         self._name = node.get_fully_qualified_name()
         self._now = clock_reader(node.get_clock())
         self._value = PreparedDoubles(Float64(), 1)
-        self._setpoint_pub = node.create_publisher(Float64, topic, PUBLISHER_QOS)
+        # Created when a play is armed and destroyed when it ends: an idle player is no
+        # second publisher of an input that a driver or a flight-control stack feeds
+        # (the controller trips input_conflict on two).
+        self._topic = topic
+        self._setpoint_pub = None
         self._progress_pub = node.create_publisher(String, PROGRESS_TOPIC, PROGRESS_QOS)
         self._active_pub = (node.create_publisher(Bool, COMMAND_ACTIVE, LATCHED_QOS)
                             if announce else None)
@@ -75,7 +79,7 @@ class PlayEndpoint:
             return None
         current = p.sample(now_ns)
         self.ahead = ahead = p.peek(now_ns + period_ns)
-        if ahead is not None:
+        if ahead is not None and self._setpoint_pub is not None:
             self._setpoint_pub.publish(self._value.pack(ahead[self._index]))
         if p.events:
             self._flush()
@@ -89,8 +93,12 @@ class PlayEndpoint:
         state, fields = self.player.request(msg.data, self._now())
         self._answer(state, fields)
         self.refusal = fields.get('reason') if state == 'refused' else None
-        if state == 'armed' and self._active_pub is not None:
-            self._active_pub.publish(Bool(data=True))
+        if state == 'armed':
+            if self._setpoint_pub is None:
+                self._setpoint_pub = self.node.create_publisher(Float64, self._topic,
+                                                                PUBLISHER_QOS)
+            if self._active_pub is not None:
+                self._active_pub.publish(Bool(data=True))
         log = self.node.get_logger()
         if state == 'refused':
             log.warning(f'play request refused: {self.refusal}')
@@ -101,8 +109,17 @@ class PlayEndpoint:
         events, self.player.events = self.player.events, []
         for state, fields in events:
             self._answer(state, fields)
+            if state == 'done':
+                self._release()
             if state == 'done' and self._active_pub is not None:
                 self._active_pub.publish(Bool(data=False))
+
+    def _release(self) -> None:
+        """The set-point publisher goes once a play has ended, after its end hold (so a
+        set-point it still had in flight is 0, after the test window)."""
+        pub, self._setpoint_pub = self._setpoint_pub, None
+        if pub is not None:
+            self.node.destroy_publisher(pub)
 
     def _report(self) -> None:
         p = self.player
