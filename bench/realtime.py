@@ -268,7 +268,7 @@ def _controller_counts(raw: bytes) -> dict[str, str]:
 
     msg = deserialize_message(raw, DiagnosticArray)
     for status in msg.status:
-        if status.name.startswith('aftc_controller'):
+        if status.name == 'aftc_controller: torque loop':
             return {kv.key: kv.value for kv in status.values}
     return {}
 

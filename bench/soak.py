@@ -162,7 +162,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
 
     def on_diag(msg: DiagnosticArray) -> None:
         for st in msg.status:
-            if st.name.startswith('aftc_controller'):
+            if st.name == 'aftc_controller: torque loop':
                 v = {kv.key: kv.value for kv in st.values}
                 m = per_min[minute()]
                 m['windows'].append(v)

@@ -97,11 +97,13 @@ class Probe:
         return spin_until(self.executor, done, timeout)
 
     def record(self, topic: str, msg_type=Float64, field: str = 'data') -> list:
-        """Every ``field`` of ``topic`` from now on (``status`` items for /diagnostics)."""
+        """Every ``field`` of ``topic`` from now on (``status`` items for /diagnostics,
+        but the scenario players': a node's loop status is what the tests read)."""
         got: list = []
         if msg_type is DiagnosticArray:
-            self.node.create_subscription(msg_type, topic, lambda m: got.extend(m.status),
-                                          PUBLISHER_QOS)
+            self.node.create_subscription(msg_type, topic, lambda m: got.extend(
+                s for s in m.status if not s.name.endswith(': scenario player')),
+                PUBLISHER_QOS)
         else:
             self.node.create_subscription(msg_type, topic,
                                           lambda m: got.append(getattr(m, field)),

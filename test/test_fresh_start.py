@@ -30,6 +30,8 @@ from ptss_aftc.loading.report import main as bag_report  # noqa: E402
 from ptss_aftc.ros.fresh_start import CARRIED_OVER, FRESH, StartState, adaptive_record  # noqa: E402
 from ptss_aftc.ros.watch import ControllerStatus  # noqa: E402
 
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
 
 def _initial(sup) -> dict[str, float]:
     g, m = sup.config.gains['aftc'], sup.config.model

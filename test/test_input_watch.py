@@ -137,7 +137,7 @@ def _rogue_reached_the_law(core: RecordingCore) -> list:
 
 def _controller_statuses(diagnostics: list) -> list:
     return [st for msg in diagnostics for st in msg.status
-            if st.name.startswith('aftc_controller')]
+            if st.name == 'aftc_controller: torque loop']
 
 
 def _call(graph: LockstepGraph, client) -> Trigger.Response:

@@ -140,7 +140,7 @@ def test_parameters_set_from_another_node_take_effect_or_are_refused_with_a_reas
         # The simulator publishes its own status on /diagnostics too: take the controller's.
         def controller_status():
             return [st for msg in diagnostics for st in msg.status
-                    if st.name.startswith('aftc_controller')]
+                    if st.name == 'aftc_controller: torque loop']
         assert graph.spin_until(controller_status, 2.0)
         values = {kv.key: kv.value for kv in controller_status()[-1].values}
         assert abs(float(values['loop_rate_hz']) - 2000.0) <= 2.0
