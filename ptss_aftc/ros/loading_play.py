@@ -48,6 +48,10 @@ ANSWER_WAIT = 5.0
 called off (aborted) before its start."""
 
 
+POLL_PERIOD = 0.02
+"""s between two polls of the players' answers while a test records."""
+
+
 class PlayClient:
     """The play publisher and progress subscription, on a node ``name`` of its own in
     ``context``; :meth:`poll` takes the answers that have come. ``stopped()`` cuts its
@@ -162,3 +166,20 @@ def request_scenario(scenario: Scenario, csv: str | None) -> dict[str, Any]:
         raise LoadingTestError(f'cannot read scenario CSV {csv}: {exc}') from exc
     return scenario_description(scenario, {k: np.atleast_1d(data[k])
                                            for k in ('t', 'theta_d', 'xd')})
+
+
+class Throttled:
+    """``check()`` called at most every ``period`` s of wall time, its last answer given
+    in between: a condition that :func:`ptss_aftc.ros.spinning.spin_until` checks after
+    every callback of a recorder taking thousands of messages a second must not poll
+    another executor each time."""
+
+    def __init__(self, check: Callable[[], bool], period: float = POLL_PERIOD) -> None:
+        self._check, self._period = check, period
+        self._next, self._answer = 0.0, False
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now >= self._next:
+            self._next, self._answer = now + self._period, self._check()
+        return self._answer

@@ -60,7 +60,7 @@ from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
 from ptss_aftc.ros.fresh_start import adaptive_record, start_state
 from ptss_aftc.ros.loading_args import nodes_play, parser, scenario_of
 from ptss_aftc.ros.loading_phases import hold_simulator, preflight, refuse_a_second_rig
-from ptss_aftc.ros.loading_play import PlayClient, request_scenario
+from ptss_aftc.ros.loading_play import PlayClient, Throttled, request_scenario
 from ptss_aftc.ros.scenario_driver import EndPhase, ScenarioDriver
 from ptss_aftc.ros.spinning import StopSignals, spin_until
 from ptss_aftc.ros.watch import (SATURATION_FRACTION, ControllerWatch, PublisherWatch,
@@ -139,7 +139,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 watch.watching = True
                 print(f'loading_test: recording {scenario.name} ({scenario.duration:g} s, '
                       f'{args.mode}, played by the nodes) into {bag_path}', flush=True)
-                spin(lambda: (pubs.poll(), client.done())[1],
+                spin(Throttled(lambda: (pubs.poll(), client.done())[1]),
                      scenario.duration + args.end_ramp + args.end_hold + args.wait)
                 if not client.done():  # a signal, or a player that went silent
                     not_done = f'the scenario players did not report done ({client.progress()})'
