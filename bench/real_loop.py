@@ -228,7 +228,8 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
     else:
         cmd = [sys.executable, '-m', 'ptss_aftc.ros.loading_test', SCENARIO, '--duration',
                str(duration), '--reset', '--wait', '30', '--bag', str(where), '--player',
-               'nodes' if driver == 'nodes' else 'driver']
+               'nodes' if driver == 'nodes' else 'driver',
+               '--record-all']  # the target is judged on the true torque (actuator/joint_states)
     try:
         proc = subprocess.run(cmd, env=clean_env(), cwd=ROOT, capture_output=True, text=True,
                               timeout=duration + 120.0)
