@@ -107,10 +107,12 @@ def rss_kb(pid: int) -> int:
 def rt_nodes(profile: str) -> list[list[str]]:
     """The command lines of the controller (``profile``'s parameter file) and the
     simulator as their entry points; with the ``rt`` profile both get the real-time
-    settings :data:`RT`, with ``no_rt`` neither (an ordinary machine: default scheduler)."""
+    settings :data:`RT`, with ``no_rt`` neither (an ordinary machine: default scheduler).
+    The controller plays xd (``reference.mode`` scenario), so the loading tests are
+    played by the nodes and publish no set-point themselves."""
     rt = RT if profile == 'rt' else []
     return [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-             '--params-file', str(PROFILES[profile]), *rt],
+             '--params-file', str(PROFILES[profile]), '-p', 'reference.mode:=scenario', *rt],
             [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
              '--params-file', str(SIMULATOR_YAML), *rt]]
 
