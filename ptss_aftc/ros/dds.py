@@ -42,8 +42,11 @@ USER_SETTINGS = ('FASTDDS_BUILTIN_TRANSPORTS', 'FASTRTPS_DEFAULT_PROFILES_FILE',
 """Fast DDS settings of the user's: any of them set, the transport is theirs."""
 PROFILE = 'fastdds_udp_localhost.xml'
 HERE = Path(__file__).resolve()
-PROFILE_DIRS = (HERE.parents[2] / 'config',  # the source tree, pip -e, colcon --symlink-install
-                HERE.parents[5] / 'share' / 'ptss_aftc' / 'config')  # colcon install
+PROFILE_DIRS = tuple(d for d in (
+    HERE.parents[2] / 'config',  # the source tree, pip -e, colcon --symlink-install
+    # colcon install (the package's share directory, where the prefix is deep enough)
+    HERE.parents[5] / 'share' / 'ptss_aftc' / 'config' if len(HERE.parents) > 5 else None)
+    if d is not None)
 """Where the profile is looked for: beside the package, or in its share directory
 (``<prefix>/lib/pythonX.Y/site-packages/ptss_aftc/ros`` → ``<prefix>/share/ptss_aftc``)."""
 
