@@ -272,10 +272,13 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
            if driver == 'loading_test' else
            f'`python -m bench.real_loop drive` (set-points at {LEAN_RATE:g} Hz; eM/eF of the '
            'true torque)')
-    lines = [f'# Soak: {minutes:g} min, two processes, real-time settings, extra-torque tests '
+    settings = ('with `' + ' '.join(RT[1::2]) + '`' if profile == 'rt'
+                else 'both nodes on the default scheduler')
+    lines = [f'# Soak: {minutes:g} min, two real-time processes, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',
              f'Controller parameters: `config/{PROFILES[profile].name}` (`--profile {profile}`), '
-             f'with `{" ".join(RT[1::2])}`. Tests: {how} (`--driver {driver}`).', '',
+             f'{settings}, `reference.mode:=scenario`. Tests: {how} (`--driver {driver}`).',
+             '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
              f'{load}; {tests} tests started. {chosen}.', '',
              *table_head('minute', 'windows', 'late windows (< 0.95 · rate)', 'trips',
