@@ -12,7 +12,7 @@ from pathlib import Path
 import textwrap
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.params.spec import ParamSpec, Value
+from ptss_aftc.params.spec import NO_UNIT, ParamSpec, Value
 
 PACKAGE = 'ptss_aftc'
 SOURCE_CONFIG = Path(__file__).resolve().parent.parent / 'config'
@@ -54,10 +54,11 @@ def yaml_value(value: Value) -> str:
 
 def parameter_listing(table: Mapping[str, ParamSpec], width: int = 92) -> str:
     """Every parameter of ``table``: ``name = default unit  (allowed)`` and ``read-only``
-    on one line, its description indented below it."""
+    on one line, its description indented below it (a bool or string shows no unit: its
+    :data:`~ptss_aftc.params.spec.NO_UNIT` says only that it is not a quantity)."""
     lines = []
     for spec in table.values():
-        unit = f' {spec.unit}' if spec.unit else ''
+        unit = f' {spec.unit}' if spec.unit and spec.unit != NO_UNIT else ''
         allowed = 'any string' if spec.kind is str and not spec.choices else spec.allowed()
         ro = ' read-only' if spec.read_only else ''
         lines.append(f'  {spec.name} = {yaml_value(spec.default)}{unit}  ({allowed}){ro}')

@@ -85,7 +85,7 @@ def test_a_node_help_gives_usage_params_files_ros_arguments_and_every_parameter(
     assert '  rate_hz = 2000.0 Hz  ([10, 20000]) read-only\n      control rate\n' in out
     assert '  mode = topic  (one of topic, grad)\n' in out
     assert '  cpus = ""  (any string)\n' in out
-    assert '  model.den = [1.0, 108.0]  (finite numbers in [-inf, inf])\n' in out
+    assert '  model.den = [1.0, 108.0]  (finite numbers)\n' in out
     # A long description is wrapped under its parameter.
     adapt = out.split('  adapt = true  (true or false)\n', 1)[1].split('\n  model.den', 1)[0]
     assert adapt.count('\n') >= 1 and all(line.startswith('      ')
