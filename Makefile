@@ -81,9 +81,10 @@ bench: $(STAMP)
 SOAK_PROFILE ?= rt
 SOAK_DRIVER ?= loading_test
 SOAK_VISITORS ?= 10
+SOAK_SCHEDULING ?= fifo
 soak: $(STAMP)
 	$(PY) -m bench.soak --minutes 10 --profile $(SOAK_PROFILE) --driver $(SOAK_DRIVER) \
-		--visitors $(SOAK_VISITORS)
+		--visitors $(SOAK_VISITORS) --scheduling $(SOAK_SCHEDULING)
 
 ## The extra-torque test in the real loop, 5 runs against the lockstep figure → results/real_loop.md
 real-loop: $(STAMP)

@@ -29,7 +29,7 @@ test window (the driver's first set-point to the scenario's end):
 A trip during a run makes it fail (the controller's 0 V is not a loading test); the
 next run clears it with ~/reset. Usage: ``python -m bench.real_loop [--runs 5]
 [--duration 10] [--rate 1000] [--driver nodes|lean|loading_test] [--profile rt|no_rt]
-[--output F]``.
+[--scheduling fifo|default] [--output F]``.
 """
 from __future__ import annotations
 
@@ -46,7 +46,7 @@ import numpy as np
 from bench.output import load_average, private_domain, publish, table_head
 from bench.realtime import (ROOT, SIMULATOR_YAML, clean_env, reset_controller, start_children,
                             stop_and_read_first_log)
-from bench.soak import LEAN_RATE, PROFILES, RT, rt_nodes
+from bench.soak import LEAN_RATE, PROFILES, RT, SCHEDULING, rt_nodes
 from ptss_aftc.interface import ACTUATOR_JOINT_STATES, TORQUE_REFERENCE
 from ptss_aftc.loading.analysis import hold
 from ptss_aftc.loading.bag_reader import read_bag
@@ -266,13 +266,14 @@ def validity(bag: Path) -> str:
 
 def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
               rate_hz: float = LEAN_RATE, keep: Path | None = None,
-              settle: float = SETTLE_DISCOVERY, priority: int = 0, law: str = 'compiled') -> str:
+              settle: float = SETTLE_DISCOVERY, priority: int = 0, law: str = 'compiled',
+              scheduling: str = 'fifo') -> str:
     """The report of ``runs`` runs; each run's data (.npz or bag) under ``keep`` if
     given, else in a temporary directory removed at the end. ``law``: 'python' runs the
     controller with PTSS_NO_JIT=1 (its law as Python; the simulator unchanged)."""
     ref = lockstep_reference(profile, duration)
     period = get_scenario(SCENARIO).period
-    cmds = rt_nodes(profile)
+    cmds = rt_nodes(profile, scheduling)
     if driver == 'nodes':  # the controller plays xd itself (ptss_aftc.loading.play)
         cmds[0] = [*cmds[0], '-p', 'reference.mode:=scenario']
     nodes, logs = start_children(cmds, {'PTSS_NO_JIT': '1'} if law == 'python' else None)
@@ -311,10 +312,12 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
            'nodes': f'`loading_test {SCENARIO} --reset --player nodes` (the simulator plays '
                     'θd, the controller, `reference.mode:=scenario`, plays xd)',
            'loading_test': f'`loading_test {SCENARIO} --reset --player driver`'}[driver]
+    sched = (f'with `{" ".join(RT[1::2])}`' if scheduling == 'fifo'
+             else 'on the default scheduler')
     lines = [f'# Real loop: {runs} extra-torque tests of {duration:g} s, two processes, '
              'real-time settings', '',
              f'Controller parameters `config/{PROFILES[profile].name}` (`--profile {profile}`) '
-             f'with `{" ".join(RT[1::2])}`; simulator `config/{SIMULATOR_YAML.name}` with the '
+             f'{sched}; simulator `config/{SIMULATOR_YAML.name}` with the '
              f'same; the controller\'s law {law_text}; '
              f'the test from a third process: {how}. Started {started}; load '
              f'average at the end {load_average()}.', '',
@@ -359,6 +362,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--duration', type=float, default=get_scenario(SCENARIO).duration,
                         help='test duration (s; default the scenario\'s, 10 s)')
     parser.add_argument('--profile', choices=sorted(PROFILES), default='rt')
+    parser.add_argument('--scheduling', choices=SCHEDULING, default='fifo',
+                        help='the nodes: fifo (SCHED_FIFO 50, memory locked) or default')
     parser.add_argument('--law', choices=('compiled', 'python'), default='compiled',
                         help="the controller's AFTC law: compiled (numba, the default) or as "
                         'Python (PTSS_NO_JIT=1 for the controller only)')
@@ -371,7 +376,8 @@ def main(argv: list[str] | None = None) -> int:
                      f'the first {SETTLE:g} s')
     private_domain()
     publish(real_loop(args.runs, args.duration, args.profile, args.driver, args.rate,
-                      args.keep, args.settle, args.driver_priority, args.law), args.output)
+                      args.keep, args.settle, args.driver_priority, args.law, args.scheduling),
+            args.output)
     return 0
 
 

@@ -30,7 +30,7 @@ adds: visitors joined, trips, the bags missing a sample (els/joint_states header
 stamps inside the test window more than one period apart) and the verdict against the
 targets (0 trips, no bag missing a sample, RSS growth ≤ 2 MB). Usage: ``python -m
 bench.soak [--minutes 10] [--profile rt|no_rt] [--driver loading_test|lean]
-[--visitors 10] [--transport default|shm] [--output F]`` (``make soak SOAK_PROFILE=no_rt
+[--visitors 10] [--transport default|shm] [--scheduling fifo|default] [--output F]`` (``make soak SOAK_PROFILE=no_rt
 SOAK_DRIVER=lean SOAK_VISITORS=0``).
 """
 from __future__ import annotations
@@ -104,13 +104,21 @@ def rss_kb(pid: int) -> int:
         return next(int(line.split()[1]) for line in fh if line.startswith('VmRSS'))
 
 
-def rt_nodes(profile: str) -> list[list[str]]:
+SCHEDULING = ('fifo', 'default')
+"""--scheduling: ``fifo``, both nodes with :data:`RT` (SCHED_FIFO 50, memory locked: what
+a standard kernel gives a process allowed real-time priority, without a real-time kernel);
+``default``, both on the default scheduler, as an unprivileged user runs them."""
+
+
+def rt_nodes(profile: str, scheduling: str = 'fifo') -> list[list[str]]:
     """The command lines of the controller (``profile``'s parameter file) and the
-    simulator as their entry points; with the ``rt`` profile both get the real-time
-    settings :data:`RT`, with ``no_rt`` neither (an ordinary machine: default scheduler).
-    The controller plays xd (``reference.mode`` scenario), so the loading tests are
-    played by the nodes and publish no set-point themselves."""
-    rt = RT if profile == 'rt' else []
+    simulator as their entry points, both with the real-time settings :data:`RT` when
+    ``scheduling`` is ``fifo``, with neither when it is ``default``. The profile chooses
+    the controller's parameters only (``no_rt``: the latency-tolerant preset and
+    ``sensor_timeout`` of a machine without a real-time kernel). The controller plays xd
+    (``reference.mode`` scenario), so the loading tests are played by the nodes and
+    publish no set-point themselves."""
+    rt = RT if scheduling == 'fifo' else []
     return [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
              '--params-file', str(PROFILES[profile]), '-p', 'reference.mode:=scenario', *rt],
             [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
@@ -136,7 +144,7 @@ def missing_samples(bag_path: Path) -> int:
 
 
 def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
-         visit: float = 10.0, transport: str = 'default') -> str:
+         visit: float = 10.0, transport: str = 'default', scheduling: str = 'fifo') -> str:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
@@ -151,7 +159,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
 
     chosen = use_transport(transport)  # the nodes' (through clean_env) and this process's
     env = clean_env()
-    nodes, logs = start_children(rt_nodes(profile))
+    nodes, logs = start_children(rt_nodes(profile, scheduling))
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     executor = EventsExecutor(context=ctx)
@@ -247,7 +255,7 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
         gaps = bag_gaps(bags if driver == 'loading_test' else [])
         scratch.cleanup()
     return report(minutes, per_min, rss, tests, ctl_log, profile, failed, driver,
-                  dict(visits), visit, chosen, gaps)
+                  dict(visits), visit, chosen, gaps, scheduling)
 
 
 def bag_gaps(bags: list[Path]) -> list[int | None]:
@@ -266,13 +274,13 @@ def bag_gaps(bags: list[Path]) -> list[int | None]:
 def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str = 'rt',
            failed: list[tuple[int, int, str]] = (), driver: str = 'loading_test',
            visits: dict[str, int] | None = None, visit: float = 0.0, chosen: str = '',
-           gaps: list[int | None] = ()) -> str:
+           gaps: list[int | None] = (), scheduling: str = 'fifo') -> str:
     load = load_average()
     how = ('`loading_test extra_torque --reset` (eM/eF of the sensor torque, its bag)'
            if driver == 'loading_test' else
            f'`python -m bench.real_loop drive` (set-points at {LEAN_RATE:g} Hz; eM/eF of the '
            'true torque)')
-    settings = ('with `' + ' '.join(RT[1::2]) + '`' if profile == 'rt'
+    settings = ('both nodes with `' + ' '.join(RT[1::2]) + '`' if scheduling == 'fifo'
                 else 'both nodes on the default scheduler')
     lines = [f'# Soak: {minutes:g} min, two real-time processes, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',
@@ -359,10 +367,14 @@ def main(argv: list[str] | None = None) -> int:
                              'node list call and a monitor holding a publisher')
     parser.add_argument('--transport', choices=TRANSPORTS, default='default',
                         help="the nodes' DDS transport: the package default (UDP) or shm")
+    parser.add_argument('--scheduling', choices=SCHEDULING, default='fifo',
+                        help='fifo: both nodes SCHED_FIFO 50 with memory locked (the two '
+                             'real-time processes); default: the default scheduler')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'soak.md')
     args = parser.parse_args(argv)
     private_domain()
-    publish(soak(args.minutes, args.profile, args.driver, args.visitors, args.transport),
+    publish(soak(args.minutes, args.profile, args.driver, args.visitors, args.transport,
+                 args.scheduling),
             args.output)
     return 0
 
