@@ -43,10 +43,9 @@ import time
 
 import numpy as np
 
+from bench.nodes import (PROFILES, ROOT, RT_ARGS, SIMULATOR_YAML, clean_env, reset_controller,
+                         rt_nodes, start_children, stop_and_read_first_log)
 from bench.output import load_average, private_domain, publish, table_head
-from bench.realtime import (ROOT, SIMULATOR_YAML, clean_env, reset_controller, start_children,
-                            stop_and_read_first_log)
-from bench.soak import LEAN_RATE, PROFILES, RT, rt_nodes
 from ptss_aftc.interface import ACTUATOR_JOINT_STATES, TORQUE_REFERENCE
 from ptss_aftc.loading.analysis import hold
 from ptss_aftc.loading.bag_reader import read_bag
@@ -59,6 +58,7 @@ RATIO = 2.0    # eF against lockstep's (issue 12)
 BOUND = 3.0    # N·m, the largest |e| allowed after SETTLE
 SETTLE = 1.0   # s
 SETTLE_DISCOVERY = 3.0  # s between the driver's endpoints matched and its first set-point
+LEAN_RATE = 1000.0      # Hz, the lean driver's set-point rate (the issue's real-loop test)
 
 
 @dataclass(frozen=True)
@@ -314,7 +314,7 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
     lines = [f'# Real loop: {runs} extra-torque tests of {duration:g} s, two processes, '
              'real-time settings', '',
              f'Controller parameters `config/{PROFILES[profile].name}` (`--profile {profile}`) '
-             f'with `{" ".join(RT[1::2])}`; simulator `config/{SIMULATOR_YAML.name}` with the '
+             f'with `{" ".join(RT_ARGS[1::2])}`; simulator `config/{SIMULATOR_YAML.name}` with the '
              f'same; the controller\'s law {law_text}; '
              f'the test from a third process: {how}. Started {started}; load '
              f'average at the end {load_average()}.', '',

@@ -1,7 +1,7 @@
 """Real-time benchmark: controller and simulator at 2 kHz on wall-clock timers.
 
-Two configurations, both started as child processes with the venv's python and a
-clean environment (so the ROS wheels' start-up re-exec sets LD_LIBRARY_PATH itself):
+Three configurations, started as child processes (bench.nodes: the venv's python, a
+clean environment):
 
 * ``two_processes``: the real executables, ``python -m ptss_aftc.ros.controller_node`` and
   ``python -m ptss_sim.ros.simulator_node``, with config/*.yaml, talking over DDS;
@@ -44,22 +44,17 @@ import argparse
 from dataclasses import dataclass, replace
 import math
 import os
-from pathlib import Path
-import signal
-import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
 
 from ptss_aftc.loading.scenarios import Sine, get_scenario
 
+from bench.nodes import (CONTROLLER_YAML, RT_ARGS, SIMULATOR_YAML, TRANSPORTS, check_children,
+                         reset_controller, start_children, stop_children, use_transport)
 from bench.offline import PERIOD, Stats
 
-ROOT = Path(__file__).resolve().parent.parent
-CONTROLLER_YAML = ROOT / 'config' / 'aftc_controller.yaml'
-SIMULATOR_YAML = ROOT / 'config' / 'els_simulator.yaml'
 LATE_FACTOR = 1.5       # a period longer than 1.5 T counts as late
 MATCH_WINDOW_NS = 5_000_000
 RATE_WINDOW_NS = 1_000_000_000
@@ -75,88 +70,6 @@ SCENARIO = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
 TIMEOUT_ARGS: tuple[str, ...] = ('-p', 'sensor_timeout:=0.05', '-p', 'aftc.preset:=latency_tolerant')
 
 
-TRANSPORTS = ('default', 'shm')
-"""--transport: the package's DDS default (ptss_aftc.ros.dds: UDP on the loopback) or
-Fast DDS's shared memory + UDP, which rmw_fastrtps sets for LOCALHOST discovery
-(PTSS_DDS_DEFAULTS=0, passed to every child)."""
-
-
-def use_transport(name: str) -> str:
-    """Select ``name`` (:data:`TRANSPORTS`) for this process and, through
-    :func:`clean_env`, its children; apply it to this process before its first
-    participant (:func:`ptss_aftc.ros.dds.apply`). The choice's log line."""
-    from ptss_aftc.ros import dds
-
-    if name not in TRANSPORTS:
-        raise ValueError(f'unknown transport {name!r}; known: {", ".join(TRANSPORTS)}')
-    if name == 'shm':
-        os.environ[dds.OPT_OUT] = '0'
-    else:
-        os.environ.pop(dds.OPT_OUT, None)
-    return dds.apply().line()
-
-
-def clean_env() -> dict[str, str]:
-    """The environment for a child node: no inherited ROS-wheel bootstrap variables,
-    this process's ROS_DOMAIN_ID, localhost-only discovery (and PTSS_DDS_DEFAULTS, the
-    transport choice of :func:`use_transport`; the nodes apply it themselves)."""
-    keep = ('PATH', 'HOME', 'LANG', 'TMPDIR', 'PTSS_DDS_DEFAULTS')
-    env = {k: os.environ[k] for k in keep if k in os.environ}
-    env.update(ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '0'),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONPATH=str(ROOT),
-               PYTHONUNBUFFERED='1')
-    return env
-
-
-def start_children(cmds: list[list[str]], first_env: dict[str, str] | None = None
-                   ) -> tuple[list[subprocess.Popen], list]:
-    """Start each command line as a child in :func:`clean_env` (the first one with
-    ``first_env`` added), at the repository root, its output into a temporary file; the
-    processes and the files."""
-    logs = [tempfile.TemporaryFile('w+') for _ in cmds]
-    envs = [clean_env() for _ in cmds]
-    envs[0].update(first_env or {})
-    procs = [subprocess.Popen(c, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
-                              text=True) for c, log, env in zip(cmds, logs, envs)]
-    return procs, logs
-
-
-def check_children(procs: list[subprocess.Popen], logs: list) -> None:
-    """Raises:
-        RuntimeError: a child has exited (with the end of its output).
-    """
-    for p, log in zip(procs, logs):
-        if p.poll() is not None:
-            log.seek(0)
-            raise RuntimeError(f'{" ".join(p.args[1:4])} exited with {p.returncode}: '
-                               f'{log.read()[-2000:]}')
-
-
-def stop_children(procs: list[subprocess.Popen], timeout: float = 10.0) -> None:
-    """SIGINT to every child still running, then wait ``timeout`` s for each before
-    killing it."""
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
-def stop_and_read_first_log(procs: list[subprocess.Popen], logs: list) -> str:
-    """Stop ``procs`` (start_children's), close their logs, return the first one's text
-    (the controller's, where it was started first)."""
-    stop_children(procs)
-    logs[0].seek(0)
-    text = logs[0].read()
-    for log in logs:
-        log.close()
-    return text
-
-
 def cpu_seconds(pid: int) -> float:
     """User + system CPU time of a process so far (s), from /proc/<pid>/stat."""
     with open(f'/proc/{pid}/stat', encoding='ascii') as fh:
@@ -164,7 +77,6 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-RT_ARGS: tuple[str, ...] = ('-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true')
 SAMPLE_ARGS: tuple[str, ...] = ('-p', 'trigger:=sample')
 # label: (mode, controller (or floor) arguments, simulator arguments)
 CONFIGS: dict[str, tuple[str, tuple[str, ...], tuple[str, ...]]] = {
@@ -329,33 +241,6 @@ def _poll(subscriptions, stores, heard: dict, record) -> None:
                 if keep:
                     store.append((info['source_timestamp'],
                                   info['publication_sequence_number'], raw))
-
-
-def reset_controller(node, attempts: int = 10, timeout: float = 5.0,
-                     wait: float | None = None) -> bool:
-    """Call the controller's ~/reset until it succeeds (it refuses while a sample is
-    late): up to ``attempts`` calls 0.2 s apart, each reply awaited ``timeout`` s on a
-    private executor, the service ``wait`` s (default ``timeout``); whether a reset
-    went through."""
-    from rclpy.executors import SingleThreadedExecutor
-    from std_srvs.srv import Trigger
-
-    client = node.create_client(Trigger, '/aftc_controller/reset')
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        if not client.wait_for_service(timeout_sec=timeout if wait is None else wait):
-            return False
-        for _ in range(attempts):
-            future = client.call_async(Trigger.Request())
-            executor.spin_until_future_complete(future, timeout_sec=timeout)
-            if future.done() and future.result().success:
-                return True
-            time.sleep(0.2)
-        return False
-    finally:
-        executor.remove_node(node)
-        node.destroy_client(client)
 
 
 def _reset_if_tripped(node, reports: list, attempts: int = 10, timeout: float = 5.0) -> bool:

@@ -44,16 +44,12 @@ import sys
 import tempfile
 import time
 
+from bench.nodes import (PROFILES, ROOT, RT_ARGS, TRANSPORTS, check_children, clean_env,
+                         rt_nodes, start_children, stop_and_read_first_log, stop_children,
+                         use_transport)
 from bench.output import load_average, private_domain, publish, table_head
-from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, TRANSPORTS, check_children,
-                            clean_env, start_children, stop_and_read_first_log,
-                            stop_children, use_transport)
+from bench.real_loop import LEAN_RATE, SCENARIO, lean_error
 
-RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
-PROFILES = {'rt': CONTROLLER_YAML, 'no_rt': CONTROLLER_YAML.with_name('aftc_controller_no_rt.yaml')}
-"""--profile: the shipped parameter files (README, "Which parameter file")."""
-LEAN_RATE = 1000.0
-"""Hz, the set-point rate of bench.real_loop's lean driver (the issue's real-loop test)."""
 RSS_EVERY = 10.0
 TEST_SECONDS = 20.0
 METRICS = re.compile(r'eM = ([0-9.]+) N·m, eF = ([0-9.]+) N·m')
@@ -104,19 +100,6 @@ def rss_kb(pid: int) -> int:
         return next(int(line.split()[1]) for line in fh if line.startswith('VmRSS'))
 
 
-def rt_nodes(profile: str) -> list[list[str]]:
-    """The command lines of the controller (``profile``'s parameter file) and the
-    simulator as their entry points; with the ``rt`` profile both get the real-time
-    settings :data:`RT`, with ``no_rt`` neither (an ordinary machine: default scheduler).
-    The controller plays xd (``reference.mode`` scenario), so the loading tests are
-    played by the nodes and publish no set-point themselves."""
-    rt = RT if profile == 'rt' else []
-    return [[sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-             '--params-file', str(PROFILES[profile]), '-p', 'reference.mode:=scenario', *rt],
-            [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-             '--params-file', str(SIMULATOR_YAML), *rt]]
-
-
 def missing_samples(bag_path: Path) -> int:
     """Samples missing from a loading test's bag: els/joint_states header stamps inside
     its test window more than :data:`PERIOD_NS` apart, counted in periods.
@@ -143,7 +126,6 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    from bench.real_loop import SCENARIO, lean_error
     from ptss_aftc.loading.metrics import tracking_metrics
     from ptss_aftc.loading.scenarios import get_scenario
     from ptss_aftc.ros.qos import PUBLISHER_QOS
@@ -272,7 +254,7 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
            if driver == 'loading_test' else
            f'`python -m bench.real_loop drive` (set-points at {LEAN_RATE:g} Hz; eM/eF of the '
            'true torque)')
-    settings = ('with `' + ' '.join(RT[1::2]) + '`' if profile == 'rt'
+    settings = ('with `' + ' '.join(RT_ARGS[1::2]) + '`' if profile == 'rt'
                 else 'both nodes on the default scheduler')
     lines = [f'# Soak: {minutes:g} min, two real-time processes, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',

@@ -44,13 +44,11 @@ import sys
 import tempfile
 import time
 
-from bench import realtime
+from bench.nodes import (PROFILES, ROOT, SIMULATOR_YAML, TRANSPORTS, check_children, clean_env,
+                         start_children, stop_and_read_first_log, stop_children, use_transport)
 from bench.output import load_average, private_domain, publish, table_head
-from bench.realtime import (ROOT, SIMULATOR_YAML, check_children, start_children,
-                            stop_and_read_first_log, stop_children)
 from bench.rtps_sniff import Discovery, read_log
 
-CONTROLLER_NO_RT = ROOT / 'config' / 'aftc_controller_no_rt.yaml'
 STALL_S = 0.25      # a gap this long counts as a stall (the loop's ordinary gaps are < 0.15 s)
 FASTDDS_DEFAULT_ANNOUNCEMENT = 3.0  # s: Fast DDS's leaseDuration_announcementperiod
 VISITOR = '''
@@ -148,31 +146,26 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
     env_extra: dict[str, str] = dict(env or {})
     os.environ.update(env or {})  # the observer too, before its participant exists
     # The nodes and the observer; the visitors are plain rclpy, as a user's tools are.
-    chosen = realtime.use_transport(transport)
+    chosen = use_transport(transport)
     rt = ['-p', f'realtime.priority:={priority}'] if priority else []
     tmp = tempfile.TemporaryDirectory()
     if announcement != FASTDDS_DEFAULT_ANNOUNCEMENT:
         xml = Path(tmp.name) / 'announce.xml'
         xml.write_text(PROFILE.format(announce=int(announcement), lease=int(4 * announcement)))
         env_extra['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(xml)
-    base_env = realtime.clean_env
 
     def child_env() -> dict[str, str]:
-        return {**base_env(), **env_extra}
+        return {**clean_env(), **env_extra}
 
     sniffer = None
     if sniff_log is not None:  # before the children: it sees them join too
         sniffer = subprocess.Popen([sys.executable, '-m', 'bench.rtps_sniff', str(sniff_log),
                                     str(seconds + 120.0)], cwd=ROOT, stdout=subprocess.DEVNULL)
-    realtime.clean_env = child_env  # start_children reads it at call time
-    try:
-        procs, logs = start_children([
-            [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
-             '--params-file', str(CONTROLLER_NO_RT), *rt],
-            [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
-             '--params-file', str(SIMULATOR_YAML), *rt]])
-    finally:
-        realtime.clean_env = base_env
+    procs, logs = start_children([
+        [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
+         '--params-file', str(PROFILES['no_rt']), *rt],
+        [sys.executable, '-m', 'ptss_sim.ros.simulator_node', '--ros-args',
+         '--params-file', str(SIMULATOR_YAML), *rt]], env=env_extra)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     samples: list[tuple[float, bytes]] = []
@@ -307,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--env', action='append', default=[], metavar='NAME=VALUE',
                         help='an environment variable for every participant (the nodes, '
                         'the visitors, the observer), e.g. FASTDDS_BUILTIN_TRANSPORTS=UDPv4')
-    parser.add_argument('--transport', choices=realtime.TRANSPORTS, default='default',
+    parser.add_argument('--transport', choices=TRANSPORTS, default='default',
                         help="the nodes' and the observer's DDS transport: the package "
                         "default (ptss_aftc.ros.dds, UDP) or shm (Fast DDS's shared memory)")
     parser.add_argument('--priority', type=int, default=0,
