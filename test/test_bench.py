@@ -1,4 +1,5 @@
-"""The benchmark's loop-timing analysis (bench/realtime.py) on records of known timing.
+"""The benchmarks' analyses on records of known timing: the real-time loop's
+(bench/loop_timing.py), the stalls', the real loop's, the soak's.
 
 No wall clock is involved: the records are synthetic, so every expected figure
 follows from how they were made.
@@ -8,7 +9,7 @@ import struct
 import numpy as np
 import pytest
 
-from bench.realtime import loop_timing
+from bench.loop_timing import loop_timing
 
 T_NS = 500_000
 
@@ -116,7 +117,7 @@ def test_real_loop_lean_error_keeps_the_test_window_and_subtracts_the_reference(
 def test_law_ablation_table_takes_medians_and_the_compiled_over_python_ratio():
     from bench.law_ablation import cpu_per_tick_us, table
     from bench.offline import Stats
-    from bench.realtime import RealtimeResult
+    from bench.loop_timing import RealtimeResult
 
     def run(cpu: float, p99: float) -> RealtimeResult:
         lat = Stats(200.0, p99, p99, 100)
