@@ -68,7 +68,7 @@ def test_a_stall_lowers_the_slowest_one_second_window():
 
 
 def test_stall_analysis_finds_gaps_tells_the_observer_apart_and_folds_onsets():
-    from bench.stalls import gaps, overlaps, phase
+    from bench.investigations.stalls import gaps, overlaps, phase
     times = [i * 0.0005 for i in range(2000)]           # 1 s at 2 kHz
     stalled = [t for t in times if not 0.3 < t < 0.635] + [1.0 + t for t in times if t < 0.5]
     found = gaps(sorted(stalled))
@@ -146,7 +146,7 @@ def _rtps_frame(prefix: bytes, submessages: list[tuple[int, bytes]], sport=40000
 
 
 def test_rtps_frames_give_sender_ports_and_submessages_and_anything_else_none():
-    from bench.rtps_sniff import parse_frame
+    from bench.investigations.rtps_sniff import parse_frame
 
     prefix = bytes(range(12))
     data_p = struct.pack('<HH', 0, 16) + bytes(4) + struct.pack('>I', 0x000100c2) + bytes(8)
@@ -162,7 +162,7 @@ def test_rtps_frames_give_sender_ports_and_submessages_and_anything_else_none():
 
 
 def test_youngest_sender_is_the_age_of_the_newest_participant_heard_just_before_a_stall():
-    from bench.rtps_sniff import Discovery, Packet
+    from bench.investigations.rtps_sniff import Discovery, Packet
 
     def pk(t, who):
         return Packet(t, 1, 2, who, 100, 'HB')
@@ -175,7 +175,7 @@ def test_youngest_sender_is_the_age_of_the_newest_participant_heard_just_before_
 
 
 def test_the_stalls_report_names_the_environment_every_participant_ran_with():
-    from bench.stalls import report
+    from bench.investigations.stalls import report
 
     r = {'seconds': 10.0, 'announcement': 3.0, 'visits': 2, 't0': 100.0, 'samples': 1,
          'voltages': 1, 'simulator': [(1.0, 0.334)], 'controller': [], 'observer': [],
@@ -188,7 +188,7 @@ def test_the_stalls_report_names_the_environment_every_participant_ran_with():
 
 
 def test_the_stalls_report_names_the_transport_of_the_nodes_and_the_priority():
-    from bench.stalls import report
+    from bench.investigations.stalls import report
 
     r = {'seconds': 10.0, 'announcement': 3.0, 'visits': 2, 't0': 100.0, 'samples': 1,
          'voltages': 1, 'simulator': [], 'controller': [], 'observer': [], 'faults': {},

@@ -24,12 +24,13 @@ the observer; e.g. the transports, ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``: with LOCALHOST rmw_fastrtps keeps shared
 memory whatever the variable says). ``--visitor bare`` makes each visitor a node with
 one subscription to a topic of its own (nothing of the loop's); ``--sniff`` (root) logs
-the discovery traffic on ``lo`` meanwhile (``bench.rtps_sniff``) and reports, for each
-stall, the age of the youngest participant that sent a packet in the 80 ms before it.
+the discovery traffic on ``lo`` meanwhile (``bench.investigations.rtps_sniff``) and
+reports, for each stall, the age of the youngest participant that sent a packet in the
+80 ms before it.
 
-Usage: ``python -m bench.stalls [--seconds 300] [--announcement 3] [--visit 4]
-[--visitor loop|bare] [--env NAME=VALUE ...] [--transport default|shm] [--priority N] [--sniff]
-[--output results/stalls.md]``. ``--transport shm`` runs the nodes and the observer
+Usage: ``python -m bench.investigations.stalls [--seconds 300] [--announcement 3]
+[--visit 4] [--visitor loop|bare] [--env NAME=VALUE ...] [--transport default|shm]
+[--priority N] [--sniff] [--output results/stalls.md]``. ``--transport shm`` runs the nodes and the observer
 with Fast DDS's shared memory (``PTSS_DDS_DEFAULTS=0``) instead of the package's UDP
 default (``ptss_aftc.ros.dds``).
 """
@@ -44,10 +45,10 @@ import sys
 import tempfile
 import time
 
+from bench.investigations.rtps_sniff import Discovery, read_log
 from bench.nodes import (PROFILES, ROOT, SIMULATOR_YAML, TRANSPORTS, check_children, clean_env,
                          start_children, stop_and_read_first_log, stop_children, use_transport)
 from bench.output import load_average, private_domain, publish, table_head
-from bench.rtps_sniff import Discovery, read_log
 
 STALL_S = 0.25      # a gap this long counts as a stall (the loop's ordinary gaps are < 0.15 s)
 FASTDDS_DEFAULT_ANNOUNCEMENT = 3.0  # s: Fast DDS's leaseDuration_announcementperiod
@@ -159,8 +160,9 @@ def hunt(seconds: float, announcement: float, visit: float, visitor_code: str = 
 
     sniffer = None
     if sniff_log is not None:  # before the children: it sees them join too
-        sniffer = subprocess.Popen([sys.executable, '-m', 'bench.rtps_sniff', str(sniff_log),
-                                    str(seconds + 120.0)], cwd=ROOT, stdout=subprocess.DEVNULL)
+        sniffer = subprocess.Popen([sys.executable, '-m', 'bench.investigations.rtps_sniff',
+                                    str(sniff_log), str(seconds + 120.0)], cwd=ROOT,
+                                   stdout=subprocess.DEVNULL)
     procs, logs = start_children([
         [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args',
          '--params-file', str(PROFILES['no_rt']), *rt],
@@ -287,7 +289,7 @@ def sniffed(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog='python -m bench.stalls',
+    parser = argparse.ArgumentParser(prog='python -m bench.investigations.stalls',
                                      description=__doc__.split('\n')[0])
     parser.add_argument('--seconds', type=float, default=300.0)
     parser.add_argument('--announcement', type=float, default=FASTDDS_DEFAULT_ANNOUNCEMENT,

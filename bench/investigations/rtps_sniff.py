@@ -3,17 +3,19 @@
 Fast DDS sends its discovery traffic (participant announcements, endpoint data,
 heartbeats and acknowledgements of the built-in endpoints) over UDP even where user
 data goes through shared memory, so a raw packet socket on ``lo`` sees all of it
-without touching any process of the loop (root only). ``python -m bench.rtps_sniff OUT
-SECONDS`` writes one line per packet: CLOCK_MONOTONIC time (s), UDP source and
-destination port, the sender's GUID prefix (hex) and its submessages (``DP``
-participant data, ``DW``/``DR`` endpoint data, ``HB``, ``AN``, ``DST``, ``TS``, ...).
+without touching any process of the loop (root only). ``python -m
+bench.investigations.rtps_sniff OUT SECONDS`` writes one line per packet:
+CLOCK_MONOTONIC time (s), UDP source and destination port, the sender's GUID prefix
+(hex) and its submessages (``DP`` participant data, ``DW``/``DR`` endpoint data,
+``HB``, ``AN``, ``DST``, ``TS``, ...).
 
 :class:`Discovery` then tells, for a stall onset, the age of the youngest participant
 that sent a packet just before it, and how often that happens at any time (the chance
-level): ``bench.stalls --sniff`` reports both.
+level): ``bench.investigations.stalls --sniff`` reports both.
 """
 from __future__ import annotations
 
+import argparse
 import bisect
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,7 +126,17 @@ class Discovery:
         return len(hits) / len(times) if times else float('nan')
 
 
-if __name__ == '__main__':
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog='python -m bench.investigations.rtps_sniff',
+                                     description=__doc__.split('\n')[0])
+    parser.add_argument('out', type=Path, help='the packet log to write')
+    parser.add_argument('seconds', type=float, help='how long to listen (s)')
+    args = parser.parse_args(argv)
     for sig in (signal.SIGINT, signal.SIGTERM):  # end cleanly: the log is closed whole
         signal.signal(sig, lambda signum, frame: sys.exit(0))
-    print(sniff(Path(sys.argv[1]), float(sys.argv[2])), 'packets')
+    print(sniff(args.out, args.seconds), 'packets')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -9,10 +9,11 @@
 
 Each figure is the minimum over 7 repeats of 2000 calls (µs per call), the two ways
 taking turns, so a busy spell of a shared machine does not decide the ratio.
-``python -m bench.messages``.
+``python -m bench.investigations.messages``.
 """
 from __future__ import annotations
 
+import argparse
 import sys
 import timeit
 
@@ -65,7 +66,9 @@ def measure() -> list[tuple[str, float, float]]:
     return rows
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(prog='python -m bench.investigations.messages',
+                            description=__doc__.split('\n')[0]).parse_args(argv)
     print('| per call | rclpy message object | CDR bytes (ptss_aftc.ros.cdr) | ratio |')
     print('|---|---|---|---|')
     for what, obj, raw in measure():

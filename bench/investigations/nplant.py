@@ -5,12 +5,13 @@ for arrays of N plants (each its own Jm, Bm, torque and actuator path), against 
 of the compiled single-plant kernel (ptss_sim.plant_kernel, numba) on the same inputs:
 CPU µs per plant and period, and the largest difference of the two results.
 
-``python -m bench.nplant``. A measurement, not a product part: the vectorized step is
-not used anywhere (the per-run controller stays Python, ≥ 12 µs a period each, so only
-the plant's share could shrink, and it does not).
+``python -m bench.investigations.nplant``. A measurement, not a product part: the
+vectorized step is not used anywhere (the per-run controller stays Python, ≥ 12 µs a
+period each, so only the plant's share could shrink, and it does not).
 """
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 
@@ -65,7 +66,9 @@ def compare(n: int, rng: np.random.Generator) -> tuple[float, float | None, floa
     return t_vec, t_one, float(np.max(np.abs(vec[1] - np.array([w for _, w in one]))))
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(prog='python -m bench.investigations.nplant',
+                            description=__doc__.split('\n')[0]).parse_args(argv)
     rng = np.random.default_rng(0)
     kind = 'compiled' if plant_kernel.compiled else 'Python (numba absent)'
     print(f'| plants N | numpy, N at once (µs per plant-period) | one {kind} call each | max |Δω| (rad/s) |')
