@@ -6,6 +6,10 @@
 - no import cycle between modules;
 - no product module over 400 lines;
 - every module has its own test file, ``test/test_<module>.py``;
+- bench/ (not installed) may import both packages, ROS modules included; neither imports
+  bench, and bench imports no test module (tests may import bench: test/node_procs.py
+  starts nodes as bench.nodes does). The cycle and size rules cover bench too; its
+  tests are test/test_bench.py and test/test_lockstep_floor.py, not one file per module;
 - docs/architecture.md is generated from this graph (``python test/test_architecture.py``).
 """
 from __future__ import annotations
@@ -18,14 +22,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ('ptss_aftc', 'ptss_sim')
+BENCH = 'bench'
+EVERYTHING = (*PACKAGES, BENCH)
 ROS = ('rclpy', 'rcl_interfaces', 'sensor_msgs', 'std_msgs', 'std_srvs', 'diagnostic_msgs',
        'builtin_interfaces', 'rosgraph_msgs', 'lifecycle_msgs', 'rosidl_runtime_py')
 MAX_LINES = 400
 
 
-def modules() -> dict[str, Path]:
+def modules(packages: tuple[str, ...] = PACKAGES) -> dict[str, Path]:
+    """Module name -> file of every module of ``packages`` (default: the product's)."""
     out = {}
-    for pkg in PACKAGES:
+    for pkg in packages:
         for p in sorted((ROOT / pkg).rglob('*.py')):
             parts = p.relative_to(ROOT).with_suffix('').parts
             name = '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
@@ -53,8 +60,8 @@ def imports(name: str, path: Path) -> set[str]:
     return found
 
 
-def project_edges() -> dict[str, set[str]]:
-    mods = modules()
+def project_edges(packages: tuple[str, ...] = PACKAGES) -> dict[str, set[str]]:
+    mods = modules(packages)
     return {name: {m for m in imports(name, p) if m in mods and m != name}
             for name, p in mods.items()}
 
@@ -85,8 +92,21 @@ def test_no_module_outside_ros_imports_one_inside():
     assert not {a: b for a, b in bad.items() if b}
 
 
+def test_the_product_never_imports_bench():
+    bad = {name: sorted(m for m in imports(name, p) if m.split('.')[0] == BENCH)
+           for name, p in modules().items()}
+    assert not {a: b for a, b in bad.items() if b}
+
+
+def test_bench_imports_no_test_module():
+    helpers = {p.stem for p in (ROOT / 'test').glob('*.py')} | {'test'}
+    bad = {name: sorted(m for m in imports(name, p) if m.split('.')[0] in helpers)
+           for name, p in modules((BENCH,)).items()}
+    assert not {a: b for a, b in bad.items() if b}
+
+
 def test_no_import_cycle():
-    edges = project_edges()
+    edges = project_edges(EVERYTHING)
     # A package's __init__ importing nothing, edges to a package mean its __init__.
     state: dict[str, int] = {}
     stack: list[str] = []
@@ -107,9 +127,9 @@ def test_no_import_cycle():
             visit(n)
 
 
-@pytest.mark.parametrize('name', sorted(modules()))
+@pytest.mark.parametrize('name', sorted(modules(EVERYTHING)))
 def test_module_size(name):
-    lines = len(modules()[name].read_text(encoding='utf8').splitlines())
+    lines = len(modules(EVERYTHING)[name].read_text(encoding='utf8').splitlines())
     assert lines <= MAX_LINES, f'{name}: {lines} lines (at most {MAX_LINES})'
 
 
@@ -127,8 +147,9 @@ def first_line(path: Path) -> str:
 
 def architecture_markdown() -> str:
     """docs/architecture.md: the layers, then each subpackage's modules (their docstring's
-    first sentence) and what the subpackage imports, read from the import graph."""
-    mods, edges = modules(), project_edges()
+    first sentence) and what the subpackage imports, read from the import graph; bench
+    and its investigations last."""
+    mods, edges = modules(EVERYTHING), project_edges(EVERYTHING)
     groups: dict[str, list[str]] = {}
     for name in mods:
         pkg = name if mods[name].name == '__init__.py' else name.rpartition('.')[0]
@@ -136,7 +157,7 @@ def architecture_markdown() -> str:
         if mods[name].name != '__init__.py':
             groups[pkg].append(name)
     out = [(ROOT / 'docs' / 'architecture.head.md').read_text(encoding='utf8').rstrip(), '']
-    for pkg in sorted(groups):
+    for pkg in sorted(groups, key=lambda g: (g.split('.')[0] == BENCH, g)):
         deps = sorted({m.rpartition('.')[0] if mods[m].name != '__init__.py' else m
                        for n in groups[pkg] for m in edges[n]} - {pkg})
         out += [f'## `{pkg}`', '', first_line(mods[pkg]), '',
