@@ -96,9 +96,17 @@ def test_manual_gc_freezes_the_start_up_heap_stops_automatic_collection_and_rest
         gc.unfreeze()
 
 
+FIRST_STATUS_WAIT = 150.0
+"""s to wait for a node's first /diagnostics status. A node publishes it within a second
+of its start once its law is compiled; on a fresh clone the first process compiles
+(numba, no cache yet), which on a loaded 2-core machine took over 30 s. The wait ends at
+the first status, so a long one costs nothing when the node is quick."""
+
+
 def _diagnostics_of(args: list[str], module: str, name: str, seconds: float):
-    """Start a node process; the /diagnostics status values of node ``name`` it
-    publishes within ``seconds``, and its process id."""
+    """Start a node process; the /diagnostics statuses of node ``name`` that carry its
+    ``realtime`` key (its loop's status, not its scenario player's) it publishes within
+    ``seconds``, and its process id."""
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
@@ -116,8 +124,9 @@ def _diagnostics_of(args: list[str], module: str, name: str, seconds: float):
     statuses = []
     node = Node('rt_probe', context=ctx)
     node.create_subscription(DiagnosticArray, '/diagnostics',
-                             lambda m: statuses.extend(s for s in m.status
-                                                       if s.name.startswith(name)),
+                             lambda m: statuses.extend(
+                                 s for s in m.status if s.name.startswith(name)
+                                 and any(kv.key == 'realtime' for kv in s.values)),
                              PUBLISHER_QOS)
     executor.add_node(node)
     deadline = time.monotonic() + seconds
@@ -146,7 +155,7 @@ def _diagnostics_of(args: list[str], module: str, name: str, seconds: float):
 def test_both_nodes_run_every_thread_sched_fifo_on_the_given_cpu(module, name):
     statuses, policies, affinities, out = _diagnostics_of(
         ['-p', 'realtime.priority:=10', '-p', 'realtime.cpus:=0',
-         '-p', 'realtime.lock_memory:=true'], module, name, 30.0)
+         '-p', 'realtime.lock_memory:=true'], module, name, FIRST_STATUS_WAIT)
     assert statuses, out
     assert {kv.key: kv.value for kv in statuses[0].values}['realtime'] == 'applied'
     assert policies == {os.SCHED_FIFO} and affinities == {(0,)}
@@ -155,7 +164,8 @@ def test_both_nodes_run_every_thread_sched_fifo_on_the_given_cpu(module, name):
 @pytest.mark.parametrize('module, name', [('ptss_aftc.ros.controller_node', 'aftc_controller'),
                                           ('ptss_sim.ros.simulator_node', 'els_simulator')])
 def test_a_refused_setting_is_a_warn_on_diagnostics_and_one_log_line(module, name):
-    statuses, _, _, out = _diagnostics_of(['-p', 'realtime.cpus:=1000'], module, name, 30.0)
+    statuses, _, _, out = _diagnostics_of(['-p', 'realtime.cpus:=1000'], module, name,
+                                        FIRST_STATUS_WAIT)
     assert statuses, out
     st = statuses[0]
     assert st.level == DiagnosticStatus.WARN and 'realtime.cpus 1000: affinity not set' in st.message
