@@ -7,7 +7,7 @@ their messages on an input topic; a law fed both acts on a signal that is neithe
 Three things show it, each cheap enough for where it runs:
 
 * the number of publishers matched to the controller's subscription when a message
-  arrives (the node passes it; ``Subscription.get_publisher_count``, about 1 µs). It
+  arrives (the node passes it; ``Subscription.get_publisher_count``, a cheap call). It
   counts the new writer before that writer's first message is handed to the
   subscription, so once it says two, no message of either reaches the law;
 * the publishers the ROS graph lists, with their node names and gids, from the

@@ -6,11 +6,11 @@ up to 8 trailing bytes: ``rclpy.serialization.serialize_message`` pads a message
 ends in an empty float64 sequence (a JointState with empty effort) with 4 bytes of
 garbage past the size rosbags' strict decoder accepts, so bytes from a tool that
 serialized with rclpy would not read. (The wire bytes of a ``raw=True`` subscription,
-which ``ros2 bag record`` stores, were the exact size in the same measurement: 64 bytes
-against serialize_message's 68.) The decoder calls the per-type ``deserialize_cdr_le`` /
-``deserialize_cdr_be`` functions of ``Typestore.get_msgdef``, which are not part of
-rosbags' documented API: :data:`ROSBAGS_TESTED` is the range of rosbags releases this
-was tested with, pinned in requirements.txt and setup.py.
+which ``ros2 bag record`` stores, have the exact size, without that padding.) The
+decoder calls the per-type ``deserialize_cdr_le`` / ``deserialize_cdr_be`` functions
+of ``Typestore.get_msgdef``, which are not part of rosbags' documented API:
+:data:`ROSBAGS_TESTED` is the range of rosbags releases this was tested with, pinned
+in requirements.txt and setup.py.
 """
 from __future__ import annotations
 

@@ -41,8 +41,8 @@ MAX_START_AHEAD = 60.0
 the wrong clock or unit: sim time against wall time, s for ns)."""
 TABLE_STEP = 1e-4
 """s between the points at which a player evaluates its scenario once, when it accepts
-it; a tick interpolates linearly between them (about 1 µs against 50 µs for the numpy
-signals evaluated per tick, a tenth of a 2 kHz period). The error is at most
+it; a tick interpolates linearly between them, far cheaper than evaluating the numpy
+signals per tick, which would take a tenth of a 2 kHz period. The error is at most
 TABLE_STEP²/8 · max|f''|: 1e-7 rad for the extra-torque θd, 1.4e-4 N·m for the
 static 6 Hz xd of 40 N·m, far below the torque sensor's noise."""
 MAX_TABLE_POINTS = 2_000_000

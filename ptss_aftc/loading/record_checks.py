@@ -19,8 +19,8 @@ MAX_MISSING = 0.01
 """Fraction of the expected set-points, els/joint_states samples or els/motor_voltage
 messages of a test window that may be missing before the result is INVALID. A loop
 that holds its rate loses none in lockstep and about 1 % in real time with both nodes
-SCHED_FIFO (1982 Hz of 2000, measured on a 2-core machine); without priority it loses
-3 % or more, and its eF then measures the stalls."""
+SCHED_FIFO on a 2-core machine; without priority it loses 3 % or more, and its eF then
+measures the stalls."""
 MAX_GAP_PERIODS = 10
 """Longest gap (in control periods, 1/rate_hz) between two consecutive samples (by
 header stamp) or voltages (by receive time) inside the test window of a valid result.

@@ -1,10 +1,10 @@
 """The hot path's messages as CDR bytes: prepared for publishing, parsed when taken raw.
 
 rclpy converts every message between C and Python, on ``publish`` and on take, which
-at 2 kHz costs more than the control law (on the bench machine, publishing a
-one-joint JointState object took 22 µs against 5.5 µs for its bytes, and taking one
-38 µs against 6 µs to parse it). Publishers also take serialized bytes, and a
-subscription created with ``raw=True`` hands its callback the bytes.
+at 2 kHz costs more than the control law: publishing a one-joint JointState object
+costs several times what publishing its bytes does, and taking one several times what
+parsing its bytes does. Publishers also take serialized bytes, and a subscription
+created with ``raw=True`` hands its callback the bytes.
 
 * :class:`PreparedDoubles`: a message whose size never changes (std_msgs/Float64, a
   Float64MultiArray of fixed length) serialized once; only its last ``n`` doubles are

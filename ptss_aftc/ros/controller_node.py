@@ -153,7 +153,7 @@ class ControllerNode(LifecycleNode):
                 bool(m.data), self._now()), LATCHED_QOS)]
         self._report_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._publish_report)
         # A second publisher on an input (ptss_aftc.ros.input_watch): counted at each
-        # arrival (1.1 µs), named from the graph on a steady timer.
+        # arrival (a cheap call), named from the graph on a steady timer.
         self._matched = [sub.get_publisher_count for sub in self._input_subs[:3]]
         self._input_watch = InputWatch(self, sup, self._diag_pub, self._report.name,
                                        lambda: self.lifecycle_state,
@@ -200,8 +200,8 @@ class ControllerNode(LifecycleNode):
         self._sample_triggered = False
         self.supervisor.stop()
         self._voltage_pub.publish(self._voltage_cdr.pack(0.0))
-        # Delivered before the publisher goes (shutdown destroys it next): a SIGTERM'd
-        # controller's 0 V once failed to reach a reliable reader (fresh clone, 12-19).
+        # Delivered before the publisher goes (shutdown destroys it next): otherwise a
+        # SIGTERM'd controller's 0 V may never reach a reliable reader.
         self._voltage_pub.wait_for_all_acked(Duration(seconds=STOP_ACK_WAIT))
         if self._tick_timer is not None:
             self.destroy_timer(self._tick_timer)

@@ -11,9 +11,9 @@ time with no /clock message yet it logs that it waits for /clock (after
 CLOCK_WAIT_GRACE s, then every CLOCK_WAIT_LOG s) and says so on /diagnostics: the
 node's loop and its 2 Hz report run on the node clock, so neither has run.
 
-Cost, per run: count_publishers about 6 µs a topic; get_publishers_info_by_topic
-about 65 µs, only for a topic with more than one publisher; nothing in the tick.
-The count at each arrival (the subscription's matched publishers, 1.1 µs) is the
+Cost, per run: count_publishers for each topic; get_publishers_info_by_topic, ten
+times dearer, only for a topic with more than one publisher; nothing in the tick.
+The count at each arrival (the subscription's matched publishers, a cheap call) is the
 node's, in its input callbacks: it sees a new publisher before that publisher's first
 message reaches the callback; this watch names it and sees one that sends nothing.
 """

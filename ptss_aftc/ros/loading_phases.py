@@ -25,8 +25,8 @@ RESET_RETRY = 0.2  # s of wall time between two --reset requests the controller 
 DISCOVERY_SETTLE = 1.0  # s the publishers of els/joint_states must stay the same, first
 # s since this process joined the domain before that check counts: a participant that
 # was there first may be seen only at its next periodic announcement (Fast DDS's
-# leaseDuration_announcementperiod, 3 s by default), plus a margin; a rogue rig was seen
-# 1.4 s into a run that had passed the 1 s settle alone (CI, 2026-12-19).
+# leaseDuration_announcementperiod, 3 s by default), plus a margin; the settle alone can
+# pass before a rig that was there first has been seen.
 DISCOVERY_MIN_AGE = 4.0
 HOLD_WAIT = 3.0
 """Lockstep: wall time (s) to wait for the simulator to hold its clock for the test's
@@ -81,7 +81,7 @@ def preflight(tap: BagTap, watch: ControllerWatch, spin: Spin, node: str, reset:
 
 def refuse_a_second_rig(tap: BagTap, spin: Spin, joined: float) -> None:
     """Refuse a test while els/joint_states has more than one publisher. Discovery
-    brings each participant in its own time (a second rig was seen 1.5 s after the
+    brings each participant in its own time (a second rig may be seen seconds after the
     first): the count is taken once it stayed the same DISCOVERY_SETTLE s and this
     process has been on the domain (since monotonic time ``joined``) DISCOVERY_MIN_AGE s.
 
@@ -115,9 +115,9 @@ def hold_simulator(driver: ScenarioDriver, tap: BagTap, spin: Spin, wait: float)
     HOLD_WAIT s.
 
     Until then a simulator with no scenario player steps as fast as the controller
-    answers, faster than loading_test records: a bag begun then lost samples (CI,
-    2026-12-19). Past HOLD_WAIT the test goes on; the simulator waits for commands from
-    the first one it gets.
+    answers, faster than loading_test records: a bag begun then loses samples. Past
+    HOLD_WAIT the test goes on; the simulator waits for commands from the first one it
+    gets.
 
     Returns whether a /clock came within ``wait`` s (False too when ``spin`` was cut
     short by a signal).

@@ -9,8 +9,8 @@ nothing at the control rate runs in the test's process.
 
 The client is a node of its own on an executor of its own: the test's recorder
 subscribes the 2 kHz topics, and on a loaded machine their messages queue up in its
-executor for seconds, in front of any answer (measured: both nodes armed within 3 ms,
-their answers not seen by the test within 1.5 s).
+executor for seconds, in front of any answer (the nodes arm at once; the test would
+see their answers only after the samples queued before them).
 """
 from __future__ import annotations
 
@@ -39,10 +39,9 @@ ROLE_NODES = {ROLE_THETA_D: 'the simulator (real time) or the rig\'s command sou
 PLAY_LEAD = 6.0
 """s from sending a play request to its start: time for both nodes to answer and for
 the test to open its bag before the first set-point. An answer takes milliseconds on
-an idle machine; on this 2-core machine at load 13-22, beside two SCHED_FIFO nodes,
-the test's own process (its DDS threads busy with the recorder's 2 kHz topics) saw
-neither answer within 1.5 s, though both nodes had armed within 3 ms
-(bench.real_loop)."""
+an idle machine; on a loaded 2-core machine, beside two SCHED_FIFO nodes, the test's
+own process (its DDS threads busy with the recorder's 2 kHz topics) may see neither
+answer for seconds after both nodes armed (bench.real_loop)."""
 ANSWER_WAIT = 5.0
 """s within which both nodes must have answered a request; later, the test is
 called off (aborted) before its start."""

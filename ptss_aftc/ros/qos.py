@@ -6,13 +6,13 @@ best-effort and volatile, depth 1: they match a reliable or a best-effort publis
 with ``qos_profile_sensor_data``) and keep only the newest sample, which is all the
 loop acts on. (``BEST_AVAILABLE`` would not do: rmw resolves it when the subscription
 is created, to reliable and transient-local if no publisher is known yet, and then
-refuses a volatile or best-effort publisher discovered later, measured here.)
+refuses a volatile or best-effort publisher discovered later.)
 
 The controller's inputs use :data:`INPUT_QOS`, of the same kind but depth
 :data:`INPUT_DEPTH`: with depth 1 a bad sample that arrives in the same wake-up as a
 valid one replaces it in the reader's queue before the callback reads it, and a
-stream of valid samples each followed by a bad one never reaches the loop (measured:
-0 of 200 valid samples used, then a ``sensor_timeout`` trip in real time). With a
+stream of valid samples each followed by a bad one never reaches the loop (in real
+time, no valid sample is used and the loop trips on ``sensor_timeout``). With a
 deeper queue every message reaches the callback, which validates it and keeps the
 newest valid one.
 """

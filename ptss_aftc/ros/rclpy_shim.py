@@ -18,8 +18,8 @@ exercises each function on a real node):
   override for a DOUBLE parameter (``-p k1:=1``) before any callback can convert
   it, so the override is converted in this dict before the declaration.
 * :func:`clock_reader`: ``Clock.handle``, the C++ clock, read directly. The public
-  ``clock.now().nanoseconds`` builds a ``Time`` object per read (4.9 µs against 1.9 µs
-  here, 2026-12-20); the lockstep graph reads a clock about seven times a step.
+  ``clock.now().nanoseconds`` builds a ``Time`` object per read, which costs more than
+  the read itself; the lockstep graph reads a clock about seven times a step.
 """
 from __future__ import annotations
 

@@ -95,8 +95,8 @@ def spin_until_ticked(executor: EventsExecutor, node: Any, done: Callable[[], bo
     ``node`` (a node with a ``tick_hook`` attribute: the controller, the scenario
     driver), inside one ``spin_until_future_complete``: the executor stops right after
     the tick that makes ``done()`` true, as spin_until would, without returning to
-    Python after every other callback (bare 2 s lockstep runs, interleaved A/B: median
-    1.45× real time with spin_until, 1.71× with this, 2026-12-19).
+    Python after every other callback, which slows a lockstep graph, where every
+    callback is short.
 
     Raises:
         rclpy.executors.ExternalShutdownException: as :func:`spin_until`.
