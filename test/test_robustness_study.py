@@ -13,7 +13,7 @@ from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.closed_loop import robustness_study as rs
 from ptss_sim.closed_loop.study_spec import expand, load_study
 from ptss_sim.batch import simulate
-from ptss_sim.closed_loop.studies import Condition
+from ptss_sim.closed_loop.study_runs import Condition
 
 DURATION = 1.0  # s simulated per run: short, the engine is under test, not the law
 

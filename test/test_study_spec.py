@@ -117,10 +117,10 @@ def test_run_key_follows_the_inputs_and_the_code_but_not_the_label(tmp_path):
 
 
 def test_code_digest_hashes_every_module_a_batch_run_depends_on():
-    # The modules batch.simulate and studies.Condition import, transitively, read from the
-    # import graph: a module missing from the list would leave stale rows in the cache.
+    # The modules batch.simulate and study_runs.Condition import, transitively, read from
+    # the import graph: a module missing from the list would leave stale rows in the cache.
     edges, mods = project_edges(), modules()
-    todo, seen = ['ptss_sim.batch', 'ptss_sim.closed_loop.studies'], set()
+    todo, seen = ['ptss_sim.batch', 'ptss_sim.closed_loop.study_runs'], set()
     while todo:
         n = todo.pop()
         if n not in seen:

@@ -211,10 +211,36 @@ def design_bounds(loop_delay: int, rate_hz: float, Km: float, Ks: float, Jm: flo
     """The loop-gain box for a delay: (K1_max, K2_max) on the grids K1_GRID × K2_GRID
     that minimize the disturbance gain at the upper corner, among boxes whose four
     corners all meet the margins and are stable at loop_delay + 1. k1, k2 above the
-    bounds are lowered to them.
+    bounds are lowered to them. Cached: the same arguments return the same object.
 
-    Raises:
-        MarginError: not even the smallest gains on the grid meet the margins.
+    Parameters
+    ----------
+    loop_delay : int
+        Samples (>= 0) between a sample and the voltage computed from it.
+    rate_hz : float
+        Control rate (Hz, > 0).
+    Km, Ks, Jm, Bm : float
+        The identified plant (Table 1): torque constant (N·m/V, > 0), shaft stiffness
+        (N·m/rad, > 0), motor inertia (kg·m², > 0), viscous damping (N·m·s/rad).
+    k1, k2 : float
+        The fixed gains, the box's lower corner: k1 in rad/(s·N·m), k2 in V/(rad/s).
+    gain_margin_db : float, optional
+        Gain margin (dB) every corner of the box must have.
+    phase_margin_deg : float, optional
+        Phase margin (degrees) every corner of the box must have.
+
+    Returns
+    -------
+    GainBounds
+        ``K1_max`` (rad/(s·N·m)) and ``K2_max`` (V/(rad/s)), the lower corner ``k1``,
+        ``k2`` (lowered to the bounds if above), the margins of the worst corner
+        (``worst``), and the ``loop_delay`` and ``rate_hz`` it was designed for.
+
+    Raises
+    ------
+    MarginError
+        A bad loop_delay, rate or plant value, or not even the smallest gains on the
+        grid meet the margins.
     """
     if isinstance(loop_delay, bool) or not isinstance(loop_delay, int) or loop_delay < 0:
         raise MarginError(f'loop_delay must be a whole number of samples >= 0, got {loop_delay!r}')

@@ -115,13 +115,46 @@ def controller_entry(name: str) -> ControllerEntry:
 def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0,
                     rate_hz: float = 2000.0, model: NominalModel = NominalModel(),
                     adapt: bool = True) -> Controller:
-    """A fresh controller by name, with ``gains`` (a gains object, a preset name, or None:
-    the default preset) at ``rate_hz`` (Hz), clamped to ``voltage_limit`` (V), on the
-    identified plant ``model``, adaptive laws on unless ``adapt`` is false.
+    """A fresh controller of a registered law, in its initial state.
 
-    Raises:
-        RegistryError: unknown controller or preset name.
-        ValueError: the law refuses the gains or settings (its message says why).
+    Parameters
+    ----------
+    name : str
+        A registered controller (:func:`controller_names`: ``'aftc'``, ``'pid'``,
+        ``'fuzzy'``, ``'open_loop'`` and any registered since).
+    gains : gains object, str or None, optional
+        The law's gains: an instance of its gains dataclass (for the AFTC
+        :class:`~ptss_aftc.control.aftc_gains.AftcGains`, whose fields state their
+        units), the name of one of its presets (``'default'``, ``'paper'``, ...), or
+        None for its first preset. Ignored by a law without gains.
+    voltage_limit : float, optional
+        Output clamp (V, > 0): every voltage the controller returns is within
+        ±voltage_limit.
+    rate_hz : float, optional
+        Control rate (Hz, > 0) the law is built for (the AFTC's observer
+        discretization and loop-gain box); ``step`` still takes each period's ``dt``
+        (s).
+    model : NominalModel, optional
+        The off-line identified plant (Table 1: Km N·m/V, Ks N·m/rad, Jm kg·m²,
+        Bm N·m·s/rad, g1_min, g2_min) a model-based law compensates with.
+    adapt : bool, optional
+        Whether the adaptive laws run (False holds them at their initial values; a
+        law without adaptation ignores it).
+
+    Returns
+    -------
+    Controller
+        A law on the common step interface
+        (:class:`~ptss_aftc.control.contract.Controller`): ``step(inp, dt)`` returns
+        the voltage (V). The AFTC is its compiled twin where numba is installed and
+        ``PTSS_NO_JIT`` is unset, with the same numbers.
+
+    Raises
+    ------
+    RegistryError
+        Unknown controller or preset name.
+    ValueError
+        The law refuses the gains or settings (its message says why).
     """
     entry = controller_entry(name)
     if isinstance(gains, str):

@@ -43,7 +43,7 @@ from ptss_aftc.loading.scenarios import get_scenario
 
 from ptss_sim.batch import simulate
 from ptss_sim.plant import PlantError
-from ptss_sim.closed_loop.studies import Condition
+from ptss_sim.closed_loop.study_runs import Condition
 from ptss_sim.closed_loop.study_spec import (FACTORS, StudyError, code_digest, expand, load_study,
                                              run_inputs, run_key)
 
@@ -54,7 +54,25 @@ CSV_COLUMNS = (
 
 
 def run_one(spec: dict[str, Any]) -> dict[str, Any]:
-    """One batch run: the outputs of ``spec`` (a dict from ``expand``)."""
+    """One batch run of a study, never raising for a run that fails.
+
+    Parameters
+    ----------
+    spec : dict
+        One run from ``study_spec.expand``: ``controller``, ``preset``, ``gains`` (field
+        overrides), ``scenario``, ``duration`` (s), the plant factors of
+        ``study_spec.FACTORS`` (multipliers of Table 1), ``delay`` (samples), ``noise``
+        (N·m, torque-sensor σ), ``seed``.
+
+    Returns
+    -------
+    dict
+        ``eM``, ``eF``, ``rms`` of the measured torque error and ``eF_true`` of the
+        noise-free one (N·m); ``saturated``: share of samples at the 10 V limit (0-1);
+        ``diverged``: not bounded (``loading.metrics.is_bounded``); ``error``: why the
+        run failed, '' if it did not (then the metrics are NaN); ``wall_s``: its wall
+        time (s).
+    """
     t0 = time.perf_counter()
     kw: dict[str, Any] = {}
     if spec['controller'] == 'aftc':
@@ -70,7 +88,7 @@ def run_one(spec: dict[str, Any]) -> dict[str, Any]:
                      seed=spec['seed'], delay_samples=spec['delay'], internals=False)
         m = r.metrics
         sat = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
-        # As studies.run_job's "bounded": no saturation to speak of and no error beyond
+        # As study_runs.run_job's "bounded": no saturation to speak of and no error beyond
         # twice the open loop's; the open loop itself is the reference, never "diverged".
         bounded = spec['controller'] == 'open_loop' or is_bounded(m.eM, sat)
         out.update(eM=m.eM, eF=m.eF, rms=m.rms, eF_true=r.metrics_true.eF, saturated=sat,
@@ -132,12 +150,36 @@ def execute(specs: list[dict[str, Any]], cache: Path, *, client=None, scheduler:
             progress: bool = True, retries: int = 1) -> tuple[list[dict[str, Any]], dict[str, int]]:
     """Outputs of every spec, from the cache or from the cluster, in spec order.
 
-    Runs go to ``client`` if given, else to ``scheduler`` (an address), else to a new
-    LocalCluster of ``workers`` single-threaded processes (default: one per core).
     A task whose worker dies is rescheduled by dask; one that still fails after
     ``retries`` (or kills workers repeatedly: KilledWorker) is reported in the row's
     ``error`` and not cached, so the next invocation tries it again.
-    Returns (rows, counts: cached, ran, failed).
+
+    Parameters
+    ----------
+    specs : list of dict
+        The runs (``study_spec.expand``); identical inputs run once.
+    cache : Path
+        Directory of the cached rows, one JSON file per run key (created if missing).
+    client : distributed.Client, optional
+        Where the runs go; else to ``scheduler``, else to a new LocalCluster.
+    scheduler : str, optional
+        Address of a running dask scheduler (``tcp://HOST:8786``).
+    workers : int, optional
+        The LocalCluster's single-threaded worker processes (default: one per core).
+    task : callable, optional
+        What computes a row from a spec (default :func:`run_one`).
+    progress : bool, optional
+        Whether to draw a progress line on stderr.
+    retries : int, optional
+        Times dask reruns a task that failed.
+
+    Returns
+    -------
+    rows : list of dict
+        Per spec, in order: its ``key``, its inputs (``gains`` as JSON) and its outputs
+        (:func:`run_one`).
+    counts : dict
+        ``cached``, ``ran``, ``failed``: how many rows came from each.
     """
     cache.mkdir(parents=True, exist_ok=True)
     digest = code_digest()
@@ -225,6 +267,21 @@ def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``robustness_study STUDY.yaml --out DIR``: run a study, write ``study.csv`` and
+    ``study.md`` with its figures.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line after the program name (default: ``sys.argv[1:]``);
+        ``--help`` lists the options.
+
+    Returns
+    -------
+    int
+        The exit status: 0, 1 if a run failed (its row says why), 2 for a study file
+        that cannot be run.
+    """
     parser = argparse.ArgumentParser(prog='robustness_study', description=__doc__.split('\n')[0])
     parser.add_argument('study', help='study file (YAML), e.g. config/studies/default.yaml')
     parser.add_argument('--out', default='results', help='directory for study.csv, study.md, '

@@ -15,181 +15,25 @@ Four studies, each a Markdown table from fresh batch runs (``python -m ptss_sim.
   holding its last voltage, as the simulator does) in the extra-torque test: the
   error it leaves, against n.
 
-Runs go to a process pool (one worker per core); each is deterministic (seeded).
+Runs go to a process pool (one worker per core; :mod:`ptss_sim.closed_loop.study_runs`);
+each is deterministic (seeded).
 """
 from __future__ import annotations
 
 import argparse
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import replace
 import math
-import multiprocessing
-import os
 import sys
 import time
-from typing import Any, Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
 from ptss_aftc.control.aftc_gains import PRESETS, AftcGains
-from ptss_aftc.control.aftc import AftcController
-from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed, is_bounded
-from ptss_aftc.loading.scenarios import get_scenario
+from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed
 
-from ptss_sim.batch import emit, simulate
-from ptss_sim.plant import FrictionParams, PlantParams
-
-ADAPTIVE_STATE = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat', 'kappa_hat')
-
-
-@dataclass(frozen=True)
-class Condition:
-    """A plant condition: factors on the nominal plant, noise, and an optional ramp
-    (Km and friction factors reached linearly between ramp[0] and ramp[1] s)."""
-
-    label: str
-    Jm: float = 1.0
-    Bm: float = 1.0
-    Km: float = 1.0
-    Ks: float = 1.0
-    friction: float = 1.0
-    noise: float = 0.0
-    ramp: tuple[float, float] | None = None
-    ramp_Km: float = 1.0
-    ramp_friction: float = 1.0
-
-    def params(self, Km_f: float = 1.0, fr_f: float = 1.0) -> PlantParams:
-        p, f = PlantParams(), FrictionParams()
-        fr = self.friction * fr_f
-        return replace(p, Jm=p.Jm * self.Jm, Bm=p.Bm * self.Bm, Km=p.Km * self.Km * Km_f,
-                       Ks=p.Ks * self.Ks, torque_noise_std=self.noise,
-                       friction=replace(f, Tc=f.Tc * fr, Ts=f.Ts * fr))
-
-    def schedule(self) -> Callable[[float], PlantParams] | None:
-        if self.ramp is None:
-            return None
-        t0, t1 = self.ramp
-        cache: dict[float, PlantParams] = {}
-
-        def at(t: float) -> PlantParams:
-            s = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
-            s = round(s, 3)  # 1000 distinct plants over the ramp
-            if s not in cache:
-                cache[s] = self.params(1.0 + s * (self.ramp_Km - 1.0),
-                                       1.0 + s * (self.ramp_friction - 1.0))
-            return cache[s]
-        return at
-
-
-NOMINAL = Condition('nominal')
-MISMATCH_SET: tuple[Condition, ...] = (
-    Condition('Jm ×0.6', Jm=0.6), Condition('Jm ×1.5', Jm=1.5),
-    Condition('Bm ×0.6', Bm=0.6), Condition('Bm ×1.5', Bm=1.5),
-    Condition('Km ×0.8', Km=0.8), Condition('Km ×1.2', Km=1.2),
-    Condition('Ks ×0.85', Ks=0.85), Condition('Ks ×1.15', Ks=1.15),
-    Condition('friction ×0.5', friction=0.5), Condition('friction ×2', friction=2.0),
-    Condition('heating: Km −20 %, friction ×1.5 over 10 s', ramp=(10.0, 20.0),
-              ramp_Km=0.8, ramp_friction=1.5),
-    Condition('noise 0.2 N·m', noise=0.2), Condition('noise 0.5 N·m', noise=0.5),
-)
-
-
-class Frozen:
-    """An AFTC whose adaptive estimates are held at given values (adapt off)."""
-
-    name = 'aftc'
-
-    def __init__(self, gains: AftcGains, values: dict[str, float]):
-        self.inner = AftcController(gains, adapt=False)
-        self.values = values
-
-    def reset(self) -> None:
-        self.inner.reset()
-        for k, v in self.values.items():
-            setattr(self.inner.state, k, v)
-
-    def internals(self) -> dict[str, float]:
-        return self.inner.internals()
-
-    def step(self, inp, dt):
-        return self.inner.step(inp, dt)
-
-
-GAP_RATE = 2000.0  # Hz, the batch runs' rate: a gap's onset (s) as a tick index
-
-
-class Stalled:
-    """A controller that does not run for ``periods`` ticks from tick ``first``: its
-    last voltage is held, and the samples of those ticks never reach it."""
-
-    def __init__(self, inner, first: int, periods: int) -> None:
-        self.inner, self.first, self.periods = inner, first, periods
-        self.name = inner.name
-        self._k, self._u = 0, 0.0
-
-    def reset(self) -> None:
-        self.inner.reset()
-        self._k, self._u = 0, 0.0
-
-    def internals(self) -> dict[str, float]:
-        return self.inner.internals()
-
-    def step(self, inp, dt):
-        k, self._k = self._k, self._k + 1
-        if not self.first <= k < self.first + self.periods:
-            self._u = self.inner.step(inp, dt)
-        return self._u
-
-
-@dataclass(frozen=True)
-class Job:
-    """One batch run: what to build and where to run it."""
-
-    gains: AftcGains
-    scenario: str
-    duration: float
-    condition: Condition = NOMINAL
-    delay: int = 0
-    frozen: tuple[tuple[str, float], ...] | None = None
-    adapt: bool = True
-    seed: int = 0
-    gap: tuple[float, int] | None = None  # (s, periods): the controller stalls then
-
-
-def run_job(job: Job) -> dict[str, Any]:
-    """eF, eM of the noise-free torque, saturation share, final adaptive state."""
-    if job.frozen is not None:
-        ctl = Frozen(job.gains, dict(job.frozen))
-    else:
-        ctl = AftcController(job.gains, adapt=job.adapt)
-    sc = get_scenario(job.scenario).with_duration(job.duration)
-    if job.gap is not None:
-        ctl = Stalled(ctl, int(round(job.gap[0] * GAP_RATE)), job.gap[1])
-    r = simulate(ctl, sc, plant_params=job.condition.params(), seed=job.seed,
-                 delay_samples=job.delay, schedule=job.condition.schedule())
-    m = r.metrics_true
-    state = {k: float(r.internals[k][-1]) for k in ADAPTIVE_STATE if k in r.internals}
-    saturated = float(np.mean(np.abs(r.voltage) >= 0.999 * 10.0))
-    row = {'eF': m.eF, 'eM': m.eM, 'rms': m.rms, 'bounded': is_bounded(m.eM, saturated),
-           'saturated': saturated, 'state': state}
-    if job.gap is not None:
-        near = (r.t >= job.gap[0] - 0.1) & (r.t <= job.gap[0] + 0.5)
-        row['gap_max'] = float(np.max(np.abs(r.torque_true - r.xd)[near]))
-    return row
-
-
-def run_all(jobs: list[Job], workers: int | None = None) -> list[dict[str, Any]]:
-    """Every job's row, in job order, on ``workers`` processes (default: one per core).
-
-    The workers are spawned, not forked: a child forked from a process that has used
-    rclpy (a test session, a node) inherits its DDS objects and can deadlock when its
-    garbage collector finalizes them.
-    """
-    workers = workers or os.cpu_count() or 1
-    if workers <= 1 or len(jobs) == 1:
-        return [run_job(j) for j in jobs]
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context('spawn')) as pool:
-        return list(pool.map(run_job, jobs))
+from ptss_sim.batch import emit
+from ptss_sim.closed_loop.study_runs import MISMATCH_SET, NOMINAL, Condition, Job, run_all, run_job
 
 
 def _f(x: float) -> str:
@@ -200,10 +44,29 @@ def _removed(ef: float) -> str:
     return f'{extra_torque_removed(OPEN_LOOP_EF, ef):.1f} %'
 
 
-def evidence(duration: float = 120.0, delays=(0, 1, 2, 3, 4, 6), noise: float = 0.2,
-             workers: int | None = None) -> str:
+def evidence(duration: float = 120.0, delays: Sequence[int] = (0, 1, 2, 3, 4, 6),
+             noise: float = 0.2, workers: int | None = None) -> str:
     """The evidence table: delays × (loop_delay = d, loop_delay = d - 1), eF of the
-    noise-free torque (N·m) on the extra-torque and 6 Hz static tests."""
+    noise-free torque on the extra-torque and 6 Hz static tests (the latter for d <= 2).
+
+    Parameters
+    ----------
+    duration : float, optional
+        Length of each run (s).
+    delays : sequence of int, optional
+        Actual loop delays d (samples between a sample and its voltage, >= 0).
+    noise : float, optional
+        Torque-sensor noise σ (N·m).
+    workers : int, optional
+        Processes to run on (default: one per core).
+
+    Returns
+    -------
+    str
+        A Markdown table, a row per (d, loop_delay): eF (N·m), the extra torque
+        removed (%), the static eF (N·m and % of its 40 N·m amplitude), bounded,
+        saturated (% of samples).
+    """
     base = PRESETS['default']
     cond = Condition(f'noise {noise}', noise=noise)
     jobs, keys = [], []
@@ -254,8 +117,30 @@ def _frozen_best(gains: AftcGains, duration: float, delay: int, workers) -> tupl
 
 def adaptation(duration: float = 30.0, delay: int = 3, workers: int | None = None,
                gains: AftcGains | None = None) -> tuple[str, float, float]:
-    """The adaptive-vs-frozen table; also returns (mean eF reduction over the mismatch
-    set, change on the nominal plant), both in %."""
+    """The adaptive-vs-frozen table: the AFTC against itself with every adaptive
+    estimate frozen at its best constant on the nominal plant, extra-torque test, on
+    the nominal plant and over the mismatch set (``study_runs.MISMATCH_SET``).
+
+    Parameters
+    ----------
+    duration : float, optional
+        Length of each run (s).
+    delay : int, optional
+        Loop delay (samples), also the gains' ``loop_delay``.
+    workers : int, optional
+        Processes to run on (default: one per core).
+    gains : AftcGains, optional
+        The AFTC's gains (default: the ``default`` preset).
+
+    Returns
+    -------
+    table : str
+        A Markdown table of eF (N·m) adaptive and frozen per plant condition.
+    reduction : float
+        Mean eF over the mismatch set, adaptive below frozen (%).
+    nominal : float
+        Change of eF adaptive against frozen on the nominal plant (%, negative: lower).
+    """
     g = gains or PRESETS['default']
     g = replace(g, loop_delay=delay)
     best, text = _frozen_best(g, duration, delay, workers)
@@ -297,8 +182,24 @@ ABLATIONS: tuple[tuple[str, Callable[[AftcGains], AftcGains] | None, bool], ...]
 
 
 def ablation(duration: float = 30.0, delay: int = 3, workers: int | None = None) -> str:
-    """The ablation table: each part of the law off alone, eF (N·m) on the nominal plant
-    and its mean over the mismatch set."""
+    """The ablation table: each part of the law off alone (:data:`ABLATIONS`), default
+    preset, extra-torque test.
+
+    Parameters
+    ----------
+    duration : float, optional
+        Length of each run (s).
+    delay : int, optional
+        Loop delay (samples), also the gains' ``loop_delay``.
+    workers : int, optional
+        Processes to run on (default: one per core).
+
+    Returns
+    -------
+    str
+        A Markdown table: eF (N·m) on the nominal plant and its mean over the mismatch
+        set, each also as a multiple of the full law's.
+    """
     base = replace(PRESETS['default'], loop_delay=delay)
     conds = (NOMINAL,) + MISMATCH_SET
     jobs = []
@@ -325,9 +226,24 @@ GAP_PERIODS = (0, 1, 2, 4, 9, 20)
 
 
 def gaps(duration: float = 10.0, delay: int = 2, workers: int | None = None) -> str:
-    """The gap table: the largest |e| (true torque, N·m) from 0.1 s before to 0.5 s
-    after one stall of n periods of the default AFTC, at two points of the extra-torque
-    cycle, with ``delay`` samples of loop delay (the shipped gains)."""
+    """The gap table: the largest |e| of the true torque from 0.1 s before to 0.5 s
+    after one stall of n periods (:data:`GAP_PERIODS`) of the default AFTC, at two
+    points of the extra-torque cycle (:data:`GAP_ONSETS`), with the shipped gains.
+
+    Parameters
+    ----------
+    duration : float, optional
+        Length of each run (s); the stalls start about 5 s in.
+    delay : int, optional
+        Actual loop delay (samples); the gains keep their own ``loop_delay``.
+    workers : int, optional
+        Processes to run on (default: one per core).
+
+    Returns
+    -------
+    str
+        A Markdown table, a row per onset, a column per stall length: |e| (N·m).
+    """
     g = PRESETS['default']  # the shipped gains (loop_delay 3)
     jobs = [Job(g, 'extra_torque', duration, delay=delay, gap=(at, n))
             for at, _ in GAP_ONSETS for n in GAP_PERIODS]
@@ -342,6 +258,20 @@ def gaps(duration: float = 10.0, delay: int = 2, workers: int | None = None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m ptss_sim.closed_loop.studies {evidence,adaptation,ablation,gaps,all}``.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line after the program name (default: ``sys.argv[1:]``); ``--help``
+        lists the options (``--duration`` s, ``--delay`` samples, ``--workers``,
+        ``--output`` path).
+
+    Returns
+    -------
+    int
+        The exit status, 0; the tables go to stdout and to ``--output`` if given.
+    """
     parser = argparse.ArgumentParser(prog='aftc_studies', description=__doc__.split('\n')[0])
     parser.add_argument('study', choices=('evidence', 'adaptation', 'ablation', 'gaps', 'all'))
     parser.add_argument('--duration', type=float, default=None, help='s per run')

@@ -102,7 +102,7 @@ def write_report(study: Study, rows: list[dict[str, Any]], out: Path, *, wall: f
              'eM, eF, RMS: of the measured torque error (N·m; eF over the last two periods, Table 2). '
              'removal: 1 − eF / eF of the open loop on the same plant. Diverged: saturated in '
              '≥ 0.1 % of the samples, or eM ≥ twice the nominal open-loop eF '
-             '(studies.run_job\'s "bounded").', '',
+             '(study_runs.run_job\'s "bounded").', '',
              '## Percentiles per controller', '',
              '| controller | scenario | runs | diverged | eF p50 | eF p90 | eF p99 | eF max '
              '| removal p50 | removal p10 | removal min |', '|---|---|---|---|---|---|---|---|---|---|---|']

@@ -31,7 +31,7 @@ from ptss_aftc.loading.scenarios import SCENARIOS, ScenarioError, get_scenario
 
 FACTORS: tuple[str, ...] = ('Jm', 'Bm', 'Km', 'Ks', 'friction')
 """Plant factors a study may vary: multipliers of Table 1's Jm, Bm, Km, Ks and of the
-friction torques Tc, Ts (studies.Condition)."""
+friction torques Tc, Ts (study_runs.Condition)."""
 DISTRIBUTIONS = ('uniform', 'normal')
 METRICS = ('eF', 'eM', 'rms', 'removal_pct', 'eF_true', 'saturated')
 AXES = FACTORS + ('delay', 'noise', 'seed')
@@ -40,15 +40,15 @@ _RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/aftc_gains.py
                    'ptss_aftc/control/aftc_compiled.py', 'ptss_aftc/control/aftc_kernel.py',
                    'ptss_aftc/control/baselines.py', 'ptss_aftc/control/contract.py',
                    'ptss_aftc/control/control_input.py', 'ptss_aftc/control/fuzzy.py',
-                   'ptss_aftc/control/loop_window.py',
+                   'ptss_aftc/control/input_conflict.py',
                    'ptss_aftc/control/loss_of_control.py', 'ptss_aftc/control/lti.py',
                    'ptss_aftc/control/margins.py', 'ptss_aftc/control/registry.py',
-                   'ptss_aftc/control/supervisor.py', 'ptss_aftc/errors.py',
-                   'ptss_aftc/interface.py', 'ptss_aftc/jit.py', 'ptss_aftc/loading/metrics.py',
+                   'ptss_aftc/errors.py',
+                   'ptss_aftc/jit.py', 'ptss_aftc/loading/metrics.py',
                    'ptss_aftc/loading/scenarios.py',
                    'ptss_aftc/params/controller_params.py', 'ptss_aftc/params/spec.py',
                    'ptss_sim/actuator.py', 'ptss_sim/batch.py',
-                   'ptss_sim/closed_loop/studies.py', 'ptss_sim/loop_kernel.py', 'ptss_sim/plant.py',
+                   'ptss_sim/closed_loop/study_runs.py', 'ptss_sim/loop_kernel.py', 'ptss_sim/plant.py',
                    'ptss_sim/plant_kernel.py')
 # robustness_study.run_one's definition of a row: bump it when run_one changes what it
 # computes (the report and the engine may change without invalidating the cache).
