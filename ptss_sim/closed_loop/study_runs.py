@@ -1,8 +1,8 @@
-"""One batch run of a closed-loop study, and a pool of them: plant conditions as factors
-on Table 1 (a heating ramp among them), the AFTC with its estimates frozen or its
-ticks stalled, and :class:`Job`, one deterministic (seeded) run. No ROS.
+"""The closed-loop studies' batch runs: plant conditions, jobs and a process pool (ROS-free).
 
-``ptss_sim.closed_loop.studies`` builds its tables from these runs, and
+Plant conditions are factors on Table 1 (a heating ramp among them); the AFTC may have
+its estimates frozen or its ticks stalled; a :class:`Job` is one deterministic
+(seeded) run. ``ptss_sim.closed_loop.studies`` builds its tables from these runs, and
 ``robustness_study`` its plants from :class:`Condition`.
 """
 from __future__ import annotations
