@@ -6,6 +6,8 @@ message on one line; anything else is a bug and keeps its traceback.
 """
 from __future__ import annotations
 
+__all__ = ['PtssError']
+
 
 class PtssError(Exception):
     """An error of ptss_aftc or ptss_sim with a message meant for the user."""

@@ -5,6 +5,10 @@ are in :mod:`ptss_aftc.ros.qos`.
 """
 from __future__ import annotations
 
+__all__ = ['ELS_JOINT_STATES', 'ACTUATOR_JOINT_STATES', 'ACTUATOR_COMMAND',
+           'TORQUE_REFERENCE', 'COMMAND_ACTIVE', 'MOTOR_VOLTAGE', 'AFTC_INTERNAL', 'CLOCK',
+           'LOAD_MOTOR_JOINT', 'ACTUATOR_JOINT']
+
 ELS_JOINT_STATES = 'els/joint_states'
 ACTUATOR_JOINT_STATES = 'actuator/joint_states'
 ACTUATOR_COMMAND = 'actuator/command'

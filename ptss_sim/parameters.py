@@ -22,6 +22,9 @@ from ptss_aftc.params.spec import (POSITIVE, REALTIME_PARAMS, UNIT_CONVENTION, P
 from ptss_sim.actuator import G5_DEN, G5_NUM, Actuator
 from ptss_sim.plant import ElsPlant, FrictionParams, PlantParams
 
+__all__ = ['SIMULATOR_PARAMS', 'rk4_growth', 'plant_from_values', 'parameters_markdown',
+           'main']
+
 
 SIMULATOR_PARAMS: dict[str, ParamSpec] = {s.name: s for s in [
     ParamSpec('rate_hz', 2000.0, 'Hz', 'sample rate of els/joint_states; in lockstep also the '

@@ -11,6 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import math
 
+__all__ = ['GA_NUM', 'GA_DEN', 'TORQUE_RESOLUTION', 'PSI_WEIGHT', 'NominalModel',
+           'AftcGains', 'PAPER_GAINS', 'DEFAULT_GAINS', 'LATENCY_TOLERANT_GAINS', 'PRESETS']
+
 GA_NUM: tuple[float, ...] = (7328.0,)
 GA_DEN: tuple[float, ...] = (1.0, 108.0, 7372.0)  # Eq. (71), the identified actuator
 

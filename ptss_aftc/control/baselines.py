@@ -13,6 +13,9 @@ from ptss_aftc.control.control_input import (INTERNAL_LABELS, ControlInput, Filt
                                              check_step, clamp)
 from ptss_aftc.control.fuzzy import CENTERS, memberships, scale
 
+__all__ = ['OpenLoop', 'PidGains', 'PID_PRESETS', 'PidController', 'FuzzyGains',
+           'FUZZY_PRESETS', 'rule_consequent', 'FuzzyController']
+
 
 def _internals(inp: ControlInput, u: float) -> dict[str, float]:
     """INTERNAL_LABELS for a baseline: xd, x1 = Tl, e1 = x1 - xd (N·m) and u (V); the

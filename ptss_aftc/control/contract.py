@@ -15,6 +15,8 @@ from typing import Any, Protocol, runtime_checkable
 from ptss_aftc.control.aftc_gains import NominalModel
 from ptss_aftc.control.control_input import ControlInput
 
+__all__ = ['LoopSettings', 'Controller']
+
 
 @dataclass(frozen=True)
 class LoopSettings:

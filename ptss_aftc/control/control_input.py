@@ -6,6 +6,9 @@ import math
 
 from ptss_aftc.errors import PtssError
 
+__all__ = ['INTERNAL_LABELS', 'ControllerInputError', 'ControlInput', 'check_step', 'clamp',
+           'FilteredRate']
+
 INTERNAL_LABELS: tuple[str, ...] = (
     'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat',
     'K1', 'K2', 'psi1', 'psi2', 'Tc_hat', 'u')

@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import math
 
+__all__ = ['CENTERS', 'LABELS', 'H', 'UNIVERSE', 'memberships', 'scale', 'norm_sq_1d',
+           'norm_sq_1d_with_derivative']
+
 CENTERS: tuple[float, ...] = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
 LABELS: tuple[str, ...] = ('NB', 'NM', 'NS', 'ZE', 'PS', 'PM', 'PB')
 H: float = 1.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))  # 0.42466: μ = 0.5 halfway

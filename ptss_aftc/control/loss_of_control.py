@@ -31,6 +31,9 @@ from typing import Sequence
 
 from ptss_aftc.errors import PtssError
 
+__all__ = ['CAUSE', 'SATURATION_SHARE', 'SupervisorError', 'LossOfControlLimits',
+           'LossOfControlMonitor', 'first_trip']
+
 CAUSE = 'loss_of_control'
 SATURATION_SHARE = 0.999  # |u| >= this · voltage_limit counts as at the limit
 _TIME_TOLERANCE = 1e-9    # s: "longer than" despite the rounding of a sum of dt

@@ -41,6 +41,9 @@ import numpy as np
 from ptss_aftc.errors import PtssError
 from ptss_aftc.control.lti import zoh
 
+__all__ = ['DESIGN_FREQUENCIES', 'K1_GRID', 'K2_GRID', 'MarginError', 'LoopMargins',
+           'GainBounds', 'MarginMaps', 'margin_maps', 'loop_margins', 'design_bounds']
+
 # Frequencies (rad/s) where the bounds are chosen to reject disturbances: the extra-
 # torque experiment (4 Hz) and the high-frequency static loading (6 Hz).
 DESIGN_FREQUENCIES: tuple[float, ...] = (2 * math.pi * 4.0, 2 * math.pi * 6.0)

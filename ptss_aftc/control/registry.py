@@ -19,6 +19,9 @@ from ptss_aftc.control.baselines import (FUZZY_PRESETS, PID_PRESETS, FuzzyContro
 from ptss_aftc.control.contract import Controller, LoopSettings
 from ptss_aftc.errors import PtssError
 
+__all__ = ['RegistryError', 'ControllerEntry', 'register', 'unregister', 'controller_names',
+           'controller_entries', 'controller_entry', 'make_controller']
+
 
 class RegistryError(PtssError, ValueError):
     """An unknown controller or preset, or a name registered twice."""

@@ -32,6 +32,8 @@ from ptss_aftc.control.loss_of_control import LossOfControlMonitor
 from ptss_aftc.control.loop_types import Core, LoopConfig, Mover
 from ptss_aftc.interface import LOAD_MOTOR_JOINT
 
+__all__ = ['REJECT_REASONS', 'MALFORMED_TOPICS', 'Supervisor']
+
 # Why an input was dropped, by topic.
 REJECT_REASONS: tuple[str, ...] = (
     'joint_states.malformed', 'joint_states.wrong_joint', 'joint_states.array_length',

@@ -29,6 +29,11 @@ from ptss_aftc.lab.frequency_response import FrequencyResponse, IdentificationEr
 from ptss_aftc.loading.figures import write_bode_plot
 from ptss_aftc.loading.scenarios import Chirp, Scenario, Signal
 
+__all__ = ['AMPLITUDE_TOLERANCE', 'PHASE_TOLERANCE_DEG', 'HALF_POWER_RATIO', 'CHIRP_TAIL',
+           'BandwidthError', 'SteppedSine', 'stepped_sine_scenario', 'chirp_scenario',
+           'stepped_sine_response', 'BandwidthReport', 'bandwidth_report',
+           'write_bandwidth_plot']
+
 AMPLITUDE_TOLERANCE = 0.10   # double ten: |amplitude ratio - 1| < 10 %
 PHASE_TOLERANCE_DEG = 10.0   # double ten: |phase| < 10 degrees
 HALF_POWER_RATIO = 1.0 / math.sqrt(2.0)  # the -3 dB (-3.01 dB, half power) amplitude ratio

@@ -24,6 +24,9 @@ import numpy as np
 from ptss_aftc.errors import PtssError
 from ptss_aftc.loading.analysis import sine_phasors
 
+__all__ = ['IdentificationError', 'FrequencyResponse', 'fundamental_period',
+           'tone_response', 'welch_response']
+
 
 class IdentificationError(PtssError, ValueError):
     """Unusable time series or frequency-response data, or an impossible fit."""

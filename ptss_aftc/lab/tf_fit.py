@@ -22,6 +22,9 @@ import yaml
 from ptss_aftc.control.lti import LtiError, TransferFunction
 from ptss_aftc.lab.frequency_response import FrequencyResponse, IdentificationError
 
+__all__ = ['FitQuality', 'fit_quality', 'TfFit', 'format_polynomial',
+           'fit_transfer_function', 'actuator_yaml', 'write_actuator_yaml']
+
 
 @dataclass(frozen=True)
 class FitQuality:

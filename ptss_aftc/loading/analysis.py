@@ -30,6 +30,10 @@ from ptss_aftc.loading.bag_messages import DIAGNOSTICS_TOPIC
 from ptss_aftc.loading.bag_reader import BagData, TopicSeries, read_bag
 from ptss_aftc.loading.metrics import TrackingMetrics, extra_torque_removed, tracking_metrics
 
+__all__ = ['REQUIRED_TOPICS', 'ReportError', 'ToneResponse', 'Trip', 'BagAnalysis',
+           'sine_phasors', 'tone_response', 'hold', 'controller_trips', 'analyze_bag',
+           'invalid_reasons']
+
 REQUIRED_TOPICS = (ELS_JOINT_STATES, TORQUE_REFERENCE)
 _MIN_REFERENCE_AMPLITUDE = 1e-6  # N·m; below it xd has no tone to compare Tl with
 

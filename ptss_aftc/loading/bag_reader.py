@@ -35,6 +35,8 @@ from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, DIAGNOSTIC_ARRAY
                                             deserialize_cdr, jazzy_typestore, one_line)
 from ptss_aftc.loading.bag_writer import RECORDING_DIR, SEGMENT_DURATION
 
+__all__ = ['SERIES_TYPES', 'TopicSeries', 'BagData', 'read_bag', 'BagError']
+
 SERIES_TYPES = (JOINT_STATE, FLOAT64, FLOAT64_MULTI_ARRAY, STRING, DIAGNOSTIC_ARRAY)
 """The message types :func:`read_bag` turns into a :class:`TopicSeries`."""
 

@@ -7,34 +7,32 @@ the bag explains itself: the scenario, the controller parameters and the package
 version go into ``metadata.yaml`` ``custom_data`` and, as JSON, onto the latched topic
 ``/loading_test/metadata`` (std_msgs/String, transient-local).
 
-Crash safety, and why the bag is split into segments. With rosbags 0.11, a process
-that writes through ``rosbags.rosbag2.Writer`` and is killed with SIGKILL leaves, in
-MCAP, an empty ``.mcap`` and no ``metadata.yaml`` (the open chunk, up to 1 MiB or
-about a second of this interface at 2 kHz, and the summary, footer and
-``metadata.yaml`` are only written by ``close()``); in SQLITE3, the schema and no
-messages plus a hot ``-journal`` (every message sits in one transaction committed by
-``close()``, so SQLite rolls them all back). Neither reindexing nor journal tricks
-bring back data that never reached the file, so the recorder splits the bag the way
-``ros2 bag record --max-bag-duration`` does: messages go into a segment that is a
-complete rosbags bag of its own, under ``<bag>/.recording/``; once its first message
-is :data:`SEGMENT_DURATION` s old (checked when idle too) the segment is closed, its
-storage file moved to ``<bag>/<bag>_<k>.mcap`` (or ``.db3``) and ``metadata.yaml``
-rewritten atomically (temporary file + ``os.replace``) to list every closed file.
-After a SIGKILL the bag therefore opens with any rosbag2 reader and holds everything
-written up to at most about one SEGMENT_DURATION before the kill; closing a segment is
-the storage thread's work, not the caller's. The unfinished segment is left in
-``.recording/``, ignored by readers and reported by
-:func:`ptss_aftc.loading.bag_reader.read_bag` as a warning. A 10 s test gives about 20
-files, which rosbag2 readers treat as a split bag. No ``fsync``: the data survives a
-killed process, not a power cut.
+Crash safety, and why the bag is split into segments. With rosbags 0.11, a process that
+writes through ``rosbags.rosbag2.Writer`` and is killed with SIGKILL leaves, in MCAP, an
+empty ``.mcap`` and no ``metadata.yaml`` (the open chunk, up to 1 MiB or about a second
+of this interface at 2 kHz, and the summary, footer and ``metadata.yaml`` are only
+written by ``close()``); in SQLITE3, the schema and no messages plus a hot ``-journal``
+(every message sits in one transaction committed by ``close()``, so SQLite rolls them all
+back). Neither reindexing nor journal tricks bring back data that never reached the file,
+so the recorder splits the bag the way ``ros2 bag record --max-bag-duration`` does:
+messages go into a segment that is a complete rosbags bag of its own, under
+``<bag>/.recording/``; once its first message is :data:`SEGMENT_DURATION` s old (checked
+when idle too) the segment is closed, its storage file moved to ``<bag>/<bag>_<k>.mcap``
+(or ``.db3``) and ``metadata.yaml`` rewritten atomically (temporary file +
+``os.replace``) to list every closed file. After a SIGKILL the bag therefore opens with
+any rosbag2 reader and holds everything written up to at most about one SEGMENT_DURATION
+before the kill. The unfinished segment is left in ``.recording/``, ignored by readers
+and reported by :func:`ptss_aftc.loading.bag_reader.read_bag` as a warning. A 10 s test
+gives about 20 files, which rosbag2 readers treat as a split bag. No ``fsync``: the data
+survives a killed process, not a power cut.
 
 On any exception inside ``with BagRecorder(...)``, Ctrl-C's KeyboardInterrupt included,
 the queue is stored and the open segment closed normally: the bag is complete (rosbags'
 ``Writer`` aborts on an exception and leaves no ``metadata.yaml``). Under rclpy SIGINT
-and SIGTERM both surface as ``ExternalShutdownException`` from ``spin_once`` (rclpy
-7.1, Jazzy), so a recorder spinning inside the ``with`` block closes cleanly on
-either; a plain Python process must turn SIGTERM into an exception itself (by default
-it ends at once, losing only the open segment).
+and SIGTERM both surface as ``ExternalShutdownException`` from ``spin_once`` (rclpy 7.1,
+Jazzy), so a recorder spinning inside the ``with`` block closes cleanly on either; a
+plain Python process must turn SIGTERM into an exception itself (by default it ends at
+once, losing only the open segment).
 """
 from __future__ import annotations
 
@@ -63,6 +61,8 @@ from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, METADATA_TOPIC, 
                                             absolute_topic, is_cdr, jazzy_typestore, one_line,
                                             self_description, string_msg)
 from ptss_aftc.loading.scenarios import Scenario
+
+__all__ = ['SEGMENT_DURATION', 'DRAIN_PAUSE', 'RECORDING_DIR', 'BagRecorder']
 
 _Loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml: metadata.yaml, rewritten
 _Dumper = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # twice a second, held the GIL in Python

@@ -12,6 +12,9 @@ import numpy as np
 
 from ptss_aftc.errors import PtssError
 
+__all__ = ['MetricsError', 'TrackingMetrics', 'tracking_metrics', 'OPEN_LOOP_EF',
+           'is_bounded', 'extra_torque_removed']
+
 
 class MetricsError(PtssError, ValueError):
     """Time series that no metric can be computed from."""

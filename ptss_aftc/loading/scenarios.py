@@ -14,6 +14,9 @@ import numpy as np
 
 from ptss_aftc.errors import PtssError
 
+__all__ = ['ScenarioError', 'Signal', 'Sine', 'Chirp', 'MultiSine', 'Table', 'Scenario',
+           'K_TG', 'SCENARIOS', 'get_scenario', 'load_csv_scenario', 'table_scenario']
+
 
 class ScenarioError(PtssError, ValueError):
     """An unknown scenario or invalid signal parameters."""

@@ -32,6 +32,9 @@ from ptss_aftc.loading.scenarios import K_TG
 from ptss_aftc.params.spec import (POSITIVE, REALTIME_PARAMS, ParameterError, ParamSpec, Value,
                                    checked, defaults, from_group, group, parameter_name, table)
 
+__all__ = ['controller_table', 'LOSS_OF_CONTROL_OFF', 'gain_values', 'preset_values',
+           'with_preset', 'ControllerConfig', 'retune', 'NO_RT_PROFILE', 'profile_values']
+
 _LOSS = LossOfControlLimits()
 # The node's own parameters, after ``controller``.
 _NODE_PARAMS: tuple[ParamSpec, ...] = (

@@ -20,6 +20,11 @@ import yaml
 
 from ptss_aftc.errors import PtssError
 
+__all__ = ['Value', 'ParameterError', 'NO_UNIT', 'UNIT_CONVENTION', 'Validator',
+           'ParamSpec', 'POSITIVE', 'NON_NEGATIVE', 'CPU_SETSIZE', 'parse_cpus', 'CPUS',
+           'parameter_name', 'group', 'from_group', 'table', 'REALTIME_PARAMS', 'defaults',
+           'checked', 'yaml_key', 'ros_yaml', 'flatten_ros_yaml', 'markdown_table']
+
 Value = bool | int | float | str | tuple[float, ...]
 
 

@@ -47,6 +47,9 @@ from ptss_sim.closed_loop.study_runs import Condition
 from ptss_sim.closed_loop.study_spec import (FACTORS, StudyError, code_digest, expand, load_study,
                                              run_inputs, run_key)
 
+__all__ = ['CSV_COLUMNS', 'run_one', 'Progress', 'execute', 'with_removal', 'write_csv',
+           'main']
+
 CSV_COLUMNS = (
     'key', 'role', 'label', 'controller', 'preset', 'gains', 'scenario', 'duration',
     'set', 'sample', *FACTORS, 'delay', 'noise', 'seed',

@@ -35,6 +35,9 @@ from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed
 from ptss_sim.batch import emit
 from ptss_sim.closed_loop.study_runs import MISMATCH_SET, NOMINAL, Condition, Job, run_all, run_job
 
+__all__ = ['evidence', 'adaptation', 'ABLATIONS', 'ablation', 'GAP_ONSETS', 'GAP_PERIODS',
+           'gaps', 'main']
+
 
 def _f(x: float) -> str:
     return f'{x:.3f}' if math.isfinite(x) and abs(x) < 1e4 else 'diverged'

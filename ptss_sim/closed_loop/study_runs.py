@@ -23,6 +23,9 @@ from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.batch import simulate
 from ptss_sim.plant import FrictionParams, PlantParams
 
+__all__ = ['ADAPTIVE_STATE', 'Condition', 'NOMINAL', 'MISMATCH_SET', 'Frozen', 'GAP_RATE',
+           'Stalled', 'Job', 'run_job', 'run_all']
+
 ADAPTIVE_STATE = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat', 'kappa_hat')
 
 

@@ -29,6 +29,10 @@ from ptss_aftc.control.baselines import PID_PRESETS, PidGains
 from ptss_aftc.control.registry import controller_names
 from ptss_aftc.loading.scenarios import SCENARIOS, ScenarioError, get_scenario
 
+__all__ = ['FACTORS', 'DISTRIBUTIONS', 'METRICS', 'AXES', 'RUN_VERSION', 'StudyError',
+           'ControllerSpec', 'Study', 'load_study', 'code_digest', 'run_key', 'expand',
+           'run_inputs']
+
 FACTORS: tuple[str, ...] = ('Jm', 'Bm', 'Km', 'Ks', 'friction')
 """Plant factors a study may vary: multipliers of Table 1's Jm, Bm, Km, Ks and of the
 friction torques Tc, Ts (study_runs.Condition)."""
