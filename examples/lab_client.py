@@ -1,4 +1,5 @@
-"""A lab program written against the README's interface only (no ptss_aftc import).
+"""A lab program written against the ROS interface only (docs/interface.md; no ptss_aftc
+import).
 
 It plays the extra-torque command θd = 0.1 sin(8πt) rad with xd = 0 on
 `actuator/command` and `load/torque_reference`, changes a gain of the running

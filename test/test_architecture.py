@@ -148,10 +148,13 @@ def architecture_markdown() -> str:
     return '\n'.join(out)
 
 
-def test_readme_what_is_where_matches_the_tree():
-    """Every package directory has a row, and every file a row names exists in it."""
+def test_readme_map_of_the_code_matches_the_tree():
+    """The README's "Where to start reading": every package directory has a row, every
+    file a row names exists in it, and every file its reading path names exists."""
     readme = (ROOT / 'README.md').read_text(encoding='utf8')
-    section = readme.split('## What is where', 1)[1].split('\n## ', 1)[0]
+    section = readme.split('## Where to start reading', 1)[1].split('\n## ', 1)[0]
+    for path in re.findall(r'`((?:ptss_aftc|ptss_sim|test)/[\w/]+\.py)`', section):
+        assert (ROOT / path).is_file(), f'README says to read {path}, not in the tree'
     rows = {}
     for line in section.splitlines():
         cells = [c.strip() for c in line.strip('|').split('|')]

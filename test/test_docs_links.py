@@ -5,7 +5,11 @@ Slugs as GitHub makes them: the heading's text (a link's target dropped) lowerca
 every character removed that is not a letter, a mark, a digit, a connector (``_``), a
 space or ``-`` (so code ticks, emphasis and other punctuation go), each space turned
 into ``-``; a repeated slug gets ``-1``, ``-2``, ... in
-order. Links inside fenced code blocks and code spans are not links. ROS-free and fast.
+order. Links inside fenced code blocks and code spans are not links.
+
+The commands they give exist too: every ``make <target>`` is a target of the Makefile,
+every ``python -m <module>`` of this project a module in the tree, every ``python
+<path>.py`` a file (in code blocks and code spans, where commands are). ROS-free and fast.
 """
 from __future__ import annotations
 
@@ -19,9 +23,13 @@ ROOT = Path(__file__).resolve().parent.parent
 FENCE = re.compile(r'^\s*(```|~~~)')
 HEADING = re.compile(r'^ {0,3}(#{1,6})\s+(.*?)\s*#*\s*$')
 CODE_SPAN = re.compile(r'(`+)(.+?)\1')
+CODE_SPAN_WRAPPED = re.compile(r'(`+)((?:(?!\n\s*\n).)+?)\1', re.DOTALL)  # not over a blank line
 INLINE_LINK = re.compile(r'!?\[(?:[^\[\]]|\[[^\]]*\])*\]\(\s*<?([^)\s>]*)>?(?:\s+"[^"]*")?\s*\)')
 REFERENCE_DEF = re.compile(r'^ {0,3}\[[^\]]+\]:\s*<?(\S+?)>?(?:\s+.*)?$')
 EXTERNAL = re.compile(r'^[a-z][a-z0-9+.-]*:', re.IGNORECASE)  # http:, https:, mailto:
+MAKE = re.compile(r'(?<![\w-])make\s+((?:[A-Z_]+=\S+\s+)*)([a-z][\w-]*)')
+PYTHON_M = re.compile(r'python3?\s+-m\s+((?:ptss_aftc|ptss_sim|bench)(?:\.\w+)*)')
+PYTHON_FILE = re.compile(r'python3?\s+((?:test|examples|bench)/[\w/]+\.py)')
 
 
 def documents() -> list[Path]:
@@ -133,3 +141,79 @@ def test_a_broken_file_or_anchor_is_reported_and_code_is_not_read_as_links(tmp_p
     assert [p.split(': ')[1] for p in problems] == [
         'docs/missing.md', 'docs/other.md#part-three', '#nowhere', 'docs/img/none.png',
         'docs/also_missing.md'], problems
+
+
+def makefile_targets(root: Path = ROOT) -> set[str]:
+    text = (root / 'Makefile').read_text(encoding='utf8')
+    return set(re.findall(r'^([a-z][\w-]*):', text, flags=re.MULTILINE))
+
+
+def code_texts(text: str):
+    """(line number, text) of every fenced code line and every code span (a span may
+    wrap over lines: its whitespace is joined), the places a reader copies commands from;
+    in the order of the lines."""
+    fenced = False
+    prose, found = [], []
+    for number, line in enumerate(text.splitlines(), 1):
+        if FENCE.match(line):
+            fenced = not fenced
+        elif fenced:
+            found.append((number, line))
+        else:
+            prose.append((number, line))
+    joined = '\n'.join(line for _, line in prose)
+    starts = [0]
+    for _, line in prose:
+        starts.append(starts[-1] + len(line) + 1)
+    for m in CODE_SPAN_WRAPPED.finditer(joined):
+        index = max(i for i, start in enumerate(starts) if start <= m.start())
+        found.append((prose[index][0], ' '.join(m.group(2).split())))
+    return sorted(found, key=lambda item: item[0])
+
+
+def missing_commands(path: Path, root: Path = ROOT) -> list[str]:
+    """The make targets, project modules and scripts named in a Markdown file's code (its
+    code blocks and code spans) that do not exist."""
+    targets = makefile_targets(root)
+    problems = []
+    for number, code in code_texts(path.read_text(encoding='utf8')):
+        where = f'{path.relative_to(root)}:{number}'
+        for m in MAKE.finditer(code):
+            if m.group(2) not in targets:
+                problems.append(f'{where}: make {m.group(2)}: no such target in the Makefile')
+        for m in PYTHON_M.finditer(code):
+            base = root.joinpath(*m.group(1).split('.'))
+            if not (base.with_suffix('.py').is_file() or (base / '__main__.py').is_file()):
+                problems.append(f'{where}: python -m {m.group(1)}: no such module')
+        for m in PYTHON_FILE.finditer(code):
+            if not (root / m.group(1)).is_file():
+                problems.append(f'{where}: python {m.group(1)}: no such file')
+    return problems
+
+
+@pytest.mark.parametrize('path', documents(), ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_every_make_target_module_and_script_named_exists(path):
+    problems = missing_commands(path)
+    assert not problems, '\n'.join(problems)
+
+
+def test_the_readme_gives_the_two_commands_and_the_fast_lane():
+    readme = (ROOT / 'README.md').read_text(encoding='utf8')
+    for command in ('make demo', 'make test', 'make test-fast'):
+        assert f'{command} ' in readme, command
+    assert {'demo', 'test', 'test-fast'} <= makefile_targets()
+
+
+def test_a_missing_target_module_or_script_is_reported(tmp_path):
+    (tmp_path / 'Makefile').write_text('demo: x\n\techo\ntest-fast:\n', encoding='utf8')
+    (tmp_path / 'pkg').mkdir()
+    (tmp_path / 'ptss_sim').mkdir()
+    (tmp_path / 'ptss_sim' / 'batch.py').write_text('', encoding='utf8')
+    (tmp_path / 'README.md').write_text(
+        '`make demo`, `make test-fast`, `make SOAK_PROFILE=no_rt demo`; would make sense;\n'
+        '`make\nsoak`\n```sh\npython -m ptss_sim.batch --paper; python -m ptss_sim.gone\n'
+        'python -m numpy\n```\n`python test/none.py`\n', encoding='utf8')
+    problems = missing_commands(tmp_path / 'README.md', tmp_path)
+    assert [p.split(': ')[:2] for p in problems] == [
+        ['README.md:2', 'make soak'], ['README.md:5', 'python -m ptss_sim.gone'],
+        ['README.md:8', 'python test/none.py']], problems

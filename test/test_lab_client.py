@@ -1,4 +1,5 @@
-"""A second program written against only the README's interface drives the nodes.
+"""A second program, written against the ROS interface alone (docs/interface.md), drives
+the nodes.
 
 The controller and the simulator run as separate processes, the simulator in
 lockstep (it owns /clock) and the controller on simulated time, as a lab would run
@@ -17,7 +18,7 @@ from node_procs import ROOT, clean_env, stop
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-def test_readme_interface_client_drives_controller_and_simulator():
+def test_interface_client_drives_controller_and_simulator():
     env = clean_env()
     nodes = [
         [sys.executable, '-m', 'ptss_aftc.ros.controller_node', '--ros-args', '--params-file',

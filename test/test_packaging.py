@@ -96,7 +96,7 @@ def test_colcon_build_installs_an_aftc_controller_that_starts_with_the_params_fi
 
 
 # Third-party modules imported by the package → their rosdep key (None: not in rosdep,
-# installed with pip as the README says).
+# installed with pip as docs/lab-setup.md says).
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'rclpy': 'rclpy',
                'rcl_interfaces': 'rcl_interfaces', 'builtin_interfaces': 'builtin_interfaces',
@@ -125,7 +125,8 @@ def test_package_xml_has_a_rosdep_key_for_every_third_party_import():
     declared = {e.text for e in ET.parse(ROOT / 'package.xml').getroot().iter('exec_depend')}
     missing = {ROSDEP_KEYS[m] for m in third_party if ROSDEP_KEYS[m]} - declared
     assert not missing, f'package.xml lacks <exec_depend> {sorted(missing)}'
-    readme = (ROOT / 'README.md').read_text()
+    lab_setup = (ROOT / 'docs' / 'lab-setup.md').read_text(encoding='utf8')
+    pip_lines = [line for line in lab_setup.splitlines() if 'pip install' in line]
     for m in third_party:
         if ROSDEP_KEYS[m] is None:
-            assert 'pip install' in readme and m in readme, m
+            assert any(m in line for line in pip_lines), f'docs/lab-setup.md: pip install {m}'
