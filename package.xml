@@ -28,7 +28,7 @@
   <!-- robustness_study: dask.distributed (Debian/Ubuntu python3-distributed, which pulls
        python3-dask; with pip: dask[distributed]). -->
   <exec_depend>python3-distributed</exec_depend>
-  <!-- rosbags (bags) is not in rosdep: install it with pip (README, "In the lab"), the
+  <!-- rosbags (bags) is not in rosdep: install it with pip (docs/lab-setup.md), the
        tested range rosbags>=0.11.9,<0.12 (requirements.txt; bag_messages.ROSBAGS_TESTED). -->
 
   <test_depend>python3-pytest</test_depend>

@@ -69,9 +69,9 @@ SCENARIO = replace(get_scenario('static_1hz'), reference=Sine(20.0, 1.0))
 # shared machine, and a tripped controller no longer runs the law: the rest of the run
 # would time a loop that does not compute. The benchmark relaxes it so stalls are
 # measured, not fatal; trips are still detected and reported. The controller runs the
-# latency_tolerant preset, the one the README gives for loops without a real-time OS:
+# latency_tolerant preset, the one docs/lab-setup.md gives for loops without a real-time OS:
 # with the default preset the latency of such a loop exceeds its delay margin and the
-# run ends in a torque_limit trip (README).
+# run ends in a torque_limit trip (docs/lab-setup.md).
 TIMEOUT_ARGS: tuple[str, ...] = ('-p', 'sensor_timeout:=0.05', '-p', 'aftc.preset:=latency_tolerant')
 
 

@@ -51,7 +51,7 @@ from bench.realtime import (CONTROLLER_YAML, ROOT, SIMULATOR_YAML, TRANSPORTS, c
 
 RT = ['-p', 'realtime.priority:=50', '-p', 'realtime.lock_memory:=true']
 PROFILES = {'rt': CONTROLLER_YAML, 'no_rt': CONTROLLER_YAML.with_name('aftc_controller_no_rt.yaml')}
-"""--profile: the shipped parameter files (README, "Which parameter file")."""
+"""--profile: the shipped parameter files (docs/lab-setup.md, "Which parameter file")."""
 LEAN_RATE = 1000.0
 """Hz, the set-point rate of bench.real_loop's lean driver (the issue's real-loop test)."""
 RSS_EVERY = 10.0

@@ -6,8 +6,7 @@
   participant joins; rmw_fastrtps forces shared memory with
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, so ptss_aftc.ros.dds runs the package's
   processes with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT and this file as
-  FASTDDS_DEFAULT_PROFILES_FILE instead (README, "The cause: Fast DDS's shared-memory
-  transport"). Discovery as rmw does for LOCALHOST: unicast to 127.0.0.1, the ports of
+  FASTDDS_DEFAULT_PROFILES_FILE instead (docs/realtime.md, "The 0.33 s stalls"). Discovery as rmw does for LOCALHOST: unicast to 127.0.0.1, the ports of
   the first 32 participants of the domain, no multicast.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

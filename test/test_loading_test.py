@@ -47,7 +47,7 @@ margins allow (the controller refuses it): 1 sample, 4 ms, as 6 are 3 ms at 2 kH
 def _start_loop(domain: str, lockstep: bool,
                 controller_args: tuple[str, ...] = ()) -> list[subprocess.Popen]:
     """Controller and simulator processes, as their entry points run them; in real
-    time with the no-real-time profile (README: this machine has no real-time kernel),
+    time with the no-real-time profile (docs/lab-setup.md: this machine has no real-time kernel),
     at REALTIME_RATE. ``controller_args``: more ROS arguments for the controller
     (``-p name:=value``)."""
     rate = [] if lockstep else ['-p', f'rate_hz:={REALTIME_RATE}']
@@ -283,7 +283,7 @@ def test_missing_controller_is_a_one_line_error_and_exit_1(tmp_path):
 
 # --- loading tests that cannot lie --------------------------------------------------------
 
-OPEN_LOOP_EF = 12.433  # N·m, Table 2's open-loop eF reproduced by the simulator (README)
+OPEN_LOOP_EF = 12.433  # N·m, Table 2's open-loop eF reproduced by the simulator (README, make demo)
 
 
 @contextmanager

@@ -20,8 +20,8 @@ it lasts.
 
 A ``saturation_time`` or an ``error_limit`` of 0 disables that condition. Times are
 sums of the ``dt`` passed in, compared with a 1 ns tolerance for float rounding.
-Plain Python; no ROS. The defaults and their measured margins: README.md, "Safety
-under faults and bad input".
+Plain Python; no ROS. The defaults and their measured margins: docs/safety.md,
+"Loss of control".
 """
 from __future__ import annotations
 

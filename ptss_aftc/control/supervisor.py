@@ -3,8 +3,8 @@ reset. Plain Python; no ROS.
 
 :class:`Supervisor` stands between a node's inputs (plain numbers, ns stamps of the node
 clock) and the core controller; each tick gives the voltage (V) to publish: the law's
-when every input can be trusted, else 0 V (README.md, "Safety under faults and bad
-input", is the specification). An input is checked on arrival (finite, array lengths,
+when every input can be trusted, else 0 V (docs/safety.md is the
+specification). An input is checked on arrival (finite, array lengths,
 the ``load_motor`` joint, stamps in order and not ahead of the clock by more than
 ``sensor_timeout``, |xd| within ``torque_limit``); a bad one is counted by reason
 (``REJECT_REASONS``) and dropped. A trip latches 0 V until :meth:`Supervisor.reset`,

@@ -257,7 +257,7 @@ def retune(controller: Controller, old: ControllerConfig, new: ControllerConfig)
 
 
 # The profile for a machine without a real-time kernel (config/aftc_controller_no_rt.yaml;
-# README, "In the lab"): stalls of 6-50 ms between two processes are normal there, and
+# docs/lab-setup.md, "Which parameter file"): stalls of 6-50 ms between two processes are normal there, and
 # the sample-to-voltage latency reaches 1.4-1.7 ms (p99), so the watchdog waits 50 ms
 # (still 100 periods, well before a stalled loop could harm the rig: the output is 0 V
 # from then on) and the AFTC gains are the latency_tolerant preset's (designed for a

@@ -1,7 +1,7 @@
 """``aftc_controller``: the torque controller as a managed (lifecycle) ROS node over the core.
 
 The node only adapts messages: ptss_aftc.control.supervisor checks every input, holds
-the trips and calls the core (README.md, "Safety under faults and bad input"). Each
+the trips and calls the core (docs/safety.md). Each
 tick of a timer at ``rate_hz`` (node clock, so ``use_sim_time`` works), or each valid
 sample with ``trigger: sample``, publishes the supervisor's voltage on
 els/motor_voltage and the core's internals on aftc/internal; ``~/reset``

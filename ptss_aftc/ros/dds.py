@@ -3,8 +3,8 @@
 Fast DDS 2.14's shared-memory transport sleeps ``port_wait_timeout_ms`` (333 ms) in
 ``SharedMemGlobal::Port::healthy_check`` while it holds a lock the executor needs,
 whenever a participant joins whose endpoints a node matches: the loop stops for 333 ms
-and the controller trips ``sensor_timeout`` (README, "The cause: Fast DDS's
-shared-memory transport"). Over UDP no such wait exists. So, before ``rclpy.init``
+and the controller trips ``sensor_timeout`` (docs/realtime.md, "The 0.33 s
+stalls"). Over UDP no such wait exists. So, before ``rclpy.init``
 creates the process's first participant, :func:`apply` sets, in ``os.environ``:
 
 - discovery range SUBNET or unset (ROS's default): ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``;

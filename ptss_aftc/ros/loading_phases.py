@@ -54,8 +54,8 @@ def preflight(tap: BagTap, watch: ControllerWatch, spin: Spin, node: str, reset:
     cause = f'controller {node!r} is tripped by {status.trip_cause}: {status.trip_detail}'
     if not reset:
         raise LoadingTestError(f'refused: {cause}; pass --reset to clear it through '
-                               f'{node}/reset, or find the cause first (README, "When the '
-                               'controller trips")')
+                               f'{node}/reset, or find the cause first (docs/safety.md, "When '
+                               'the controller trips")')
     client = tap.create_client(Trigger, f'{node}/reset')
     if not client.wait_for_service(timeout_sec=wait):
         raise LoadingTestError(f'{cause}; its reset service {node}/reset does not answer')

@@ -34,7 +34,7 @@ class Controller:
 
 # The paper preset's row shows what the printed law does, unsupervised, as the batch
 # runner computes it: with the node's loss_of_control trip on, the run would stop at
-# 0 V 50 ms in (README.md, "Safety under faults and bad input").
+# 0 V 50 ms in (docs/safety.md).
 CONTROLLERS: dict[str, Controller] = {c.key: c for c in (
     Controller('open_loop', 'open loop', {'controller': 'open_loop'}),
     Controller('pid', 'PID (retuned)', {'controller': 'pid'}),
