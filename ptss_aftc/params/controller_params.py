@@ -260,8 +260,8 @@ def retune(controller: Controller, old: ControllerConfig, new: ControllerConfig)
 
 
 # The profile for a machine without a real-time kernel (config/aftc_controller_no_rt.yaml;
-# README, "In the lab"): stalls of tens of ms between two processes are normal there,
-# and the sample-to-voltage latency's 99th percentile is about 3 samples, so the watchdog
+# docs/lab-setup.md, "Which parameter file"): stalls of tens of ms between two processes
+# are normal there, and the sample-to-voltage latency's 99th percentile is about 3 samples, so the watchdog
 # waits 50 ms (still 100 periods, well before a stalled loop could harm the rig: the
 # output is 0 V from then on) and the AFTC gains are the latency_tolerant preset's
 # (designed for a 6-sample delay).
