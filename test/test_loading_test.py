@@ -44,13 +44,23 @@ At 250 Hz the no-real-time profile's loop_delay of 6 samples is 24 ms, more than
 margins allow (the controller refuses it): 1 sample, 4 ms, as 6 are 3 ms at 2 kHz."""
 
 
+FIFO = os.geteuid() == 0
+"""Whether the real-time tests' processes run SCHED_FIFO (permitted to root): the nodes
+with ``realtime.priority`` :data:`FIFO_PRIORITY`, loading_test under ``chrt``, so that
+other work on the machine (the suite passes beside two CPU hogs) cannot starve the
+loop. Without the permission they run on the default scheduler, and a run the machine
+starved is not judged (test_a_realtime_run_nothing_trips_...)."""
+FIFO_PRIORITY = 20
+FIFO_NODES = ('-p', f'realtime.priority:={FIFO_PRIORITY}') if FIFO else ()
+
+
 def _start_loop(domain: str, lockstep: bool,
                 controller_args: tuple[str, ...] = ()) -> list[subprocess.Popen]:
     """Controller and simulator processes, as their entry points run them; in real
     time with the no-real-time profile (docs/lab-setup.md: this machine has no real-time kernel),
     at REALTIME_RATE. ``controller_args``: more ROS arguments for the controller
     (``-p name:=value``)."""
-    rate = [] if lockstep else ['-p', f'rate_hz:={REALTIME_RATE}']
+    rate = [] if lockstep else ['-p', f'rate_hz:={REALTIME_RATE}', *FIFO_NODES]
     delay = [] if lockstep else ['-p', 'aftc.loop_delay:=1']
     sim_time = (['-p', 'use_sim_time:=true'] if lockstep else
                 ['--params-file', str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')])
@@ -71,9 +81,24 @@ def realtime_loop():
 
 
 def _loading_test(domain: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, '-m', 'ptss_aftc.ros.loading_test', *args],
+    """loading_test with ``args``; in real time (no ``--mode lockstep``) under SCHED_FIFO
+    where permitted (:data:`FIFO`), one priority below the nodes."""
+    chrt = (['chrt', '-f', str(FIFO_PRIORITY - 1)]
+            if FIFO and 'lockstep' not in args else [])
+    return subprocess.Popen([*chrt, sys.executable, '-m', 'ptss_aftc.ros.loading_test', *args],
                             env=clean_env(domain), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
+
+
+def _finish(proc: subprocess.Popen, timeout: float) -> tuple[str, str]:
+    """``proc.communicate(timeout=timeout)``; past it, the process is killed and the test
+    fails with what it had printed (where it was when it hung)."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f'{proc.args[-1]!r}: no exit within {timeout:g} s; its output:\n{out}{err}')
 
 
 def _wait_recording(proc: subprocess.Popen, timeout: float = 30.0) -> None:
@@ -106,9 +131,11 @@ makes it INVALID: test_a_trip_during_the_test_makes_it_invalid_... asserts that)
 
 @pytest.fixture(scope='module')
 def untrippable_realtime_loop():
-    """Controller (UNTRIPPABLE) and simulator in real time, on their own domain."""
+    """Controller (UNTRIPPABLE, playing xd: ``reference.mode`` scenario) and simulator in
+    real time, on their own domain: the nodes play the loading tests, as in the lab."""
     domain = str(next_domain())
-    procs = _start_loop(domain, lockstep=False, controller_args=UNTRIPPABLE)
+    procs = _start_loop(domain, lockstep=False,
+                        controller_args=(*UNTRIPPABLE, '-p', 'reference.mode:=scenario'))
     yield domain
     stop(procs)
 
@@ -118,14 +145,17 @@ def test_a_realtime_run_nothing_trips_is_valid_records_every_topic_and_prints_me
         untrippable_realtime_loop, tmp_path):
     bag_path = tmp_path / 'rt'
     proc = _loading_test(untrippable_realtime_loop, 'extra_torque', '--duration', '1.0',
-                         '--bag', str(bag_path), '--wait', '90', '--reset')
-    out, err = proc.communicate(timeout=120.0)
+                         '--bag', str(bag_path), '--wait', '90', '--reset', '--player',
+                         'nodes', '--record-all')
+    out, err = _finish(proc, 120.0)
     bag = read_bag(bag_path)
-    # A machine that starves the loop (the test's own rate warnings: set-points or samples
-    # short of rate_hz) makes the run INVALID for want of samples; then validity is not
-    # judged here (test_record_checks does, on records of known coverage).
-    starved = bag.metadata['validity']['warnings']
-    if starved:
+    # Without SCHED_FIFO a machine that starves the loop makes the run INVALID for want of
+    # samples or set-points (the loop was not held); then validity is not judged here
+    # (test_record_checks does, on records of known coverage). With it, it is.
+    validity = bag.metadata['validity']
+    starved = [r for r in [*validity['warnings'], *validity.get('reasons', [])]
+               if 'starved' in r or 'not held' in r]
+    if starved and not FIFO:
         pytest.skip(f'this machine starved the real-time loop: {starved[0]}')
     assert proc.returncode == 0, out + err
     (last,) = [line for line in out.splitlines() if 'eM =' in line]
@@ -152,7 +182,7 @@ def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp
     _wait_recording(proc)
     time.sleep(1.0)
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=20.0)
+    out, err = _finish(proc, 20.0)
     assert proc.returncode == 128 + sig, err
     assert 'Traceback' not in err and f'stopped by {sig.name}' in err
     # Stopped early, the test still ended orderly: no command_timeout trip (a stall
@@ -210,7 +240,7 @@ def test_sigkill_loses_only_what_had_not_reached_the_disk(realtime_loop, tmp_pat
     assert len(closes) >= 4, f'{len(closes)} segments closed in 120 s of recording'
     killed_ns = time.time_ns()  # receive times are wall clock, ns since the epoch
     proc.kill()
-    proc.communicate(timeout=10.0)
+    _finish(proc, 10.0)
     bag = read_bag(bag_path)
     assert any('did not close cleanly' in w for w in bag.warnings)
     bound = max(staleness) + CLOSE_ALLOWANCE
@@ -226,7 +256,7 @@ def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_pat
         bag_path = tmp_path / 'ls'
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
                              '--mode', 'lockstep', '--wait', '30')
-        out, err = proc.communicate(timeout=60.0)
+        out, err = _finish(proc, 60.0)
     finally:
         stop(procs)
     assert proc.returncode == 0, err
@@ -275,7 +305,7 @@ def test_bad_input_gives_one_line_and_exit_2(tmp_path, capsys, args, message):
 def test_missing_controller_is_a_one_line_error_and_exit_1(tmp_path):
     proc = _loading_test(os.environ['ROS_DOMAIN_ID'], 'extra_torque', '--bag',
                          str(tmp_path / 'b'), '--controller-node', 'nobody', '--wait', '0.5')
-    _, err = proc.communicate(timeout=30.0)
+    _, err = _finish(proc, 30.0)
     assert proc.returncode == 1 and "controller node 'nobody' not found" in err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / 'b').exists()
@@ -371,7 +401,7 @@ def test_two_lockstep_tests_in_a_row_both_measure_the_closed_loop_without_a_trip
             bag_path = tmp_path / f'run{i}'
             proc = _loading_test(domain, 'extra_torque', '--duration', '1.0', '--bag',
                                  str(bag_path), '--mode', 'lockstep', '--wait', '30')
-            out, err = proc.communicate(timeout=120.0)
+            out, err = _finish(proc, 120.0)
             assert proc.returncode == 0, err
             assert 'INVALID' not in out + err
             (line,) = [x for x in out.splitlines() if 'eF =' in x]
@@ -396,7 +426,7 @@ def test_metrics_window_ends_at_the_scenario_end_not_at_the_end_of_the_recording
         bag_path = tmp_path / 'w'
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
                              '--mode', 'lockstep', '--wait', '30', '--end-hold', '0.3')
-        _, err = proc.communicate(timeout=120.0)
+        _, err = _finish(proc, 120.0)
     finally:
         stop(procs)
     assert proc.returncode == 0, err
@@ -452,13 +482,13 @@ def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_r
     assert status['trip_cause'] == 'input_conflict', status
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '0.5', '--bag',
                          str(tmp_path / 'refused'), '--wait', '30')
-    out, err = proc.communicate(timeout=60.0)
+    out, err = _finish(proc, 60.0)
     assert proc.returncode == 1, out + err
     assert 'refused' in err and 'input_conflict' in err and '--reset' in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'refused').exists()
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '1.0', '--bag',
                          str(tmp_path / 'reset'), '--wait', '30', '--reset')
-    out, err = proc.communicate(timeout=60.0)
+    out, err = _finish(proc, 60.0)
     assert 'reset; was tripped by input_conflict' in out, out + err
     # The test ran; on this shared machine a real-time stall may still trip it (3).
     assert proc.returncode in (0, 3), err
@@ -477,7 +507,7 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
     _wait_recording(proc)
     time.sleep(0.5)
     _inject_torque(no_rt_loop, readers=2)  # the controller and the test's recorder
-    out, err = proc.communicate(timeout=60.0)
+    out, err = _finish(proc, 60.0)
     assert proc.returncode == 3, out + err
     assert 'INVALID' in out and 'INVALID result, do not use it' in err
     assert 'tripped' in err
@@ -537,7 +567,7 @@ def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_ne
         _wait_recording(proc, timeout=180.0)
         rogue.publish()
         # A lockstep run takes the wall time the machine needs; this only guards a hang.
-        out, err = proc.communicate(timeout=300.0)
+        out, err = _finish(proc, 300.0)
         assert proc.returncode == 3, out + err
         assert 'INVALID' in out and 'INVALID result, do not use it' in err
         assert '2 publishers on /els/joint_states' in err
@@ -548,7 +578,7 @@ def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_ne
         # Still there before the next run: refused, one line naming both, no bag.
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
                              str(tmp_path / 'before'), '--mode', 'lockstep', '--wait', '30')
-        out, err = proc.communicate(timeout=60.0)
+        out, err = _finish(proc, 60.0)
         assert proc.returncode == 1, out + err
         # The controller tripped input_conflict on the rogue; either refusal names both.
         assert ('refused: 2 publishers on /els/joint_states: /els_simulator, /rogue_rig' in err
@@ -573,7 +603,7 @@ def test_sustained_saturation_makes_a_lockstep_run_invalid_in_bag_output_and_exi
         bag_path = tmp_path / 'sat'
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
                              '--mode', 'lockstep', '--wait', '30')
-        out, err = proc.communicate(timeout=120.0)
+        out, err = _finish(proc, 120.0)
         assert proc.returncode == 3, out + err
         assert 'INVALID' in out and 'INVALID result, do not use it' in err
         assert 'voltage saturated' in err and '--max-saturation 0.05 s' in err
@@ -590,7 +620,7 @@ def test_sustained_saturation_makes_a_lockstep_run_invalid_in_bag_output_and_exi
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
                              str(tmp_path / 'lenient'), '--mode', 'lockstep', '--wait', '30',
                              '--max-saturation', str(longest + 10.0))
-        out, err = proc.communicate(timeout=120.0)
+        out, err = _finish(proc, 120.0)
         assert proc.returncode == 0, out + err
         assert read_bag(tmp_path / 'lenient').metadata['validity']['valid'] is True
     finally:

@@ -95,6 +95,22 @@ def test_a_gap_of_eleven_periods_is_invalid_and_one_of_ten_is_not():
                          voltage_gaps=False) == []
 
 
+def test_a_stall_of_the_recorder_alone_is_not_a_loop_gap_but_its_lost_voltages_count():
+    from ptss_aftc.loading.record_checks import loop_problems
+    full = _stamps(-0.1, 1.1)
+    # The recorder stops receiving for 50 ms (100 periods): every topic's messages then
+    # arrive together at its end (reliable QoS), while their stamps show the loop ran on.
+    received = full + 200_000
+    stall = (received > T0 + 500_000_000) & (received < T0 + 550_000_000)
+    received = np.where(stall, T0 + 550_000_000, received)
+    volts = received + 100_000
+    assert loop_problems(full, received, volts, T0, T0 + 10 ** 9, RATE) == []
+    # The same recorder stall, and the loop lost its voltages meanwhile: the count says so.
+    lost = volts[~stall]
+    (problem,) = loop_problems(full, received, lost, T0, T0 + 10 ** 9, RATE)
+    assert 'els/motor_voltage messages' in problem and '% missing' in problem
+
+
 def test_a_loop_that_stopped_before_the_window_ended_is_invalid():
     problems = _loop(_stamps(-0.1, 0.9))
     assert any('gap(s) in the els/joint_states' in p and '100 ms' in p for p in problems)

@@ -85,6 +85,27 @@ def _gaps(times_ns: np.ndarray, limit_ns: float) -> tuple[int, float]:
     return int(np.count_nonzero(d > limit_ns)), float(d.max())
 
 
+def _voltage_gaps(volts_ns: np.ndarray, samples_received_ns: np.ndarray,
+                  limit_ns: float) -> tuple[int, float]:
+    """(number, longest in ns) of the gaps longer than ``limit_ns`` between sorted voltage
+    receive times during which the recorder kept receiving samples, none of them more
+    than ``limit_ns`` apart: the recorder was running, and no voltage came. A gap over
+    which the samples' receive times have such a gap too is the recorder's own stall
+    (every topic's messages then arrive late, together, by reliable QoS); the count of
+    voltages judges what the loop lost meanwhile."""
+    if volts_ns.size < 2:
+        return 0, 0.0
+    d = np.diff(volts_ns)
+    loop = []
+    for k in np.flatnonzero(d > limit_ns):
+        a, b = volts_ns[k], volts_ns[k + 1]
+        inside = samples_received_ns[np.searchsorted(samples_received_ns, a, side='right'):
+                                     np.searchsorted(samples_received_ns, b, side='left')]
+        if np.diff(np.concatenate(([a], inside, [b]))).max() <= limit_ns:
+            loop.append(float(d[k]))
+    return len(loop), max(loop, default=0.0)
+
+
 def loop_problems(joint_stamps: Sequence[int] | np.ndarray,
                   joint_received: Sequence[int] | np.ndarray,
                   voltage_received: Sequence[int] | np.ndarray, start_ns: int, end_ns: int,
@@ -97,8 +118,10 @@ def loop_problems(joint_stamps: Sequence[int] | np.ndarray,
     ``voltage_received`` the receive times of the els/motor_voltage messages; ``rate``
     (Hz) the control rate. The samples are judged by stamp; the voltages (which carry
     no stamp) are those received between the first and the last sample of the window,
-    judged by receive time, so a stall of the recorder counts as a gap too: the record
-    cannot show that the loop was held then. ``voltage_gaps=False`` (lockstep, where
+    judged by count and by receive time: a gap in their receive times counts when
+    samples kept arriving at the recorder meanwhile (:func:`_voltage_gaps`; a stall of
+    the recorder itself delays every topic alike, while the samples' stamps show
+    whether the plant ran on). ``voltage_gaps=False`` (lockstep, where
     wall time says nothing of the loop's timing) judges the voltages by count only.
     """
     period_ns = 1e9 / rate
@@ -120,14 +143,13 @@ def loop_problems(joint_stamps: Sequence[int] | np.ndarray,
     r = received[inside]
     volts = np.sort(np.asarray(voltage_received, dtype=np.int64))
     volts = volts[(volts >= r.min()) & (volts <= r.max())]
-    # The window's samples span a little less than the window: voltages are expected
-    # for the span of their receive times.
+    # One voltage per sample period over the span of the window's sample stamps (their
+    # receive times would stretch with a stall of the recorder).
     counts['els/motor_voltage messages'] = volts.size
-    v_expected = (int(r.max()) - int(r.min())) * 1e-9 * rate if voltage_gaps else \
-        (int(win[-1]) - int(win[0])) * 1e-9 * rate
+    v_expected = (int(win[-1]) - int(win[0])) * 1e-9 * rate
     if voltage_gaps:
-        gaps['els/motor_voltage messages (by receive time at the recorder)'] = \
-            _gaps(volts, limit_ns)
+        gaps['els/motor_voltage messages (by receive time at the recorder, samples '
+             'arriving meanwhile)'] = _voltage_gaps(volts, np.sort(received), limit_ns)
     for what, n in counts.items():
         want = expected if what.startswith('els/joint') else max(v_expected, 1.0)
         missing = 1.0 - n / want
