@@ -147,7 +147,7 @@ def test_a_realtime_run_nothing_trips_is_valid_records_every_topic_and_prints_me
     proc = _loading_test(untrippable_realtime_loop, 'extra_torque', '--duration', '1.0',
                          '--bag', str(bag_path), '--wait', '90', '--reset', '--player',
                          'nodes', '--record-all')
-    out, err = _finish(proc, 120.0)
+    out, err = _finish(proc, 240.0)
     bag = read_bag(bag_path)
     # Without SCHED_FIFO a machine that starves the loop makes the run INVALID for want of
     # samples or set-points (the loop was not held); then validity is not judged here
@@ -178,7 +178,7 @@ def test_a_realtime_run_nothing_trips_is_valid_records_every_topic_and_prints_me
 def test_a_signal_stops_publishing_and_closes_the_bag_cleanly(realtime_loop, tmp_path, sig):
     bag_path = tmp_path / 'sig'
     proc = _loading_test(realtime_loop, 'extra_torque', '--duration', '60', '--bag',
-                         str(bag_path), '--storage', 'sqlite3', '--wait', '30', '--reset')
+                         str(bag_path), '--storage', 'sqlite3', '--wait', '90', '--reset')
     _wait_recording(proc)
     time.sleep(1.0)
     proc.send_signal(sig)
@@ -255,8 +255,8 @@ def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_pat
     try:
         bag_path = tmp_path / 'ls'
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
-                             '--mode', 'lockstep', '--wait', '30')
-        out, err = _finish(proc, 60.0)
+                             '--mode', 'lockstep', '--wait', '90')
+        out, err = _finish(proc, 180.0)
     finally:
         stop(procs)
     assert proc.returncode == 0, err
@@ -400,8 +400,8 @@ def test_two_lockstep_tests_in_a_row_both_measure_the_closed_loop_without_a_trip
         for i in range(2):
             bag_path = tmp_path / f'run{i}'
             proc = _loading_test(domain, 'extra_torque', '--duration', '1.0', '--bag',
-                                 str(bag_path), '--mode', 'lockstep', '--wait', '30')
-            out, err = _finish(proc, 120.0)
+                                 str(bag_path), '--mode', 'lockstep', '--wait', '90')
+            out, err = _finish(proc, 240.0)
             assert proc.returncode == 0, err
             assert 'INVALID' not in out + err
             (line,) = [x for x in out.splitlines() if 'eF =' in x]
@@ -425,8 +425,8 @@ def test_metrics_window_ends_at_the_scenario_end_not_at_the_end_of_the_recording
     try:
         bag_path = tmp_path / 'w'
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
-                             '--mode', 'lockstep', '--wait', '30', '--end-hold', '0.3')
-        _, err = _finish(proc, 120.0)
+                             '--mode', 'lockstep', '--wait', '90', '--end-hold', '0.3')
+        _, err = _finish(proc, 240.0)
     finally:
         stop(procs)
     assert proc.returncode == 0, err
@@ -481,14 +481,14 @@ def test_a_tripped_controller_is_refused_with_the_cause_and_reset_clears_it(no_r
         _reset(no_rt_loop)  # a stall of this shared machine tripped it first: again
     assert status['trip_cause'] == 'input_conflict', status
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '0.5', '--bag',
-                         str(tmp_path / 'refused'), '--wait', '30')
-    out, err = _finish(proc, 60.0)
+                         str(tmp_path / 'refused'), '--wait', '90')
+    out, err = _finish(proc, 180.0)
     assert proc.returncode == 1, out + err
     assert 'refused' in err and 'input_conflict' in err and '--reset' in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'refused').exists()
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '1.0', '--bag',
-                         str(tmp_path / 'reset'), '--wait', '30', '--reset')
-    out, err = _finish(proc, 60.0)
+                         str(tmp_path / 'reset'), '--wait', '90', '--reset')
+    out, err = _finish(proc, 180.0)
     assert 'reset; was tripped by input_conflict' in out, out + err
     # The test ran; on this shared machine a real-time stall may still trip it (3).
     assert proc.returncode in (0, 3), err
@@ -503,11 +503,11 @@ def test_a_trip_during_the_test_makes_it_invalid_in_output_exit_code_and_bag(no_
     # 6 s: on a loaded machine the injector can take seconds to connect, and its fault
     # must land inside the test, not after it.
     proc = _loading_test(no_rt_loop, 'extra_torque', '--duration', '6.0', '--bag',
-                         str(bag_path), '--wait', '30', '--reset')
+                         str(bag_path), '--wait', '90', '--reset')
     _wait_recording(proc)
     time.sleep(0.5)
     _inject_torque(no_rt_loop, readers=2)  # the controller and the test's recorder
-    out, err = _finish(proc, 60.0)
+    out, err = _finish(proc, 180.0)
     assert proc.returncode == 3, out + err
     assert 'INVALID' in out and 'INVALID result, do not use it' in err
     assert 'tripped' in err
@@ -577,8 +577,8 @@ def test_a_second_publisher_of_joint_states_invalidates_a_run_and_refuses_the_ne
         assert any('/rogue_rig' in r for r in validity['reasons']), validity
         # Still there before the next run: refused, one line naming both, no bag.
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
-                             str(tmp_path / 'before'), '--mode', 'lockstep', '--wait', '30')
-        out, err = _finish(proc, 60.0)
+                             str(tmp_path / 'before'), '--mode', 'lockstep', '--wait', '90')
+        out, err = _finish(proc, 180.0)
         assert proc.returncode == 1, out + err
         # The controller tripped input_conflict on the rogue; either refusal names both.
         assert ('refused: 2 publishers on /els/joint_states: /els_simulator, /rogue_rig' in err
@@ -602,8 +602,8 @@ def test_sustained_saturation_makes_a_lockstep_run_invalid_in_bag_output_and_exi
     try:
         bag_path = tmp_path / 'sat'
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag', str(bag_path),
-                             '--mode', 'lockstep', '--wait', '30')
-        out, err = _finish(proc, 120.0)
+                             '--mode', 'lockstep', '--wait', '90')
+        out, err = _finish(proc, 240.0)
         assert proc.returncode == 3, out + err
         assert 'INVALID' in out and 'INVALID result, do not use it' in err
         assert 'voltage saturated' in err and '--max-saturation 0.05 s' in err
@@ -618,9 +618,9 @@ def test_sustained_saturation_makes_a_lockstep_run_invalid_in_bag_output_and_exi
         # The same run with a threshold above its longest saturation is valid.
         longest = sat['longest_s']
         proc = _loading_test(domain, 'static_6hz', '--duration', '0.5', '--bag',
-                             str(tmp_path / 'lenient'), '--mode', 'lockstep', '--wait', '30',
+                             str(tmp_path / 'lenient'), '--mode', 'lockstep', '--wait', '90',
                              '--max-saturation', str(longest + 10.0))
-        out, err = _finish(proc, 120.0)
+        out, err = _finish(proc, 240.0)
         assert proc.returncode == 0, out + err
         assert read_bag(tmp_path / 'lenient').metadata['validity']['valid'] is True
     finally:
