@@ -1,5 +1,5 @@
 """The compiled AFTC law in the real loop: the controller node with its law compiled
-(aftc_compiled, the default where numba is installed) and as Python (PTSS_NO_JIT=1 for
+(AftcController's backend 'auto', where numba is installed) and as Python (PTSS_NO_JIT=1 for
 the controller process only), taking turns in one run, both triggers, the real-time
 settings on (priority 50, memory locked), two processes and the bench's driver and
 observer (bench.realtime). CPU per tick, rate, late share and sample-to-voltage latency

@@ -30,12 +30,12 @@ STEP_CONTROLLERS: tuple[tuple[str, Callable[[], Controller]], ...] = (
     ('AFTC, default preset', lambda: make_controller('aftc')),
     ('AFTC, paper preset', lambda: make_controller('aftc', 'paper')),
     # The same law as Python: what the node runs without numba (the ablation of aftc_kernel).
-    ('AFTC, default preset, law as Python', lambda: AftcController()),
+    ('AFTC, default preset, law as Python', lambda: AftcController(backend='python')),
     ('PID (retuned)', lambda: make_controller('pid')),
     ('fuzzy PD', lambda: make_controller('fuzzy')),
 )
 """(label, factory): the controllers timed; ``make_controller('aftc')`` is the compiled
-law where numba is installed (ptss_aftc.control.aftc_compiled)."""
+law where numba is installed (AftcController's backend 'auto')."""
 
 
 @dataclass(frozen=True)

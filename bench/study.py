@@ -18,10 +18,11 @@ import statistics
 import sys
 import time
 
-from ptss_aftc.control import aftc_kernel
+from ptss_aftc import jit
+from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import get_scenario
-from ptss_sim import loop_kernel, plant_kernel
+from ptss_sim import plant_kernel
 from ptss_sim.actuator import Actuator
 from ptss_sim.batch import simulate
 from ptss_sim.plant import ElsPlant, PlantParams
@@ -45,31 +46,30 @@ def per_core(repeats: int = 3) -> dict[str, tuple[float, float]]:
     """{mode of MODES: (median sim s per CPU s of the 10 s AFTC extra-torque run, median
     plant step µs)}: batch.simulate with the loop compiled whole (loop_kernel), or its
     Python loop with the plant's inner loops (plant_kernel) and the AFTC law
-    (aftc_kernel) compiled, only the plant, or nothing, taking turns run by run in this
+    (its compiled backend) compiled, only the plant, or nothing, taking turns run by run in this
     process, so the ratios are of one moment of the machine (only 'python' without numba).
 
     CPU time of this process, not wall time: on a shared machine under load the wall
     time measures the other tenants (the bench prints the load average)."""
     sc = get_scenario('extra_torque')
-    plant, law, loop = plant_kernel.compiled, aftc_kernel.available(), loop_kernel.compiled()
-    kernels = {'loop': (plant, law, loop), 'law': (plant, law, None),
-               'plant': (plant, None, None), 'python': (None, None, None)}
-    if None in (plant, law, loop):
-        kernels = {'python': (None, None, None)}
+    plant = plant_kernel.compiled
+    # mode: (the plant's kernels, the law's backend, the loop's backend)
+    kernels = {'loop': (plant, 'compiled', 'compiled'), 'law': (plant, 'compiled', 'python'),
+               'plant': (plant, 'python', 'python'), 'python': (None, 'python', 'python')}
+    if plant is None or not jit.enabled():
+        kernels = {'python': (None, 'python', 'python')}
     speeds: dict[str, list[float]] = {k: [] for k in kernels}
     plant_us: dict[str, list[float]] = {k: [] for k in kernels}
     try:
         for _ in range(repeats):
-            for mode, (plant_k, law_k, loop_k) in kernels.items():
-                plant_kernel.compiled, aftc_kernel._compiled[:], loop_kernel._compiled[:] = (
-                    plant_k, [law_k], [loop_k])
+            for mode, (plant_k, law, loop) in kernels.items():
+                plant_kernel.compiled = plant_k
                 t0 = time.process_time()
-                simulate(make_controller('aftc'), sc)
+                simulate(AftcController(backend=law), sc, backend=loop)
                 speeds[mode].append(sc.duration / (time.process_time() - t0))
                 plant_us[mode].append(_plant_us())
     finally:
-        plant_kernel.compiled, aftc_kernel._compiled[:], loop_kernel._compiled[:] = (
-            plant, [law], [loop])
+        plant_kernel.compiled = plant
     return {m: (statistics.median(speeds[m]), statistics.median(plant_us[m])) for m in kernels}
 
 

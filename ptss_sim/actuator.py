@@ -72,6 +72,23 @@ class Actuator:
             self._arrays = _kernel_arrays(self._maps, self._sys)
         return self._sys
 
+    def pack(self, dt: float, points: int) -> tuple[np.ndarray, ...]:
+        """(x, maps, gains, ad, bd, c, du): the model's state and the arrays of
+        ``plant_kernel.lti_held`` for a step of dt (s) with ``points`` instants, for code
+        that steps the actuator elsewhere (ptss_sim.loop_kernel); zeros of one state for
+        a fixed shaft. :meth:`unpack` takes the state back."""
+        if self.fixed_shaft:
+            return (np.zeros(1), np.zeros((points, 1)), np.zeros(points), np.zeros((1, 1)),
+                    np.zeros(1), np.zeros((2, 1)), np.zeros(2))
+        sys = self._system(dt, points)
+        return (np.array(sys.x, dtype=float), *self._arrays)
+
+    def unpack(self, x) -> None:
+        """The model's state, as :meth:`pack` gives it, back into the model that
+        :meth:`pack` discretized (θa and ωa are attributes)."""
+        if not self.fixed_shaft:
+            self._sys.x = x
+
     def step(self, theta_d: float, dt: float) -> tuple[float, float]:
         """Advance dt holding θd (rad); return (θa, ωa) in rad, rad/s."""
         return self.advance(theta_d, dt, 0)[1:]
@@ -103,10 +120,10 @@ def _kernel_arrays(maps: list[tuple[list[float], float]], sys: DiscreteLti
     """The arguments of ``plant_kernel.lti_held`` after (x, u): the same float entries as
     ``_compile_advance`` writes in, as arrays."""
     n = len(sys.x)
-    (c0, u0), (c1, u1) = sys._out_rows[:2]
+    (c0, u0), (c1, u1) = sys.out_rows[:2]
     return (np.array([row for row, _ in maps], dtype=float).reshape(len(maps), n),
-            np.array([g for _, g in maps], dtype=float), np.array(sys._ad_rows, dtype=float),
-            np.array(sys._bd_list, dtype=float), np.array([c0, c1], dtype=float),
+            np.array([g for _, g in maps], dtype=float), np.array(sys.ad_rows, dtype=float),
+            np.array(sys.bd_list, dtype=float), np.array([c0, c1], dtype=float),
             np.array([u0, u1], dtype=float))
 
 
@@ -123,8 +140,8 @@ def _compile_advance(maps: list[tuple[list[float], float]], sys: DiscreteLti
     """
     n = len(sys.x)
     coeffs = [c for row, g in maps for c in (*row, g)]
-    coeffs += [c for row in sys._ad_rows for c in row] + list(sys._bd_list)
-    coeffs += [c for row, cu in sys._out_rows[:2] for c in (*row, cu)]
+    coeffs += [c for row in sys.ad_rows for c in row] + list(sys.bd_list)
+    coeffs += [c for row, cu in sys.out_rows[:2] for c in (*row, cu)]
     if not all(math.isfinite(c) for c in coeffs):
         raise ActuatorError('actuator discretization is not finite')
     xs = [f'x{j}' for j in range(n)]
@@ -137,8 +154,8 @@ def _compile_advance(maps: list[tuple[list[float], float]], sys: DiscreteLti
     lines = ['def advance(x, u):', f'    {", ".join(xs)}, = x',
              f'    path = [{path}]']
     lines += [f'    {z} = {dot(row, xs)} + ({b!r}) * u'
-              for z, row, b in zip(zs, sys._ad_rows, sys._bd_list)]
-    (c0, u0), (c1, u1) = sys._out_rows[:2]
+              for z, row, b in zip(zs, sys.ad_rows, sys.bd_list)]
+    (c0, u0), (c1, u1) = sys.out_rows[:2]
     lines += [f'    return (path, [{", ".join(zs)}], {dot(c0, zs)} + ({u0!r}) * u, '
               f'{dot(c1, zs)} + ({u1!r}) * u)']
     scope: dict = {}

@@ -3,9 +3,9 @@
 The loop is the one the ROS graph runs (simulator_node + controller_node in lockstep),
 with the same sample timing (see ``simulate``), so the two give the same numbers;
 ``delay_samples`` = d holds each voltage over [t_k+d, t_k+d+1) instead. Where numba is
-installed an AFTC run goes through ``loop_kernel`` (the loop compiled whole) or, with a
-plant schedule, the compiled law in this module's loop: the same bits either way
-(test_loop_kernel.py, test_aftc_kernel.py). ``paper_batch --paper`` (``make paper-batch``)
+installed an AFTC run goes through ``loop_kernel`` (the loop compiled whole), else
+through this module's loop, which steps any controller: the same bits either way
+(test_loop_kernel.py; ``simulate``'s ``backend`` chooses). ``paper_batch --paper`` (``make paper-batch``)
 prints Table 2 beside the paper's numbers, the static and gradient experiments, the
 adaptation ablation and the robustness checks.
 """
@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from ptss_aftc.control import aftc_compiled, aftc_kernel
+from ptss_aftc import jit
 from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.aftc_kernel import INTERNALS
 from ptss_aftc.control.contract import Controller
@@ -79,7 +79,7 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
              actuator: Actuator | None = None, seed: int | None = 0, rate_hz: float = 2000.0,
              delay_samples: int = 0, analytic_xd_dot: bool = False,
              schedule: Callable[[float], PlantParams] | None = None,
-             internals: bool = True) -> RunResult:
+             internals: bool = True, backend: str = 'auto') -> RunResult:
     """Run ``controller`` (on the step interface of ``ptss_aftc.control.contract``) on
     the plant.
 
@@ -93,10 +93,15 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     holds every channel the controller's ``internals()`` reports, per sample
     (INTERNAL_LABELS and, for the AFTC, also K1, K2, psi1, psi2, Tc_hat, ...); with
     ``internals=False`` it is empty (a study's runs: less memory, the same numbers).
+    ``backend``: the loop's, 'auto' (compiled whole where it can be:
+    loop_kernel.refusal), 'compiled' (that or an error) or 'python' (step by step; the
+    controller's own backend runs its law).
 
     Raises:
-        ValueError: delay_samples < 0 or rate_hz <= 0.
+        ValueError: delay_samples < 0, rate_hz <= 0, an unknown backend, or 'compiled'
+            for a loop that cannot be compiled (the message says why).
     """
+    compiled = jit.backend(backend) == 'compiled'
     if delay_samples < 0:
         raise ValueError(f'delay_samples must be >= 0, got {delay_samples}')
     if not rate_hz > 0.0:
@@ -112,7 +117,10 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     xd_dot = np.asarray(scenario.xd_dot(t), dtype=float)
     theta_d[0] = xd[0] = xd_dot[0] = 0.0
     whole = None
-    if schedule is None:  # the same loop compiled whole, for the AFTC: the same numbers
+    refusal = 'a plant schedule' if schedule is not None else loop_kernel.refusal(controller, dt)
+    if backend == 'compiled' and refusal is not None:
+        raise ValueError(f'the loop cannot be compiled: {refusal}')
+    if compiled and refusal is None:  # the same loop compiled whole: the same numbers
         whole = loop_kernel.run(controller, plant, theta_d, xd,
                                 xd_dot if analytic_xd_dot else None, delay_samples, dt,
                                 internals)
@@ -143,8 +151,7 @@ def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: n
              schedule: Callable[[float], PlantParams] | None, internals: bool = True):
     """simulate's loop in Python, a step of the controller and of the plant per sample:
     (torque, torque_true, theta_a, voltage, internals rows, [(first sample, channel names)]);
-    without ``internals``, no rows are collected (the compiled law's still are: its
-    state is written back from them)."""
+    without ``internals``, no rows are collected."""
     n = len(theta_d) - 1
     # Per sample into lists, into arrays once at the end: a numpy store per value and
     # channel cost more than the plant's step.
@@ -156,9 +163,10 @@ def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: n
     th_d, xd_l = theta_d.tolist(), xd.tolist()
     xd_dot_l = xd_dot.tolist() if xd_dot is not None else [None] * (n + 1)
     step, internals_of = controller.step, controller.internals if internals else None
-    fast = _CompiledAftc.of(controller, dt, n)
-    if fast is not None:  # the same law, compiled: its internals go straight into an array
-        step, internals_of = fast.step, None
+    law_row = None
+    if internals and type(controller) is AftcController:
+        # Its internals as a row of INTERNALS, without a dict per sample.
+        law_row, internals_of = controller.kernel_arrays()[3][0], None
         segments.append((0, INTERNALS))
     meas = plant.measurement
     for k in range(n):
@@ -175,49 +183,12 @@ def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: n
                 names = tuple(values)
                 segments.append((k, names))
             rows.append(tuple(values.values()))
+        elif law_row is not None:
+            rows.append(law_row.tolist() if isinstance(law_row, np.ndarray) else law_row[:])
         if schedule is not None:
             plant.p = schedule(k * dt)
         meas = plant.step(u, th_d[k + 1], dt)
-    if fast is not None:
-        rows = fast.finish()
     return torque, torque_true, theta_a, voltage, rows, segments
-
-
-class _CompiledAftc:
-    """An AftcController's steps through ``aftc_kernel`` (numba), bit for bit its own:
-    ``step(inp, dt)`` as the controller's, ``finish()`` the internals of every sample
-    (rows in ``aftc_kernel.INTERNALS`` order) and the state written back into it."""
-
-    def __init__(self, controller: AftcController, kernel, n: int):
-        self.controller, self.kernel = controller, kernel
-        self.packed = aftc_compiled.Packed(controller)
-        self.out = np.zeros((n, len(INTERNALS)))
-        self.k = 0
-
-    @classmethod
-    def of(cls, controller: Controller, dt: float, n: int) -> '_CompiledAftc | None':
-        """For an AftcController (or its compiled subclass) at its own rate, where numba is
-        installed; else None."""
-        if not aftc_compiled.runs_at(controller, dt) or n == 0:
-            return None
-        kernel = aftc_kernel.available()
-        return None if kernel is None else cls(controller, kernel, n)
-
-    def step(self, inp: ControlInput, dt: float) -> float:
-        pk, k = self.packed, self.k
-        u = pk.step(self.kernel, self.out, k, inp, dt)
-        if u != u:  # a non-finite input: the controller's own step says why (or, for a
-            # sum that only overflowed, steps), from the state the kernel holds
-            pk.write_back(self.controller, self.out[k - 1] if k else None)
-            u = self.controller.step(inp, dt)
-            self.out[k] = [self.controller.state.internals[key] for key in INTERNALS]
-            pk.load(self.controller)
-        self.k += 1
-        return u
-
-    def finish(self) -> np.ndarray:
-        self.packed.write_back(self.controller, self.out[self.k - 1] if self.k else None)
-        return self.out
 
 
 def run(controller: str | Mapping[str, Value], scenario: str, *, noise: float = 0.0,

@@ -5,11 +5,13 @@ noise, AD and encoder quantization, the encoder difference), one call for the ru
 
 The same IEEE operations in the same order as the Python loop, so the same bits
 (test_loop_kernel.py compares whole runs); the torque noise is drawn beforehand from the
-plant's own generator, which gives the same numbers in the same order and leaves the
-generator where the loop would. ``run`` takes a reset controller and a fresh plant and
-leaves both where the Python loop would; it returns None (nothing run) where the loop
-cannot be compiled: no numba, PTSS_NO_JIT, or a controller other than an AftcController
-(or aftc_compiled's) at the loop's rate. No ROS.
+plant's own generator (``ElsPlant.draw_noise``), which gives the same numbers in the
+same order. ``run`` takes a reset controller and a fresh plant, steps the controller's
+own arrays (``AftcController.kernel_arrays``) and the plant's packed state
+(``ElsPlant.pack``, ``Actuator.pack``), and leaves both where the Python loop would; it
+returns None (nothing run) where the loop cannot be compiled: no numba, PTSS_NO_JIT, or
+a controller other than an AftcController with the compiled backend at the loop's rate.
+No ROS.
 """
 from __future__ import annotations
 
@@ -19,14 +21,17 @@ import sys
 import numpy as np
 
 from ptss_aftc import jit
-from ptss_aftc.control import aftc, aftc_compiled, aftc_kernel, control_input, fuzzy
-from ptss_sim import plant_kernel
-from ptss_sim.plant import ElsPlant, Measurement
+from ptss_aftc.control import aftc_kernel
+from ptss_aftc.control.aftc import AftcController
+from ptss_sim import plant as plant_model, plant_kernel
+from ptss_sim.plant import ElsPlant
 
-# q: the plant's constants (PlantParams and the step's sub-division), in this order.
 PLANT: tuple[str, ...] = ('voltage_limit', 'Km', 'disturbance', 'Bm', 'Ks', 'Jm', 'Tc',
                           'Ts_minus_Tc', 'omega_s', 'epsilon', 'h', 'noise', 'lsb',
                           'torque_range', 'count', 'fixed_shaft')
+"""q: the plant's constants (PlantParams and the step's sub-division)."""
+Q = jit.layout('Q', PLANT)
+X = jit.layout('X', plant_model.STATE)  # the plant's state, as ElsPlant.pack lays it out
 
 
 def closed_loop(p, s, x, out, q, xa, maps, gains, ad, bd, c, du, theta_d, xd, xd_dot,
@@ -40,18 +45,19 @@ def closed_loop(p, s, x, out, q, xa, maps, gains, ad, bd, c, du, theta_d, xd, xd
     """
     n = rec.shape[1]
     every = out.shape[0] == n
-    vl, km, dist, bm, ks, jm, tc, dts, ws, eps, h, std, lsb, rng, count = (
-        q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8], q[9], q[10], q[11], q[12],
-        q[13], q[14])
-    fixed = q[15] != 0.0
+    vl, km, dist, bm, ks, jm = q[Q.voltage_limit], q[Q.Km], q[Q.disturbance], q[Q.Bm], q[Q.Ks], q[Q.Jm]
+    tc, dts, ws, eps, h = q[Q.Tc], q[Q.Ts_minus_Tc], q[Q.omega_s], q[Q.epsilon], q[Q.h]
+    std, lsb, rng, count = q[Q.noise], q[Q.lsb], q[Q.torque_range], q[Q.count]
+    fixed = q[Q.fixed_shaft] != 0.0
     points = maps.shape[0]
     path = np.zeros(points)
     x_next = np.empty(xa.shape[0])
     y = np.empty(2)
     law_u = np.empty(n)
-    th, om, tha, oma, enc, omega, reading, tl, enc_prev, t = (
-        state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7],
-        state[8], state[9])
+    th, om, tha, oma, enc, omega = (state[X.theta_m], state[X.omega_m], state[X.theta_a],
+                                    state[X.omega_a], state[X.encoder], state[X.encoder_rate])
+    reading, tl, enc_prev, t = (state[X.torque], state[X.torque_true], state[X.encoder_prev],
+                                state[X.t])
     for k in range(n):
         u_new = aftc_kernel.step(p, s, x, out, k if every else 0, reading, enc, omega,
                                  theta_d[k], xd[k], xd_dot[k], has_xd_dot, dt)
@@ -83,16 +89,17 @@ def closed_loop(p, s, x, out, q, xa, maps, gains, ad, bd, c, du, theta_d, xd, xd
         enc = th if count <= 0.0 else math.floor(th / count + 0.5) * count
         omega = (enc - enc_prev) / dt
         enc_prev = enc
-    state[0], state[1], state[2], state[3], state[4] = th, om, tha, oma, enc
-    state[5], state[6], state[7], state[8], state[9] = omega, reading, tl, enc_prev, t
+    state[X.theta_m], state[X.omega_m], state[X.theta_a], state[X.omega_a] = th, om, tha, oma
+    state[X.encoder], state[X.encoder_rate], state[X.torque] = enc, omega, reading
+    state[X.torque_true], state[X.encoder_prev], state[X.t] = tl, enc_prev, t
     return n
 
 
-_DEPENDENCIES = (aftc, aftc_kernel, control_input, fuzzy, plant_kernel)
+_DEPENDENCIES = (*aftc_kernel.DEPENDENCIES, aftc_kernel, plant_model, plant_kernel)
 _compiled: list = []
 
 
-def compiled():
+def _compiled_loop():
     """The compiled ``closed_loop`` (compiled at the first call, from numba's cache after
     the first time), or None without numba or with PTSS_NO_JIT set."""
     if not _compiled:
@@ -104,54 +111,59 @@ def compiled():
     return _compiled[0]
 
 
+def refusal(controller, dt: float) -> str | None:
+    """Why the loop cannot be compiled for ``controller`` at period ``dt`` (s), or None
+    if it can: it needs numba (and PTSS_NO_JIT unset), exactly an AftcController (a
+    subclass may change its step) with the compiled backend, discretized for dt."""
+    if _compiled_loop() is None:
+        return 'numba is not installed, or PTSS_NO_JIT is set'
+    if type(controller) is not AftcController:
+        return f'{type(controller).__name__} is not an AftcController'
+    if controller.backend != 'compiled':
+        return f'the controller runs its law with the {controller.backend!r} backend'
+    if abs(controller.dt - dt) > 1e-12 * dt:
+        return f'the controller is discretized for {controller.dt!r} s, not {dt!r} s'
+    return None
+
+
 def run(controller, plant: ElsPlant, theta_d: np.ndarray, xd: np.ndarray,
         xd_dot: np.ndarray | None, delay: int, dt: float, internals: bool = True):
     """(rec, internals rows) of the run, as batch.simulate's loop over len(theta_d) - 1
     samples would record them (rec's rows: measured torque, true torque, θa, voltage),
     with ``controller`` and ``plant`` left where it leaves them; None if this loop
-    cannot run it (then nothing changed). Without ``internals`` the rows are only the
-    last sample's (a study needs none: 24 channels of a 120 s run are 46 MB written)."""
-    fn = compiled()
+    cannot run it (:func:`refusal`, or a non-finite command: then nothing changed).
+    Without ``internals`` the rows are only the last sample's (a study needs none: 24
+    channels of a 120 s run are 46 MB written)."""
     n = len(theta_d) - 1
-    if (fn is None or n <= 0 or not aftc_compiled.runs_at(controller, dt)
+    if (n <= 0 or refusal(controller, dt) is not None
             or not all(np.all(np.isfinite(a)) for a in (theta_d, xd, xd if xd_dot is None else xd_dot))):
         return None
     p_ = plant.p
     sub = p_.substeps(dt)
     act = plant.actuator
-    if act.fixed_shaft:
-        arrays = (np.zeros((2 * sub + 1, 1)), np.zeros(2 * sub + 1), np.zeros((1, 1)),
-                  np.zeros(1), np.zeros((2, 1)), np.zeros(2))
-        xa = np.zeros(1)
-    else:
-        sys_ = act._system(dt, 2 * sub + 1)
-        arrays, xa = act._arrays, np.array(sys_.x, dtype=float)
+    xa, *arrays = act.pack(dt, 2 * sub + 1)
     f = p_.friction
-    q = np.array([p_.voltage_limit, p_.Km, p_.disturbance, p_.Bm, p_.Ks, p_.Jm, f.Tc,
-                  f.Ts - f.Tc, f.omega_s, f.epsilon, dt / sub, p_.torque_noise_std,
-                  2.0 * p_.torque_range / 2 ** p_.torque_bits if p_.torque_bits > 0 else 0.0,
-                  p_.torque_range,
-                  2.0 * math.pi / p_.encoder_counts if p_.encoder_counts > 0 else 0.0,
-                  float(act.fixed_shaft)], dtype=float)
-    noise = (plant._rng.normal(0.0, p_.torque_noise_std, size=n) if p_.torque_noise_std > 0.0
-             else np.zeros(0))
-    m = plant.measurement
-    state = np.array([plant.theta_m, plant.omega_m, act.theta_a, act.omega_a, m.theta_m,
-                      m.omega_m, m.torque, m.torque_true, plant._enc_prev, plant.t])
-    packed = aftc_compiled.Packed(controller)
+    values = dict(voltage_limit=p_.voltage_limit, Km=p_.Km, disturbance=p_.disturbance,
+                  Bm=p_.Bm, Ks=p_.Ks, Jm=p_.Jm, Tc=f.Tc, Ts_minus_Tc=f.Ts - f.Tc,
+                  omega_s=f.omega_s, epsilon=f.epsilon, h=dt / sub, noise=p_.torque_noise_std,
+                  lsb=2.0 * p_.torque_range / 2 ** p_.torque_bits if p_.torque_bits > 0 else 0.0,
+                  torque_range=p_.torque_range,
+                  count=2.0 * math.pi / p_.encoder_counts if p_.encoder_counts > 0 else 0.0,
+                  fixed_shaft=float(act.fixed_shaft))
+    q = np.array([values[name] for name in PLANT], dtype=float)
+    noise = plant.draw_noise(n)
+    state = plant.pack()
+    law_p, law_s, law_x, law_out = controller.kernel_arrays()
     out = np.zeros((n if internals else 1, len(aftc_kernel.INTERNALS)))
     rec = np.zeros((4, n))
     has = xd_dot is not None
-    done = fn(packed.p, packed.s, packed.x, out, q, xa, *arrays, np.ascontiguousarray(theta_d),
-              np.ascontiguousarray(xd), np.ascontiguousarray(xd_dot if has else xd), has, noise,
-              int(delay), float(dt), state, rec)
+    done = _compiled_loop()(law_p, law_s, law_x, out, q, xa, *arrays,
+                            np.ascontiguousarray(theta_d), np.ascontiguousarray(xd),
+                            np.ascontiguousarray(xd_dot if has else xd), has, noise,
+                            int(delay), float(dt), state, rec)
     if done < n:  # a refused input (a plant driven to inf): unreachable with a bounded u
         raise RuntimeError(f'closed loop stopped at sample {done} of {n}')
-    packed.write_back(controller, out[-1])
-    plant.theta_m, plant.omega_m, act.theta_a, act.omega_a = map(float, state[:4])
-    if not act.fixed_shaft:
-        act._sys.x = xa
-    plant._enc_prev, plant.t = float(state[8]), float(state[9])
-    plant._last = Measurement(plant.t, float(state[6]), float(state[4]), float(state[5]),
-                              act.theta_a, act.omega_a, float(state[7]), plant.omega_m)
+    law_out[0] = out[-1]
+    plant.unpack(state)
+    act.unpack(xa)
     return rec, out

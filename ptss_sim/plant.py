@@ -110,6 +110,13 @@ class Measurement:
     omega_m_true: float  # rad/s
 
 
+STATE: tuple[str, ...] = ('theta_m', 'omega_m', 'theta_a', 'omega_a', 'encoder',
+                          'encoder_rate', 'torque', 'torque_true', 'encoder_prev', 't')
+"""The plant's state as :meth:`ElsPlant.pack` lays it out: θm, ωm, θa, ωa (rad, rad/s),
+the encoder angle and difference of the last measurement, the measured and true torque
+(N·m), the previous encoder angle (rad) and the time t (s)."""
+
+
 class PlantError(PtssError, ValueError):
     """A voltage or step the plant cannot take."""
 
@@ -136,6 +143,28 @@ class ElsPlant:
     @property
     def measurement(self) -> Measurement:
         return self._last
+
+    def pack(self) -> np.ndarray:
+        """The state as an array laid out as STATE, for code that steps the plant
+        elsewhere (ptss_sim.loop_kernel); :meth:`unpack` takes it back."""
+        m, a = self._last, self.actuator
+        return np.array([self.theta_m, self.omega_m, a.theta_a, a.omega_a, m.theta_m,
+                         m.omega_m, m.torque, m.torque_true, self._enc_prev, self.t])
+
+    def unpack(self, state) -> None:
+        """The state of :meth:`pack`'s layout back into the plant, its actuator's angle
+        and velocity and its measurement (the actuator model's own state: Actuator.unpack)."""
+        th, om, tha, oma, enc, omega, reading, tl, enc_prev, t = map(float, state)
+        self.theta_m, self.omega_m, self._enc_prev, self.t = th, om, enc_prev, t
+        self.actuator.theta_a, self.actuator.omega_a = tha, oma
+        self._last = Measurement(t, reading, enc, omega, tha, oma, tl, om)
+
+    def draw_noise(self, n: int) -> np.ndarray:
+        """The torque noise of the next ``n`` steps (N·m), drawn from the plant's generator
+        as those steps would draw it, and leaving it where they would; empty without
+        noise. For code that steps the plant elsewhere."""
+        std = self.p.torque_noise_std
+        return self._rng.normal(0.0, std, size=n) if std > 0.0 else np.zeros(0)
 
     def _quantize_angle(self, theta: float) -> float:
         n = self.p.encoder_counts

@@ -81,3 +81,17 @@ def test_unstable_actuator_model_is_rejected_as_a_ptss_error():
     with pytest.raises(ActuatorError, match='unstable'):
         Actuator([1.0], [1.0, -1.0])
     assert issubclass(ActuatorError, PtssError) and issubclass(ActuatorError, ValueError)
+
+
+def test_pack_gives_the_state_and_unpack_takes_it_back():
+    act, other = Actuator.fifth_order(), Actuator.fifth_order()
+    for _ in range(30):
+        act.step(0.1, 5e-4)
+    x, maps, gains, ad, bd, c, du = act.pack(5e-4, 5)
+    assert maps.shape == (5, 5) and ad.shape == (5, 5) and c.shape == (2, 5)
+    other.pack(5e-4, 5)   # discretized alike
+    other.unpack(x)
+    other.theta_a, other.omega_a = act.theta_a, act.omega_a
+    assert [other.step(0.2, 5e-4) for _ in range(5)] == [act.step(0.2, 5e-4) for _ in range(5)]
+    fixed = Actuator.shaft_fixed().pack(5e-4, 5)
+    assert all(not a.any() for a in fixed) and fixed[1].shape == (5, 1)

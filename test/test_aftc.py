@@ -14,9 +14,11 @@ import math
 import numpy as np
 import pytest
 
+from ptss_aftc import jit
 from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PAPER_GAINS, AftcGains, NominalModel
 from ptss_aftc.control.aftc import AftcController
-from ptss_aftc.control.control_input import ControlInput
+from ptss_aftc.control.control_input import ControlInput, ControllerInputError
+from ptss_aftc.control.registry import make_controller
 
 DT = 1.0 / 2000.0
 CENTRES = np.arange(-3.0, 4.0)                     # NB..PB, Eq. (12)
@@ -344,3 +346,45 @@ def test_paper_preset_leaves_every_deviation_off():
     assert g.adapt_rate_Jm == g.adapt_rate_Bm == g.adapt_rate_Km == 0.0          # D8
     assert not g.reference_lead and g.align_samples == 0.0                       # D9, D10
     assert g.velocity_sync and g.fuzzy_basis
+
+
+# --- the object API: backends, refused inputs ---------------------------------------------
+
+BACKENDS = ['python', pytest.param('compiled', marks=pytest.mark.skipif(
+    jit.njit is None, reason='numba is not installed'))]
+
+
+def test_the_backend_is_its_argument_and_auto_heeds_ptss_no_jit(monkeypatch):
+    assert AftcController(backend='python').backend == 'python'
+    monkeypatch.setenv('PTSS_NO_JIT', '1')
+    assert AftcController().backend == make_controller('aftc').backend == 'python'
+    if jit.njit is not None:
+        assert AftcController(backend='compiled').backend == 'compiled'
+        monkeypatch.delenv('PTSS_NO_JIT')
+        assert AftcController().backend == make_controller('aftc').backend == 'compiled'
+    with pytest.raises(ValueError, match='backend'):
+        AftcController(backend='numba')
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_a_refused_input_raises_the_controllers_error_and_changes_nothing(backend):
+    c, ref = AftcController(backend=backend), AftcController(backend=backend)
+    first, then = ControlInput(1.0, 0.0, 0.1, 0.01, 0.5), ControlInput(2.0, 1e-4, 0.2, 0.02, 1.0)
+    c.step(first, DT), ref.step(first, DT)
+    nan, inf = math.nan, math.inf
+    for bad, dt, name in [(ControlInput(nan, 0.0, 0.0, 0.0, 0.0), DT, 'torque'),
+                          (ControlInput(1.0, 0.0, inf, 0.0, 0.0), DT, 'omega_m'),
+                          (ControlInput(1.0, 0.0, 0.0, None, 0.0), DT, 'theta_d'),
+                          (ControlInput(1.0, 0.0, 0.0, 0.0, 0.0, -inf), DT, 'xd_dot'),
+                          (first, 0.0, 'dt'), (first, -DT, 'dt'), (first, nan, 'dt'),
+                          (first, None, 'dt')]:
+        with pytest.raises(ControllerInputError, match=name):
+            c.step(bad, dt)
+    assert c.state == ref.state
+    assert c.step(then, DT) == ref.step(then, DT)
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_finite_inputs_whose_sum_overflows_are_stepped(backend):
+    u = AftcController(backend=backend).step(ControlInput(1.7e308, 1.7e308, 0.0, 0.0, 0.0), DT)
+    assert abs(u) <= 10.0

@@ -1,82 +1,92 @@
-"""ptss_aftc.control.aftc_kernel: the compiled AFTC law against AftcController.step over
-whole batch runs (every preset, switch and gain), alone in batch's Python loop and
-inside the loop compiled whole (ptss_sim.loop_kernel), its state written back, a bad
-input, and the cache guard. The speed is measured by make bench, not here."""
+"""ptss_aftc.control.aftc_kernel: the law's arrays laid out by name (a new gain is one
+field and its use), every gain moving the law, and the one equality test of the
+compiled against the Python backend (whole runs: every preset, the settings, the
+plant's options, the loop compiled whole and stepped, a controller stepped by hand).
+What the law computes is test_aftc.py's (recomputed from the equations there)."""
 from __future__ import annotations
 
-from dataclasses import fields, replace
-import os
-import time
+from dataclasses import MISSING, field, fields, make_dataclass, replace
+import math
 
 import numpy as np
 import pytest
 
 from ptss_aftc import jit
-from ptss_aftc.control import aftc_compiled, aftc_kernel
+from ptss_aftc.control import aftc_kernel
 from ptss_aftc.control.aftc import AftcController
-from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PRESETS, AftcGains
-from ptss_aftc.control.control_input import ControlInput, ControllerInputError
+from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PRESETS, AftcGains, NominalModel
+from ptss_aftc.control.contract import LoopSettings
+from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput, ControllerInputError
 from ptss_aftc.loading.scenarios import get_scenario
-from ptss_sim import batch
 from ptss_sim.batch import simulate
-from ptss_sim.plant import PlantParams
+from ptss_sim.plant import FrictionParams, PlantParams
 
-needs_numba = pytest.mark.skipif(aftc_kernel.available() is None,
+needs_numba = pytest.mark.skipif(not jit.enabled(),
                                  reason='numba is not installed (or PTSS_NO_JIT is set)')
 
 
-class Reference(AftcController):
-    """The law's own Python step: batch.simulate compiles only an exact AftcController."""
+def _inputs(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        yield ControlInput(30.0 * np.sin(0.01 * k) + rng.normal(0.0, 0.2), 1e-3 * np.sin(0.02 * k),
+                           0.3 * np.cos(0.02 * k), 0.1 * np.sin(0.0125 * k), 25.0 * np.sin(0.01 * k),
+                           None if k % 3 else 400.0 * np.cos(0.01 * k))
 
 
-def _pair(gains: AftcGains, scenario: str = 'extra_torque', duration: float = 0.4, **kw):
-    """(the run compiled whole, the reference run, their controllers) after checking the
-    run with only the law compiled (a plant schedule keeps the loop in Python) against
-    the reference too."""
-    sc = get_scenario(scenario)
-    sc = sc.with_duration(max(duration, 2 * sc.period))
-    run_kw = {k: kw.pop(k) for k in ('delay_samples', 'noise', 'analytic') if k in kw}
-    plant = PlantParams(torque_noise_std=run_kw.get('noise', 0.0))
-    args = dict(plant_params=plant, delay_samples=run_kw.get('delay_samples', 0),
-                analytic_xd_dot=run_kw.get('analytic', False))
-    fast, law_only, ref = (AftcController(gains, **kw), AftcController(gains, **kw),
-                           Reference(gains, **kw))
-    a, b = simulate(fast, sc, **args), simulate(ref, sc, **args)
-    _assert_same(simulate(law_only, sc, schedule=lambda t: plant, **args), b)
-    assert law_only.state == ref.state
-    return a, b, fast, ref
+def _trace(c: AftcController, n: int = 300) -> list:
+    return [(c.step(inp, 5e-4), c.internals()) for inp in _inputs(n)]
 
 
-def _assert_same(a, b, tol: float = 1e-12) -> None:
-    for name in ('voltage', 'torque', 'torque_true', 'theta_a'):
-        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=tol,
-                                   err_msg=name)
-    assert list(a.internals) == list(b.internals)
-    for key in a.internals:
-        np.testing.assert_allclose(a.internals[key], b.internals[key], rtol=0, atol=tol,
-                                   err_msg=key)
+# --- the layout: a slot is a name ---------------------------------------------------------
+
+def _with_new_gain():
+    """AftcGains with one more field, first, so that every other gain's slot moves."""
+    spec = [('new_gain', float)]
+    for f in fields(AftcGains):
+        kw = {} if f.default is MISSING else {'default': f.default}
+        spec.append((f.name, f.type, field(metadata=f.metadata, **kw)))
+    return make_dataclass('GainsPlusOne', spec, frozen=True)
 
 
-@needs_numba
-@pytest.mark.parametrize('preset', sorted(PRESETS))
-@pytest.mark.parametrize('scenario,delay,noise', [('extra_torque', 0, 0.0),
-                                                  ('extra_torque', 3, 0.2),
-                                                  ('static_6hz', 1, 0.2), ('gradient', 0, 0.0)])
-def test_every_preset_runs_to_the_same_numbers_compiled_and_in_python(preset, scenario, delay,
-                                                                      noise):
-    a, b, fast, ref = _pair(PRESETS[preset], scenario, 0.5, delay_samples=delay, noise=noise)
-    _assert_same(a, b)
-    # The compiled run left the controller where its own steps leave it.
-    assert fast.state == ref.state
-    assert fast._estimator.x == pytest.approx(ref._estimator.x, abs=0.0)
-    assert fast.internals() == ref.internals()
+def test_a_new_gain_is_one_field_and_its_use(monkeypatch):
+    # The edit a new gain is: a field of the gains, which the layout takes up by itself,
+    # and its use, p[P.new_gain], in the law. With the field first, every slot after it
+    # moves: a law or a packing that numbered its slots by hand reads the wrong ones,
+    # and these runs differ. (Compiled code reads the same names, as constants.)
+    plain = AftcController(DEFAULT_GAINS, backend='python')
+    p_plain = list(plain.kernel_arrays()[0])
+    before, end = _trace(plain), plain.state.as_dict()
+    gains_type = _with_new_gain()
+    gains = gains_type(new_gain=0.25, **{f.name: getattr(DEFAULT_GAINS, f.name)
+                                        for f in fields(AftcGains)})
+    params = aftc_kernel.param_names(gains_type)
+    assert params == ('new_gain',) + aftc_kernel.PARAMS
+    monkeypatch.setattr(aftc_kernel, 'PARAMS', params)
+    monkeypatch.setattr(aftc_kernel, 'P', jit.layout('P', params))
+    # One more slot of state and one more internal, each first too.
+    state = ('new_state',) + aftc_kernel.STATE
+    monkeypatch.setattr(aftc_kernel, 'STATE', state)
+    monkeypatch.setattr(aftc_kernel, 'S', jit.layout('S', state))
+    names = ('new_internal',) + aftc_kernel.INTERNALS
+    monkeypatch.setattr(aftc_kernel, 'INTERNALS', names)
+    monkeypatch.setattr(aftc_kernel, 'I', jit.layout('I', names))
+    c = AftcController(gains, backend='python')
+    p = c.kernel_arrays()[0]
+    assert len(p) == len(p_plain) + 1 and p[aftc_kernel.P.new_gain] == 0.25
+    assert p[1:] == p_plain
+    assert list(c.internals()) == list(INTERNAL_LABELS)  # after the reset
+    after = _trace(c)
+    assert [u for u, _ in after] == [u for u, _ in before]
+    for (_, got), (_, want) in zip(after, before):
+        assert got.pop('new_internal') == 0.0 and got == want
+    got = c.state.as_dict()
+    assert got['internals'].pop('new_internal') == 0.0 and got == end
 
 
-@needs_numba
-def test_the_runs_are_the_same_bits_not_only_within_the_tolerance():
-    a, b, _, _ = _pair(DEFAULT_GAINS, 'extra_torque', 1.0)
-    assert np.array_equal(a.voltage, b.voltage)
-    assert all(np.array_equal(a.internals[k], b.internals[k]) for k in a.internals)
+def test_the_three_layouts_name_every_slot_once():
+    assert len(set(aftc_kernel.PARAMS)) == len(aftc_kernel.PARAMS) == len(aftc_kernel.P)
+    assert aftc_kernel.INTERNALS[:len(INTERNAL_LABELS)] == INTERNAL_LABELS
+    assert set(AftcController().state.FIELDS) <= set(aftc_kernel.STATE)
 
 
 def _varied(g: AftcGains, name: str):
@@ -98,89 +108,118 @@ def _varied(g: AftcGains, name: str):
 _INERT = {'friction_max'}
 
 
-@needs_numba
 @pytest.mark.parametrize('name', [f.name for f in fields(AftcGains)])
-def test_each_gain_is_read_where_the_law_reads_it(name):
-    # A gain packed into the wrong slot, or not at all, shows up as a difference here, on
-    # the default preset (gain box, D3-D10 on) or the paper's (unbounded, D off), with the
-    # actuator moving (extra torque) or a torque reference (static loading).
+def test_each_gain_moves_the_law(name):
+    # A gain the law forgets to read shows up here, on the default preset (gain box,
+    # D3-D10 on) or the paper's (unbounded, D off), with the actuator moving (extra
+    # torque) or a torque reference (static loading).
     changed = []
     for base in (DEFAULT_GAINS, PRESETS['paper']):
         for scenario in ('extra_torque', 'static_6hz'):
-            a, b, _, _ = _pair(replace(base, **{name: _varied(base, name)}), scenario, 0.35)
-            _assert_same(a, b)
-            ref = _pair(base, scenario, 0.35)[0]
-            changed.append(any(not np.array_equal(a.internals[k], ref.internals[k])
+            sc = get_scenario(scenario)
+            sc = sc.with_duration(max(0.35, 2 * sc.period))
+            a = simulate(AftcController(replace(base, **{name: _varied(base, name)})), sc)
+            b = simulate(AftcController(base), sc)
+            changed.append(any(not np.array_equal(a.internals[k], b.internals[k])
                                for k in a.internals))
     assert any(changed) != (name in _INERT), f'{name}: changed an internal {changed}'
 
 
+# --- the one equality test: compiled against Python ---------------------------------------
+
+def _run(gains=DEFAULT_GAINS, scenario='extra_torque', duration=0.4, rate_hz=2000.0,
+         ctl=None, **kw):
+    """A case: backend -> the run of an AftcController with that backend (the loop
+    compiled whole for 'compiled' where it can be, stepped in Python for 'python')."""
+    sc = get_scenario(scenario)
+    sc = sc.with_duration(max(duration, 2 * sc.period))
+
+    def go(backend):
+        c = AftcController(gains, rate_hz=rate_hz, backend=backend, **(ctl or {}))
+        r = simulate(c, sc, rate_hz=rate_hz, backend='auto' if backend == 'compiled' else backend,
+                     **kw)
+        return r, c
+    return go
+
+
+def _by_hand(backend):
+    """After a batch run, steps through a retune, a changed period, refused inputs and a
+    reset."""
+    c = AftcController(backend=backend)
+    simulate(c, get_scenario('extra_torque').with_duration(0.5))
+    out = [c.state.as_dict()]
+    for k, inp in enumerate(_inputs(1000, seed=3)):
+        dt = 1e-3 if 500 <= k < 520 else 5e-4       # rediscretized, and back
+        if k == 300:                                # new gains in place, λ̂ kept
+            c.retune(replace(DEFAULT_GAINS, k2=0.2, Gamma2=0.9),
+                     LoopSettings(2000.0, 8.0, NominalModel(), True))
+        if k == 700:
+            c.reset()
+        if k == 800:
+            for bad in (ControlInput(1.0, 0.0, math.inf, 0.0, 0.0), ControlInput(1.0, 0.0, None, 0.0, 0.0)):
+                with pytest.raises(ControllerInputError):
+                    c.step(bad, dt)
+        out.append((c.step(inp, dt), c.internals()))
+    return out + [c.state.as_dict()], c
+
+
+PLANTS = {  # label: (scenario, simulate's arguments)
+    'noise, seed, delay': ('extra_torque', dict(plant_params=PlantParams(torque_noise_std=0.2),
+                                                seed=7, delay_samples=2)),
+    'ideal sensors': ('extra_torque', dict(plant_params=PlantParams(torque_bits=0,
+                                                                    encoder_counts=0))),
+    'noise unquantized': ('extra_torque', dict(plant_params=PlantParams(torque_noise_std=0.2,
+                                                                        torque_bits=0))),
+    'mismatched plant': ('gradient', dict(plant_params=PlantParams(
+        disturbance=1.5, Km=30.0, Jm=0.06, Bm=1.0, Ks=1700.0,
+        friction=FrictionParams(Tc=5.0, Ts=6.0)))),
+    '12-bit noisy sensor, delay 4': ('static_6hz', dict(
+        plant_params=PlantParams(torque_noise_std=0.5, torque_bits=12), delay_samples=4)),
+    "small card, long sub-step, analytic xd'": ('static_1hz', dict(
+        plant_params=PlantParams(voltage_limit=2.0, substep=1e-4), analytic_xd_dot=True)),
+}
+CASES = {
+    **{f'{p} {s} delay {d} noise {n}': _run(PRESETS[p], s, 0.5, delay_samples=d,
+                                            plant_params=PlantParams(torque_noise_std=n))
+       for p in sorted(PRESETS)
+       for s, d, n in [('extra_torque', 0, 0.0), ('extra_torque', 3, 0.2),
+                       ('static_6hz', 1, 0.2), ('gradient', 0, 0.0)]},
+    **{f'plant: {label}': _run(scenario=sc, **kw) for label, (sc, kw) in PLANTS.items()},
+    'paper saturating': _run(PRESETS['paper'], 'static_6hz', delay_samples=3,
+                             plant_params=PlantParams(torque_noise_std=0.2)),
+    'frozen': _run(scenario='static_6hz', ctl=dict(adapt=False)),
+    'voltage limit 0.5 V': _run(PRESETS['paper'], 'static_6hz', ctl=dict(voltage_limit=0.5)),
+    'analytic xd\'': _run(scenario='static_6hz', analytic_xd_dot=True),
+    '1 kHz': _run(scenario='static_6hz', rate_hz=1000.0),
+    'plant schedule (the law compiled, the loop in Python)': _run(
+        schedule=lambda t: PlantParams(Km=37.7 * (1.0 - 0.1 * t))),
+    'by hand': _by_hand,
+}
+
+
+def _assert_same(a, b) -> None:
+    if isinstance(a, list):
+        assert a == b
+        return
+    for name in ('voltage', 'torque', 'torque_true', 'theta_a'):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert list(a.internals) == list(b.internals)
+    for key in a.internals:
+        assert np.array_equal(a.internals[key], b.internals[key]), key
+
+
 @needs_numba
-@pytest.mark.parametrize('kw', [dict(adapt=False), dict(voltage_limit=0.5),
-                                dict(analytic=True), dict(rate_hz=1000.0)])
-def test_settings_and_an_analytic_reference_rate_keep_the_numbers(kw):
-    gains = PRESETS['paper'] if 'voltage_limit' in kw else DEFAULT_GAINS
-    rate = kw.pop('rate_hz', 2000.0)
-    sc = get_scenario('static_6hz').with_duration(0.4)
-    analytic = kw.pop('analytic', False)
-    a = simulate(AftcController(gains, rate_hz=rate, **kw), sc, rate_hz=rate,
-                 analytic_xd_dot=analytic)
-    b = simulate(Reference(gains, rate_hz=rate, **kw), sc, rate_hz=rate, analytic_xd_dot=analytic)
+@pytest.mark.parametrize('case', list(CASES))
+def test_the_compiled_and_the_python_backend_give_the_same_bits(case):
+    (a, fast), (b, ref) = CASES[case]('compiled'), CASES[case]('python')
+    assert (fast.backend, ref.backend) == ('compiled', 'python')
     _assert_same(a, b)
-    if 'voltage_limit' in kw:
+    # And leave the controller in the same state, stepping on alike.
+    assert fast.state == ref.state
+    assert fast.kernel_arrays()[2].tolist() == ref.kernel_arrays()[2]
+    inp = ControlInput(1.0, 1e-3, 0.1, 0.02, 2.0, None)
+    assert fast.step(inp, fast.dt) == ref.step(inp, ref.dt)
+    if 'saturating' in case:
+        assert np.mean(np.abs(a.voltage) >= 10.0) > 0.3  # the clamp and the freeze
+    if 'limit' in case:
         assert np.max(np.abs(a.voltage)) == pytest.approx(0.5)
-
-
-@needs_numba
-def test_simulate_takes_the_compiled_law_only_for_an_aftc_at_its_own_rate():
-    assert batch._CompiledAftc.of(AftcController(), 5e-4, 10) is not None
-    assert batch._CompiledAftc.of(Reference(), 5e-4, 10) is None
-    assert batch._CompiledAftc.of(AftcController(), 1e-3, 10) is None   # built for 2 kHz
-
-
-@needs_numba
-def test_a_non_finite_input_raises_the_controllers_error_and_changes_nothing():
-    c = AftcController()
-    fast = batch._CompiledAftc(c, aftc_kernel.available(), 4)
-    fast.step(ControlInput(1.0, 0.0, 0.0, 0.0, 0.0), 5e-4)
-    before = fast.packed.s.copy()
-    with pytest.raises(ControllerInputError, match='torque'):
-        fast.step(ControlInput(float('nan'), 0.0, 0.0, 0.0, 0.0), 5e-4)
-    assert np.array_equal(fast.packed.s, before)
-    with pytest.raises(ControllerInputError, match='dt'):
-        fast.step(ControlInput(1.0, 0.0, 0.0, 0.0, 0.0), 0.0)
-
-
-def test_the_python_kernel_is_the_same_law_without_numba():
-    # aftc_kernel.step is plain Python until compiled: run it as such for a few samples.
-    c, ref = AftcController(), Reference()
-    pk = aftc_compiled.Packed(c)
-    out = np.zeros((50, len(aftc_kernel.INTERNALS)))
-    for k in range(50):
-        inp = ControlInput(0.3 * k, 1e-4 * k, 0.01 * k, 0.001 * k, 0.2 * k)
-        u = aftc_kernel.step(pk.p, pk.s, pk.x, out, k, inp.torque, inp.theta_m, inp.omega_m,
-                             inp.theta_d, inp.xd, 0.0, False, 5e-4)
-        assert u == ref.step(inp, 5e-4)
-        assert list(out[k]) == list(ref.internals().values())
-    pk.unpack(c, out[-1])
-    assert c.state == ref.state
-
-
-def test_the_cache_is_used_only_while_no_helper_is_newer_than_the_kernel(tmp_path):
-    kernel, newer = tmp_path / 'kernel.py', tmp_path / 'helper.py'
-    kernel.write_text('')
-    newer.write_text('')
-
-    class Module:
-        def __init__(self, path):
-            self.__file__ = str(path)
-
-    later = os.stat(kernel).st_mtime + 10.0
-    os.utime(newer, (later, later))
-    assert not jit.cacheable(Module(kernel), [Module(newer)])
-    os.utime(newer, (time.time() - 1e6, time.time() - 1e6))
-    assert jit.cacheable(Module(kernel), [Module(newer)])
-    # As checked out: files written a moment apart still cache.
-    os.utime(newer, (later - 9.0, later - 9.0))
-    assert jit.cacheable(Module(kernel), [Module(newer)])
-

@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from ptss_aftc.control.lti import DiscreteLti, LtiError, LtiObserver, TransferFunction, zoh
+from ptss_aftc.control.lti import (DiscreteLti, LtiError, LtiObserver, TransferFunction,
+                                   advance_packed, zoh)
 
 GA = ([7328.0], [1.0, 108.0, 7372.0])
 G5 = ([3.4e9, 2.0e13, 2.8e16], [1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16])
@@ -130,7 +131,7 @@ def _placed(poles: np.ndarray, bandwidth: float) -> np.ndarray:
 @pytest.mark.parametrize('num, den', [GA, G5])
 def test_observer_error_dynamics_have_the_model_poles_moved_to_the_bandwidth(num, den):
     obs = LtiObserver(TransferFunction.from_coefficients(num, den), DT, bandwidth=300.0)
-    c = np.asarray(obs._out_rows[0][0])
+    c = np.asarray(obs.out_rows[0][0])
     error_poles = np.linalg.eigvals(obs._ad - np.outer(obs._gain, c))
     wanted = np.exp(_placed(np.roots(den), 300.0) * DT)
     assert np.sort_complex(error_poles) == pytest.approx(np.sort_complex(wanted), abs=1e-9)
@@ -142,3 +143,21 @@ def test_observer_refuses_a_model_whose_moved_poles_coincide():
     tf = TransferFunction.from_coefficients([4000.0], np.poly([-50.0, -80.0]))
     with pytest.raises(LtiError, match='cannot be placed'):
         LtiObserver(tf, DT, bandwidth=300.0)
+
+
+@pytest.mark.parametrize('observer', [False, True])
+@pytest.mark.parametrize('num, den', [GA, G5])
+def test_the_packed_step_is_the_objects_step_bit_for_bit(num, den, observer):
+    # advance_packed is what the AFTC law steps (compiled or not): the same operations
+    # as DiscreteLti.step / LtiObserver.correct_and_step, in the same order.
+    tf = TransferFunction.from_coefficients(num, den)
+    sys = LtiObserver(tf, DT, bandwidth=300.0) if observer else DiscreteLti(tf, DT)
+    n = tf.order
+    p = [7.0] + sys.pack()  # at an offset, as after the law's own parameters
+    assert len(p) == 1 + 1 + n * n + 5 * n + 7
+    x = [0.0] * (2 * n)     # the state, then scratch
+    for k in range(200):
+        u, y_meas = 0.1 * math.sin(0.05 * k), 0.08 * math.sin(0.05 * k - 0.3)
+        want = sys.correct_and_step(u, y_meas) if observer else sys.step(u)
+        assert advance_packed(p, 1, x, u, y_meas) == want[1:]
+        assert x[:n] == sys.x

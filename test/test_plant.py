@@ -115,3 +115,29 @@ def test_encoder_is_quantized_and_velocity_is_its_difference():
         assert m.theta_m / q == pytest.approx(round(m.theta_m / q), abs=1e-9)
         assert m.omega_m == pytest.approx((m.theta_m - prev) / DT)
         prev = m.theta_m
+
+
+def test_a_packed_and_unpacked_plant_steps_on_as_the_original():
+    # What loop_kernel relies on: pack() holds the whole state, unpack() puts it back.
+    params = PlantParams(torque_noise_std=0.2, encoder_counts=4096)
+    a, b = (ElsPlant(params, Actuator.fifth_order(), seed=3) for _ in range(2))
+    for k in range(50):
+        a.step(0.5, 0.05 * math.sin(0.1 * k), DT)
+    state = a.pack()
+    b.unpack(state)
+    b.actuator.pack(DT, 21)  # discretized as a's: 10 RK4 sub-steps, 21 stage instants
+    b.actuator.unpack(a.actuator.pack(DT, 21)[0])
+    b.draw_noise(50)  # b's generator to where a's 50 steps left it
+    assert b.measurement == a.measurement and np.array_equal(b.pack(), state)
+    for k in range(20):
+        assert a.step(-0.3, 0.01 * k, DT) == b.step(-0.3, 0.01 * k, DT)
+
+
+def test_draw_noise_draws_what_the_steps_would():
+    params = PlantParams(torque_noise_std=0.2, torque_bits=0)
+    stepped, drawn = (ElsPlant(params, Actuator.shaft_fixed(), seed=5) for _ in range(2))
+    readings = [stepped.step(0.0, 0.0, DT) for _ in range(10)]
+    noise = drawn.draw_noise(10)
+    # On a fixed shaft at rest the reading is the noise alone (Ks·(θm - θa) = 0 at u = 0).
+    assert [m.torque - m.torque_true for m in readings] == pytest.approx(noise, abs=1e-12)
+    assert ElsPlant(PlantParams(), seed=5).draw_noise(10).size == 0

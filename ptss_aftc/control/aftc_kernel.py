@@ -1,279 +1,324 @@
-"""The AFTC law of ``aftc.AftcController.step``, compiled by numba: the same IEEE
-operations in the same order, on flat arrays instead of objects.
+"""The AFTC law, Wang, Wang & Zhao 2012, Eq. (25)-(56), written once: ``step``, plain
+Python on flat arrays, compiled by numba where it is installed.
 
-``AftcController`` stays the law (the reference, and what runs without numba): this is
-its compiled twin. ``step`` advances the arrays of ``aftc_compiled.Packed`` (the gains,
-nominal model and actuator observer in ``p``, the state in ``s`` and ``x``) by one
-sample and writes that sample's internals into a row of ``out`` (the order of
-``INTERNALS``). It calls the controller's own helpers (fuzzy norms, dead zone, leaky λ̂
-update), registered for numba here. ``aftc_compiled`` builds on it the controller the
-node runs and batch's compiled loops (ptss_sim.loop_kernel). test_aftc_kernel.py holds
-the two to the same bits over whole runs of every preset, switch and gain. No ROS;
-``available()`` is None without numba or with ``PTSS_NO_JIT`` set.
+Two-step backstepping on the strict-feedback plant (19): x1 = Tl (N·m), x2 = ωm
+(rad/s). Step 1 makes the virtual velocity μ = μ1 + μ2 with velocity synchronization
+μ2 from the identified actuator model (28); step 2 makes the voltage u = u1 + u2 with
+model compensation u2 (44). Each step has one adaptive scalar λ̂i that scales a fuzzy
+robust term ψi (the T-S fuzzy systems enter only through ||ξi||). Each line is marked
+``# Eq. (n)``, and the deviations D1-D10 of docs/deviations.md ``# D<n>``, each behind
+a switch or a gain that preset ``paper`` leaves off. The actuator model is exact ZOH
+(lti.advance_packed), the λ̂ laws are integrated exactly for the sample-held ψ·e²
+(decision 7) and frozen while the voltage saturates (decision 8).
+
+The arrays (``aftc.AftcController`` packs them and is the object API over this law):
+``p`` the parameters, laid out as PARAMS (every AftcGains field, then the values the
+controller derives from its gains, model and settings) followed by the actuator model
+(``DiscreteLti.pack``); ``s`` the state, as STATE; ``x`` the actuator model's state (and
+scratch); ``out[k]`` the sample's internals, as INTERNALS. P, S and I name the slots
+(``jit.layout``): a new gain is a field of AftcGains and its use here. ``kernel(backend)``
+is ``step`` itself or its compiled twin (compiled at the first call, from numba's cache
+after the first time). No ROS.
 """
 from __future__ import annotations
 
+from dataclasses import fields
 import math
 import sys
 
-import numpy as np
-
 from ptss_aftc import jit
-from ptss_aftc.control import aftc, control_input, fuzzy
+from ptss_aftc.control import aftc_gains, control_input, fuzzy, lti
+from ptss_aftc.control.aftc_gains import AftcGains
+from ptss_aftc.control.control_input import INTERNAL_LABELS, clamp
 from ptss_aftc.control.fuzzy import norm_sq_1d, norm_sq_1d_with_derivative, scale
+from ptss_aftc.control.lti import advance_packed
 
-INTERNALS: tuple[str, ...] = (
-    'xd', 'x1', 'e1', 'e2', 'mu', 'omega_a_hat', 'lambda1_hat', 'lambda2_hat', 'K1', 'K2',
-    'psi1', 'psi2', 'Tc_hat', 'u', 'Jm_hat', 'Bm_hat', 'kappa_hat', 'q1', 'q2', 'w2',
-    'dmu_dx1', 'dmu_dxd', 'dmu_dlam1', 'xd_dot')
-"""The keys of ``AftcController.internals()``, in its order: the columns of ``out``."""
+__all__ = ['DERIVED', 'param_names', 'PARAMS', 'P', 'STATE', 'S', 'INTERNALS', 'I', 'step',
+           'DEPENDENCIES', 'register', 'kernel']
 
-# p: gains and model, in this order (``step`` unpacks them by these indices), then the
-# actuator observer: n, Ad (n x n), Bd, L, the rows of y, y', y'' (3 x n), their input
-# gains (3), C·L, C·A·L and its dt.
-PARAMS: tuple[str, ...] = (
-    'k1', 'k2', 'K1_max', 'K2_max', 'sync', 'Ks', 'Km', 'Jm', 'Bm', 'g2_min',
-    'span_x1', 'span_e1', 'span_x2', 'span_dmu', 'span_xd', 'span_w2',
-    'torque_scale', 'rate_scale', 'w2_scale', 'e1_scale', 'e2_scale', 'phi1', 'phi2',
+DERIVED: tuple[str, ...] = (
+    'k1_base', 'k2_base', 'K1_max', 'K2_max',        # D1, D2: the box's corner and bound
+    'sync',                                          # Ks_hat/g1min with velocity_sync, else 0
+    'Ks', 'Km', 'Jm', 'Bm', 'g2_min',                # Table 1 (NominalModel)
     'four_gamma1_sq', 'four_rho1_sq', 'four_gamma2_sq', 'four_rho2_sq',
-    'Gamma1', 'Gamma2', 'sigma1', 'sigma2', 'lambda10', 'lambda20', 'lambda_max',
-    'dead_zone_e1', 'dead_zone_e2', 'feedforward', 'reference_lead', 'loop_delay',
-    'align_samples', 'friction_rate', 'friction_max', 'friction_smoothing',
-    'adapt_rate_Jm', 'adapt_rate_Bm', 'adapt_rate_Km', 'model_bound', 'model_leakage',
-    'fuzzy_basis', 'voltage_limit', 'adapt', 'cutoff_xd', 'cutoff_xd_dot', 'cutoff_xd_ddot',
-    'observer')
-# s: the evolving scalars; then each FilteredRate's (prev, has prev, value).
-STATE: tuple[str, ...] = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
-                          'kappa_hat', 'saturated_steps')
-_RATES = ('_xd_rate', '_xd_dot_rate', '_xd_ddot_rate')
-_NP = len(PARAMS)
-_NS = len(STATE)
+    'voltage_limit', 'adapt', 'rate_cutoff_hz')
+"""The parameters the controller derives from its gains, model and settings."""
+
+
+def param_names(gains_type: type = AftcGains) -> tuple[str, ...]:
+    """The layout of p before the actuator model: every field of ``gains_type``, in its
+    order, then DERIVED."""
+    return tuple(f.name for f in fields(gains_type)) + DERIVED
+
+
+PARAMS = param_names()
+P = jit.layout('P', PARAMS)
+
+STATE: tuple[str, ...] = (
+    'lambda1_hat', 'lambda2_hat',                    # Eq. (37), (56)
+    'Tc_hat',                                        # D7, N·m
+    'Jm_hat', 'Bm_hat', 'kappa_hat',                 # D8
+    'saturated_steps',                               # decision 8
+    'stepped',                                       # 1 once stepped since the reset
+    # The filtered rates of xd, xd', xd'' (decision 6; D4, D9): the last sample, whether
+    # there is one, the rate.
+    'xd_last', 'xd_seen', 'xd_rate', 'xd_dot_last', 'xd_dot_seen', 'xd_dot_rate',
+    'xd_ddot_last', 'xd_ddot_seen', 'xd_ddot_rate')
+S = jit.layout('S', STATE)
+
+INTERNALS: tuple[str, ...] = INTERNAL_LABELS + (
+    'Jm_hat', 'Bm_hat', 'kappa_hat', 'q1', 'q2', 'w2', 'dmu_dx1', 'dmu_dxd', 'dmu_dlam1',
+    'xd_dot')
+"""The keys of ``AftcController.internals()``, in its order: the columns of ``out``."""
+I = jit.layout('I', INTERNALS)  # noqa: E741 - I for internals, beside P and S
 
 
 @jit.register_jitable
-def _rate(s, i: int, x: float, dt: float, cutoff_hz: float) -> float:
-    """FilteredRate.update on s[i:i + 3] = (prev, has prev, value)."""
-    if s[i + 1] != 0.0:
+def _dead_zone(e: float, width: float) -> float:
+    """D5: e shrunk by ``width`` towards 0 (0 inside the zone), a continuous dead zone."""
+    return max(e - width, 0.0) if e > 0.0 else min(e + width, 0.0)
+
+
+@jit.register_jitable
+def _leaky_update(lam: float, gain: float, drive: float, sigma: float, lam0: float,
+                  dt: float) -> float:
+    """Exact solution over dt (s) of λ' = Γ(drive - σ(λ - λ0)) with drive held:
+    Eq. (37), (56) for the sample-held ψ·e² (decision 7)."""
+    a = gain * sigma
+    if a <= 0.0:
+        return lam + gain * drive * dt
+    target = lam0 + drive / sigma
+    return target + (lam - target) * math.exp(-a * dt)
+
+
+@jit.register_jitable
+def _rate(s, last: int, seen: int, rate: int, x: float, dt: float, cutoff_hz: float) -> float:
+    """control_input.FilteredRate.update on s[last], s[seen], s[rate]: the backward
+    difference through a first-order low-pass, 0 until a second sample."""
+    if s[seen] != 0.0:
         a = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
-        s[i + 2] += a * ((x - s[i]) / dt - s[i + 2])
-    s[i] = x
-    s[i + 1] = 1.0
-    return s[i + 2]
+        s[rate] += a * ((x - s[last]) / dt - s[rate])
+    s[last] = x
+    s[seen] = 1.0
+    return s[rate]
 
 
 @jit.register_jitable
-def _dot(p, start: int, x, n: int) -> float:
-    """p[start:start + n] · x, summed left to right (as sum(map(mul, row, x)))."""
-    acc = 0.0
-    for j in range(n):
-        acc += p[start + j] * x[j]
-    return acc
+def _finite(torque: float, theta_m: float, omega_m: float, theta_d: float, xd: float,
+            xd_dot: float, dt: float) -> bool:
+    """dt > 0 and every input finite (their sum may still overflow)."""
+    return (dt > 0.0 and math.isfinite(dt) and math.isfinite(torque)
+            and math.isfinite(theta_m) and math.isfinite(omega_m)
+            and math.isfinite(theta_d) and math.isfinite(xd) and math.isfinite(xd_dot))
 
 
 @jit.register_jitable
-def _estimate(p, x, theta_d: float, y_meas: float) -> tuple[float, float]:
-    """(ω̂a, ω̂a'): LtiObserver.correct_and_step(θd, y_meas) or DiscreteLti.step(θd) on x."""
-    n = int(p[_NP])
-    ad, bd, lg, rows, ug = _NP + 1, _NP + 1 + n * n, _NP + 1 + n * n + n, _NP + 1 + n * n + 2 * n, \
-        _NP + 1 + n * n + 5 * n
-    observer = p[_NP - 1] != 0.0
-    innovation = y_meas - _dot(p, rows, x, n) if observer else 0.0
-    x_new = np.empty(n)
-    for i in range(n):
-        v = _dot(p, ad + i * n, x, n) + p[bd + i] * theta_d
-        x_new[i] = v + p[lg + i] * innovation if observer else v
-    for i in range(n):
-        x[i] = x_new[i]
-    yd = _dot(p, rows + n, x, n) + p[ug + 1] * theta_d
-    ydd = _dot(p, rows + 2 * n, x, n) + p[ug + 2] * theta_d
-    if not observer:
-        return yd, ydd
-    rate = innovation / p[ug + 5]
-    return yd + p[ug + 3] * rate, ydd + p[ug + 4] * rate
-
-
 def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
          theta_d: float, xd: float, xd_dot_in: float, has_xd_dot: bool, dt: float) -> float:
-    """``AftcController.step`` on (p, s, x); the internals into out[k]. Returns the
-    voltage, or NaN (nothing changed) for a non-finite input or dt: the caller then
-    lets the controller's own step raise its ControllerInputError."""
+    """One control period of dt (s) on (p, s, x), the internals into out[k]: the voltage
+    u (V), clamped to ±voltage_limit, or NaN (nothing changed) for a non-finite input
+    or dt <= 0. ``xd_dot_in`` (N·m/s) is the analytic xd' if ``has_xd_dot``."""
     total = torque + theta_m + omega_m + theta_d + xd + dt
     if has_xd_dot:
         total += xd_dot_in
-    if not (dt > 0.0 and math.isfinite(total)):
+    if not (dt > 0.0 and math.isfinite(total)) and not _finite(
+            torque, theta_m, omega_m, theta_d, xd, xd_dot_in if has_xd_dot else 0.0, dt):
         return math.nan
-    (k1, k2, K1_max, K2_max, sync, Ks_hat, Km_hat, Jm_nom, Bm_nom, g2_min) = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9])
-    span_x1, span_e1, span_x2, span_dmu, span_xd, span_w2 = p[10], p[11], p[12], p[13], p[14], p[15]
-    torque_scale, rate_scale, w2_scale, e1_scale, e2_scale, phi1, phi2 = (
-        p[16], p[17], p[18], p[19], p[20], p[21], p[22])
-    four_g1, four_r1, four_g2, four_r2 = p[23], p[24], p[25], p[26]
-    Gamma1, Gamma2, sigma1, sigma2, lambda10, lambda20, lambda_max = (
-        p[27], p[28], p[29], p[30], p[31], p[32], p[33])
-    dz_e1, dz_e2, feedforward, reference_lead, loop_delay = (
-        p[34], p[35], p[36] != 0.0, p[37] != 0.0, p[38])
-    align, friction_rate, friction_max, friction_smoothing = p[39], p[40], p[41], p[42]
-    rate_Jm, rate_Bm, rate_Km, model_bound, model_leakage = p[43], p[44], p[45], p[46], p[47]
-    fuzzy_basis, voltage_limit, adapt = p[48] != 0.0, p[49], p[50] != 0.0
-    cutoff_xd, cutoff_xd_dot, cutoff_xd_ddot = p[51], p[52], p[53]
+    Ks_hat, Km_hat, Jm_nom, Bm_nom = p[P.Ks], p[P.Km], p[P.Jm], p[P.Bm]  # Table 1
+    feedforward, reference_lead = p[P.feedforward] != 0.0, p[P.reference_lead] != 0.0
+    fuzzy_basis, loop_delay, cutoff = p[P.fuzzy_basis] != 0.0, p[P.loop_delay], p[P.rate_cutoff_hz]
+    sync = p[P.sync]
     x1, x2 = torque, omega_m
 
-    # AftcController._reference
+    # The reference: xd' (decision 6) analytic if given, else a filtered difference; xd''
+    # (D4) the same filter on xd'. D9: the filtered xd' lags by 1/(2π fc) + dt/2 and the
+    # voltage acts loop_delay samples late; a smooth reference is predicted over both.
     if has_xd_dot:
-        s[_NS] = xd                                                 # FilteredRate.hold
-        s[_NS + 1] = 1.0
+        s[S.xd_last] = xd                                           # FilteredRate.hold
+        s[S.xd_seen] = 1.0
         xd_dot = xd_dot_in
     else:
-        xd_dot = _rate(s, _NS, xd, dt, cutoff_xd)
-    xd_ddot = _rate(s, _NS + 3, xd_dot, dt, cutoff_xd_dot) if feedforward else 0.0
-    x1_u2 = x1
-    if reference_lead:
-        lead = 1.0 / (2.0 * math.pi * cutoff_xd) + 0.5 * dt + loop_delay * dt
+        xd_dot = _rate(s, S.xd_last, S.xd_seen, S.xd_rate, xd, dt, cutoff)
+    xd_ddot = (_rate(s, S.xd_dot_last, S.xd_dot_seen, S.xd_dot_rate, xd_dot, dt, cutoff)
+               if feedforward else 0.0)                             # D4
+    x1_u2 = x1                                                      # the torque u2 balances
+    if reference_lead:                                              # D9
+        lead = 1.0 / (2.0 * math.pi * cutoff) + 0.5 * dt + loop_delay * dt
         xd_dot += lead * xd_ddot
-        xd_ddot += lead * _rate(s, _NS + 6, xd_ddot, dt, cutoff_xd_ddot)
+        xd_ddot += lead * _rate(s, S.xd_ddot_last, S.xd_ddot_seen, S.xd_ddot_rate, xd_ddot,
+                                dt, cutoff)
         x1_u2 = x1 + loop_delay * dt * xd_dot
-    omega_a_hat, alpha_a_hat = _estimate(p, x, theta_d, theta_m - torque / Ks_hat)
-    lam1, lam2 = s[0], s[1]
-    Tc_hat, Jm_hat, Bm_hat, kappa_hat = s[2], s[3], s[4], s[5]
+    # (ω̂a, ω̂a') from the identified actuator model (71) driven by θd; with D6 corrected
+    # by the measured actuator angle θm - Tl/Ks_hat of Eq. (16).
+    omega_a_hat, alpha_a_hat = advance_packed(p, len(P), x, theta_d,
+                                              theta_m - torque / Ks_hat)
+    lam1, lam2 = s[S.lambda1_hat], s[S.lambda2_hat]
+    Tc_hat, Jm_hat, Bm_hat, kappa_hat = s[S.Tc_hat], s[S.Jm_hat], s[S.Bm_hat], s[S.kappa_hat]
 
-    # Step 1 (the lines of AftcController.step, in its order)
-    e1 = x1 - xd
-    mu2 = sync * omega_a_hat
-    z1 = scale(x1, span_x1)
+    # Step 1: torque loop, virtual velocity μ.
+    e1 = x1 - xd                                                    # Eq. (25)
+    mu2 = sync * omega_a_hat                                        # Eq. (28)
+    span_x1 = p[P.span_x1]
+    z1 = scale(x1, span_x1)                                         # decision 3
     if fuzzy_basis:
-        n1, dn1_dz = norm_sq_1d_with_derivative(z1)
+        n1, dn1_dz = norm_sq_1d_with_derivative(z1)                 # Eq. (8)
     else:
         n1, dn1_dz = 1.0, 0.0
     xi1 = math.sqrt(n1)
     dz1_dx1 = 3.0 / span_x1 if abs(z1) < 3.0 else 0.0
-    axd = abs(xd) / torque_scale
-    q1 = (1.0 + axd) * xi1 + 1.0 + phi1 + abs(xd_dot) / rate_scale
-    psi1 = n1 / four_g1 + q1 * q1 / four_r1
-    K1 = k1 + lam1 * psi1
-    capped1 = K1 > K1_max
-    K1 = K1_max if capped1 else K1
-    mu1 = -K1 * e1
+    torque_scale = p[P.torque_scale]
+    axd = abs(xd) / torque_scale                                    # D3: |xd|/torque_scale
+    q1 = (1.0 + axd) * xi1 + 1.0 + p[P.phi1] + abs(xd_dot) / p[P.rate_scale]  # Eq. (35); D3
+    four_r1 = p[P.four_rho1_sq]
+    psi1 = n1 / p[P.four_gamma1_sq] + q1 * q1 / four_r1             # Eq. (36)
+    K1 = p[P.k1_base] + lam1 * psi1                                 # Eq. (36): k1 (D1) + λ̂1ψ1
+    capped1 = K1 > p[P.K1_max]
+    K1 = p[P.K1_max] if capped1 else K1                             # D2
+    mu1 = -K1 * e1                                                  # Eq. (36)
     mu_ff = mu2
     if feedforward:
-        mu1 += xd_dot / Ks_hat
+        mu1 += xd_dot / Ks_hat                                      # D4
         mu_ff += xd_dot / Ks_hat
-    mu = mu1 + mu2
-    e2 = x2 - mu
+    mu = mu1 + mu2                                                  # Eq. (27)
+    e2 = x2 - mu                                                    # Eq. (26)
+    align = p[P.align_samples]
     if align != 0.0:
+        # D10: x2 (encoder difference) lags half a sample, ω̂a leads one, the led xd' (D9)
+        # loop_delay: e2 compares them at one instant, align_samples behind ω̂a's.
         e2 += align * dt * sync * alpha_a_hat
         if reference_lead and feedforward:
             e2 += (loop_delay - 1.0 + align) * dt * xd_ddot / Ks_hat
-    en1 = aftc._dead_zone(e1, dz_e1) / e1_scale
-    drive1 = 0.0 if capped1 else psi1 * (en1 * en1)
-    lam1_dot = Gamma1 * (drive1 - sigma1 * (lam1 - lambda10))
+    # Products, not ** 2: a product overflows to inf (then the step returns 0 V), not raises.
+    en1 = _dead_zone(e1, p[P.dead_zone_e1]) / p[P.e1_scale]         # D5, D3: e1 in Eq. (37)
+    drive1 = 0.0 if capped1 else psi1 * (en1 * en1)                 # D5: none on the bound
+    lam1_dot = p[P.Gamma1] * (drive1 - p[P.sigma1] * (lam1 - p[P.lambda10]))  # Eq. (37)
+
+    # Partial derivatives of μ (w2 and the inputs of ξ2); zero where K1 is capped (D2).
     if capped1:
         dpsi1_dx1 = dpsi1_dxd = dmu_dlam1 = 0.0
     else:
         dxi1_dx1 = dn1_dz * dz1_dx1 / (2.0 * xi1)
-        dpsi1_dx1 = (dn1_dz * dz1_dx1 / four_g1
+        dpsi1_dx1 = (dn1_dz * dz1_dx1 / p[P.four_gamma1_sq]
                      + 2.0 * q1 * (1.0 + axd) * dxi1_dx1 / four_r1)
         sgn = (xd > 0.0) - (xd < 0.0)
         dpsi1_dxd = 2.0 * q1 * sgn * xi1 / torque_scale / four_r1
-        dmu_dlam1 = -psi1 * e1
-    dmu_dx1 = -K1 - lam1 * e1 * dpsi1_dx1
-    dmu_dxd = K1 - lam1 * e1 * dpsi1_dxd
-    mu2_dot = sync * alpha_a_hat
-    w2 = dmu_dlam1 * lam1_dot + dmu_dxd * xd_dot + mu2_dot
+        dmu_dlam1 = -psi1 * e1                                      # ∂μ/∂λ̂1
+    dmu_dx1 = -K1 - lam1 * e1 * dpsi1_dx1                           # ∂μ/∂x1
+    dmu_dxd = K1 - lam1 * e1 * dpsi1_dxd                            # ∂μ/∂xd
+    mu2_dot = sync * alpha_a_hat                                    # μ2' from (28)
+    w2 = dmu_dlam1 * lam1_dot + dmu_dxd * xd_dot + mu2_dot          # Eq. (47)
 
-    # Step 2
-    u2 = kappa_hat * x1_u2 / (g2_min * Jm_nom)
+    # Step 2: velocity loop, voltage u.
+    u2 = kappa_hat * x1_u2 / (p[P.g2_min] * Jm_nom)                 # Eq. (44); κ̂ D8, x1_u2 D9
     n2 = 1.0
-    if fuzzy_basis:
-        n2 *= norm_sq_1d(scale(e1, span_e1))
-        n2 *= norm_sq_1d(scale(x2, span_x2))
-        n2 *= norm_sq_1d(scale(dmu_dx1, span_dmu))
-        n2 *= norm_sq_1d(scale(xd, span_xd))
-        n2 *= norm_sq_1d(scale(w2, span_w2))
+    if fuzzy_basis:                                                 # χ2 of Eq. (50)
+        n2 *= norm_sq_1d(scale(e1, p[P.span_e1]))                   # ||ξ2||², Eq. (8)
+        n2 *= norm_sq_1d(scale(x2, p[P.span_x2]))
+        n2 *= norm_sq_1d(scale(dmu_dx1, p[P.span_dmu]))
+        n2 *= norm_sq_1d(scale(xd, p[P.span_xd]))
+        n2 *= norm_sq_1d(scale(w2, p[P.span_w2]))
     xi2 = math.sqrt(n2)
-    xdn = xd / torque_scale
+    xdn = xd / torque_scale                                         # D3
     q2 = ((math.sqrt(1.0 + dmu_dx1 * dmu_dx1 + xdn * xdn) + abs(mu)) * xi2
-          + phi2 + 1.0 + abs(w2) / w2_scale)
-    psi2 = n2 / four_g2 + q2 * q2 / four_r2
-    K2 = k2 + lam2 * psi2
-    capped2 = K2 > K2_max
-    K2 = K2_max if capped2 else K2
-    u1 = -K2 * e2
-    u = u1 + u2
+          + p[P.phi2] + 1.0 + abs(w2) / p[P.w2_scale])              # Eq. (54), decision 10; D3
+    psi2 = n2 / p[P.four_gamma2_sq] + q2 * q2 / p[P.four_rho2_sq]   # Eq. (55)
+    K2 = p[P.k2_base] + lam2 * psi2                                 # Eq. (55): k2 (D1) + λ̂2ψ2
+    capped2 = K2 > p[P.K2_max]
+    K2 = p[P.K2_max] if capped2 else K2                             # D2
+    u1 = -K2 * e2                                                   # Eq. (55)
+    u = u1 + u2                                                     # Eq. (43)
     mu_ff_dot = 0.0
     if feedforward:
+        # D4: Jm_hat, Bm_hat (adapted by D8) driven along μ_ff = μ2 + xd'/Ks_hat.
         mu_ff_dot = mu2_dot + xd_ddot / Ks_hat
         u += (Jm_hat * mu_ff_dot + Bm_hat * mu_ff) / Km_hat
-    ez2 = aftc._dead_zone(e2, dz_e2)
-    en2 = ez2 / e2_scale
-    drive2 = 0.0 if capped2 else psi2 * (en2 * en2)
+    ez2 = _dead_zone(e2, p[P.dead_zone_e2])                         # D5
+    en2 = ez2 / p[P.e2_scale]                                       # D3: e2 in Eq. (56)
+    drive2 = 0.0 if capped2 else psi2 * (en2 * en2)                 # D5: none on the bound
+    friction_rate = p[P.friction_rate]
     sgn_ff = 0.0
     if friction_rate > 0.0:
-        sgn_ff = math.tanh(mu_ff / friction_smoothing)
+        # D7: Coulomb Tf of f2 (21), Tc_hat' = -Γf e2 tanh(μ_ff/ε_f), switched by μ_ff.
+        sgn_ff = math.tanh(mu_ff / p[P.friction_smoothing])
         u += Tc_hat * sgn_ff / Km_hat
 
-    saturated = not (-voltage_limit <= u <= voltage_limit)
-    u_out = control_input.clamp(u, voltage_limit) if math.isfinite(u) else 0.0
+    limit = p[P.voltage_limit]
+    saturated = not (-limit <= u <= limit)
+    u_out = clamp(u, limit) if math.isfinite(u) else 0.0
+    lam_max = p[P.lambda_max]
     if saturated:
-        s[6] += 1.0
-    elif adapt:
-        lam1 = aftc._leaky_update(lam1, Gamma1, drive1, sigma1, lambda10, dt)
-        lam2 = aftc._leaky_update(lam2, Gamma2, drive2, sigma2, lambda20, dt)
-        s[0] = min(max(lam1, 0.0), lambda_max)
-        s[1] = min(max(lam2, 0.0), lambda_max)
+        s[S.saturated_steps] += 1.0                                 # decision 8: frozen
+    elif p[P.adapt] != 0.0:
+        lam1 = _leaky_update(lam1, p[P.Gamma1], drive1, p[P.sigma1], p[P.lambda10], dt)  # (37)
+        lam2 = _leaky_update(lam2, p[P.Gamma2], drive2, p[P.sigma2], p[P.lambda20], dt)  # (56)
+        s[S.lambda1_hat] = min(max(lam1, 0.0), lam_max)             # D5
+        s[S.lambda2_hat] = min(max(lam2, 0.0), lam_max)
         if friction_rate > 0.0:
-            tc = Tc_hat - friction_rate * ez2 * sgn_ff * dt
-            s[2] = min(max(tc, 0.0), friction_max)
-        if feedforward:                                             # _adapt_model
-            b, sig = model_bound, model_leakage
+            tc = Tc_hat - friction_rate * ez2 * sgn_ff * dt         # D7
+            s[S.Tc_hat] = min(max(tc, 0.0), p[P.friction_max])
+        if feedforward:
+            # D8: gradient laws of the model compensation (Lyapunov V = Jm e2²/2 +
+            # Σ θ̃²/(2Γ)), θ̂' = -Γ·φ·e2 - Γ·σ_m·(θ̂ - θ_nominal), projected onto
+            # nominal·[1 - b, 1 + b].
+            b, sig = p[P.model_bound], p[P.model_leakage]
+            rate_Jm, rate_Bm, rate_Km = p[P.adapt_rate_Jm], p[P.adapt_rate_Bm], p[P.adapt_rate_Km]
             if rate_Jm > 0.0:
                 j = Jm_hat - rate_Jm * (mu_ff_dot * ez2 + sig * (Jm_hat - Jm_nom)) * dt
-                s[3] = min(max(j, Jm_nom * (1.0 - b)), Jm_nom * (1.0 + b))
+                s[S.Jm_hat] = min(max(j, Jm_nom * (1.0 - b)), Jm_nom * (1.0 + b))
             if rate_Bm > 0.0:
                 bm = Bm_hat - rate_Bm * (mu_ff * ez2 + sig * (Bm_hat - Bm_nom)) * dt
-                s[4] = min(max(bm, Bm_nom * (1.0 - b)), Bm_nom * (1.0 + b))
+                s[S.Bm_hat] = min(max(bm, Bm_nom * (1.0 - b)), Bm_nom * (1.0 + b))
             if rate_Km > 0.0:
                 kk = kappa_hat - rate_Km * (x1 * ez2 / Km_hat + sig * (kappa_hat - 1.0)) * dt
-                s[5] = min(max(kk, 1.0 - b), 1.0 + b)
+                s[S.kappa_hat] = min(max(kk, 1.0 - b), 1.0 + b)
+    s[S.stepped] = 1.0
     row = out[k]
-    row[0], row[1], row[2], row[3], row[4], row[5] = xd, x1, e1, e2, mu, omega_a_hat
-    row[6], row[7], row[8], row[9], row[10], row[11] = s[0], s[1], K1, K2, psi1, psi2
-    row[12], row[13], row[14], row[15], row[16], row[17] = s[2], u_out, s[3], s[4], s[5], q1
-    row[18], row[19], row[20], row[21], row[22], row[23] = q2, w2, dmu_dx1, dmu_dxd, dmu_dlam1, xd_dot
+    row[I.xd], row[I.x1], row[I.e1], row[I.e2], row[I.mu] = xd, x1, e1, e2, mu
+    row[I.omega_a_hat], row[I.lambda1_hat], row[I.lambda2_hat] = (
+        omega_a_hat, s[S.lambda1_hat], s[S.lambda2_hat])
+    row[I.K1], row[I.K2], row[I.psi1], row[I.psi2] = K1, K2, psi1, psi2
+    row[I.Tc_hat], row[I.u], row[I.Jm_hat], row[I.Bm_hat] = (
+        s[S.Tc_hat], u_out, s[S.Jm_hat], s[S.Bm_hat])
+    row[I.kappa_hat], row[I.q1], row[I.q2], row[I.w2] = s[S.kappa_hat], q1, q2, w2
+    row[I.dmu_dx1], row[I.dmu_dxd], row[I.dmu_dlam1], row[I.xd_dot] = (
+        dmu_dx1, dmu_dxd, dmu_dlam1, xd_dot)
     return u_out
 
 
-_DEPENDENCIES = (aftc, control_input, fuzzy)
-
-
+# Modules whose code or constants the compiled step holds: an edit of one of them
+# compiles it afresh (jit.cacheable).
+DEPENDENCIES = (aftc_gains, control_input, fuzzy, jit, lti)
+_SIGNATURE = 'f8(f8[::1], f8[::1], f8[::1], f8[:, ::1], i8, f8, f8, f8, f8, f8, f8, b1, f8)'
 _registered: list = []
 
 
 def register() -> None:
-    """Let compiled code call ``step`` and the controller's helpers it calls (once a
-    process; here, not where they are defined, so that importing the law does not
-    import numba)."""
+    """Let compiled code call ``step``: the plain-Python helpers of other modules that it
+    calls are registered with numba (once a process; here, so that importing them does
+    not import numba)."""
     if not _registered:
-        for fn in (fuzzy.scale, fuzzy.norm_sq_1d, fuzzy.norm_sq_1d_with_derivative,
-                   aftc._dead_zone, aftc._leaky_update, control_input.clamp, step):
+        for fn in (fuzzy.scale, fuzzy.norm_sq_1d, fuzzy.norm_sq_1d_with_derivative, clamp):
             jit.register_jitable(fn)
         _registered.append(True)
-
-
-def _compile():
-    """The compiled ``step``, or None without numba or with PTSS_NO_JIT set."""
-    if not jit.enabled():
-        return None
-    register()
-    return jit.njit('f8(f8[::1], f8[::1], f8[::1], f8[:, ::1], i8, f8, f8, f8, f8, f8, f8, b1, f8)',
-                    cache=jit.cacheable(sys.modules[__name__], _DEPENDENCIES))(step)
 
 
 _compiled: list = []
 
 
-def available():
-    """The compiled step (compiled at the first call, from numba's cache after the first
-    time; about 3 s, then 0.2 s), or None without numba or with PTSS_NO_JIT set."""
+def _compiled_step():
+    """``step`` compiled for the arrays AftcController packs (the compiler runs once, at
+    the first call of a process; later processes load it from numba's cache)."""
     if not _compiled:
-        _compiled.append(_compile())
+        register()
+        cache = jit.cacheable(sys.modules[__name__], DEPENDENCIES)
+        _compiled.append(jit.njit(_SIGNATURE, cache=cache)(step))
     return _compiled[0]
+
+
+def kernel(backend: str):
+    """The law for ``backend`` (jit.backend's answer): the compiled step, or ``step``.
+
+    Raises:
+        ValueError: as jit.backend.
+    """
+    return _compiled_step() if jit.backend(backend) == 'compiled' else step

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ptss_aftc.errors import PtssError
+from ptss_aftc.jit import register_jitable
 
 
 class LtiError(PtssError, ValueError):
@@ -106,6 +107,11 @@ class DiscreteLti:
     monic denominator), which balances the companion matrix. ``step(u)`` advances the
     state by ``dt`` holding ``u`` and returns the output and its first two time
     derivatives at the new sample instant, evaluated with that same ``u``.
+
+    The discretized system, as plain floats, for code that steps it elsewhere (read
+    only): ``ad_rows`` (Ad, row by row), ``bd_list`` (Bd) and ``out_rows``, the
+    (C A^k, C A^(k-1) B) that give y, y', y'' from [x, u]; :meth:`pack` lays them out
+    for :func:`advance_packed`.
     """
 
     def __init__(self, tf: TransferFunction, dt: float):
@@ -148,9 +154,9 @@ class DiscreteLti:
         # The per-sample recursion runs on plain floats: for n <= 5, Python arithmetic
         # is several times faster than numpy's per-call overhead. Dot products are
         # sum(map(mul, row, x)): left to right, as sum([...]) would, without the list.
-        self._ad_rows = [list(map(float, r)) for r in self._ad]
-        self._bd_list = list(map(float, self._bd))
-        self._out_rows = [(list(map(float, ca)), float(cu)) for ca, cu in rows]
+        self.ad_rows = [list(map(float, r)) for r in self._ad]
+        self.bd_list = list(map(float, self._bd))
+        self.out_rows = [(list(map(float, ca)), float(cu)) for ca, cu in rows]
         self.x: list[float] = [0.0] * n
 
     def reset(self, u0: float = 0.0) -> None:
@@ -162,7 +168,7 @@ class DiscreteLti:
     def outputs(self, u: float) -> tuple[float, float, float]:
         """(y, y', y'') at the current state for the input u."""
         x = self.x
-        (c0, u0), (c1, u1), (c2, u2) = self._out_rows
+        (c0, u0), (c1, u1), (c2, u2) = self.out_rows
         return (sum(map(mul, c0, x)) + u0 * u, sum(map(mul, c1, x)) + u1 * u,
                 sum(map(mul, c2, x)) + u2 * u)
 
@@ -170,8 +176,21 @@ class DiscreteLti:
         """Hold u for dt, advance, and return (y, y', y'') at the new instant."""
         x = self.x
         u = float(u)
-        self.x = [sum(map(mul, row, x)) + b * u for row, b in zip(self._ad_rows, self._bd_list)]
+        self.x = [sum(map(mul, row, x)) + b * u for row, b in zip(self.ad_rows, self.bd_list)]
         return self.outputs(u)
+
+    def pack(self) -> list[float]:
+        """The system as one flat list, the layout :func:`advance_packed` reads: n, Ad
+        (row by row), Bd, the observer gain L, the rows C, C A, C A² of y, y', y'', their
+        input gains, C·L, C·A·L, dt, and 1.0 for an observer (L and its terms are 0 for
+        a plain model)."""
+        n = len(self.x)
+        gain, c_gain, ca_gain, observer = [0.0] * n, 0.0, 0.0, 0.0
+        if isinstance(self, LtiObserver):
+            gain, c_gain, ca_gain, observer = self.gain_list, self.c_gain, self.ca_gain, 1.0
+        return ([float(n)] + [v for row in self.ad_rows for v in row] + self.bd_list + gain
+                + [v for row, _ in self.out_rows for v in row] + [u for _, u in self.out_rows]
+                + [c_gain, ca_gain, self.dt, observer])
 
     def held_output_maps(self, taus) -> list[tuple[list[float], float]]:
         """For each τ in ``taus`` (0 <= τ <= dt), (C Φ(τ), C Γ(τ) + D): the output τ
@@ -231,20 +250,63 @@ class LtiObserver(DiscreteLti):
         except ValueError as exc:
             raise LtiError(f'observer poles {cont} cannot be placed: {exc}') from exc
         self._gain = placed.gain_matrix[0]
-        self._gain_list = list(map(float, self._gain))
-        self._c_gain = float(self._c @ self._gain)
-        self._ca_gain = float(self._c @ self._a @ self._gain)
+        # Read only, for code that steps the observer elsewhere (DiscreteLti.pack).
+        self.gain_list = list(map(float, self._gain))
+        self.c_gain = float(self._c @ self._gain)
+        self.ca_gain = float(self._c @ self._a @ self._gain)
         self.bandwidth = float(bandwidth)
 
     def correct_and_step(self, u: float, y_meas: float) -> tuple[float, float, float]:
         """Inject the output error at the current instant, advance holding u, and
         return (y, y', y'') of the corrected model at the new instant."""
         x = self.x
-        innovation = float(y_meas) - sum(map(mul, self._out_rows[0][0], x))  # y = C x (D = 0)
+        innovation = float(y_meas) - sum(map(mul, self.out_rows[0][0], x))  # y = C x (D = 0)
         u = float(u)
         self.x = [sum(map(mul, row, x)) + b * u + g * innovation
-                  for row, b, g in zip(self._ad_rows, self._bd_list, self._gain_list)]
+                  for row, b, g in zip(self.ad_rows, self.bd_list, self.gain_list)]
         y, yd, ydd = self.outputs(u)
         # The injection moves the state too: its rate (gain·innovation/dt) adds to y'.
         rate = innovation / self.dt
-        return y, yd + self._c_gain * rate, ydd + self._ca_gain * rate
+        return y, yd + self.c_gain * rate, ydd + self.ca_gain * rate
+
+
+@register_jitable
+def _dot(p, start: int, x, n: int) -> float:
+    """p[start:start + n] · x, summed left to right (as sum(map(mul, row, x)))."""
+    acc = 0.0
+    for j in range(n):
+        acc += p[start + j] * x[j]
+    return acc
+
+
+@register_jitable
+def advance_packed(p, start: int, x, u: float, y_meas: float) -> tuple[float, float]:
+    """(y', y'') after one step of the system packed at p[start:] (:meth:`DiscreteLti.pack`)
+    holding ``u``: ``LtiObserver.correct_and_step(u, y_meas)`` for an observer, else
+    ``DiscreteLti.step(u)`` (``y_meas`` unused), the same operations in the same order.
+
+    ``x`` holds the state (n values), advanced in place, then n values of scratch, so
+    that compiled code allocates nothing. Plain Python on lists or arrays; compiled
+    code calls it too.
+    """
+    n = int(p[start])
+    ad = start + 1
+    bd = ad + n * n
+    gain = bd + n
+    rows = gain + n
+    inputs = rows + 3 * n
+    tail = inputs + 3                                   # C·L, C·A·L, dt, observer
+    observer = p[tail + 3] != 0.0
+    innovation = y_meas - _dot(p, rows, x, n) if observer else 0.0  # y = C x (D = 0)
+    for i in range(n):
+        v = _dot(p, ad + i * n, x, n) + p[bd + i] * u
+        x[n + i] = v + p[gain + i] * innovation if observer else v
+    for i in range(n):
+        x[i] = x[n + i]
+    yd = _dot(p, rows + n, x, n) + p[inputs + 1] * u
+    ydd = _dot(p, rows + 2 * n, x, n) + p[inputs + 2] * u
+    if not observer:
+        return yd, ydd
+    # The injection moves the state too: its rate (gain·innovation/dt) adds to y'.
+    rate = innovation / p[tail + 2]
+    return yd + p[tail] * rate, ydd + p[tail + 1] * rate

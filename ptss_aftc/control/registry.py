@@ -173,12 +173,10 @@ def _aftc_keeps_state(old: AftcGains, new: AftcGains) -> bool:
 
 
 def _build_aftc(gains: AftcGains, s: LoopSettings) -> Controller:
-    """The AFTC with its law compiled (aftc_compiled, the same numbers) where numba is
-    installed and PTSS_NO_JIT unset, else the Python AftcController. Imported here, not
-    at the top: only a built AFTC needs numba."""
-    from ptss_aftc.control import aftc_compiled
-    kw = dict(voltage_limit=s.voltage_limit, rate_hz=s.rate_hz, adapt=s.adapt)
-    return aftc_compiled.make(gains, s.model, **kw) or AftcController(gains, s.model, **kw)
+    """The AFTC, its law compiled where numba is installed and PTSS_NO_JIT unset (the
+    same numbers as Python: AftcController's backend 'auto')."""
+    return AftcController(gains, s.model, voltage_limit=s.voltage_limit, rate_hz=s.rate_hz,
+                          adapt=s.adapt)
 
 
 register(ControllerEntry(

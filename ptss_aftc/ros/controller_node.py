@@ -36,7 +36,6 @@ from std_msgs.msg import Bool, Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from ptss_aftc.cli import node_parser
-from ptss_aftc.control.aftc_compiled import describe as describe_law
 from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.control.supervisor import Supervisor
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE,
@@ -105,7 +104,7 @@ class ControllerNode(LifecycleNode):
         refuse_invalid_transitions(self, self._log_refused_transition)
         # The first log call of a process takes 20-90 ms: pay it now, not mid-run.
         self.get_logger().info(f'{config.controller} at {config.rate_hz:g} Hz, law '
-                               f'{describe_law(self.supervisor.core)}')
+                               f"{getattr(self.supervisor.core, 'backend', 'python')}")
         # Real-time settings (ptss_aftc.ros.realtime): what the OS refuses is logged once
         # here and kept on /diagnostics as a WARN.
         self.realtime_refused = apply_realtime(RealtimeSettings.from_values(self._values))

@@ -41,7 +41,7 @@ METRICS = ('eF', 'eM', 'rms', 'removal_pct', 'eF_true', 'saturated')
 AXES = FACTORS + ('delay', 'noise', 'seed')
 # Modules whose source decides a run's numbers: their hash is part of every cache key.
 _RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/aftc_gains.py',
-                   'ptss_aftc/control/aftc_compiled.py', 'ptss_aftc/control/aftc_kernel.py',
+                   'ptss_aftc/control/aftc_kernel.py',
                    'ptss_aftc/control/baselines.py', 'ptss_aftc/control/contract.py',
                    'ptss_aftc/control/control_input.py', 'ptss_aftc/control/fuzzy.py',
                    'ptss_aftc/control/input_conflict.py',
