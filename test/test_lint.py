@@ -1,5 +1,6 @@
 """The code passes ruff with the repository's rules (ruff.toml): no unused or undefined
-names, no import below code, no syntax error, in ptss_aftc, ptss_sim, bench and test."""
+names, no import below code, no syntax error, in ptss_aftc, ptss_sim, bench and test;
+no module reads another object's private attributes (outside test/)."""
 from __future__ import annotations
 
 from pathlib import Path
