@@ -149,8 +149,8 @@ def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0
     Controller
         A law on the common step interface
         (:class:`~ptss_aftc.control.contract.Controller`): ``step(inp, dt)`` returns
-        the voltage (V). The AFTC is its compiled twin where numba is installed and
-        ``PTSS_NO_JIT`` is unset, with the same numbers.
+        the voltage (V). The AFTC runs its law compiled where numba is installed and
+        ``PTSS_NO_JIT`` is unset (its backend 'auto'), with the same numbers.
 
     Raises
     ------
