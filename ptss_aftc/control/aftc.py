@@ -122,6 +122,9 @@ class AftcController:
             self._x = [0.0] * (2 * n)
             self._out = [[0.0] * len(aftc_kernel.INTERNALS)]
         self._pack()
+        # The kernel's names, taken once (internals() runs every tick).
+        self._names, self._stepped = aftc_kernel.INTERNALS, aftc_kernel.S.stepped
+        self._fresh_names = {k: getattr(aftc_kernel.I, k) for k in INTERNAL_LABELS}
         self._state = AftcState(self._s, self.internals)
         self.reset()
 
@@ -191,15 +194,18 @@ class AftcController:
         s[S.lambda1_hat], s[S.lambda2_hat] = g.lambda10, g.lambda20
         s[S.Jm_hat], s[S.Bm_hat], s[S.kappa_hat] = m.Jm, m.Bm, 1.0
         row[I.lambda1_hat], row[I.lambda2_hat] = g.lambda10, g.lambda20
+        self._fresh = True
 
     def internals(self) -> dict[str, float]:
         """The last step's aftc_kernel.INTERNALS: INTERNAL_LABELS, then q1, q2, w2,
         ∂μ/∂x1, Jm_hat, ...; after a reset, INTERNAL_LABELS only."""
         row = self._out[0]
         values = row.tolist() if self.backend == 'compiled' else list(row)
-        if not self._s[aftc_kernel.S.stepped]:
-            return {k: values[getattr(aftc_kernel.I, k)] for k in INTERNAL_LABELS}
-        return dict(zip(aftc_kernel.INTERNALS, values))
+        if self._fresh:  # since the reset: stepped yet (by step, or a loop of its own)?
+            if not self._s[self._stepped]:
+                return {k: values[i] for k, i in self._fresh_names.items()}
+            self._fresh = False
+        return dict(zip(self._names, values))
 
     def retune(self, gains: AftcGains, settings: LoopSettings) -> None:
         """New gains, voltage limit and ``adapt`` in place: λ̂ and the actuator-model state
