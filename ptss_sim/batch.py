@@ -165,8 +165,9 @@ def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: n
     step, internals_of = controller.step, controller.internals if internals else None
     law_row = None
     if internals and type(controller) is AftcController:
-        # Its internals as a row of INTERNALS, without a dict per sample.
+        # Its internals, a row of INTERNALS, copied into one array: no dict per sample.
         law_row, internals_of = controller.kernel_arrays()[3][0], None
+        rows = np.empty((n, len(INTERNALS)))
         segments.append((0, INTERNALS))
     meas = plant.measurement
     for k in range(n):
@@ -184,7 +185,7 @@ def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: n
                 segments.append((k, names))
             rows.append(tuple(values.values()))
         elif law_row is not None:
-            rows.append(law_row.tolist() if isinstance(law_row, np.ndarray) else law_row[:])
+            rows[k] = law_row
         if schedule is not None:
             plant.p = schedule(k * dt)
         meas = plant.step(u, th_d[k + 1], dt)

@@ -200,7 +200,7 @@ class AftcController:
         """The last step's aftc_kernel.INTERNALS: INTERNAL_LABELS, then q1, q2, w2,
         ∂μ/∂x1, Jm_hat, ...; after a reset, INTERNAL_LABELS only."""
         row = self._out[0]
-        values = row.tolist() if self.backend == 'compiled' else list(row)
+        values = row.tolist() if self.backend == 'compiled' else row
         if self._fresh:  # since the reset: stepped yet (by step, or a loop of its own)?
             if not self._s[self._stepped]:
                 return {k: values[i] for k, i in self._fresh_names.items()}
