@@ -9,7 +9,9 @@ without numerical differentiation: for a strictly proper model of relative degre
 y^(k) = C A^k x for k < r and y^(r) = C A^r x + C A^(r-1) B u (input derivatives,
 which a sampled command does not have, are taken as zero).
 
-Pure numpy; no ROS.
+``DiscreteLti.pack`` lays a discretized system out flat and :func:`advance_packed`
+steps it there, plain Python that compiled code (the AFTC law) calls too. Pure numpy;
+no ROS.
 """
 from __future__ import annotations
 
