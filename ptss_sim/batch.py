@@ -5,9 +5,10 @@ with the same sample timing (see ``simulate``), so the two give the same numbers
 ``delay_samples`` = d holds each voltage over [t_k+d, t_k+d+1) instead. Where numba is
 installed an AFTC run goes through ``loop_kernel`` (the loop compiled whole), else
 through this module's loop, which steps any controller: the same bits either way
-(test_loop_kernel.py; ``simulate``'s ``backend`` chooses). ``paper_batch --paper`` (``make paper-batch``)
-prints Table 2 beside the paper's numbers, the static and gradient experiments, the
-adaptation ablation and the robustness checks.
+(test_aftc_kernel.py's equality test; ``simulate``'s ``backend`` chooses).
+``paper_batch --paper`` (``make paper-batch``) prints Table 2 beside the paper's
+numbers, the static and gradient experiments, the adaptation ablation and the
+robustness checks.
 """
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ the actuator's exact update, RK4 of Eq. (15)) and its sensors (``ElsPlant._measu
 noise, AD and encoder quantization, the encoder difference), one call for the run.
 
 The same IEEE operations in the same order as the Python loop, so the same bits
-(test_loop_kernel.py compares whole runs); the torque noise is drawn beforehand from the
+(test_aftc_kernel.py compares whole runs); the torque noise is drawn beforehand from the
 plant's own generator (``ElsPlant.draw_noise``), which gives the same numbers in the
 same order. ``run`` takes a reset controller and a fresh plant, steps the controller's
 own arrays (``AftcController.kernel_arrays``) and the plant's packed state
