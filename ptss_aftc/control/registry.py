@@ -149,8 +149,8 @@ def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0
     Controller
         A law on the common step interface
         (:class:`~ptss_aftc.control.contract.Controller`): ``step(inp, dt)`` returns
-        the voltage (V). The AFTC is its compiled twin where numba is installed and
-        ``PTSS_NO_JIT`` is unset, with the same numbers.
+        the voltage (V). The AFTC runs its law compiled where numba is installed and
+        ``PTSS_NO_JIT`` is unset (its backend 'auto'), with the same numbers.
 
     Raises
     ------
@@ -173,12 +173,10 @@ def _aftc_keeps_state(old: AftcGains, new: AftcGains) -> bool:
 
 
 def _build_aftc(gains: AftcGains, s: LoopSettings) -> Controller:
-    """The AFTC with its law compiled (aftc_compiled, the same numbers) where numba is
-    installed and PTSS_NO_JIT unset, else the Python AftcController. Imported here, not
-    at the top: only a built AFTC needs numba."""
-    from ptss_aftc.control import aftc_compiled
-    kw = dict(voltage_limit=s.voltage_limit, rate_hz=s.rate_hz, adapt=s.adapt)
-    return aftc_compiled.make(gains, s.model, **kw) or AftcController(gains, s.model, **kw)
+    """The AFTC, its law compiled where numba is installed and PTSS_NO_JIT unset (the
+    same numbers as Python: AftcController's backend 'auto')."""
+    return AftcController(gains, s.model, voltage_limit=s.voltage_limit, rate_hz=s.rate_hz,
+                          adapt=s.adapt)
 
 
 register(ControllerEntry(
