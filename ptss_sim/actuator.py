@@ -17,6 +17,8 @@ from ptss_aftc.control.lti import DiscreteLti, TransferFunction
 from ptss_aftc.errors import PtssError
 from ptss_sim import plant_kernel
 
+__all__ = ['G5_NUM', 'G5_DEN', 'ActuatorError', 'Actuator']
+
 G5_NUM: tuple[float, ...] = (3.4e9, 2.0e13, 2.8e16)
 G5_DEN: tuple[float, ...] = (1.0, 4.8e4, 1.2e8, 6.7e11, 5.8e14, 2.4e16)
 

@@ -29,7 +29,10 @@ import numpy as np
 from ptss_aftc.errors import PtssError
 from ptss_sim import plant_kernel
 from ptss_sim.actuator import Actuator
-from ptss_sim.plant_kernel import rk4_held, stribeck_torque  # noqa: F401 (the friction law)
+from ptss_sim.plant_kernel import rk4_held, stribeck_torque
+
+__all__ = ['FrictionParams', 'PlantParams', 'Measurement', 'STATE', 'PlantError', 'ElsPlant',
+           'stribeck_torque']
 
 
 @dataclass(frozen=True)

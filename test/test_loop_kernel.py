@@ -15,7 +15,7 @@ from ptss_aftc.control.control_input import ControlInput
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim import loop_kernel
-from ptss_sim.batch import _stepped, actuator_for, simulate
+from ptss_sim.batch import actuator_for, simulate
 from ptss_sim.plant import ElsPlant, PlantError, PlantParams
 
 needs_numba = pytest.mark.skipif(not jit.enabled(),
@@ -27,21 +27,23 @@ class Reference(AftcController):
 
 
 @needs_numba
-def test_plant_generator_and_controller_are_left_where_the_python_loop_leaves_them():
+def test_plant_generator_and_controller_are_left_where_the_python_loop_leaves_them(monkeypatch):
     sc = get_scenario('extra_torque').with_duration(0.5)
     params = PlantParams(torque_noise_std=0.3)
     plants, ctls = [], []
-    for backend in ('compiled', 'python'):
-        plant, ctl = ElsPlant(params, actuator_for(sc), seed=3), AftcController(backend=backend)
-        n = int(round(sc.duration * 2000))
-        t = np.arange(n + 1) * 5e-4
-        th, xd = sc.theta_d(t), np.asarray(sc.xd(t), dtype=float)
-        th[0] = xd[0] = 0.0
-        if backend == 'compiled':
-            assert loop_kernel.run(ctl, plant, th, xd, None, 1, 5e-4) is not None
-        else:
-            _stepped(ctl, plant, th, xd, None, 1, 5e-4, None)
-        plants.append(plant), ctls.append(ctl)
+
+    class Kept(ElsPlant):
+        """The plant simulate builds, kept for the comparison."""
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            plants.append(self)
+
+    monkeypatch.setattr('ptss_sim.batch.ElsPlant', Kept)
+    for backend in ('compiled', 'python'):  # the loop compiled whole, or batch's in Python
+        ctl = AftcController(backend=backend)
+        simulate(ctl, sc, plant_params=params, seed=3, delay_samples=1, backend=backend)
+        ctls.append(ctl)
     a, b = plants
     assert np.array_equal(a.pack(), b.pack()) and a.measurement == b.measurement
     assert list(a.actuator.pack(5e-4, 21)[0]) == list(b.actuator.pack(5e-4, 21)[0])

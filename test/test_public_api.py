@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PUBLIC_MODULES = (
     'ptss_aftc.interface', 'ptss_aftc.errors',
     'ptss_aftc.control.contract', 'ptss_aftc.control.control_input',
+    'ptss_aftc.control.aftc', 'ptss_aftc.control.aftc_kernel', 'ptss_aftc.control.lti',
     'ptss_aftc.control.registry', 'ptss_aftc.control.aftc_gains',
     'ptss_aftc.control.baselines', 'ptss_aftc.control.fuzzy', 'ptss_aftc.control.margins',
     'ptss_aftc.control.supervisor', 'ptss_aftc.control.loss_of_control',
@@ -25,7 +26,7 @@ PUBLIC_MODULES = (
     'ptss_aftc.loading.scenarios', 'ptss_aftc.loading.metrics', 'ptss_aftc.loading.analysis',
     'ptss_aftc.loading.bag_reader', 'ptss_aftc.loading.bag_writer',
     'ptss_aftc.lab.frequency_response', 'ptss_aftc.lab.tf_fit', 'ptss_aftc.lab.bandwidth',
-    'ptss_sim.parameters',
+    'ptss_sim.parameters', 'ptss_sim.batch', 'ptss_sim.plant', 'ptss_sim.actuator',
     'ptss_sim.closed_loop.studies', 'ptss_sim.closed_loop.study_runs',
     'ptss_sim.closed_loop.robustness_study', 'ptss_sim.closed_loop.study_spec',
 )

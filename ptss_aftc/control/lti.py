@@ -25,6 +25,9 @@ from scipy.linalg import expm
 from ptss_aftc.errors import PtssError
 from ptss_aftc.jit import register_jitable
 
+__all__ = ['LtiError', 'zoh', 'TransferFunction', 'DiscreteLti', 'LtiObserver',
+           'advance_packed']
+
 
 class LtiError(PtssError, ValueError):
     """A transfer function or a time step that cannot be simulated."""
