@@ -36,6 +36,9 @@ from ptss_sim import loop_kernel
 from ptss_sim.actuator import Actuator
 from ptss_sim.plant import ElsPlant, PlantParams
 
+__all__ = ['PAPER_TABLE2', 'RunResult', 'actuator_for', 'simulate', 'run',
+           'paper_tables', 'main', 'emit']
+
 # Table 2 of the paper (N·m).
 PAPER_TABLE2: dict[str, tuple[float, float]] = {
     'open_loop': (22.256, 12.461), 'fuzzy': (8.615, 6.846), 'aftc': (3.076, 2.231)}
@@ -81,26 +84,55 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
              delay_samples: int = 0, analytic_xd_dot: bool = False,
              schedule: Callable[[float], PlantParams] | None = None,
              internals: bool = True, backend: str = 'auto') -> RunResult:
-    """Run ``controller`` (on the step interface of ``ptss_aftc.control.contract``) on
-    the plant.
+    """Run ``controller`` on the plant over ``scenario``, one control period per sample.
 
     Sample timing is the lockstep ROS graph's (ptss_sim/ros/graph.py), so the two give
     the same numbers: tick k at s_k = k·T reads the sample taken at s_k with xd(s_k)
     and θd(s_k) (both 0 at k = 0, before the first set-point arrives); the plant then
-    holds the tick's voltage and θd(s_k + T) over [s_k, s_k + T]. xd' is the
-    controller's own filtered derivative, as on a topic, unless ``analytic_xd_dot``.
-    ``schedule(t)``, if given, gives the plant's parameters for the step starting at t
-    (a plant that changes during the run, e.g. a motor heating up). ``internals``
-    holds every channel the controller's ``internals()`` reports, per sample
-    (INTERNAL_LABELS and, for the AFTC, also K1, K2, psi1, psi2, Tc_hat, ...); with
-    ``internals=False`` it is empty (a study's runs: less memory, the same numbers).
-    ``backend``: the loop's, 'auto' (compiled whole where it can be:
-    loop_kernel.refusal), 'compiled' (that or an error) or 'python' (step by step; the
-    controller's own backend runs its law).
+    holds the tick's voltage and θd(s_k + T) over [s_k, s_k + T].
 
-    Raises:
-        ValueError: delay_samples < 0, rate_hz <= 0, an unknown backend, or 'compiled'
-            for a loop that cannot be compiled (the message says why).
+    Parameters
+    ----------
+    controller : Controller
+        A law on the step interface (``ptss_aftc.control.contract``); reset first.
+    scenario : Scenario
+        θd(t) (rad), xd(t) (N·m), xd'(t) (N·m/s) and the duration (s).
+    plant_params : PlantParams, optional
+        The plant: Table 1, friction, sensor noise and quantization.
+    actuator : Actuator or None, optional
+        The actuation system; None: :func:`actuator_for` the scenario.
+    seed : int or None, optional
+        Seed of the plant's torque-noise generator (None: fresh entropy).
+    rate_hz : float, optional
+        Control rate (Hz, > 0): T = 1/rate_hz s, round(duration · rate_hz) samples.
+    delay_samples : int, optional
+        d >= 0: tick k's voltage is held over [s_(k+d), s_(k+d+1)) (0 V before).
+    analytic_xd_dot : bool, optional
+        Give the controller the scenario's xd' (N·m/s); by default it filters its own
+        derivative, as when xd comes on a topic.
+    schedule : callable or None, optional
+        ``schedule(t)`` -> PlantParams for the step starting at t (s): a plant that
+        changes during the run, e.g. a motor heating up (the loop then runs in Python).
+    internals : bool, optional
+        Record every channel the controller's ``internals()`` reports, per sample
+        (INTERNAL_LABELS; for the AFTC also q1, Jm_hat, ...); False: none (a study's
+        runs: less memory, the same numbers).
+    backend : {'auto', 'compiled', 'python'}, optional
+        The loop's: 'auto' compiles it whole where it can be (loop_kernel.refusal),
+        'compiled' that or an error, 'python' steps it sample by sample (the controller's
+        own backend runs its law). The same numbers either way.
+
+    Returns
+    -------
+    RunResult
+        Per sample: t (s), xd, measured and true torque (N·m), applied voltage (V), θd
+        and θa (rad), the internals' channels; ``metrics``: eM, eF, RMS (N·m).
+
+    Raises
+    ------
+    ValueError
+        delay_samples < 0, rate_hz <= 0, an unknown backend, or 'compiled' for a loop
+        that cannot be compiled (the message says why).
     """
     compiled = jit.backend(backend) == 'compiled'
     if delay_samples < 0:
@@ -195,16 +227,36 @@ def _stepped(controller: Controller, plant: ElsPlant, theta_d: np.ndarray, xd: n
 
 def run(controller: str | Mapping[str, Value], scenario: str, *, noise: float = 0.0,
         delay_samples: int = 0, duration: float | None = None, seed: int = 0) -> RunResult:
-    """The scenario named ``scenario`` (``duration`` s if given) on the nominal plant with
-    torque noise σ = ``noise`` (N·m), the controller built from the controller node's
-    parameter dict ``controller`` (e.g. ``{'controller': 'aftc', 'aftc.preset':
-    'paper'}``; missing names take the table defaults; a name alone means
-    ``{'controller': name}``).
+    """A run of :func:`simulate` from names, on the nominal plant at 2 kHz.
 
-    Raises:
-        ParameterError: a bad parameter name or value.
-        ScenarioError: unknown scenario.
-        ValueError: as :func:`simulate`.
+    Parameters
+    ----------
+    controller : str or mapping
+        The controller node's parameters (e.g. ``{'controller': 'aftc', 'aftc.preset':
+        'paper'}``; missing names take the table defaults); a name alone means
+        ``{'controller': name}``.
+    scenario : str
+        A scenario's name (``ptss_aftc.loading.scenarios.SCENARIOS``).
+    noise : float, optional
+        Torque-sensor noise σ (N·m).
+    delay_samples, seed : int, optional
+        As :func:`simulate`'s.
+    duration : float or None, optional
+        Length of the run (s); None: the scenario's.
+
+    Returns
+    -------
+    RunResult
+        As :func:`simulate`.
+
+    Raises
+    ------
+    ParameterError
+        A bad parameter name or value.
+    ScenarioError
+        Unknown scenario.
+    ValueError
+        As :func:`simulate`.
     """
     params = {'controller': controller} if isinstance(controller, str) else controller
     sc = get_scenario(scenario)
