@@ -80,15 +80,49 @@ class AftcState:
 class AftcController:
     """The AFTC law on the common step interface: ``step(inp, dt) -> volts``.
 
-    ``backend``: 'auto' (compiled where numba is installed and PTSS_NO_JIT is unset),
-    'compiled' or 'python'; :attr:`backend` is the one it runs.
+    Parameters
+    ----------
+    gains : AftcGains, optional
+        The law's gains and switches (each field states its unit); default preset
+        ``default``.
+    model : NominalModel, optional
+        The identified plant it compensates with: Km_hat (N·m/V), Ks_hat (N·m/rad),
+        Jm_hat (kg·m²), Bm_hat (N·m·s/rad), g1_min, g2_min (Table 1) and the actuator
+        model θa/θd (Eq. 71).
+    voltage_limit : float, optional
+        Output clamp (V, finite, > 0): u stays within ±voltage_limit, and the adaptation
+        is frozen while it saturates (decision 8).
+    rate_hz : float, optional
+        Control rate (Hz, > 0) the actuator model is discretized for and, with D2, the
+        loop-gain box designed for; a step at another dt discretizes the model again.
+    adapt : bool, optional
+        Whether the adaptive laws run (False holds every estimate where it is).
+    xd_dot_cutoff_hz : float, optional
+        Cutoff (Hz) of the first-order low-pass on the backward differences of xd, xd'
+        and xd'' (decision 6; D4, D9).
+    backend : {'auto', 'compiled', 'python'}, optional
+        How the law runs: 'auto' compiled where numba is installed and PTSS_NO_JIT is
+        unset, else in Python; the same numbers either way.
 
-    Raises:
-        ValueError: a voltage_limit that is not a finite number > 0 V, an unstable
-            actuator model (ω̂a would diverge), or a backend that is not there
-            (jit.backend).
-        MarginError: with D2, no loop gains have the margins asked for.
-        LtiError: with D6, no observer for the actuator model (lti.LtiObserver).
+    Attributes
+    ----------
+    backend : str
+        The backend it runs, 'compiled' or 'python'.
+    rate_hz : float
+        The control rate (Hz) it was built for.
+    bounds : GainBounds or None
+        With D2 (``gains.bound_gains``), the loop-gain box (margins.design_bounds):
+        K1_max (rad/(s·N·m)), K2_max (V/(rad/s)); else None.
+
+    Raises
+    ------
+    ValueError
+        A voltage_limit that is not a finite number > 0 V, an unstable actuator model
+        (ω̂a would diverge), or a backend that is not there (jit.backend).
+    MarginError
+        With D2, no loop gains have the margins asked for.
+    LtiError
+        With D6, no observer for the actuator model (lti.LtiObserver).
     """
 
     name = 'aftc'
@@ -130,6 +164,7 @@ class AftcController:
 
     @property
     def gains(self) -> AftcGains:
+        """The law's gains; setting them packs them into the running law in place."""
         return self._gains
 
     @gains.setter
@@ -137,8 +172,10 @@ class AftcController:
         """New gains; with D2 the loop-gain box is derived again for them (loop_delay,
         margins, the nominal model and the rate).
 
-        Raises:
-            MarginError: no loop gains have the margins asked for.
+        Raises
+        ------
+        MarginError
+            No loop gains have the margins asked for.
         """
         bounds = None
         if gains.bound_gains:
@@ -152,6 +189,7 @@ class AftcController:
 
     @property
     def model(self) -> NominalModel:
+        """The identified plant the law was built on (read-only)."""
         return self._model
 
     @property
@@ -176,6 +214,7 @@ class AftcController:
 
     @property
     def state(self) -> AftcState:
+        """A live view of what evolves (λ̂1, λ̂2, Tc_hat, the D8 estimates, ...)."""
         return self._state
 
     @property
@@ -197,8 +236,16 @@ class AftcController:
         self._fresh = True
 
     def internals(self) -> dict[str, float]:
-        """The last step's aftc_kernel.INTERNALS: INTERNAL_LABELS, then q1, q2, w2,
-        ∂μ/∂x1, Jm_hat, ...; after a reset, INTERNAL_LABELS only."""
+        """The last step's intermediate values, for logging and aftc/internal.
+
+        Returns
+        -------
+        dict of str to float
+            aftc_kernel.INTERNALS in order: INTERNAL_LABELS (their units as
+            control_input.INTERNAL_LABELS says: N·m, rad/s, V, ...), then Jm_hat
+            (kg·m²), Bm_hat (N·m·s/rad), kappa_hat, q1, q2, w2, ∂μ/∂x1, ∂μ/∂xd, ∂μ/∂λ̂1
+            and xd' (N·m/s); after a reset, INTERNAL_LABELS only.
+        """
         row = self._out[0]
         values = row.tolist() if self.backend == 'compiled' else row
         if self._fresh:  # since the reset: stepped yet (by step, or a loop of its own)?
@@ -211,17 +258,34 @@ class AftcController:
         """New gains, voltage limit and ``adapt`` in place: λ̂ and the actuator-model state
         carry over (a changed λ0 moves only the leakage target).
 
-        Raises:
-            MarginError: no loop gains have the margins asked for (D2).
+        Parameters
+        ----------
+        gains : AftcGains
+            The new gains (with D2, the loop-gain box is designed again for them).
+        settings : LoopSettings
+            Its ``voltage_limit`` (V) and ``adapt`` are taken; its rate and model are not
+            (they are the controller's own, fixed when it was built).
+
+        Raises
+        ------
+        MarginError
+            No loop gains have the margins asked for (D2).
         """
         self.gains = gains
         self.voltage_limit = settings.voltage_limit
         self.adapt = settings.adapt
 
     def kernel_arrays(self) -> tuple:
-        """(p, s, x, out) of aftc_kernel.step, live: code that steps this law in its own
-        loop (ptss_sim.loop_kernel) at :attr:`dt` steps this controller; it leaves the
-        last sample's internals in out[0]."""
+        """The law's arrays, live, for code that steps this law in its own loop
+        (ptss_sim.loop_kernel) at :attr:`dt`: stepping them steps this controller.
+
+        Returns
+        -------
+        tuple
+            (p, s, x, out) of aftc_kernel.step: the parameters (PARAMS, then the
+            actuator model), the state (STATE), the actuator model's state, and the
+            internals' row; such a loop leaves the last sample's internals in out[0].
+        """
         return self._p, self._s, self._x, self._out
 
     def _make_estimator(self, dt: float) -> DiscreteLti:
@@ -257,11 +321,26 @@ class AftcController:
             self._pack()
 
     def step(self, inp: ControlInput, dt: float) -> float:
-        """One control period of dt (s): the voltage u (V), clamped to ±voltage_limit.
+        """One control period: the law of Eq. (25)-(56) on one sample.
 
-        Raises:
-            ControllerInputError: dt <= 0 or not finite, or a non-finite input (the
-                state is left as it was).
+        Parameters
+        ----------
+        inp : ControlInput
+            The sample: torque x1 (N·m), θm (rad), ωm (rad/s), θd (rad), xd (N·m) and xd'
+            (N·m/s, or None: the controller filters its own).
+        dt : float
+            The period (s, finite, > 0) since the last step; at another period than the
+            last the actuator model is discretized again for it.
+
+        Returns
+        -------
+        float
+            The voltage u (V), within ±voltage_limit.
+
+        Raises
+        ------
+        ControllerInputError
+            dt <= 0 or not finite, or a non-finite input (the state is left as it was).
         """
         if dt != self._dt:
             self._new_period(inp, dt)
