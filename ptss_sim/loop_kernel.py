@@ -34,8 +34,8 @@ Q = jit.layout('Q', PLANT)
 X = jit.layout('X', plant_model.STATE)  # the plant's state, as ElsPlant.pack lays it out
 
 
-def closed_loop(p, s, x, out, q, xa, maps, gains, ad, bd, c, du, theta_d, xd, xd_dot,
-                has_xd_dot, noise, delay, dt, state, rec):
+def _closed_loop(p, s, x, out, q, xa, maps, gains, ad, bd, c, du, theta_d, xd, xd_dot,
+                 has_xd_dot, noise, delay, dt, state, rec):
     """Steps 0..n-1 of batch.simulate; state = (θm, ωm, θa, ωa, encoder angle, encoder
     difference, measured torque, true torque, previous encoder angle, t) at the start,
     updated in place; rec[:, k] = (measured torque, true torque, θa, voltage applied)
@@ -100,13 +100,13 @@ _compiled: list = []
 
 
 def _compiled_loop():
-    """The compiled ``closed_loop`` (compiled at the first call, from numba's cache after
+    """The compiled ``_closed_loop`` (compiled at the first call, from numba's cache after
     the first time), or None without numba or with PTSS_NO_JIT set."""
     if not _compiled:
         fn = None
         if jit.enabled() and plant_kernel.compiled is not None:
             aftc_kernel.register()
-            fn = jit.njit(cache=jit.cacheable(sys.modules[__name__], _DEPENDENCIES))(closed_loop)
+            fn = jit.njit(cache=jit.cacheable(sys.modules[__name__], _DEPENDENCIES))(_closed_loop)
         _compiled.append(fn)
     return _compiled[0]
 
