@@ -136,8 +136,8 @@ def _compile_advance(maps: list[tuple[list[float], float]], sys: DiscreteLti
     The same arithmetic as ``[sum(map(mul, row, x)) + g * u for row, g in maps]``
     followed by ``DiscreteLti.step(u)``, products summed left to right in the same
     order, with the matrix entries written in as exact float literals (repr
-    round-trips): unrolled, the 21 stage values of a 2 kHz step cost a third of the
-    loops over lists. For Python <= 3.11, whose ``sum`` of floats adds left to right
+    round-trips): unrolled, the 21 stage values of a 2 kHz step skip the interpreter's
+    loop and list indexing, which cost more than the arithmetic. For Python <= 3.11, whose ``sum`` of floats adds left to right
     (3.12 compensates, a difference of an ulp).
     """
     n = len(sys.x)
