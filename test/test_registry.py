@@ -22,7 +22,7 @@ from example_controller import ENTRY, ExampleController, ExampleGains
 
 GOOD = ControlInput(torque=1.0, theta_m=0.0, omega_m=0.0, theta_d=0.0, xd=0.0, xd_dot=0.0)
 NAN = float('nan')
-BUILT_IN = ('aftc', 'pid', 'fuzzy', 'open_loop')
+BUILT_IN = ('aftc', 'pid', 'fuzzy', 'open_loop', 'adrc', 'dob')
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m, the simulated sensor's 16 bits over ±300 N·m
 
 
@@ -34,7 +34,7 @@ def example():
     unregister(ENTRY.name)
 
 
-def test_the_four_laws_of_the_paper_comparison_are_registered_aftc_first():
+def test_the_paper_comparison_and_the_two_lab_baselines_are_registered_aftc_first():
     assert controller_names() == BUILT_IN
 
 

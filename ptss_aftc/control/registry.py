@@ -12,11 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
+from ptss_aftc.control.adrc import ADRC_PRESETS, AdrcController, AdrcGains
 from ptss_aftc.control.aftc import AftcController
 from ptss_aftc.control.aftc_gains import PRESETS, AftcGains, NominalModel
 from ptss_aftc.control.baselines import (FUZZY_PRESETS, PID_PRESETS, FuzzyController,
                                          OpenLoop, PidController)
 from ptss_aftc.control.contract import Controller, LoopSettings
+from ptss_aftc.control.dob import DOB_PRESETS, DobController, DobGains
 from ptss_aftc.errors import PtssError
 
 __all__ = ['RegistryError', 'ControllerEntry', 'register', 'unregister', 'controller_names',
@@ -124,7 +126,7 @@ def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0
     ----------
     name : str
         A registered controller (:func:`controller_names`: ``'aftc'``, ``'pid'``,
-        ``'fuzzy'``, ``'open_loop'`` and any registered since).
+        ``'fuzzy'``, ``'open_loop'``, ``'adrc'``, ``'dob'`` and any registered since).
     gains : gains object, str or None, optional
         The law's gains: an instance of its gains dataclass (for the AFTC
         :class:`~ptss_aftc.control.aftc_gains.AftcGains`, whose fields state their
@@ -191,3 +193,23 @@ register(ControllerEntry('pid', lambda g, s: PidController(g, voltage_limit=s.vo
 register(ControllerEntry('fuzzy', lambda g, s: FuzzyController(g, voltage_limit=s.voltage_limit),
                          FUZZY_PRESETS))
 register(ControllerEntry('open_loop', lambda g, s: OpenLoop(voltage_limit=s.voltage_limit)))
+
+
+def _adrc_keeps_state(old: AdrcGains, new: AdrcGains) -> bool:
+    # The voltage history and the actuator-model observer are built for these.
+    return (old.loop_delay, old.sync_bandwidth, old.velocity_sync) == (
+        new.loop_delay, new.sync_bandwidth, new.velocity_sync)
+
+
+def _dob_keeps_state(old: DobGains, new: DobGains) -> bool:
+    # The Q-filters are built for their bandwidth, as in ADRC the history and observer.
+    return (old.q_bandwidth, old.loop_delay, old.sync_bandwidth, old.velocity_sync) == (
+        new.q_bandwidth, new.loop_delay, new.sync_bandwidth, new.velocity_sync)
+
+
+register(ControllerEntry(
+    'adrc', lambda g, s: AdrcController(g, s.model, s.voltage_limit, s.rate_hz),
+    ADRC_PRESETS, _adrc_keeps_state))
+register(ControllerEntry(
+    'dob', lambda g, s: DobController(g, s.model, s.voltage_limit, s.rate_hz),
+    DOB_PRESETS, _dob_keeps_state))
