@@ -82,6 +82,24 @@
       de_span: 6000.0
       u_scale: 4.0
       derivative_cutoff_hz: 200.0
+    adrc:
+      omega_o: 1000.0
+      omega_c: 400.0
+      b0_scale: 2.0
+      loop_delay: 3
+      velocity_sync: true
+      sync_bandwidth: 300.0
+      reference_cutoff_hz: 100.0
+    dob:
+      q_bandwidth: 210.0
+      kp: 0.01
+      ki: 0.0
+      kd: 2.8e-05
+      derivative_cutoff_hz: 500.0
+      loop_delay: 4
+      velocity_sync: true
+      sync_bandwidth: 300.0
+      reference_cutoff_hz: 100.0
     model:
       Km: 37.7
       Ks: 1964.7

@@ -262,7 +262,9 @@ def paper_tables(duration: float | None = None, progress=None) -> str:
     rows = [('open loop', {'controller': 'open_loop'}), ('PID (retuned)', {'controller': 'pid'}),
             ('PID (paper gains)', {'controller': 'pid', **preset_values('paper', 'pid')}),
             ('fuzzy', {'controller': 'fuzzy'}), ('AFTC (default preset)', {'controller': 'aftc'}),
-            ('AFTC (paper preset)', {'controller': 'aftc', 'aftc.preset': 'paper'})]
+            ('AFTC (paper preset)', {'controller': 'aftc', 'aftc.preset': 'paper'}),
+            ('ADRC (default preset)', {'controller': 'adrc'}),
+            ('DOB (default preset)', {'controller': 'dob'})]
     et = {label: go(f'extra_torque {label}', params, 'extra_torque') for label, params in rows}
     e_open = et['open loop'].metrics.eF
     lines += ['### Table 2: extra torque, θd = 0.1 sin(8πt) rad, xd = 0 (N·m)', '',

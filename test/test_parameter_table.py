@@ -191,6 +191,15 @@ BREAKING = [
     ({'controller': 'fuzzy', 'fuzzy.e_span': 0.0}, ['fuzzy.e_span', 'N·m']),
     ({'controller': 'fuzzy', 'fuzzy.de_span': 0.0}, ['fuzzy.de_span']),
     ({'controller': 'fuzzy', 'fuzzy.u_scale': -4.0}, ['fuzzy.u_scale', 'V']),
+    # The observer baselines: a bandwidth or b0 scale of 0 divides or leaves no observer.
+    ({'controller': 'adrc', 'adrc.omega_o': 0.0}, ['adrc.omega_o', '[1, 20000]', 'rad/s']),
+    ({'controller': 'adrc', 'adrc.omega_c': -1.0}, ['adrc.omega_c']),
+    ({'controller': 'adrc', 'adrc.b0_scale': 0.0}, ['adrc.b0_scale', '[0.1, 10]']),
+    ({'controller': 'adrc', 'adrc.loop_delay': -1}, ['adrc.loop_delay', 'samples']),
+    ({'controller': 'dob', 'dob.q_bandwidth': 0.0}, ['dob.q_bandwidth', '[1, 20000]']),
+    ({'controller': 'dob', 'dob.kp': -0.1}, ['dob.kp', '-0.1']),
+    ({'controller': 'dob', 'dob.ki': -1.0}, ['dob.ki']),
+    ({'controller': 'dob', 'dob.kd': -1e-4}, ['dob.kd']),
     # Arrays: length and finiteness.
     ({'actuator_model.den': (1.0,)}, ['actuator_model.den', '2 to 11 finite numbers']),
     ({'actuator_model.num': tuple([1.0] * 12)}, ['actuator_model.num', '1 to 11']),

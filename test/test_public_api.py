@@ -20,6 +20,7 @@ PUBLIC_MODULES = (
     'ptss_aftc.control.contract', 'ptss_aftc.control.control_input',
     'ptss_aftc.control.registry', 'ptss_aftc.control.aftc_gains',
     'ptss_aftc.control.baselines', 'ptss_aftc.control.fuzzy', 'ptss_aftc.control.margins',
+    'ptss_aftc.control.adrc', 'ptss_aftc.control.dob', 'ptss_aftc.control.loop_parts',
     'ptss_aftc.control.supervisor', 'ptss_aftc.control.loss_of_control',
     'ptss_aftc.params.spec', 'ptss_aftc.params.controller_params',
     'ptss_aftc.loading.scenarios', 'ptss_aftc.loading.metrics', 'ptss_aftc.loading.analysis',
@@ -27,6 +28,7 @@ PUBLIC_MODULES = (
     'ptss_aftc.lab.frequency_response', 'ptss_aftc.lab.tf_fit', 'ptss_aftc.lab.bandwidth',
     'ptss_sim.parameters',
     'ptss_sim.closed_loop.studies', 'ptss_sim.closed_loop.study_runs',
+    'ptss_sim.closed_loop.tune_baselines', 'ptss_sim.closed_loop.lab_baselines',
     'ptss_sim.closed_loop.robustness_study', 'ptss_sim.closed_loop.study_spec',
 )
 

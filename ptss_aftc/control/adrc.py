@@ -92,7 +92,8 @@ class AdrcGains:
 
 
 ADRC_PRESETS: dict[str, AdrcGains] = {
-    'default': AdrcGains(omega_o=1500.0, omega_c=300.0),
+    # The search's result (AdrcGains' docstring), as it prints it.
+    'default': AdrcGains(omega_o=1000.0, omega_c=400.0, b0_scale=2.0, loop_delay=3),
 }
 
 

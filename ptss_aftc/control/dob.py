@@ -102,7 +102,8 @@ class DobGains:
 
 
 DOB_PRESETS: dict[str, DobGains] = {
-    'default': DobGains(q_bandwidth=600.0, kp=0.05, ki=5.0),
+    # The search's result (DobGains' docstring), as it prints it.
+    'default': DobGains(q_bandwidth=210.0, kp=0.01, ki=0.0, kd=2.8e-5, loop_delay=4),
 }
 
 

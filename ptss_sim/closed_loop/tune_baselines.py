@@ -50,7 +50,7 @@ from ptss_aftc.loading.scenarios import MultiSine, Scenario
 from ptss_sim.batch import emit, simulate
 from ptss_sim.plant import PlantParams
 
-__all__ = ['DURATION', 'DESIGN_DELAY', 'TUNING_SCENARIOS', 'Check', 'CHECKS', 'keeps_control',
+__all__ = ['DURATION', 'DESIGN_DELAY', 'GAIN_MARGIN_DB', 'TUNING_SCENARIOS', 'Check', 'CHECKS', 'keeps_control',
            'objective', 'feasible', 'Trial', 'STEPS', 'PASSES', 'Search', 'SEARCHES', 'search',
            'main']
 
@@ -194,7 +194,7 @@ SEARCHES: dict[str, Search] = {
                    {'omega_o': (1000.0, 1400.0, 2000.0, 2800.0, 4000.0),
                     'omega_c': (140.0, 200.0, 280.0, 400.0),
                     'b0_scale': (1.4, 2.0, 2.8, 4.0)}),
-    'dob': Search('dob', DobGains(q_bandwidth=150.0, kp=0.005, ki=0.5, kd=0.0,
+    'dob': Search('dob', DobGains(q_bandwidth=150.0, kp=0.005, ki=0.5, kd=2e-5,
                                   loop_delay=DESIGN_DELAY),
                   {'q_bandwidth': _scaled(*STEPS), 'kp': _or_zero(0.005, *STEPS),
                    'ki': _or_zero(0.5, *STEPS), 'kd': _or_zero(1e-5, *STEPS),
