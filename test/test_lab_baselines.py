@@ -33,9 +33,18 @@ def test_the_evidence_table_has_a_row_per_delay_and_test():
     assert all('%' in r for r in rows[1:])
 
 
-@pytest.mark.slow
 def test_the_mismatch_table_ends_with_the_mean_over_the_set():
     text = lb.mismatch(duration=1.0, laws=('ADRC (default)',))
     lines = text.strip().splitlines()
     assert len(lines) == 2 + 1 + len(lb.MISMATCH_SET) + 1
     assert lines[-1].startswith('| **mean over the mismatch set** | ')
+
+
+def test_without_friction_the_aftcs_friction_estimate_has_nothing_to_do():
+    # Tc = Ts = 0: T̂c (D7) stays near 0, so the AFTC with and without it agree; with the
+    # calibrated friction the estimate is what separates them.
+    text = lb.friction(duration=2.0, factors=(0.0, 1.0))
+    rows = [line.split(' | ') for line in text.splitlines()[2:]]
+    on, off = float(rows[0][1]), float(rows[0][2])
+    assert off == pytest.approx(on, rel=0.1)
+    assert float(rows[1][2]) > 2.0 * float(rows[1][1])

@@ -11,8 +11,10 @@ on three of the evidence sets; the paper's experiments are ``python -m ptss_sim.
   noise-free torque, each delay-aware law given loop_delay = the actual delay.
 * ``bandwidth``: the stepped-sine static loading (40 N·m, the acceptance grid) at no
   delay and three samples, loop_delay matched: double ten, -3 dB.
+* ``friction``: the extra-torque test against the friction level, with the AFTC also
+  without its Coulomb friction estimate (D7): what the observer baselines lack.
 
-``python -m ptss_sim.closed_loop.lab_baselines {mismatch,evidence,bandwidth,all}``
+``python -m ptss_sim.closed_loop.lab_baselines {mismatch,evidence,bandwidth,friction,all}``
 prints the tables as Markdown. Serial, deterministic (seeded noise).
 """
 from __future__ import annotations
@@ -39,7 +41,8 @@ from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.batch import emit, simulate
 from ptss_sim.closed_loop.study_runs import MISMATCH_SET, NOMINAL, Condition
 
-__all__ = ['LAWS', 'law_names', 'run_case', 'mismatch', 'evidence', 'bandwidth', 'main']
+__all__ = ['LAWS', 'law_names', 'run_case', 'mismatch', 'evidence', 'FRICTION_FACTORS',
+           'NO_FRICTION_ESTIMATE', 'friction', 'bandwidth', 'main']
 
 LAWS: tuple[tuple[str, Callable[[int], Controller]], ...] = (
     ('PID (retuned)', lambda d: make_controller('pid')),
@@ -143,6 +146,36 @@ def evidence(duration: float = 20.0, delays: Sequence[int] = (0, 1, 2, 3, 4, 6),
     return '\n'.join(lines) + '\n'
 
 
+FRICTION_FACTORS: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)
+NO_FRICTION_ESTIMATE = 'AFTC, D7 off'
+
+
+def _aftc_without_d7(d: int) -> Controller:
+    return make_controller('aftc', replace(PRESETS['default'], loop_delay=d, friction_rate=0.0))
+
+
+def friction(duration: float = 20.0, delay: int = 3, factors: Sequence[float] = FRICTION_FACTORS,
+             progress: Callable[[str], None] | None = None) -> str:
+    """Extra-torque eF (N·m, noise-free torque) against the friction (Tc and Ts times a
+    factor, 0: none) at ``delay`` samples, for the AFTC, the AFTC without its Coulomb
+    friction estimate (D7) and the observer baselines, each built for the delay."""
+    laws = {'AFTC (default)': _law('AFTC (default)'), NO_FRICTION_ESTIMATE: _aftc_without_d7,
+            'ADRC (default)': _law('ADRC (default)'), 'DOB (default)': _law('DOB (default)')}
+    sc = get_scenario('extra_torque').with_duration(duration)
+    lines = ['| friction × | ' + ' | '.join(laws) + ' |', '|---|' + '---|' * len(laws)]
+    for k in factors:
+        cond = Condition(f'friction ×{k:g}', friction=k)
+        cells = []
+        for label, make in laws.items():
+            if progress:
+                progress(f'friction ×{k:g}, {label}')
+            r = simulate(make(delay), sc, plant_params=cond.params(), delay_samples=delay,
+                         internals=False)
+            cells.append(_f(r.metrics_true.eF))
+        lines.append(f'| {k:g} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines) + '\n'
+
+
 def _hz(w: float | None) -> str:
     return '—' if w is None else f'{w / (2 * math.pi):.3g} Hz'
 
@@ -172,10 +205,10 @@ def bandwidth(delays: Sequence[int] = (0, 3), laws: Sequence[str] | None = None,
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m ptss_sim.closed_loop.lab_baselines {mismatch,evidence,bandwidth,all}
-    [--duration S] [--output FILE]``: the tables as Markdown on stdout (exit 0)."""
+    """``python -m ptss_sim.closed_loop.lab_baselines
+    {mismatch,evidence,bandwidth,friction,all} [--duration S] [--output FILE]``: the tables as Markdown on stdout (exit 0)."""
     parser = argparse.ArgumentParser(prog='lab_baselines', description=__doc__.split('\n')[0])
-    parser.add_argument('table', choices=('mismatch', 'evidence', 'bandwidth', 'all'))
+    parser.add_argument('table', choices=('mismatch', 'evidence', 'bandwidth', 'friction', 'all'))
     parser.add_argument('--duration', type=float, default=20.0,
                         help='s per mismatch and evidence run (default %(default)s)')
     parser.add_argument('--output', help='also write the Markdown here')
@@ -195,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.table in ('bandwidth', 'all'):
         parts += [f'### Static loading bandwidth, 40 N·m stepped sine (`{cmd} bandwidth`)', '',
                   bandwidth(progress=say)]
+    if args.table in ('friction', 'all'):
+        parts += [f'### Extra torque against friction, delay 3, {args.duration:g} s runs '
+                  f'(`{cmd} friction`)', '', friction(args.duration, progress=say)]
     emit('\n'.join(parts), args.output, t0)
     return 0
 
