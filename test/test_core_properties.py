@@ -1,7 +1,7 @@
 """Property-based tests (hypothesis) of the ROS-free core under arbitrary input.
 
 Every controller on the step interface (AFTC default and paper presets, PID, fuzzy,
-open loop), fed random sequences of samples, finite (up to ±1e300) and non-finite:
+open loop, ADRC, DOB), fed random sequences of samples, finite (up to ±1e300) and non-finite:
 
 * a non-finite input raises ControllerInputError (the core's documented behaviour;
   the node validates before and gives 0 V) and changes nothing;
@@ -28,7 +28,7 @@ from ptss_sim.plant import ElsPlant
 LIMIT = 10.0  # V
 DT = 1.0 / 2000.0
 CONTROLLERS = [('aftc', 'default'), ('aftc', 'paper'), ('pid', None), ('fuzzy', None),
-               ('open_loop', None)]
+               ('open_loop', None), ('adrc', None), ('dob', None)]
 
 extreme = st.floats(allow_nan=False, allow_infinity=False, min_value=-1e300, max_value=1e300)
 any_float = st.one_of(extreme, st.sampled_from([math.nan, math.inf, -math.inf]))

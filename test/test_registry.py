@@ -166,3 +166,18 @@ def test_example_runs_in_the_controller_node_on_real_dds_as_in_the_batch_runner(
     # The same core object on the same samples: equal to the sensor's resolution.
     assert abs(ros.internals['e1'] - batch.error).max() <= TORQUE_LSB
     assert abs(ros.metrics.eF - batch.metrics.eF) <= TORQUE_LSB
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('name', ['adrc', 'dob'])
+def test_the_observer_baselines_run_in_the_controller_node_as_in_the_batch_runner(
+        name, monkeypatch):
+    pytest.importorskip('rclpy')
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')  # in-process graph only
+    from ptss_sim.ros.graph import run_lockstep
+    params = {'controller': name}
+    scenario = get_scenario('extra_torque').with_duration(1.0)
+    ros = run_lockstep(scenario, params)
+    batch = run(params, 'extra_torque', duration=1.0)
+    assert ros.timeouts == 0 and len(ros.t) == len(batch.t)
+    assert abs(ros.internals['e1'] - batch.error).max() <= TORQUE_LSB
