@@ -22,7 +22,7 @@ from example_controller import ENTRY, ExampleController, ExampleGains
 
 GOOD = ControlInput(torque=1.0, theta_m=0.0, omega_m=0.0, theta_d=0.0, xd=0.0, xd_dot=0.0)
 NAN = float('nan')
-BUILT_IN = ('aftc', 'pid', 'fuzzy', 'open_loop')
+BUILT_IN = ('aftc', 'pid', 'fuzzy', 'open_loop', 'adrc', 'dob')
 TORQUE_LSB = 2.0 * 300.0 / 2 ** 16  # N·m, the simulated sensor's 16 bits over ±300 N·m
 
 
@@ -34,7 +34,7 @@ def example():
     unregister(ENTRY.name)
 
 
-def test_the_four_laws_of_the_paper_comparison_are_registered_aftc_first():
+def test_the_paper_comparison_and_the_two_lab_baselines_are_registered_aftc_first():
     assert controller_names() == BUILT_IN
 
 
@@ -166,3 +166,18 @@ def test_example_runs_in_the_controller_node_on_real_dds_as_in_the_batch_runner(
     # The same core object on the same samples: equal to the sensor's resolution.
     assert abs(ros.internals['e1'] - batch.error).max() <= TORQUE_LSB
     assert abs(ros.metrics.eF - batch.metrics.eF) <= TORQUE_LSB
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('name', ['adrc', 'dob'])
+def test_the_observer_baselines_run_in_the_controller_node_as_in_the_batch_runner(
+        name, monkeypatch):
+    pytest.importorskip('rclpy')
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')  # in-process graph only
+    from ptss_sim.ros.graph import run_lockstep
+    params = {'controller': name}
+    scenario = get_scenario('extra_torque').with_duration(1.0)
+    ros = run_lockstep(scenario, params)
+    batch = run(params, 'extra_torque', duration=1.0)
+    assert ros.timeouts == 0 and len(ros.t) == len(batch.t)
+    assert abs(ros.internals['e1'] - batch.error).max() <= TORQUE_LSB
