@@ -20,7 +20,7 @@ from ptss_aftc.errors import PtssError
 from ptss_aftc.control.aftc_gains import PRESETS, NominalModel
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.control.margins import (K1_GRID, K2_GRID, GainBounds, MarginError, design_bounds,
-                               loop_margins)
+                                       loop_margins, margin_maps)
 from ptss_aftc.loading.figures import new_figure, save_figure
 
 PROG = 'aftc_margins'
@@ -108,9 +108,12 @@ def margins_figure(rows: Sequence[GainBounds], model: Model, gain_margin_db: flo
 
     for ax, b in zip(axes, rows):
         ok1, ok2, st1, st2 = [], [], [], []
-        for K1 in K1_GRID:
-            for K2 in K2_GRID:
-                m = loop_margins(K1, K2, b.loop_delay, b.rate_hz, *model)
+        # The grid design_bounds searched (cached): the same margins as loop_margins point
+        # by point, from one frequency response per K1 instead of one per point.
+        grid = margin_maps(K1_GRID, K2_GRID, b.loop_delay, b.rate_hz, *model)
+        for i, K1 in enumerate(K1_GRID):
+            for j, K2 in enumerate(K2_GRID):
+                m = grid.at(i, j)
                 if m.meets(gain_margin_db, phase_margin_deg):
                     ok1.append(K1)
                     ok2.append(K2)
