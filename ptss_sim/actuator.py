@@ -8,6 +8,7 @@ static loading tests. Plain numpy; no ROS.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 import math
 from typing import Callable
 
@@ -66,10 +67,7 @@ class Actuator:
             self._sys = DiscreteLti(self.tf, dt)
             if x is not None:
                 self._sys.x = x
-            self._maps = self._sys.held_output_maps(
-                [dt * j / (points - 1) for j in range(points)] if points > 1 else [])
-            self._advance = _compile_advance(self._maps, self._sys)
-            self._arrays = _kernel_arrays(self._maps, self._sys)
+            self._maps, self._advance, self._arrays = _held_step(self.tf, self._sys.dt, points)
         return self._sys
 
     def pack(self, dt: float, points: int) -> tuple[np.ndarray, ...]:
@@ -113,6 +111,19 @@ class Actuator:
             sys.x, y, yd = x_next, float(out[0]), float(out[1])
         self.theta_a, self.omega_a = y, yd
         return path, y, yd
+
+
+@lru_cache(maxsize=32)
+def _held_step(tf: TransferFunction, dt: float, points: int
+               ) -> tuple[list[tuple[list[float], float]], Callable, tuple[np.ndarray, ...]]:
+    """(stage maps, ``_compile_advance``'s function, ``_kernel_arrays``) of a step of dt
+    held with ``points`` stage instants: they depend on the model alone, so every
+    actuator of one model and step shares them (read only), computed once per process
+    (a 2 kHz step's 21 maps cost 21 matrix exponentials, its function a compile)."""
+    sys = DiscreteLti(tf, dt)
+    maps = sys.held_output_maps([dt * j / (points - 1) for j in range(points)] if points > 1
+                                else [])
+    return maps, _compile_advance(maps, sys), _kernel_arrays(maps, sys)
 
 
 def _kernel_arrays(maps: list[tuple[list[float], float]], sys: DiscreteLti
