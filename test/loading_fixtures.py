@@ -4,11 +4,19 @@ analysis, figures and report tests.
 The expected figures follow from the signals written: with xd = A sin(ωt) and
 Tl = R·A sin(ωt − φ), e1 = Tl − xd is a sinusoid of amplitude A·|R·e^{−jφ} − 1|, so
 eF is that amplitude, the final RMS is that amplitude / √2, Tl/xd = R and the lag φ.
+
+A bag is written once per process for each set of arguments (and directory name: the
+storage files carry it) and copied to the path asked for after that: the same bytes, a
+copy of its own for each test, without the 6000 samples' messages written again.
 """
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from pathlib import Path
+import shutil
+import tempfile
 
 import numpy as np
 
@@ -28,6 +36,29 @@ def error_amplitude(ratio: float, lag_deg: float, amplitude: float = A) -> float
     return amplitude * abs(ratio * np.exp(-1j * math.radians(lag_deg)) - 1.0)
 
 
+_WRITTEN: dict[str, tuple[Path, object]] = {}
+_STORE: list[tempfile.TemporaryDirectory] = []
+
+
+def _written_once(write):
+    """``write(path, **kw)`` that writes each (kw, path.name) once and copies it after."""
+    @functools.wraps(write)
+    def cached(path: Path, **kw):
+        path = Path(path)
+        key = f'{write.__name__} {path.name} {sorted(kw.items())!r}'
+        if key not in _WRITTEN:
+            if not _STORE:
+                _STORE.append(tempfile.TemporaryDirectory(prefix='loading_fixtures-'))
+            written = Path(_STORE[0].name) / str(len(_WRITTEN)) / path.name
+            written.parent.mkdir()
+            _WRITTEN[key] = (written, write(written, **kw))
+        written, result = _WRITTEN[key]
+        shutil.copytree(written, path)
+        return path if isinstance(result, Path) else copy.deepcopy(result)
+    return cached
+
+
+@_written_once
 def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
                     amplitude: float = A, frequency: float = F, duration: float = 3.0,
                     scenario=SCENARIO, spike: tuple[float, float] | None = None,
@@ -89,6 +120,7 @@ TRIPS = ((1.2, 'torque_limit'), (2.4, 'command_timeout'))
 """The trip onsets (s, cause) in the bag of :func:`write_tripped_test`."""
 
 
+@_written_once
 def write_tripped_test(path: Path) -> Path:
     """A 3 s loading test at 2 kHz (xd a 2 Hz sine, Tl = 0.9 xd, header stamps =
     receive times) with the controller's /diagnostics at 2 Hz reporting the trips of
