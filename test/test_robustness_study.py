@@ -31,6 +31,11 @@ seeds: [4]
 """
 
 
+# The tests on a cluster: its two worker processes start, import the simulator and load
+# its compiled kernels before the first run, seconds of work for each.
+needs_cluster = pytest.mark.slow
+
+
 @pytest.fixture(scope='module')
 def client():
     distributed = pytest.importorskip('distributed')
@@ -59,6 +64,7 @@ def _direct(spec: dict) -> tuple[float, float, float]:
     return m.eM, m.eF, m.rms
 
 
+@needs_cluster
 def test_2x2_study_on_two_workers_gives_exactly_the_direct_batch_results(tmp_path, client):
     specs = expand(load_study(_study(tmp_path, STUDY_2X2)))
     runs = [s for s in specs if s['role'] == 'run']
@@ -87,6 +93,7 @@ def _fails_on_jm_13(spec):
     return rs.run_one(spec)
 
 
+@needs_cluster
 def test_resuming_an_interrupted_study_reuses_the_cache_and_runs_only_the_rest(tmp_path, client):
     specs = expand(load_study(_study(tmp_path, STUDY_2X2)))
     cache = tmp_path / 'cache'
@@ -118,6 +125,7 @@ def _dies_once(spec):
     return rs.run_one(spec)
 
 
+@needs_cluster
 def test_a_worker_dying_mid_study_loses_and_duplicates_no_result(tmp_path, client):
     marker = tmp_path / 'died'
     os.environ['PTSS_TEST_MARKER'] = str(marker)

@@ -51,6 +51,7 @@ def test_a_frozen_aftc_holds_its_estimates_through_the_run():
     assert adaptive['state']['Tc_hat'] != 0.0  # the same run adapting moves them
 
 
+@pytest.mark.slow  # two worker processes start, import the simulator and load its kernels
 def test_a_process_pool_returns_the_serial_results_in_job_order():
     jobs = [Job(PRESETS['default'], 'extra_torque', 0.6, Condition(f'Jm {f}', Jm=f))
             for f in (0.7, 1.0, 1.3)]
