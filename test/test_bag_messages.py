@@ -1,21 +1,26 @@
 """Tests of ptss_aftc.loading.bag_messages: builders, the self-description, the tolerant
-CDR decoder, and the rosbags releases it was tested with."""
+CDR decoder, the samples' fields read from their bytes (against that decoder), and the
+rosbags releases it was tested with."""
 from __future__ import annotations
 
 from importlib.metadata import version
+import math
 from pathlib import Path
 import re
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from rosbags.serde import SerdeError
 from sensor_msgs.msg import JointState
 
-from ptss_aftc.loading.bag_messages import (JOINT_STATE, MAX_TRAILING_BYTES, ROSBAGS_TESTED,
-                                            BagError, describe_scenario, deserialize_cdr,
+from ptss_aftc.loading.bag_messages import (FLOAT64, JOINT_STATE, MAX_TRAILING_BYTES,
+                                            ROSBAGS_TESTED, BagError, describe_scenario,
+                                            deserialize_cdr, float64_msg, float64_value,
                                             float64_multiarray_msg, jazzy_typestore,
-                                            joint_state_msg, self_description)
+                                            joint_state_fields, joint_state_msg,
+                                            self_description)
 from ptss_aftc.loading.scenarios import get_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,6 +82,75 @@ def test_decoder_rejects_bad_bytes():
     raw = _padded_joint_state() + bytes(MAX_TRAILING_BYTES)
     with pytest.raises(BagError, match='bytes longer than a sensor_msgs/msg/JointState'):
         deserialize_cdr(typestore, raw, JOINT_STATE, 'bag: /a')
+
+
+# The samples' fields from their bytes: what the full decoder gives, or None ------------
+
+def _decoded_fields(raw: bytes):
+    """What deserialize_cdr makes of ``raw`` as joint_state_fields' tuple, or None if it
+    refuses the bytes (the oracle: rosbags' decoder; read_bag turns both errors into its
+    BagError)."""
+    try:
+        m = deserialize_cdr(jazzy_typestore(), raw, JOINT_STATE, 'bag: /a')
+    except (BagError, SerdeError):
+        return None
+    first = [float(a[0]) if a.size else math.nan for a in (m.position, m.velocity, m.effort)]
+    return (m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, *first)
+
+
+def _same(fast, full) -> bool:
+    return fast is None or (full is not None and np.array_equal(fast, full, equal_nan=True))
+
+
+_text = st.text(max_size=10).filter(lambda s: '\x00' not in s)
+_doubles = st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=3)
+
+
+@settings(max_examples=150, deadline=None)
+@given(sec=st.integers(-2**31, 2**31 - 1), nanosec=st.integers(0, 2**32 - 1), frame=_text,
+       names=st.lists(_text, max_size=3), position=_doubles, velocity=_doubles,
+       effort=_doubles, cut=st.integers(0, 120), flip=st.integers(0, 119),
+       pad=st.integers(0, MAX_TRAILING_BYTES + 1))
+def test_joint_state_fields_are_the_decoders_or_none(sec, nanosec, frame, names, position,
+                                                     velocity, effort, cut, flip, pad):
+    types = jazzy_typestore().types
+    header = types['std_msgs/msg/Header'](
+        stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec), frame_id=frame)
+    msg = types[JOINT_STATE](header=header, name=names, position=np.array(position),
+                             velocity=np.array(velocity), effort=np.array(effort))
+    raw = bytes(jazzy_typestore().serialize_cdr(msg, JOINT_STATE))
+    # Whole bytes are read as the decoder reads them, up to rclpy's trailing padding.
+    assert np.array_equal(joint_state_fields(raw), _decoded_fields(raw), equal_nan=True)
+    padded = raw + bytes(pad)
+    assert (joint_state_fields(padded) is None) == (pad > MAX_TRAILING_BYTES)
+    assert _same(joint_state_fields(padded), _decoded_fields(padded))
+    # Cut or with a byte changed: the decoder's fields, or None when in doubt.
+    for bad in (raw[:cut], raw[:flip] + bytes([raw[flip] ^ 0xA5]) + raw[flip + 1:]
+                if flip < len(raw) else raw):
+        fast, full = joint_state_fields(bad), _decoded_fields(bad)
+        assert _same(fast, full), (bad, fast, full)
+        assert full is not None or fast is None
+
+
+def test_joint_state_fields_of_rclpy_and_builder_bytes():
+    assert joint_state_fields(_padded_joint_state()) == (12_000_500_000, 0.25, -1.5, pytest.approx(
+        math.nan, nan_ok=True))
+    raw = jazzy_typestore().serialize_cdr(joint_state_msg(3_000_000_007, 'j', 1.0, None, -2.0),
+                                          JOINT_STATE)
+    stamp, p, v, e = joint_state_fields(raw)
+    assert (stamp, p, e) == (3_000_000_007, 1.0, -2.0) and math.isnan(v)
+    big_endian = b'\x00\x00' + bytes(raw[2:])
+    assert joint_state_fields(big_endian) is None      # left to the full decoder
+
+
+@pytest.mark.parametrize('value', [0.0, -9.75, math.pi, math.inf])
+def test_float64_value_is_the_decoders_or_none(value):
+    raw = bytes(jazzy_typestore().serialize_cdr(float64_msg(value), FLOAT64))
+    assert float64_value(raw) == deserialize_cdr(jazzy_typestore(), raw, FLOAT64, 'b').data
+    assert float64_value(raw + bytes(MAX_TRAILING_BYTES)) == value
+    for bad in (raw + bytes(MAX_TRAILING_BYTES + 1), raw[:11], b'\x00\x00' + raw[2:],
+                b'\x01\x01' + raw[2:]):
+        assert float64_value(bad) is None
 
 
 def test_multiarray_builder_rejects_mismatched_labels():

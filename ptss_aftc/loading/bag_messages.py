@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from functools import cache
 import json
+import math
 import struct
 from typing import Any
 
@@ -205,3 +206,72 @@ def deserialize_cdr(typestore: Typestore, raw: bytes | memoryview, msgtype: str,
         raise BagError(f'{where}: a message is {len(raw) - 4 - pos} bytes longer '
                        f'than a {msgtype}')
     return msg
+
+
+# The two message types of every sample, decoded without building the message.
+_U32 = struct.Struct('<I').unpack_from
+_STAMP = struct.Struct('<iI').unpack_from
+_F64 = struct.Struct('<d').unpack_from
+
+
+def float64_value(raw: bytes | memoryview) -> float | None:
+    """The ``data`` of little-endian CDR std_msgs/Float64 bytes that
+    :func:`deserialize_cdr` accepts; None for other bytes (decode those with it)."""
+    if 12 <= len(raw) <= 12 + MAX_TRAILING_BYTES and raw[0] == 0 and raw[1] == 1:
+        return _F64(raw, 4)[0]
+    return None
+
+
+def _string_end(body: memoryview, pos: int) -> int:
+    """The offset after the CDR string at ``pos`` (a uint32 length with its NUL, the
+    bytes, the NUL), checked and decoded as rosbags does.
+
+    Raises:
+        ValueError: a length past the end or a missing NUL (UnicodeDecodeError: not UTF-8).
+    """
+    (n,) = _U32(body, pos)
+    if n < 1 or pos + 4 + n > len(body) or body[pos + 3 + n] != 0:
+        raise ValueError('not a CDR string')
+    bytes(body[pos + 4:pos + 3 + n]).decode()
+    return pos + 4 + n
+
+
+def joint_state_fields(raw: bytes | memoryview) -> tuple[int, float, float, float] | None:
+    """(header stamp in ns, position[0], velocity[0], effort[0]; NaN for an empty
+    sequence) of little-endian CDR sensor_msgs/JointState bytes that
+    :func:`deserialize_cdr` accepts, read at the offsets and with the checks of rosbags'
+    decoder (string lengths, terminators and UTF-8, sequence counts, trailing bytes),
+    without building the message; None for any other bytes (decode those with
+    :func:`deserialize_cdr`, which says what is wrong).
+    """
+    if len(raw) < 4 or raw[0] != 0 or raw[1] != 1:
+        return None
+    body = memoryview(raw)[4:]
+    size = len(body)
+    try:
+        sec, nanosec = _STAMP(body, 0)
+        pos = (_string_end(body, 8) + 3) & -4                   # header.frame_id
+        (count,) = _U32(body, pos)
+        pos += 4
+        if pos + 5 * count > size:
+            return None
+        for _ in range(count):                                  # the joint names
+            pos = _string_end(body, (pos + 3) & -4)
+        pos = (pos + 3) & -4
+        firsts = []
+        for _ in range(3):                                      # position, velocity, effort
+            (count,) = _U32(body, pos)
+            pos += 4
+            if pos + 8 * count > size:
+                return None
+            if count:
+                pos = (pos + 7) & -8
+                if pos + 8 * count > size:
+                    return None
+            firsts.append(_F64(body, pos)[0] if count else math.nan)
+            pos += 8 * count
+    except (struct.error, ValueError):                         # UnicodeDecodeError too
+        return None
+    if size - pos > MAX_TRAILING_BYTES:
+        return None
+    return sec * 1_000_000_000 + nanosec, firsts[0], firsts[1], firsts[2]

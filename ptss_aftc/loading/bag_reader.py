@@ -7,7 +7,10 @@ interface (by default the loading test's, :data:`~ptss_aftc.loading.bag_messages
 Topics are matched by relative names (``els/joint_states`` matches ``/els/joint_states``
 or ``/<ns>/els/joint_states``). Messages are decoded by
 :func:`~ptss_aftc.loading.bag_messages.deserialize_cdr`, which accepts rclpy's trailing
-padding. Every bad input raises :class:`~ptss_aftc.loading.bag_messages.BagError` with
+padding; the samples (JointState, Float64) have their fields read from the bytes with
+the same checks (:func:`~ptss_aftc.loading.bag_messages.joint_state_fields`,
+:func:`~ptss_aftc.loading.bag_messages.float64_value`), without building a message
+object for each. Every bad input raises :class:`~ptss_aftc.loading.bag_messages.BagError` with
 a one-line message.
 """
 from __future__ import annotations
@@ -32,7 +35,8 @@ import yaml
 from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, DIAGNOSTIC_ARRAY, FLOAT64,
                                             FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
                                             STRING, TOPIC_TYPES, BagError, absolute_topic,
-                                            deserialize_cdr, jazzy_typestore, one_line)
+                                            deserialize_cdr, float64_value, jazzy_typestore,
+                                            joint_state_fields, one_line)
 from ptss_aftc.loading.bag_writer import RECORDING_DIR, SEGMENT_DURATION
 
 __all__ = ['SERIES_TYPES', 'TopicSeries', 'BagData', 'read_bag', 'BagError']
@@ -213,13 +217,25 @@ def _collect(path: Path, reader: AnyReader, matched: dict[str, list[Connection]]
     for conn, t_ns, raw in reader.messages(connections=wanted):
         name = name_of[conn.id]
         got[conn.id] += 1
-        msg = deserialize_cdr(typestore, raw, conn.msgtype, f'{path}: {conn.topic}')
         recv, stamps, msgs = rows[name]
         recv.append(t_ns)
+        # The samples' types as the fields _to_series takes (stamp, first values; the
+        # value), read from the bytes; the full decoder for other types and other bytes.
+        if conn.msgtype == JOINT_STATE and (fields := joint_state_fields(raw)) is not None:
+            stamps.append(fields[0])
+            msgs.append(fields[1:])
+            continue
+        if conn.msgtype == FLOAT64 and (value := float64_value(raw)) is not None:
+            stamps.append(0)
+            msgs.append(value)
+            continue
+        msg = deserialize_cdr(typestore, raw, conn.msgtype, f'{path}: {conn.topic}')
         header = getattr(msg, 'header', None)
         stamps.append(header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
                       if header is not None else 0)
-        msgs.append(msg)
+        msgs.append((_first(msg.position), _first(msg.velocity), _first(msg.effort))
+                    if conn.msgtype == JOINT_STATE else
+                    msg.data if conn.msgtype == FLOAT64 else msg)
     for conn in wanted:  # rosbags skips a file's topic whose QoS/type differ from metadata.yaml
         if got[conn.id] < conn.msgcount:
             raise BagError(f'{path}: {conn.topic}: the metadata lists {conn.msgcount} messages '
@@ -239,11 +255,11 @@ def _to_series(path: Path, topic: str, msgtype: str, recv: list[int], stamps: li
     receive = np.asarray(recv, dtype=np.int64)[order]
     stamp = np.asarray(stamps, dtype=np.int64)[order]
     fields: dict[str, np.ndarray]
-    if msgtype == JOINT_STATE:
-        fields = {key: np.array([_first(getattr(m, key)) for m in msgs])
-                  for key in ('position', 'velocity', 'effort')}
-    elif msgtype == FLOAT64:
-        fields = {'data': np.array([m.data for m in msgs], dtype=np.float64)}
+    if msgtype == JOINT_STATE:  # msgs: (position, velocity, effort) of the first joint
+        fields = {key: np.array([m[i] for m in msgs], dtype=np.float64)
+                  for i, key in enumerate(('position', 'velocity', 'effort'))}
+    elif msgtype == FLOAT64:    # msgs: the values
+        fields = {'data': np.array(msgs, dtype=np.float64)}
     elif msgtype == FLOAT64_MULTI_ARRAY:
         fields = _multiarray_fields(path, topic, msgs)
     elif msgtype == STRING:
