@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, float64_msg, joint_state_msg
+from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, float64_cdr, joint_state_cdr
 from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT, ACTUATOR_JOINT_STATES,
                                  ELS_JOINT_STATES, LOAD_MOTOR_JOINT, MOTOR_VOLTAGE,
@@ -50,14 +50,14 @@ def write_run_bag(run: RunResult, path: str | os.PathLike[str],
                                (ACTUATOR_COMMAND, FLOAT64), (TORQUE_REFERENCE, FLOAT64),
                                (MOTOR_VOLTAGE, FLOAT64)):
             bag.add_topic(topic, msgtype)
-        for k in range(n):
+        for k in range(n):  # the messages' bytes packed directly (bag_messages)
             tau = (k + 1) * period_ns
-            bag.write(ELS_JOINT_STATES, tau, joint_state_msg(
+            bag.write_raw(ELS_JOINT_STATES, tau, joint_state_cdr(
                 tau, LOAD_MOTOR_JOINT, effort=float(run.torque[k])))
-            bag.write(ACTUATOR_JOINT_STATES, tau, joint_state_msg(
+            bag.write_raw(ACTUATOR_JOINT_STATES, tau, joint_state_cdr(
                 tau, ACTUATOR_JOINT, position=float(run.theta_a[k]),
                 effort=float(run.torque_true[k])))
             if k < n - 1:
-                bag.write(ACTUATOR_COMMAND, tau + period_ns // 4, float64_msg(theta_d[k]))
-                bag.write(TORQUE_REFERENCE, tau + period_ns // 4, float64_msg(xd[k]))
-            bag.write(MOTOR_VOLTAGE, tau + period_ns // 2, float64_msg(float(run.voltage[k])))
+                bag.write_raw(ACTUATOR_COMMAND, tau + period_ns // 4, float64_cdr(theta_d[k]))
+                bag.write_raw(TORQUE_REFERENCE, tau + period_ns // 4, float64_cdr(xd[k]))
+            bag.write_raw(MOTOR_VOLTAGE, tau + period_ns // 2, float64_cdr(run.voltage[k]))

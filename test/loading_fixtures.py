@@ -21,8 +21,8 @@ import tempfile
 import numpy as np
 
 from ptss_aftc.loading.bag_messages import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY,
-                                            JOINT_STATE, float64_msg, float64_multiarray_msg,
-                                            jazzy_typestore, joint_state_msg)
+                                            JOINT_STATE, float64_cdr, float64_multiarray_msg,
+                                            jazzy_typestore, joint_state_cdr, joint_state_msg)
 from ptss_aftc.loading.bag_writer import BagRecorder
 
 T0_NS = 1_700_000_000_000_000_000
@@ -87,12 +87,12 @@ def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
         for i in k:
             recv = T0_NS + int(i) * 500_000
             stamp_ns = T0_NS + int(round(stamp[i] * 1e9))
-            bag.write('els/joint_states', recv,
-                      joint_state_msg(stamp_ns, 'load_motor', 0.0, 0.0, tl[i]))
+            bag.write_raw('els/joint_states', recv,
+                          joint_state_cdr(stamp_ns, 'load_motor', 0.0, 0.0, tl[i]))
             if 'load/torque_reference' in types and i % xd_every == 0:
-                bag.write('load/torque_reference', recv, float64_msg(xd[i]))
+                bag.write_raw('load/torque_reference', recv, float64_cdr(xd[i]))
             if 'els/motor_voltage' in types:
-                bag.write('els/motor_voltage', recv, float64_msg(0.01 * i))
+                bag.write_raw('els/motor_voltage', recv, float64_cdr(0.01 * i))
             if 'aftc/internal' in types:
                 bag.write('aftc/internal', recv, float64_multiarray_msg(
                     ['xd', 'lambda1_hat', 'lambda2_hat'], [xd[i], 1e-3 * i, 2e-3 * i]))
@@ -142,10 +142,10 @@ def write_tripped_test(path: Path) -> Path:
         for i in k:
             ns = T0_NS + int(i) * 500_000
             xd = A * math.sin(2 * math.pi * F * i * DT)
-            bag.write('els/joint_states', ns, joint_state_msg(ns, 'load_motor', 0.0, 0.0,
-                                                              0.9 * xd))
-            bag.write('load/torque_reference', ns, float64_msg(xd))
-            bag.write('els/motor_voltage', ns, float64_msg(1.0))
+            bag.write_raw('els/joint_states', ns, joint_state_cdr(ns, 'load_motor', 0.0, 0.0,
+                                                                  0.9 * xd))
+            bag.write_raw('load/torque_reference', ns, float64_cdr(xd))
+            bag.write_raw('els/motor_voltage', ns, float64_cdr(1.0))
         for t, cause, trips, ticks in statuses:
             ns = T0_NS + int(round(t * 1e9))
             bag.write('/diagnostics', ns, controller_diagnostics(ns, cause, trips, ticks))

@@ -17,8 +17,9 @@ from sensor_msgs.msg import JointState
 
 from ptss_aftc.loading.bag_messages import (FLOAT64, JOINT_STATE, MAX_TRAILING_BYTES,
                                             ROSBAGS_TESTED, BagError, describe_scenario,
-                                            deserialize_cdr, float64_msg, float64_value,
-                                            float64_multiarray_msg, jazzy_typestore,
+                                            deserialize_cdr, float64_cdr, float64_msg,
+                                            float64_value, float64_multiarray_msg,
+                                            jazzy_typestore, joint_state_cdr,
                                             joint_state_fields, joint_state_msg,
                                             self_description)
 from ptss_aftc.loading.scenarios import get_scenario
@@ -84,6 +85,26 @@ def test_decoder_rejects_bad_bytes():
         deserialize_cdr(typestore, raw, JOINT_STATE, 'bag: /a')
 
 
+# The samples packed as bytes: what the type store serializes -----------------------------
+
+_text = st.text(max_size=10).filter(lambda s: '\x00' not in s)
+_value = st.none() | st.floats(allow_nan=False)
+
+
+@settings(max_examples=100, deadline=None)
+@given(stamp=st.integers(-2**31 * 10**9, 2**31 * 10**9 - 1), name=_text, position=_value, velocity=_value,
+       effort=_value)
+def test_joint_state_cdr_is_the_type_stores_bytes(stamp, name, position, velocity, effort):
+    args = (stamp, name, position, velocity, effort)
+    assert joint_state_cdr(*args) == bytes(jazzy_typestore().serialize_cdr(
+        joint_state_msg(*args), JOINT_STATE))
+
+
+@pytest.mark.parametrize('value', [0.0, -9.75, math.pi, math.inf, -0.0])
+def test_float64_cdr_is_the_type_stores_bytes(value):
+    assert float64_cdr(value) == bytes(jazzy_typestore().serialize_cdr(float64_msg(value), FLOAT64))
+
+
 # The samples' fields from their bytes: what the full decoder gives, or None ------------
 
 def _decoded_fields(raw: bytes):
@@ -102,7 +123,6 @@ def _same(fast, full) -> bool:
     return fast is None or (full is not None and np.array_equal(fast, full, equal_nan=True))
 
 
-_text = st.text(max_size=10).filter(lambda s: '\x00' not in s)
 _doubles = st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=3)
 
 

@@ -119,6 +119,37 @@ def joint_state_msg(stamp_ns: int, name: str, position: float | None = None,
         effort=seq(effort))
 
 
+def _pad(out: bytearray, to: int) -> None:
+    out += bytes(-(len(out) - 4) % to)          # aligned from the end of the CDR header
+
+
+def joint_state_cdr(stamp_ns: int, name: str, position: float | None = None,
+                    velocity: float | None = None, effort: float | None = None) -> bytes:
+    """The CDR bytes of :func:`joint_state_msg` with these arguments, as the type store
+    serializes it (little endian), packed directly: a bag writer's fast path for its
+    samples (``BagRecorder.write_raw``)."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    text = name.encode()
+    out = bytearray(b'\x00\x01\x00\x00')
+    out += struct.pack('<iII', sec, nanosec, 1) + b'\x00'   # stamp, frame_id ''
+    _pad(out, 4)
+    out += struct.pack('<II', 1, len(text) + 1) + text + b'\x00'
+    for value in (position, velocity, effort):
+        _pad(out, 4)
+        if value is None:
+            out += struct.pack('<I', 0)
+        else:
+            out += struct.pack('<I', 1)
+            _pad(out, 8)
+            out += struct.pack('<d', float(value))
+    return bytes(out)
+
+
+def float64_cdr(value: float) -> bytes:
+    """The CDR bytes of :func:`float64_msg` (little endian), packed directly."""
+    return b'\x00\x01\x00\x00' + struct.pack('<d', float(value))
+
+
 def float64_multiarray_msg(labels: Iterable[str], values: Iterable[float]) -> object:
     """A std_msgs/Float64MultiArray with ``layout.dim[0].label`` = comma-joined labels.
 
