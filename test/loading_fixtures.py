@@ -4,17 +4,25 @@ analysis, figures and report tests.
 The expected figures follow from the signals written: with xd = A sin(ωt) and
 Tl = R·A sin(ωt − φ), e1 = Tl − xd is a sinusoid of amplitude A·|R·e^{−jφ} − 1|, so
 eF is that amplitude, the final RMS is that amplitude / √2, Tl/xd = R and the lag φ.
+
+A bag is written once per process for each set of arguments (and directory name: the
+storage files carry it) and copied to the path asked for after that: the same bytes, a
+copy of its own for each test, without the 6000 samples' messages written again.
 """
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from pathlib import Path
+import shutil
+import tempfile
 
 import numpy as np
 
 from ptss_aftc.loading.bag_messages import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY,
-                                            JOINT_STATE, float64_msg, float64_multiarray_msg,
-                                            jazzy_typestore, joint_state_msg)
+                                            JOINT_STATE, float64_cdr, float64_multiarray_msg,
+                                            jazzy_typestore, joint_state_cdr, joint_state_msg)
 from ptss_aftc.loading.bag_writer import BagRecorder
 
 T0_NS = 1_700_000_000_000_000_000
@@ -28,6 +36,29 @@ def error_amplitude(ratio: float, lag_deg: float, amplitude: float = A) -> float
     return amplitude * abs(ratio * np.exp(-1j * math.radians(lag_deg)) - 1.0)
 
 
+_WRITTEN: dict[str, tuple[Path, object]] = {}
+_STORE: list[tempfile.TemporaryDirectory] = []
+
+
+def _written_once(write):
+    """``write(path, **kw)`` that writes each (kw, path.name) once and copies it after."""
+    @functools.wraps(write)
+    def cached(path: Path, **kw):
+        path = Path(path)
+        key = f'{write.__name__} {path.name} {sorted(kw.items())!r}'
+        if key not in _WRITTEN:
+            if not _STORE:
+                _STORE.append(tempfile.TemporaryDirectory(prefix='loading_fixtures-'))
+            written = Path(_STORE[0].name) / str(len(_WRITTEN)) / path.name
+            written.parent.mkdir()
+            _WRITTEN[key] = (written, write(written, **kw))
+        written, result = _WRITTEN[key]
+        shutil.copytree(written, path)
+        return path if isinstance(result, Path) else copy.deepcopy(result)
+    return cached
+
+
+@_written_once
 def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
                     amplitude: float = A, frequency: float = F, duration: float = 3.0,
                     scenario=SCENARIO, spike: tuple[float, float] | None = None,
@@ -56,12 +87,12 @@ def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
         for i in k:
             recv = T0_NS + int(i) * 500_000
             stamp_ns = T0_NS + int(round(stamp[i] * 1e9))
-            bag.write('els/joint_states', recv,
-                      joint_state_msg(stamp_ns, 'load_motor', 0.0, 0.0, tl[i]))
+            bag.write_raw('els/joint_states', recv,
+                          joint_state_cdr(stamp_ns, 'load_motor', 0.0, 0.0, tl[i]))
             if 'load/torque_reference' in types and i % xd_every == 0:
-                bag.write('load/torque_reference', recv, float64_msg(xd[i]))
+                bag.write_raw('load/torque_reference', recv, float64_cdr(xd[i]))
             if 'els/motor_voltage' in types:
-                bag.write('els/motor_voltage', recv, float64_msg(0.01 * i))
+                bag.write_raw('els/motor_voltage', recv, float64_cdr(0.01 * i))
             if 'aftc/internal' in types:
                 bag.write('aftc/internal', recv, float64_multiarray_msg(
                     ['xd', 'lambda1_hat', 'lambda2_hat'], [xd[i], 1e-3 * i, 2e-3 * i]))
@@ -89,6 +120,7 @@ TRIPS = ((1.2, 'torque_limit'), (2.4, 'command_timeout'))
 """The trip onsets (s, cause) in the bag of :func:`write_tripped_test`."""
 
 
+@_written_once
 def write_tripped_test(path: Path) -> Path:
     """A 3 s loading test at 2 kHz (xd a 2 Hz sine, Tl = 0.9 xd, header stamps =
     receive times) with the controller's /diagnostics at 2 Hz reporting the trips of
@@ -110,10 +142,10 @@ def write_tripped_test(path: Path) -> Path:
         for i in k:
             ns = T0_NS + int(i) * 500_000
             xd = A * math.sin(2 * math.pi * F * i * DT)
-            bag.write('els/joint_states', ns, joint_state_msg(ns, 'load_motor', 0.0, 0.0,
-                                                              0.9 * xd))
-            bag.write('load/torque_reference', ns, float64_msg(xd))
-            bag.write('els/motor_voltage', ns, float64_msg(1.0))
+            bag.write_raw('els/joint_states', ns, joint_state_cdr(ns, 'load_motor', 0.0, 0.0,
+                                                                  0.9 * xd))
+            bag.write_raw('load/torque_reference', ns, float64_cdr(xd))
+            bag.write_raw('els/motor_voltage', ns, float64_cdr(1.0))
         for t, cause, trips, ticks in statuses:
             ns = T0_NS + int(round(t * 1e9))
             bag.write('/diagnostics', ns, controller_diagnostics(ns, cause, trips, ticks))
