@@ -194,6 +194,33 @@ def pytest_timeout_set_timer(item, settings):
     return True
 
 
+# Real-time tests under SCHED_FIFO -------------------------------------------------------
+
+REALTIME_FIFO_PRIORITY = 5
+"""SCHED_FIFO priority of a ``realtime`` test's thread where permitted (root), and so of
+the processes and threads it starts (they inherit it; a node given
+``realtime.priority`` sets its own): other work on the machine, two CPU hogs say, then
+cannot starve the loop the test judges. RT throttling keeps 5 % of each second for
+everything else. Without the permission the test runs as it is."""
+
+
+@pytest.fixture(autouse=True)
+def realtime_fifo(request):
+    if request.node.get_closest_marker('realtime') is None:
+        yield
+        return
+    try:
+        before = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_FIFO_PRIORITY))
+    except (PermissionError, AttributeError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, *before)
+
+
 # ROS domains -----------------------------------------------------------------------------
 
 @pytest.fixture(scope='module', autouse=True)
