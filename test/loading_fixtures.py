@@ -21,7 +21,7 @@ import tempfile
 import numpy as np
 
 from ptss_aftc.loading.bag_messages import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY,
-                                            JOINT_STATE, float64_cdr, float64_multiarray_msg,
+                                            JOINT_STATE, float64_cdr, float64_multiarray_cdr,
                                             jazzy_typestore, joint_state_cdr, joint_state_msg)
 from ptss_aftc.loading.bag_writer import BagRecorder
 
@@ -94,7 +94,7 @@ def write_sine_test(path: Path, *, ratio: float = 0.9, lag_deg: float = 10.0,
             if 'els/motor_voltage' in types:
                 bag.write_raw('els/motor_voltage', recv, float64_cdr(0.01 * i))
             if 'aftc/internal' in types:
-                bag.write('aftc/internal', recv, float64_multiarray_msg(
+                bag.write_raw('aftc/internal', recv, float64_multiarray_cdr(
                     ['xd', 'lambda1_hat', 'lambda2_hat'], [xd[i], 1e-3 * i, 2e-3 * i]))
         if window is not None:
             bag.annotate('test_window', {'start_ns': T0_NS + int(window[0] * 1e9),

@@ -17,8 +17,10 @@ from sensor_msgs.msg import JointState
 
 from ptss_aftc.loading.bag_messages import (FLOAT64, JOINT_STATE, MAX_TRAILING_BYTES,
                                             ROSBAGS_TESTED, BagError, describe_scenario,
-                                            deserialize_cdr, float64_cdr, float64_msg,
-                                            float64_value, float64_multiarray_msg,
+                                            FLOAT64_MULTI_ARRAY, deserialize_cdr,
+                                            float64_cdr, float64_msg, float64_multiarray_cdr,
+                                            float64_multiarray_fields, float64_value,
+                                            float64_multiarray_msg,
                                             jazzy_typestore, joint_state_cdr,
                                             joint_state_fields, joint_state_msg,
                                             self_description)
@@ -161,6 +163,46 @@ def test_joint_state_fields_of_rclpy_and_builder_bytes():
     assert (stamp, p, e) == (3_000_000_007, 1.0, -2.0) and math.isnan(v)
     big_endian = b'\x00\x00' + bytes(raw[2:])
     assert joint_state_fields(big_endian) is None      # left to the full decoder
+
+
+@settings(max_examples=100, deadline=None)
+@given(dims=st.lists(st.tuples(_text, st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1)),
+                     max_size=3),
+       offset=st.integers(0, 2**32 - 1), data=_doubles, cut=st.integers(0, 80),
+       flip=st.integers(0, 79))
+def test_multiarray_fields_are_the_decoders_or_none(dims, offset, data, cut, flip):
+    types = jazzy_typestore().types
+    layout = types['std_msgs/msg/MultiArrayLayout'](
+        dim=[types['std_msgs/msg/MultiArrayDimension'](label=a, size=b, stride=c)
+             for a, b, c in dims], data_offset=offset)
+    msg = types[FLOAT64_MULTI_ARRAY](layout=layout, data=np.array(data, dtype=np.float64))
+    raw = bytes(jazzy_typestore().serialize_cdr(msg, FLOAT64_MULTI_ARRAY))
+
+    def decoded(b):
+        try:
+            m = deserialize_cdr(jazzy_typestore(), b, FLOAT64_MULTI_ARRAY, 'bag: /a')
+        except (BagError, SerdeError):
+            return None
+        return (m.layout.dim[0].label if m.layout.dim else '', tuple(m.data))
+
+    def same(fast, full):
+        return fast is None or (full is not None and fast[0] == full[0]
+                                and np.array_equal(fast[1], full[1], equal_nan=True))
+    assert float64_multiarray_fields(raw) is not None and same(float64_multiarray_fields(raw),
+                                                               decoded(raw))
+    for bad in (raw[:cut], raw[:flip] + bytes([raw[flip] ^ 0x5A]) + raw[flip + 1:]
+                if flip < len(raw) else raw, raw + bytes(MAX_TRAILING_BYTES + 1)):
+        fast, full = float64_multiarray_fields(bad), decoded(bad)
+        assert same(fast, full), (bad, fast, full)
+        assert full is not None or fast is None
+
+
+def test_multiarray_cdr_is_the_type_stores_bytes():
+    for labels, values in ((['xd', 'lambda1_hat'], [1.5, -2.0]), ([], []), (['a'], [math.pi])):
+        assert float64_multiarray_cdr(labels, values) == bytes(jazzy_typestore().serialize_cdr(
+            float64_multiarray_msg(labels, values), FLOAT64_MULTI_ARRAY))
+    with pytest.raises(BagError, match='comma-free'):
+        float64_multiarray_cdr(['a,b'], [1.0])
 
 
 @pytest.mark.parametrize('value', [0.0, -9.75, math.pi, math.inf])

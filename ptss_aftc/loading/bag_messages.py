@@ -150,21 +150,44 @@ def float64_cdr(value: float) -> bytes:
     return b'\x00\x01\x00\x00' + struct.pack('<d', float(value))
 
 
+def _array_parts(labels: Iterable[str], values: Iterable[float]) -> tuple[str, np.ndarray]:
+    labels, data = list(labels), np.asarray(list(values), dtype=np.float64)
+    if any(',' in x for x in labels) or len(labels) != data.size:
+        raise BagError(f'need one comma-free label per value, got {len(labels)} labels '
+                       f'for {data.size} values')
+    return ','.join(labels), data
+
+
 def float64_multiarray_msg(labels: Iterable[str], values: Iterable[float]) -> object:
     """A std_msgs/Float64MultiArray with ``layout.dim[0].label`` = comma-joined labels.
 
     Raises:
         BagError: a label holds a comma, or the counts of labels and values differ.
     """
-    labels, data = list(labels), np.asarray(list(values), dtype=np.float64)
-    if any(',' in x for x in labels) or len(labels) != data.size:
-        raise BagError(f'need one comma-free label per value, got {len(labels)} labels '
-                       f'for {data.size} values')
+    label, data = _array_parts(labels, values)
     types = jazzy_typestore().types
-    dim = types['std_msgs/msg/MultiArrayDimension'](
-        label=','.join(labels), size=data.size, stride=data.size)
+    dim = types['std_msgs/msg/MultiArrayDimension'](label=label, size=data.size,
+                                                    stride=data.size)
     layout = types['std_msgs/msg/MultiArrayLayout'](dim=[dim], data_offset=0)
     return types[FLOAT64_MULTI_ARRAY](layout=layout, data=data)
+
+
+def float64_multiarray_cdr(labels: Iterable[str], values: Iterable[float]) -> bytes:
+    """The CDR bytes of :func:`float64_multiarray_msg` (little endian), packed directly.
+
+    Raises:
+        BagError: as :func:`float64_multiarray_msg`.
+    """
+    label, data = _array_parts(labels, values)
+    text = label.encode()
+    out = bytearray(b'\x00\x01\x00\x00')
+    out += struct.pack('<II', 1, len(text) + 1) + text + b'\x00'   # one dimension
+    _pad(out, 4)
+    out += struct.pack('<IIII', data.size, data.size, 0, data.size)  # size, stride, offset
+    if data.size:
+        _pad(out, 8)
+        out += data.astype('<f8').tobytes()
+    return bytes(out)
 
 
 def string_msg(text: str) -> object:
@@ -253,9 +276,9 @@ def float64_value(raw: bytes | memoryview) -> float | None:
     return None
 
 
-def _string_end(body: memoryview, pos: int) -> int:
-    """The offset after the CDR string at ``pos`` (a uint32 length with its NUL, the
-    bytes, the NUL), checked and decoded as rosbags does.
+def _string(body: memoryview, pos: int) -> tuple[str, int]:
+    """The CDR string at ``pos`` (a uint32 length with its NUL, the bytes, the NUL),
+    checked and decoded as rosbags does, and the offset after it.
 
     Raises:
         ValueError: a length past the end or a missing NUL (UnicodeDecodeError: not UTF-8).
@@ -263,8 +286,26 @@ def _string_end(body: memoryview, pos: int) -> int:
     (n,) = _U32(body, pos)
     if n < 1 or pos + 4 + n > len(body) or body[pos + 3 + n] != 0:
         raise ValueError('not a CDR string')
-    bytes(body[pos + 4:pos + 3 + n]).decode()
-    return pos + 4 + n
+    return bytes(body[pos + 4:pos + 3 + n]).decode(), pos + 4 + n
+
+
+def _doubles_at(body: memoryview, pos: int) -> tuple[tuple[float, ...], int] | None:
+    """The sequence<float64> whose count is at ``pos`` (checked as rosbags does), and
+    the offset after it; None if it does not fit."""
+    (count,) = _U32(body, pos)
+    pos += 4
+    if pos + 8 * count > len(body):
+        return None
+    if count:
+        pos = (pos + 7) & -8
+        if pos + 8 * count > len(body):
+            return None
+    return struct.unpack_from(f'<{count}d', body, pos), pos + 8 * count
+
+
+def _body(raw: bytes | memoryview) -> memoryview | None:
+    """The bytes after a little-endian CDR header, or None (big endian, not CDR)."""
+    return memoryview(raw)[4:] if len(raw) >= 4 and raw[0] == 0 and raw[1] == 1 else None
 
 
 def joint_state_fields(raw: bytes | memoryview) -> tuple[int, float, float, float] | None:
@@ -275,34 +316,54 @@ def joint_state_fields(raw: bytes | memoryview) -> tuple[int, float, float, floa
     without building the message; None for any other bytes (decode those with
     :func:`deserialize_cdr`, which says what is wrong).
     """
-    if len(raw) < 4 or raw[0] != 0 or raw[1] != 1:
+    body = _body(raw)
+    if body is None:
         return None
-    body = memoryview(raw)[4:]
-    size = len(body)
     try:
         sec, nanosec = _STAMP(body, 0)
-        pos = (_string_end(body, 8) + 3) & -4                   # header.frame_id
+        pos = (_string(body, 8)[1] + 3) & -4                    # header.frame_id
         (count,) = _U32(body, pos)
         pos += 4
-        if pos + 5 * count > size:
+        if pos + 5 * count > len(body):
             return None
         for _ in range(count):                                  # the joint names
-            pos = _string_end(body, (pos + 3) & -4)
+            pos = _string(body, (pos + 3) & -4)[1]
         pos = (pos + 3) & -4
         firsts = []
         for _ in range(3):                                      # position, velocity, effort
-            (count,) = _U32(body, pos)
-            pos += 4
-            if pos + 8 * count > size:
+            seq = _doubles_at(body, pos)
+            if seq is None:
                 return None
-            if count:
-                pos = (pos + 7) & -8
-                if pos + 8 * count > size:
-                    return None
-            firsts.append(_F64(body, pos)[0] if count else math.nan)
-            pos += 8 * count
+            firsts.append(seq[0][0] if seq[0] else math.nan)
+            pos = seq[1]
     except (struct.error, ValueError):                         # UnicodeDecodeError too
         return None
-    if size - pos > MAX_TRAILING_BYTES:
+    if len(body) - pos > MAX_TRAILING_BYTES:
         return None
     return sec * 1_000_000_000 + nanosec, firsts[0], firsts[1], firsts[2]
+
+
+def float64_multiarray_fields(raw: bytes | memoryview) -> tuple[str, tuple[float, ...]] | None:
+    """(``layout.dim[0].label``, '' without dimensions; ``data``) of little-endian CDR
+    std_msgs/Float64MultiArray bytes that :func:`deserialize_cdr` accepts, read as
+    :func:`joint_state_fields` reads a JointState; None for any other bytes."""
+    body = _body(raw)
+    if body is None:
+        return None
+    try:
+        (count,) = _U32(body, 0)                                # layout.dim
+        pos, label = 4, ''
+        if pos + count > len(body):
+            return None
+        for i in range(count):                                  # label, size, stride
+            text, pos = _string(body, (pos + 3) & -4)
+            label = text if i == 0 else label
+            pos = ((pos + 3) & -4) + 8
+            _U32(body, pos - 4)
+        _U32(body, pos)                                         # layout.data_offset
+        seq = _doubles_at(body, pos + 4)
+    except (struct.error, ValueError):
+        return None
+    if seq is None or len(body) - seq[1] > MAX_TRAILING_BYTES:
+        return None
+    return label, seq[0]

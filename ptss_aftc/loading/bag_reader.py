@@ -7,10 +7,9 @@ interface (by default the loading test's, :data:`~ptss_aftc.loading.bag_messages
 Topics are matched by relative names (``els/joint_states`` matches ``/els/joint_states``
 or ``/<ns>/els/joint_states``). Messages are decoded by
 :func:`~ptss_aftc.loading.bag_messages.deserialize_cdr`, which accepts rclpy's trailing
-padding; the samples (JointState, Float64) have their fields read from the bytes with
-the same checks (:func:`~ptss_aftc.loading.bag_messages.joint_state_fields`,
-:func:`~ptss_aftc.loading.bag_messages.float64_value`), without building a message
-object for each. Every bad input raises :class:`~ptss_aftc.loading.bag_messages.BagError` with
+padding; the samples (JointState, Float64, Float64MultiArray) have their fields read
+from the bytes with the same checks (:func:`~ptss_aftc.loading.bag_messages.joint_state_fields`
+and its siblings), without building a message object for each. Every bad input raises :class:`~ptss_aftc.loading.bag_messages.BagError` with
 a one-line message.
 """
 from __future__ import annotations
@@ -35,7 +34,8 @@ import yaml
 from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, DIAGNOSTIC_ARRAY, FLOAT64,
                                             FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC,
                                             STRING, TOPIC_TYPES, BagError, absolute_topic,
-                                            deserialize_cdr, float64_value, jazzy_typestore,
+                                            deserialize_cdr, float64_multiarray_fields,
+                                            float64_value, jazzy_typestore,
                                             joint_state_fields, one_line)
 from ptss_aftc.loading.bag_writer import RECORDING_DIR, SEGMENT_DURATION
 
@@ -220,7 +220,8 @@ def _collect(path: Path, reader: AnyReader, matched: dict[str, list[Connection]]
         recv, stamps, msgs = rows[name]
         recv.append(t_ns)
         # The samples' types as the fields _to_series takes (stamp, first values; the
-        # value), read from the bytes; the full decoder for other types and other bytes.
+        # value; the first label and the values), read from the bytes; the full decoder
+        # for other types and other bytes.
         if conn.msgtype == JOINT_STATE and (fields := joint_state_fields(raw)) is not None:
             stamps.append(fields[0])
             msgs.append(fields[1:])
@@ -229,13 +230,22 @@ def _collect(path: Path, reader: AnyReader, matched: dict[str, list[Connection]]
             stamps.append(0)
             msgs.append(value)
             continue
+        if (conn.msgtype == FLOAT64_MULTI_ARRAY
+                and (array := float64_multiarray_fields(raw)) is not None):
+            stamps.append(0)
+            msgs.append(array)
+            continue
         msg = deserialize_cdr(typestore, raw, conn.msgtype, f'{path}: {conn.topic}')
         header = getattr(msg, 'header', None)
         stamps.append(header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
                       if header is not None else 0)
-        msgs.append((_first(msg.position), _first(msg.velocity), _first(msg.effort))
-                    if conn.msgtype == JOINT_STATE else
-                    msg.data if conn.msgtype == FLOAT64 else msg)
+        if conn.msgtype == JOINT_STATE:
+            msg = (_first(msg.position), _first(msg.velocity), _first(msg.effort))
+        elif conn.msgtype == FLOAT64:
+            msg = msg.data
+        elif conn.msgtype == FLOAT64_MULTI_ARRAY:
+            msg = (msg.layout.dim[0].label if msg.layout.dim else '', msg.data)
+        msgs.append(msg)
     for conn in wanted:  # rosbags skips a file's topic whose QoS/type differ from metadata.yaml
         if got[conn.id] < conn.msgcount:
             raise BagError(f'{path}: {conn.topic}: the metadata lists {conn.msgcount} messages '
@@ -298,19 +308,21 @@ def _controller_fields(msgs: list[Any]) -> dict[str, np.ndarray]:
             'tripped_ticks': np.array(tripped, dtype=np.float64)}
 
 
-def _multiarray_fields(path: Path, topic: str, msgs: list[Any]) -> dict[str, np.ndarray]:
-    def labels_of(m: Any) -> tuple[str, ...]:
-        if m.layout.dim and m.layout.dim[0].label:
-            return tuple(x.strip() for x in m.layout.dim[0].label.split(','))
-        return tuple(f'data{i}' for i in range(len(m.data)))
+def _multiarray_fields(path: Path, topic: str, msgs: list[tuple[str, Any]]
+                       ) -> dict[str, np.ndarray]:
+    """msgs: (the first dimension's label, '' without one; the values) of each."""
+    def labels_of(m: tuple[str, Any]) -> tuple[str, ...]:
+        if m[0]:
+            return tuple(x.strip() for x in m[0].split(','))
+        return tuple(f'data{i}' for i in range(len(m[1])))
 
     labels = labels_of(msgs[0])
     for i, m in enumerate(msgs):
-        if labels_of(m) != labels or len(m.data) != len(labels):
-            raise BagError(f'{path}: {topic}: message {i} has {len(m.data)} values labelled '
+        if labels_of(m) != labels or len(m[1]) != len(labels):
+            raise BagError(f'{path}: {topic}: message {i} has {len(m[1])} values labelled '
                            f'{",".join(labels_of(m))!r}, expected {len(labels)} labelled '
                            f'{",".join(labels)!r}')
-    data = np.array([np.asarray(m.data, dtype=np.float64) for m in msgs]).reshape(
+    data = np.array([np.asarray(m[1], dtype=np.float64) for m in msgs]).reshape(
         len(msgs), len(labels))
     return {label: data[:, j] for j, label in enumerate(labels)}
 
