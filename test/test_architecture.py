@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import ast
+from functools import cache
 import re
 from pathlib import Path
 
@@ -40,7 +41,8 @@ def modules(packages: tuple[str, ...] = PACKAGES) -> dict[str, Path]:
     return out
 
 
-def imports(name: str, path: Path) -> set[str]:
+@cache  # a module is parsed once for all the tests
+def imports(name: str, path: Path) -> frozenset[str]:
     """Every module ``name`` imports (absolute names; relative ones resolved)."""
     is_pkg = path.name == '__init__.py'
     package = name if is_pkg else name.rpartition('.')[0]
@@ -57,7 +59,7 @@ def imports(name: str, path: Path) -> set[str]:
                 mod = node.module or ''
             found.add(mod)
             found.update(f'{mod}.{a.name}' for a in node.names)  # `from pkg import module`
-    return found
+    return frozenset(found)
 
 
 def project_edges(packages: tuple[str, ...] = PACKAGES) -> dict[str, set[str]]:
