@@ -31,8 +31,10 @@ def _study(mc: int = 0) -> Study:
                  (0,), (0.0,), (0,), ())
 
 
-@pytest.fixture
-def report(tmp_path):
+@pytest.fixture(scope='module')
+def report(tmp_path_factory):
+    """(the directory, study.md's text) of one report, which the tests below only read."""
+    tmp_path = tmp_path_factory.mktemp('study')
     rows = [_row('open loop', 12.0, role='reference')]
     # A: eF 1..10 N·m over ten runs (a 2 × 2 grid and six Monte Carlo plants).
     cells = [(j, k) for j in (0.8, 1.2) for k in (0.9, 1.1)]
