@@ -8,6 +8,7 @@ from bisection on those expected responses, not from the code under test.
 """
 from __future__ import annotations
 
+from functools import cache
 import math
 
 import numpy as np
@@ -52,6 +53,7 @@ def record(signal, response_of, seed=0, t_start=0.0, extra=0.05):
     return t, xd, tl
 
 
+@cache  # four tests read the same analysis
 def lowpass_report(seed=1):
     sig = SteppedSine(AMPLITUDE, GRID, periods=5, settle=0.2)
     t, xd, tl = record(sig, lambda t, x: simulate_zoh(G2, x, DT), seed)
