@@ -110,8 +110,7 @@ def test_fast_step_equals_the_reference_step_for_any_voltage_and_command(name, f
         a, b = fast.step(u, th, dt), ref.step(u, th, dt)
         assert abs(a.torque - b.torque) <= TOL and abs(a.torque_true - b.torque_true) <= TOL
         assert abs(a.theta_m - b.theta_m) <= TOL and abs(a.omega_m - b.omega_m) <= 1e-9
-        assert a.theta_a == pytest.approx(b.theta_a, abs=TOL)
-        assert a.omega_a == pytest.approx(b.omega_a, abs=1e-9)
+        assert abs(a.theta_a - b.theta_a) <= TOL and abs(a.omega_a - b.omega_a) <= 1e-9
 
 
 def test_closed_loop_aftc_extra_torque_run_is_unchanged_to_1e_12_nm(monkeypatch, kernel):
