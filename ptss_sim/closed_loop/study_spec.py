@@ -40,12 +40,14 @@ DISTRIBUTIONS = ('uniform', 'normal')
 METRICS = ('eF', 'eM', 'rms', 'removal_pct', 'eF_true', 'saturated')
 AXES = FACTORS + ('delay', 'noise', 'seed')
 # Modules whose source decides a run's numbers: their hash is part of every cache key.
-_RESULT_MODULES = ('ptss_aftc/control/aftc.py', 'ptss_aftc/control/aftc_gains.py',
-                   'ptss_aftc/control/aftc_kernel.py',
+_RESULT_MODULES = ('ptss_aftc/control/adrc.py', 'ptss_aftc/control/aftc.py',
+                   'ptss_aftc/control/aftc_gains.py', 'ptss_aftc/control/aftc_kernel.py',
                    'ptss_aftc/control/baselines.py', 'ptss_aftc/control/contract.py',
-                   'ptss_aftc/control/control_input.py', 'ptss_aftc/control/fuzzy.py',
+                   'ptss_aftc/control/control_input.py', 'ptss_aftc/control/dob.py',
+                   'ptss_aftc/control/fuzzy.py',
                    'ptss_aftc/control/input_conflict.py',
-                   'ptss_aftc/control/loss_of_control.py', 'ptss_aftc/control/lti.py',
+                   'ptss_aftc/control/loop_parts.py', 'ptss_aftc/control/loss_of_control.py',
+                   'ptss_aftc/control/lti.py',
                    'ptss_aftc/control/margins.py', 'ptss_aftc/control/registry.py',
                    'ptss_aftc/errors.py',
                    'ptss_aftc/jit.py', 'ptss_aftc/loading/metrics.py',
