@@ -38,6 +38,13 @@ real-time kernel); ``default``, both on the default scheduler, as an unprivilege
 runs them."""
 
 
+def scheduling_text(scheduling: str) -> str:
+    """How :func:`rt_nodes` runs the nodes under ``scheduling``, for a report:
+    ``with `realtime.priority:=50 ...``` or ``on the default scheduler``."""
+    return (f'with `{" ".join(RT_ARGS[1::2])}`' if scheduling == 'fifo'
+            else 'on the default scheduler')
+
+
 def rt_nodes(profile: str, scheduling: str = 'fifo') -> list[list[str]]:
     """The command lines of the controller (``profile``'s parameter file) and the
     simulator as their entry points, both with the real-time settings :data:`RT_ARGS`

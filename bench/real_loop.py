@@ -43,8 +43,8 @@ import time
 
 import numpy as np
 
-from bench.nodes import (PROFILES, ROOT, RT_ARGS, SCHEDULING, SIMULATOR_YAML, clean_env,
-                         reset_controller, rt_nodes, start_children, stop_and_read_first_log)
+from bench.nodes import (PROFILES, ROOT, SCHEDULING, SIMULATOR_YAML, clean_env, reset_controller,
+                         rt_nodes, scheduling_text, start_children, stop_and_read_first_log)
 from bench.output import load_average, private_domain, publish, table_head
 from ptss_aftc.interface import ACTUATOR_JOINT_STATES, TORQUE_REFERENCE
 from ptss_aftc.loading.analysis import hold
@@ -312,12 +312,10 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
            'nodes': f'`loading_test {SCENARIO} --reset --player nodes` (the simulator plays '
                     'θd, the controller, `reference.mode:=scenario`, plays xd)',
            'loading_test': f'`loading_test {SCENARIO} --reset --player driver`'}[driver]
-    sched = (f'with `{" ".join(RT_ARGS[1::2])}`' if scheduling == 'fifo'
-             else 'on the default scheduler')
     lines = [f'# Real loop: {runs} extra-torque tests of {duration:g} s, two processes, '
              'real-time settings', '',
              f'Controller parameters `config/{PROFILES[profile].name}` (`--profile {profile}`) '
-             f'{sched}; simulator `config/{SIMULATOR_YAML.name}` with the '
+             f'{scheduling_text(scheduling)}; simulator `config/{SIMULATOR_YAML.name}` with the '
              f'same; the controller\'s law {law_text}; '
              f'the test from a third process: {how}. Started {started}; load '
              f'average at the end {load_average()}.', '',

@@ -44,8 +44,8 @@ import sys
 import tempfile
 import time
 
-from bench.nodes import (PROFILES, ROOT, RT_ARGS, SCHEDULING, TRANSPORTS, check_children, clean_env,
-                         rt_nodes, start_children, stop_and_read_first_log, stop_children,
+from bench.nodes import (PROFILES, ROOT, SCHEDULING, TRANSPORTS, check_children, clean_env,
+                         rt_nodes, scheduling_text, start_children, stop_and_read_first_log, stop_children,
                          use_transport)
 from bench.output import load_average, private_domain, publish, table_head
 from bench.real_loop import LEAN_RATE, SCENARIO, lean_error
@@ -254,12 +254,10 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
            if driver == 'loading_test' else
            f'`python -m bench.real_loop drive` (set-points at {LEAN_RATE:g} Hz; eM/eF of the '
            'true torque)')
-    settings = ('both nodes with `' + ' '.join(RT_ARGS[1::2]) + '`' if scheduling == 'fifo'
-                else 'both nodes on the default scheduler')
     lines = [f'# Soak: {minutes:g} min, two real-time processes, extra-torque tests '
              f'of {TEST_SECONDS:g} s repeating', '',
              f'Controller parameters: `config/{PROFILES[profile].name}` (`--profile {profile}`), '
-             f'{settings}, `reference.mode:=scenario`. Tests: {how} (`--driver {driver}`).',
+             f'both nodes {scheduling_text(scheduling)}, `reference.mode:=scenario`. Tests: {how} (`--driver {driver}`).',
              '',
              f'{time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}; load average at the end '
              f'{load}; {tests} tests started. {chosen}.', '',
