@@ -24,9 +24,10 @@ test: $(STAMP)
 	$(PY) -m pytest -q --durations=20 test
 
 ## The tests that start no ROS participant, judge no wall time and take < 5 s each (the
-## lanes are the markers in test/conftest.py).
+## lanes are the markers in test/conftest.py), spread over FAST_JOBS workers (pytest-xdist).
+FAST_JOBS ?= auto
 test-fast: $(STAMP)
-	$(PY) -m pytest -q --durations=10 -m "not ros and not realtime and not slow" test
+	$(PY) -m pytest -q --durations=10 -n $(FAST_JOBS) -m "not ros and not realtime and not slow" test
 
 ## The tests that judge wall time or real-time behaviour.
 test-realtime: $(STAMP)
