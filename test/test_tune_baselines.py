@@ -60,6 +60,7 @@ def test_the_moves_of_the_coordinate_search():
     assert dob['kd'](0.0) == (1e-5,) and dob['ki'](2.0)[-1] == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('law, gains', [('adrc', ADRC_PRESETS['default']),
                                         ('dob', DOB_PRESETS['default'])])
 def test_the_registered_presets_keep_control_in_every_check_and_beat_the_start(law, gains):
