@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ptss_aftc.lab.bandwidth import (BandwidthError, SteppedSine, bandwidth_report, chirp_scenario,
-                                 stepped_sine_response, stepped_sine_scenario,
+                                 fine_double_ten, stepped_sine_response, stepped_sine_scenario,
                                  write_bandwidth_plot)
 from ptss_aftc.lab.frequency_response import FrequencyResponse, welch_response
 from ptss_aftc.control.lti import TransferFunction
@@ -204,6 +204,38 @@ def test_amplitude_overshoot_can_end_the_double_ten_band():
     w = np.geomspace(10.0, 1000.0, 81)
     report = bandwidth_report(FrequencyResponse(w, 1.0 + w / 1000.0 + 0j, np.ones(w.size)))
     assert report.double_ten == pytest.approx(100.0, rel=0.01)
+
+
+def _delay_loop(tau: float, calls: list):
+    """measure(frequencies Hz) for Tl = xd delayed by tau s, exactly; records each grid."""
+    def measure(f_hz):
+        calls.append(tuple(f_hz))
+        w = 2 * np.pi * np.asarray(f_hz)
+        return bandwidth_report(FrequencyResponse(w, np.exp(-1j * w * tau), np.ones(w.size)))
+    return measure
+
+
+def test_fine_double_ten_places_the_crossing_within_the_fine_step():
+    # A pure delay of 2 ms lags 10 degrees at (10°/360°)/tau = 13.89 Hz; interpolated in
+    # log-frequency between 10 and 20 Hz the coarse grid puts it 0.8 Hz low.
+    tau, calls = 0.002, []
+    true_hz = (10.0 / 360.0) / tau
+    result = fine_double_ten(_delay_loop(tau, calls), (1.0, 5.0, 10.0, 20.0, 40.0), step_hz=1.0)
+    assert abs(result.coarse.double_ten / (2 * np.pi) - true_hz) > 0.5
+    assert len(calls) == 2 and calls[1][0] == pytest.approx(10.0) and calls[1][-1] == pytest.approx(20.0)
+    assert np.max(np.diff(calls[1])) <= 1.0 + 1e-9
+    lo, hi = result.bracket_hz
+    assert lo < true_hz < hi and hi - lo <= 1.0 + 1e-9
+    assert result.double_ten / (2 * np.pi) == pytest.approx(true_hz, abs=0.05)
+
+
+def test_fine_double_ten_without_a_bracket_keeps_the_coarse_answer():
+    calls = []
+    result = fine_double_ten(_delay_loop(1e-5, calls), (1.0, 5.0, 10.0))
+    assert result.double_ten is None and result.bracket_hz is None and result.fine is None
+    assert len(calls) == 1
+    with pytest.raises(BandwidthError, match='step_hz'):
+        fine_double_ten(_delay_loop(1e-5, []), (1.0, 5.0), step_hz=0.0)
 
 
 def test_markdown_lists_every_frequency_and_the_three_bandwidths():

@@ -1,4 +1,4 @@
-"""The AFTC's gains (Eq. 36, 37, 55, 56 and the deviations D1-D10), its presets, and the
+"""The AFTC's gains (Eq. 36, 37, 55, 56 and the deviations D1-D11), its presets, and the
 identified nominal model (Table 1, Eq. 71) it is designed on.
 
 Each field carries its parameter metadata (``field(metadata=...)``: unit, range,
@@ -211,6 +211,11 @@ class AftcGains:
     reference_lead: bool = field(default=False, metadata=dict(
         description='reference feed-forward predicted over the derivative filter lag and '
                     'loop_delay samples (D9)'))
+    reference_cutoff_hz: float = field(default=0.0, metadata=dict(
+        unit='Hz', low=0.0, high=1e5,
+        description='cut-off of the filtered differences that give xd\', xd\'\' and xd\'\'\' '
+                    'of the reference feed-forward (D11); 0: the controller\'s '
+                    'xd_dot_cutoff_hz (decision 6)'))
     # Universes of the fuzzy inputs (decision 3): physical span mapped onto [-3, 3].
     span_x1: float = field(default=300.0, metadata=dict(
         unit='N·m', low=TORQUE_RESOLUTION, high=1e4,
@@ -242,7 +247,7 @@ DEFAULT_GAINS = replace(
     torque_scale=300.0, rate_scale=3000.0, w2_scale=500.0, e1_scale=1.0, e2_scale=0.1,
     feedforward=True, observer_bandwidth=300.0, friction_rate=20.0,
     adapt_rate_Jm=3e-3, adapt_rate_Bm=4.0, adapt_rate_Km=0.03, model_leakage=0.02,
-    reference_lead=True, align_samples=1.5)
+    reference_lead=True, align_samples=1.5, reference_cutoff_hz=1000.0)
 
 # The default law with its gain box designed for a sample-to-voltage latency of 6
 # samples (3 ms at 2 kHz): the preset of the profile for a machine without a real-time

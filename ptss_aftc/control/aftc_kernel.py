@@ -6,7 +6,7 @@ Two-step backstepping on the strict-feedback plant (19): x1 = Tl (N·m), x2 = ω
 μ2 from the identified actuator model (28); step 2 makes the voltage u = u1 + u2 with
 model compensation u2 (44). Each step has one adaptive scalar λ̂i that scales a fuzzy
 robust term ψi (the T-S fuzzy systems enter only through ||ξi||). Each line is marked
-``# Eq. (n)``, and the deviations D1-D10 of docs/deviations.md ``# D<n>``, each behind
+``# Eq. (n)``, and the deviations D1-D11 of docs/deviations.md ``# D<n>``, each behind
 a switch or a gain that preset ``paper`` leaves off. The actuator model is exact ZOH
 (lti.advance_packed), the λ̂ laws are integrated exactly for the sample-held ψ·e²
 (decision 7) and frozen while the voltage saturates (decision 8).
@@ -127,6 +127,8 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
     Ks_hat, Km_hat, Jm_nom, Bm_nom = p[P.Ks], p[P.Km], p[P.Jm], p[P.Bm]  # Table 1
     feedforward, reference_lead = p[P.feedforward] != 0.0, p[P.reference_lead] != 0.0
     fuzzy_basis, loop_delay, cutoff = p[P.fuzzy_basis] != 0.0, p[P.loop_delay], p[P.rate_cutoff_hz]
+    if p[P.reference_cutoff_hz] > 0.0:
+        cutoff = p[P.reference_cutoff_hz]                           # D11
     sync = p[P.sync]
     x1, x2 = torque, omega_m
 

@@ -32,7 +32,7 @@ from ptss_aftc.loading.scenarios import Chirp, Scenario, Signal
 __all__ = ['AMPLITUDE_TOLERANCE', 'PHASE_TOLERANCE_DEG', 'HALF_POWER_RATIO', 'CHIRP_TAIL',
            'BandwidthError', 'SteppedSine', 'stepped_sine_scenario', 'chirp_scenario',
            'stepped_sine_response', 'BandwidthReport', 'bandwidth_report',
-           'write_bandwidth_plot']
+           'FineDoubleTen', 'fine_double_ten', 'write_bandwidth_plot']
 
 AMPLITUDE_TOLERANCE = 0.10   # double ten: |amplitude ratio - 1| < 10 %
 PHASE_TOLERANCE_DEG = 10.0   # double ten: |phase| < 10 degrees
@@ -313,6 +313,54 @@ def bandwidth_report(fr: FrequencyResponse) -> BandwidthReport:
     minus_3db = _first_crossing(w, db, ratio < HALF_POWER_RATIO, 20.0 * math.log10(HALF_POWER_RATIO))
     minus_90deg = _first_crossing(w, lag, lag >= 90.0, 90.0)
     return BandwidthReport(w, ratio, lag, fr.coherence, double_ten, minus_3db, minus_90deg)
+
+
+@dataclass(frozen=True, eq=False)
+class FineDoubleTen:
+    """The double-ten bandwidth measured on a fine grid around its crossing.
+
+    Attributes:
+        double_ten: rad/s, interpolated between neighbouring steps of the fine grid (so
+            known to within its step), or the coarse figure when the coarse grid does
+            not bracket a crossing; None as ``BandwidthReport.double_ten``.
+        bracket_hz: (last passing, first failing) step of the fine grid, Hz; None
+            without a fine grid.
+        coarse, fine: the two reports (fine None without a fine grid).
+    """
+
+    double_ten: float | None
+    bracket_hz: tuple[float, float] | None
+    coarse: BandwidthReport
+    fine: BandwidthReport | None
+
+
+def fine_double_ten(measure, coarse_hz: Sequence[float], step_hz: float = 1.0) -> FineDoubleTen:
+    """The double-ten bandwidth to within ``step_hz``: ``measure(coarse_hz)`` finds the
+    two steps that bracket the first failure, then ``measure`` on a grid of at most
+    ``step_hz`` between them (both ends included) places the crossing.
+
+    Args:
+        measure: frequencies (Hz, increasing) -> BandwidthReport of a stepped sine on them.
+        coarse_hz: the coarse grid, Hz, increasing.
+        step_hz: largest step of the fine grid, Hz, > 0.
+
+    Raises:
+        BandwidthError: step_hz not > 0; as ``measure``.
+    """
+    if not (math.isfinite(step_hz) and step_hz > 0.0):
+        raise BandwidthError(f'step_hz must be a finite number > 0 Hz, got {step_hz!r}')
+    coarse = measure(tuple(coarse_hz))
+    j = _first(~coarse.passes())
+    if j is None or j == 0:
+        return FineDoubleTen(coarse.double_ten, None, coarse, None)
+    lo, hi = coarse.omega[j - 1] / (2 * np.pi), coarse.omega[j] / (2 * np.pi)
+    n = max(1, math.ceil((hi - lo) / step_hz - 1e-9))
+    fine = measure(tuple(float(f) for f in lo + (hi - lo) * np.arange(n + 1) / n))
+    jf = _first(~fine.passes())
+    if jf is None or jf == 0:
+        return FineDoubleTen(coarse.double_ten, None, coarse, fine)
+    f = fine.omega / (2 * np.pi)
+    return FineDoubleTen(fine.double_ten, (float(f[jf - 1]), float(f[jf])), coarse, fine)
 
 
 def write_bandwidth_plot(path: str, report: BandwidthReport,
