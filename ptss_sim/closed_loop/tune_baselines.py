@@ -50,7 +50,7 @@ from ptss_aftc.loading.scenarios import MultiSine, Scenario
 from ptss_sim.batch import emit, simulate
 from ptss_sim.plant import PlantParams
 
-__all__ = ['DURATION', 'DESIGN_DELAY', 'GAIN_MARGIN_DB', 'TUNING_SCENARIOS', 'Check', 'CHECKS', 'keeps_control',
+__all__ = ['DURATION', 'DESIGN_DELAY', 'GAIN_MARGIN_DB', 'TUNING_SCENARIOS', 'Check', 'checks', 'CHECKS', 'keeps_control',
            'objective', 'feasible', 'Trial', 'STEPS', 'PASSES', 'Search', 'SEARCHES', 'search',
            'main']
 
@@ -78,12 +78,16 @@ class Check:
     Km_factor: float = 1.0
 
 
-CHECKS: tuple[Check, ...] = (
-    Check('lockstep (no delay)', 0),
-    Check(f'delay {DESIGN_DELAY + 1} (one sample beyond the design)', DESIGN_DELAY + 1),
-    Check(f'Km +{GAIN_MARGIN_DB:g} dB at delay {DESIGN_DELAY}', DESIGN_DELAY,
-          10.0 ** (GAIN_MARGIN_DB / 20.0)),
-)
+def checks(delay: int = DESIGN_DELAY) -> tuple[Check, ...]:
+    """The loops a candidate designed for ``delay`` samples must keep control in:
+    lockstep, one sample more delay, and Km +GAIN_MARGIN_DB at ``delay``."""
+    return (Check('lockstep (no delay)', 0),
+            Check(f'delay {delay + 1} (one sample beyond the design)', delay + 1),
+            Check(f'Km +{GAIN_MARGIN_DB:g} dB at delay {delay}', delay,
+                  10.0 ** (GAIN_MARGIN_DB / 20.0)))
+
+
+CHECKS: tuple[Check, ...] = checks()
 
 
 def _run(name: str, gains: Any, which: str, delay: int = DESIGN_DELAY, Km_factor: float = 1.0):
@@ -120,12 +124,12 @@ def _open_loop_rms() -> float:
     return _OPEN_LOOP_RMS['motion']
 
 
-def objective(name: str, gains: Any) -> float:
-    """J of the module docstring (1: no better than no control on either signal);
-    inf if the design-delay runs themselves lose control."""
+def objective(name: str, gains: Any, delay: int = DESIGN_DELAY) -> float:
+    """J of the module docstring at ``delay`` samples (1: no better than no control on
+    either signal); inf if the design-delay runs themselves lose control."""
     total = 0.0
     for which in ('static', 'motion'):
-        r = _run(name, gains, which)
+        r = _run(name, gains, which, delay)
         e = r.torque_true - r.xd
         if not keeps_control(r.t, e, r.voltage):
             return math.inf
@@ -135,10 +139,10 @@ def objective(name: str, gains: Any) -> float:
     return total
 
 
-def feasible(name: str, gains: Any) -> str:
-    """'' if the candidate keeps control in every check of :data:`CHECKS`, else the
-    first check it fails."""
-    for check in CHECKS:
+def feasible(name: str, gains: Any, delay: int = DESIGN_DELAY) -> str:
+    """'' if the candidate keeps control in every check of :func:`checks` (``delay``),
+    else the first check it fails."""
+    for check in checks(delay):
         for which in ('static', 'motion'):
             r = _run(name, gains, which, check.delay, check.Km_factor)
             if not keeps_control(r.t, r.torque_true - r.xd, r.voltage):
