@@ -22,6 +22,8 @@ def report(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(acceptance, 'get_scenario', lambda name: get_scenario(name).with_duration(SHORT[name]))
         mp.setattr(acceptance, 'DEFAULT_FREQUENCIES', (20.0, 50.0))
+        mp.setattr(acceptance, 'DELAYS', (0, 3))
+        mp.setattr(acceptance, 'FINE_STEP_HZ', 10.0)
         assert acceptance.main(['--out', str(out)]) == 0
     return out, (out / 'acceptance.md').read_text(encoding='utf8')
 
@@ -41,7 +43,8 @@ def test_the_study_writes_its_report_figures_and_identification_bag(report):
         assert (out / name).stat().st_size > 10_000
     assert (out / 'acceptance_g5_multisine' / 'metadata.yaml').exists()
     assert text.startswith('# Lab acceptance on the simulator\n')
-    for section in ('## 1. Identification', '## 2. Extra-torque', '## 3. Torque-loop bandwidth'):
+    for section in ('## 1. Identification', '## 2. Extra-torque', '## 3. Torque-loop bandwidth',
+                    '## 4. Double-ten bandwidth against the loop delay', '## 5. Step test'):
         assert section in text
 
 
@@ -69,3 +72,17 @@ def test_every_controller_gets_a_bandwidth_row(report):
     _, text = report
     for label in ('AFTC, model Ga (default)', 'AFTC, model true G5', 'PID (retuned)', 'fuzzy'):
         assert len(_row(text, label)) == 4
+
+
+def test_the_aftc_steps_overshoot_at_most_5_percent_at_every_delay(report):
+    # Issue 24's target for the smoothed square wave; the step table's rows are law,
+    # then one "rise / overshoot / settling" cell per delay.
+    _, text = report
+    step = text[text.index('## 5. Step test'):]
+    cells = _row(step, 'AFTC (default, loop_delay = delay)')[1:]
+    assert len(cells) == 2
+    for cell in cells:
+        rise, overshoot, settling = (c.strip() for c in cell.split('/'))
+        assert rise.endswith(' ms') and settling.endswith(' ms')
+        assert _pct(overshoot) <= 5.0
+    assert len(_row(step, 'PID tuned for the delay')) == 3

@@ -85,7 +85,7 @@ class SmoothedSquare(Signal):
                         0.0)
 
 
-def step_scenario(amplitude: float = 40.0, period: float = 0.5, edge: float = 0.01,
+def step_scenario(amplitude: float = 40.0, period: float = 0.5, edge: float = 0.02,
                   edges: int = 5) -> Scenario:
     """Static loading (shaft fixed) with a ``SmoothedSquare`` torque reference, lasting
     until the end of the last edge's half period.

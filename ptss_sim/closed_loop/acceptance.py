@@ -9,6 +9,11 @@
    against open loop.
 3. The stepped-sine static-loading bandwidth (double ten, −3 dB, −90°) of the AFTC
    with each of those models, the retuned PID and the fuzzy controller.
+4. The double-ten bandwidth to within 1 Hz (``bandwidth.fine_double_ten``) at loop
+   delays 0-3 samples: the AFTC default with loop_delay = the delay, the same without
+   D11, the PID searched for the delay (``pid_tuning``) and the retuned PID.
+5. The step test: the smoothed ±40 N·m square wave (``step_response.step_scenario``) at
+   the same delays, rise time, overshoot and settling time, worst over its full edges.
 
 Writes ``OUT/acceptance.md``, ``OUT/acceptance_identification.png`` (Bode: G5 data,
 fits, Ga), ``OUT/acceptance_bandwidth.png`` (Bode of the default AFTC loop) and keeps
@@ -24,8 +29,12 @@ import sys
 import time
 from typing import Sequence
 
+import numpy as np
+
 from ptss_aftc.control.aftc_gains import PRESETS, NominalModel
-from ptss_aftc.lab.bandwidth import bandwidth_report, stepped_sine_scenario, write_bandwidth_plot
+from ptss_aftc.lab.bandwidth import (bandwidth_report, fine_double_ten, stepped_sine_scenario,
+                                    write_bandwidth_plot)
+from ptss_aftc.lab.step_response import edge_metrics, step_scenario, worst
 from ptss_aftc.lab.bandwidth_bag import (DEFAULT_AMPLITUDE, DEFAULT_FREQUENCIES, response_from_run)
 from ptss_aftc.control.registry import make_controller
 from ptss_aftc.lab.frequency_response import FrequencyResponse
@@ -38,9 +47,12 @@ from ptss_aftc.loading.scenarios import get_scenario
 
 from ptss_sim.actuator import G5_DEN, G5_NUM, Actuator
 from ptss_sim.batch import simulate
+from ptss_sim.closed_loop.pid_tuning import pid_for_delay
 from ptss_sim.run_bag import write_run_bag
 
 BAND = (0.0, 80.0)  # rad/s, the band of Eq. (71)
+DELAYS = (0, 1, 2, 3)  # samples of sample-to-voltage delay in sections 4 and 5
+FINE_STEP_HZ = 1.0     # the fine grid's step around the double-ten crossing (section 4)
 ORDERS = ((2, 0), (3, 1), (5, 2))
 """(denominator, numerator) orders fitted: Eq. (71)'s form, the lowest stable higher one
 (all-pole orders 3 and 4 put their weakly determined fast poles in the right half
@@ -141,7 +153,63 @@ def study(out: Path, progress=None) -> str:
                'fails at the lowest frequency' if not rep.passes()[0] else 'above the top')
         lines.append(f'| {label} | {ten} | {_hz(rep.minus_3db)} | {_hz(rep.minus_90deg)} |')
     lines += ['', '![bandwidth](acceptance_bandwidth.png)', '']
-    return '\n'.join(lines)
+    return '\n'.join(lines + _by_delay(say))
+
+
+def _delay_laws(d: int) -> dict:
+    """Label -> controller factory for a loop of d samples (sections 4 and 5)."""
+    g = replace(PRESETS['default'], loop_delay=d)
+    return {'AFTC (default, loop_delay = delay)': lambda: make_controller('aftc', g),
+            'AFTC, D11 off': lambda: make_controller('aftc', replace(g, reference_cutoff_hz=0.0)),
+            'PID tuned for the delay': lambda: make_controller('pid', pid_for_delay(d)),
+            'PID (retuned)': lambda: make_controller('pid')}
+
+
+def _by_delay(say) -> list[str]:
+    """Sections 4 and 5: the fine double ten and the step test per loop delay."""
+    labels = tuple(_delay_laws(0))
+    ten = [f'## 4. Double-ten bandwidth against the loop delay, to within {FINE_STEP_HZ:g} Hz', '',
+           f'Stepped sine {DEFAULT_AMPLITUDE:g} N·m on the fixed shaft (the grid of section 3), '
+           f'then a grid of {FINE_STEP_HZ:g} Hz steps between the two steps that bracket the first failure; '
+           'the crossing is interpolated between its neighbours there. Delay: samples between '
+           'a sample and its voltage (`simulate(..., delay_samples=d)`).', '',
+           '| law | ' + ' | '.join(f'delay {d}' for d in DELAYS) + ' |',
+           '|---|' + '---|' * len(DELAYS)]
+    step = ['', '## 5. Step test, smoothed square wave on the fixed shaft', '']
+    sc = step_scenario()
+    t_ref = np.arange(0.0, sc.duration, 5e-4)
+    ref = worst(edge_metrics(t_ref, sc.reference.value(t_ref), sc.reference)[1:])
+    step += [f'{sc.description}: rise time (10-90 %) / overshoot / settling time (2 %), the worst '
+             'over the edges of 80 N·m (the first, from 0, is half a step). The reference itself '
+             f'sampled at 2 kHz: {_ms(ref.rise)} / {ref.overshoot:.1f} % / {_ms(ref.settling)}.', '',
+             '| law | ' + ' | '.join(f'delay {d}' for d in DELAYS) + ' |',
+             '|---|' + '---|' * len(DELAYS)]
+    cells_ten = {label: [] for label in labels}
+    cells_step = {label: [] for label in labels}
+    for d in DELAYS:
+        for label, make in _delay_laws(d).items():
+            say(f'fine bandwidth and step test, {label}, delay {d}')
+
+            def measure(freqs, make=make, d=d):
+                sw = stepped_sine_scenario(DEFAULT_AMPLITUDE, freqs)
+                run = simulate(make(), sw, delay_samples=d, internals=False)
+                return bandwidth_report(response_from_run(run.t, run.xd, run.torque, sw.reference))
+            fine = fine_double_ten(measure, DEFAULT_FREQUENCIES, step_hz=FINE_STEP_HZ)
+            if fine.double_ten is None:
+                cells_ten[label].append('fails at 1 Hz' if not fine.coarse.passes()[0]
+                                        else 'above the top')
+            else:
+                cells_ten[label].append(f'{fine.double_ten / 6.283185307179586:.1f} Hz')
+            run = simulate(make(), sc, delay_samples=d, internals=False)
+            w = worst(edge_metrics(run.t, run.torque_true, sc.reference)[1:])
+            cells_step[label].append(f'{_ms(w.rise)} / {w.overshoot:.1f} % / {_ms(w.settling)}')
+    ten += [f'| {label} | ' + ' | '.join(cells_ten[label]) + ' |' for label in labels]
+    step += [f'| {label} | ' + ' | '.join(cells_step[label]) + ' |' for label in labels]
+    return ten + step + ['']
+
+
+def _ms(t: float | None) -> str:
+    return 'never' if t is None else f'{1e3 * t:.1f} ms'
 
 
 def _exact(tf: TransferFunction, fr):
