@@ -67,6 +67,7 @@
       align_samples: 1.5
       reference_lead: true
       reference_cutoff_hz: 1000.0
+      inertia_regressor_scale: 300.0
       span_x1: 300.0
       span_e1: 30.0
       span_x2: 10.0

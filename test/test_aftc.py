@@ -327,13 +327,39 @@ def test_aftc_velocity_synchronization_drives_the_motor_with_the_actuator():
     assert u > 0.0
 
 
+def _xd_dot_on_a_ramp(gains, held_at: int | None) -> np.ndarray:
+    """The controller's xd' (N·m/s) on the ramp xd = 1000·t N·m at 2 kHz, the sample of
+    tick ``held_at`` replaced by the one before it (a message that came late)."""
+    c, dt, out = AftcController(gains), 5e-4, []
+    for k in range(400):
+        xd = 1000.0 * dt * (k - 1 if k == held_at else k)
+        c.step(ControlInput(xd, 0.0, 0.0, 0.0, xd), dt)
+        out.append(c.internals()['xd_dot'])
+    return np.array(out)
+
+
+def test_d11_takes_a_held_reference_sample_as_late_and_keeps_the_rate():
+    # On a ramp the filtered rate settles at the slope, 1000 N·m/s; a held sample gives a
+    # plain filtered difference the inputs 0, then twice the slope: through the 100 Hz
+    # filter of decision 6 (a = 1 - exp(-2π·100·T) = 0.27) the rate dips to 730, then
+    # rises to 1073 N·m/s.
+    base = replace(DEFAULT_GAINS, reference_lead=False)
+    clean = _xd_dot_on_a_ramp(base, None)
+    assert clean[-1] == pytest.approx(1000.0, rel=1e-9)
+    held = _xd_dot_on_a_ramp(base, 300)
+    np.testing.assert_allclose(held[250:], 1000.0, rtol=1e-9)
+    plain = _xd_dot_on_a_ramp(replace(base, reference_cutoff_hz=0.0), 300)
+    assert plain[-1] == pytest.approx(1000.0, rel=1e-6)
+    assert np.min(plain[290:]) < 750.0 and np.max(plain[290:]) > 1050.0
+
+
 def test_aftc_refuses_an_unstable_actuator_model():
     with pytest.raises(ValueError, match='unstable'):
         AftcController(model=NominalModel(actuator_num=(1.0,), actuator_den=(1.0, -5.0)))
 
 
 def test_paper_preset_leaves_every_deviation_off():
-    # docs/deviations.md: preset `paper` is the printed law; each of D1-D10 is a switch or
+    # docs/deviations.md: preset `paper` is the printed law; each of D1-D11 is a switch or
     # a gain at its neutral value there (D1: the printed k1, k2 of Section 5.1).
     g = PAPER_GAINS
     assert (g.k1, g.k2) == (1.1, 0.5)                                           # D1
@@ -345,6 +371,7 @@ def test_paper_preset_leaves_every_deviation_off():
     assert g.friction_rate == 0.0                                                # D7
     assert g.adapt_rate_Jm == g.adapt_rate_Bm == g.adapt_rate_Km == 0.0          # D8
     assert not g.reference_lead and g.align_samples == 0.0                       # D9, D10
+    assert g.reference_cutoff_hz == 0.0 and g.inertia_regressor_scale == 0.0     # D11
     assert g.velocity_sync and g.fuzzy_basis
 
 

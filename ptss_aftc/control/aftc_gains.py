@@ -216,6 +216,11 @@ class AftcGains:
         description='cut-off of the filtered differences that give xd\', xd\'\' and xd\'\'\' '
                     'of the reference feed-forward (D11); 0: the controller\'s '
                     'xd_dot_cutoff_hz (decision 6)'))
+    inertia_regressor_scale: float = field(default=0.0, metadata=dict(
+        unit='rad/s²', low=0.0, high=1e7,
+        description='m of the normalized inertia adaptation, Γ_J/(1 + (μ_ff\'/m)²) (D11): '
+                    'a kink of the reference, differentiated fast, cannot throw Ĵm onto its '
+                    'bound; 0: not normalized'))
     # Universes of the fuzzy inputs (decision 3): physical span mapped onto [-3, 3].
     span_x1: float = field(default=300.0, metadata=dict(
         unit='N·m', low=TORQUE_RESOLUTION, high=1e4,
@@ -247,7 +252,8 @@ DEFAULT_GAINS = replace(
     torque_scale=300.0, rate_scale=3000.0, w2_scale=500.0, e1_scale=1.0, e2_scale=0.1,
     feedforward=True, observer_bandwidth=300.0, friction_rate=20.0,
     adapt_rate_Jm=3e-3, adapt_rate_Bm=4.0, adapt_rate_Km=0.03, model_leakage=0.02,
-    reference_lead=True, align_samples=1.5, reference_cutoff_hz=1000.0)
+    reference_lead=True, align_samples=1.5, reference_cutoff_hz=1000.0,
+    inertia_regressor_scale=300.0)
 
 # The default law with its gain box designed for a sample-to-voltage latency of 6
 # samples (3 ms at 2 kHz): the preset of the profile for a machine without a real-time

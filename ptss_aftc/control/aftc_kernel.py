@@ -63,7 +63,8 @@ STATE: tuple[str, ...] = (
     # The filtered rates of xd, xd', xd'' (decision 6; D4, D9): the last sample, whether
     # there is one, the rate.
     'xd_last', 'xd_seen', 'xd_rate', 'xd_dot_last', 'xd_dot_seen', 'xd_dot_rate',
-    'xd_ddot_last', 'xd_ddot_seen', 'xd_ddot_rate')
+    'xd_ddot_last', 'xd_ddot_seen', 'xd_ddot_rate',
+    'xd_held')                                       # D11: 1 after a held xd sample
 S = jit.layout('S', STATE)
 
 INTERNALS: tuple[str, ...] = INTERNAL_LABELS + (
@@ -92,9 +93,13 @@ def _leaky_update(lam: float, gain: float, drive: float, sigma: float, lam0: flo
 
 
 @jit.register_jitable
-def _rate(s, last: int, seen: int, rate: int, x: float, dt: float, cutoff_hz: float) -> float:
+def _rate(s, last: int, seen: int, rate: int, x: float, dt: float, cutoff_hz: float,
+          hold: bool = False) -> float:
     """control_input.FilteredRate.update on s[last], s[seen], s[rate]: the backward
-    difference through a first-order low-pass, 0 until a second sample."""
+    difference through a first-order low-pass, 0 until a second sample; with ``hold``
+    the rate, unchanged, and nothing updated."""
+    if hold:
+        return s[rate]
     if s[seen] != 0.0:
         a = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
         s[rate] += a * ((x - s[last]) / dt - s[rate])
@@ -127,8 +132,15 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
     Ks_hat, Km_hat, Jm_nom, Bm_nom = p[P.Ks], p[P.Km], p[P.Jm], p[P.Bm]  # Table 1
     feedforward, reference_lead = p[P.feedforward] != 0.0, p[P.reference_lead] != 0.0
     fuzzy_basis, loop_delay, cutoff = p[P.fuzzy_basis] != 0.0, p[P.loop_delay], p[P.rate_cutoff_hz]
+    span, held = dt, False                                          # the rates' interval
     if p[P.reference_cutoff_hz] > 0.0:
         cutoff = p[P.reference_cutoff_hz]                           # D11
+        # D11: an xd equal to the last is one the transport held (a late message): the
+        # rates hold, and the next difference spans two periods (one held sample in a row).
+        held = (not has_xd_dot and s[S.xd_seen] != 0.0 and xd == s[S.xd_last]
+                and s[S.xd_held] == 0.0)
+        span = dt * (1.0 + s[S.xd_held])
+        s[S.xd_held] = 1.0 if held else 0.0
     sync = p[P.sync]
     x1, x2 = torque, omega_m
 
@@ -140,15 +152,15 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
         s[S.xd_seen] = 1.0
         xd_dot = xd_dot_in
     else:
-        xd_dot = _rate(s, S.xd_last, S.xd_seen, S.xd_rate, xd, dt, cutoff)
-    xd_ddot = (_rate(s, S.xd_dot_last, S.xd_dot_seen, S.xd_dot_rate, xd_dot, dt, cutoff)
+        xd_dot = _rate(s, S.xd_last, S.xd_seen, S.xd_rate, xd, span, cutoff, held)
+    xd_ddot = (_rate(s, S.xd_dot_last, S.xd_dot_seen, S.xd_dot_rate, xd_dot, span, cutoff, held)
                if feedforward else 0.0)                             # D4
     x1_u2 = x1                                                      # the torque u2 balances
     if reference_lead:                                              # D9
         lead = 1.0 / (2.0 * math.pi * cutoff) + 0.5 * dt + loop_delay * dt
         xd_dot += lead * xd_ddot
         xd_ddot += lead * _rate(s, S.xd_ddot_last, S.xd_ddot_seen, S.xd_ddot_rate, xd_ddot,
-                                dt, cutoff)
+                                span, cutoff, held)
         x1_u2 = x1 + loop_delay * dt * xd_dot
     # (ω̂a, ω̂a') from the identified actuator model (71) driven by θd; with D6 corrected
     # by the measured actuator angle θm - Tl/Ks_hat of Eq. (16).
@@ -265,6 +277,9 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
             b, sig = p[P.model_bound], p[P.model_leakage]
             rate_Jm, rate_Bm, rate_Km = p[P.adapt_rate_Jm], p[P.adapt_rate_Bm], p[P.adapt_rate_Km]
             if rate_Jm > 0.0:
+                m = p[P.inertia_regressor_scale]
+                if m > 0.0:                                         # D11: normalized
+                    rate_Jm /= 1.0 + (mu_ff_dot / m) * (mu_ff_dot / m)
                 j = Jm_hat - rate_Jm * (mu_ff_dot * ez2 + sig * (Jm_hat - Jm_nom)) * dt
                 s[S.Jm_hat] = min(max(j, Jm_nom * (1.0 - b)), Jm_nom * (1.0 + b))
             if rate_Bm > 0.0:

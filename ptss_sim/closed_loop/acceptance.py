@@ -160,7 +160,8 @@ def _delay_laws(d: int) -> dict:
     """Label -> controller factory for a loop of d samples (sections 4 and 5)."""
     g = replace(PRESETS['default'], loop_delay=d)
     return {'AFTC (default, loop_delay = delay)': lambda: make_controller('aftc', g),
-            'AFTC, D11 off': lambda: make_controller('aftc', replace(g, reference_cutoff_hz=0.0)),
+            'AFTC, D11 off': lambda: make_controller('aftc', replace(
+                g, reference_cutoff_hz=0.0, inertia_regressor_scale=0.0)),
             'PID tuned for the delay': lambda: make_controller('pid', pid_for_delay(d)),
             'PID (retuned)': lambda: make_controller('pid')}
 
