@@ -218,9 +218,9 @@ class AftcGains:
                     'xd_dot_cutoff_hz (decision 6)'))
     inertia_regressor_scale: float = field(default=0.0, metadata=dict(
         unit='rad/s²', low=0.0, high=1e7,
-        description='m of the normalized inertia adaptation, Γ_J/(1 + (μ_ff\'/m)²) (D11): '
-                    'a kink of the reference, differentiated fast, cannot throw Ĵm onto its '
-                    'bound; 0: not normalized'))
+        description='m of the normalized inertia adaptation, Γ_J/(1 + (xd\'\'/(Ks_hat·m))²) '
+                    '(D11): a kink of the reference, differentiated fast, cannot throw Ĵm onto '
+                    'its bound; 0: not normalized'))
     # Universes of the fuzzy inputs (decision 3): physical span mapped onto [-3, 3].
     span_x1: float = field(default=300.0, metadata=dict(
         unit='N·m', low=TORQUE_RESOLUTION, high=1e4,

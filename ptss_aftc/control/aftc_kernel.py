@@ -277,9 +277,9 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
             b, sig = p[P.model_bound], p[P.model_leakage]
             rate_Jm, rate_Bm, rate_Km = p[P.adapt_rate_Jm], p[P.adapt_rate_Bm], p[P.adapt_rate_Km]
             if rate_Jm > 0.0:
-                m = p[P.inertia_regressor_scale]
-                if m > 0.0:                                         # D11: normalized
-                    rate_Jm /= 1.0 + (mu_ff_dot / m) * (mu_ff_dot / m)
+                m = p[P.inertia_regressor_scale] * Ks_hat
+                if m > 0.0:                                         # D11: normalized by
+                    rate_Jm /= 1.0 + (xd_ddot / m) * (xd_ddot / m)  # the reference's part
                 j = Jm_hat - rate_Jm * (mu_ff_dot * ez2 + sig * (Jm_hat - Jm_nom)) * dt
                 s[S.Jm_hat] = min(max(j, Jm_nom * (1.0 - b)), Jm_nom * (1.0 + b))
             if rate_Bm > 0.0:
