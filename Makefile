@@ -46,7 +46,7 @@ paper-rates: $(STAMP)
 	@mkdir -p results
 	$(PY) -m ptss_sim.closed_loop.rates --output results/paper-rates.md
 
-## Lab acceptance study on the simulator: identify G5, model orders vs extra torque, bandwidths.
+## Lab acceptance study on the simulator: identify G5, model orders vs extra torque, bandwidths (to 1 Hz at delays 0-3), step test.
 acceptance: $(STAMP)
 	$(PY) -m ptss_sim.closed_loop.acceptance --out results
 
