@@ -41,7 +41,7 @@
       phi1: 0.0
       phi2: 0.0
       bound_gains: true
-      loop_delay: 6
+      loop_delay: '6'
       gain_margin_db: 10.0
       phase_margin_deg: 30.0
       lambda_max: 10.0

@@ -6,9 +6,8 @@ with the same sample timing (see ``simulate``), so the two give the same numbers
 installed an AFTC run goes through ``loop_kernel`` (the loop compiled whole), else
 through this module's loop, which steps any controller: the same bits either way
 (test_aftc_kernel.py's equality test; ``simulate``'s ``backend`` chooses).
-``paper_batch --paper`` (``make paper-batch``) prints Table 2 beside the paper's
-numbers, the static and gradient experiments, the adaptation ablation and the
-robustness checks.
+``paper_batch --paper`` (``make paper-batch``) prints Table 2 beside the paper's numbers,
+the static and gradient experiments, the adaptation ablation and the robustness checks.
 """
 from __future__ import annotations
 
@@ -106,7 +105,8 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     rate_hz : float, optional
         Control rate (Hz, > 0): T = 1/rate_hz s, round(duration · rate_hz) samples.
     delay_samples : int, optional
-        d >= 0: tick k's voltage is held over [s_(k+d), s_(k+d+1)) (0 V before).
+        d >= 0: tick k's voltage is held over [s_(k+d), s_(k+d+1)) (0 V before); an AFTC
+        on loop_delay 'auto' is designed for d, as a measurement would find (loop_delay.py).
     analytic_xd_dot : bool, optional
         Give the controller the scenario's xd' (N·m/s); by default it filters its own
         derivative, as when xd comes on a topic.
@@ -135,14 +135,15 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
         that cannot be compiled (the message says why).
     """
     compiled = jit.backend(backend) == 'compiled'
-    if delay_samples < 0:
-        raise ValueError(f'delay_samples must be >= 0, got {delay_samples}')
-    if not rate_hz > 0.0:
-        raise ValueError(f'rate_hz must be > 0, got {rate_hz}')
+    if delay_samples < 0 or not rate_hz > 0.0:
+        raise ValueError(f'delay_samples must be >= 0 and rate_hz > 0, got {delay_samples}, '
+                         f'{rate_hz}')
     dt = 1.0 / rate_hz
     n = int(round(scenario.duration * rate_hz))
     plant = ElsPlant(plant_params, actuator if actuator is not None else actuator_for(scenario),
                      seed=seed)
+    if isinstance(controller, AftcController):  # 'auto': the loop's latency, d
+        controller.latency = delay_samples
     controller.reset()
     t = np.arange(n + 1) * dt
     theta_d = np.asarray(scenario.theta_d(t), dtype=float)
@@ -340,8 +341,7 @@ def paper_tables(duration: float | None = None, progress=None) -> str:
     for label, kw in [('nominal', {}), ('one-sample delay', {'delay_samples': 1}),
                       ('0.2 N·m torque noise (σ)', {'noise': 0.2}),
                       ('delay + noise', {'delay_samples': 1, 'noise': 0.2}),
-                      ('3 samples (the default loop_delay) + noise',
-                       {'delay_samples': 3, 'noise': 0.2})]:
+                      ('3 samples + noise', {'delay_samples': 3, 'noise': 0.2})]:
         r = go(f'robustness {label}', {'controller': 'aftc'}, 'extra_torque', **kw)
         lines.append(f'| {label} | {_fmt(r.metrics.eF)} | '
                      f'{extra_torque_removed(e_open, r.metrics.eF):.1f} % | {_fmt(r.metrics_true.eF)} |')

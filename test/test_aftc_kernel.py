@@ -14,7 +14,8 @@ import pytest
 from ptss_aftc import jit
 from ptss_aftc.control import aftc_kernel
 from ptss_aftc.control.aftc import AftcController
-from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PRESETS, AftcGains, NominalModel
+from ptss_aftc.control.aftc_gains import (AUTO, DEFAULT_GAINS, PRESETS, AftcGains,
+                                          NominalModel)
 from ptss_aftc.control.contract import LoopSettings
 from ptss_aftc.control.control_input import INTERNAL_LABELS, ControlInput, ControllerInputError
 from ptss_aftc.loading.scenarios import get_scenario
@@ -95,7 +96,7 @@ def _varied(g: AftcGains, name: str):
     if isinstance(v, bool):
         return not v
     if name == 'loop_delay':
-        return v + 2
+        return 2 if v == AUTO else v + 2
     if name in ('gain_margin_db', 'phase_margin_deg', 'align_samples'):
         return v * 0.7
     if name in ('lambda_max', 'model_bound'):

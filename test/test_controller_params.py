@@ -11,7 +11,7 @@ import sys
 import pytest
 import yaml
 
-from ptss_aftc.control.aftc_gains import PRESETS
+from ptss_aftc.control.aftc_gains import PRESETS, loop_delay_value
 from ptss_aftc.control.baselines import PID_PRESETS
 from ptss_aftc.control.loss_of_control import LossOfControlLimits
 from ptss_aftc.params.controller_params import (NO_RT_PROFILE, ControllerConfig, controller_table,
@@ -141,7 +141,7 @@ def test_no_rt_profile_file_holds_the_table_with_the_profile_and_its_preset_gain
     # The watchdog waits 50 ms: 100 periods, above the 6-50 ms stalls of a shared
     # machine; the gains are the latency_tolerant preset's, not the default's.
     assert values['sensor_timeout'] == 0.05 and values['aftc.preset'] == 'latency_tolerant'
-    assert values['aftc.loop_delay'] == PRESETS['latency_tolerant'].loop_delay == 6
+    assert loop_delay_value(values['aftc.loop_delay']) == PRESETS['latency_tolerant'].loop_delay == 6
     ControllerConfig.from_values(values)  # a valid whole set
 
 

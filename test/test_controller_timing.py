@@ -94,9 +94,9 @@ def _clock_step(r: Rig, sample_age_periods: int) -> None:
 
 
 def test_diagnostics_give_the_sample_age_in_periods_and_warn_above_loop_delay():
-    r = Rig()
+    r = Rig({'aftc.loop_delay': 3})  # on sim time auto would be 0: the ages warn from 0
     try:
-        assert r.sup.config.gains['aftc'].loop_delay == 3
+        assert r.sup.core.loop_delay == 3
         r.k = 10  # stamps 2 and 5 periods back stay positive
         while not r.diagnostics and r.k < 1100:  # 2 Hz of node time: 1000 steps
             _clock_step(r, 2)

@@ -3,6 +3,8 @@ reason for each state, the keys docs/interface.md lists, when a line is logged, 
 the message both nodes publish."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 from rclpy.clock import Clock, ClockType
@@ -101,8 +103,11 @@ def test_rejected_inputs_warn_with_their_count_in_the_window_and_are_logged():
     assert values['rejected.command.non_finite'] == '3' and log is not None
 
 
-def test_sample_ages_above_loop_delay_warn():
-    config = ControllerConfig.from_values({})
+@pytest.mark.parametrize('values, latency, designed', [({'aftc.loop_delay': 3}, 0, 3),
+                                                       ({}, 4, 4), ({}, 5, None)])
+def test_sample_ages_above_loop_delay_warn(values, latency, designed):
+    # The warning names the delay in use: the explicit one, or the one auto found.
+    config = replace(ControllerConfig.from_values(values), latency=latency)
     sup = Supervisor(config, config.build(), 0.5)
     sup.start(0)
     for k in range(10, 110):
@@ -110,7 +115,10 @@ def test_sample_ages_above_loop_delay_warn():
         sup.tick(k * T_NS)
     one, values, _ = build(sup, now_ns=110 * T_NS)
     assert values['sample_age_p99_periods'] == '5.000'
-    assert 'sample age p99 5.00 periods > aftc.loop_delay 3' in one.message
+    if designed is None:  # 5 periods old with a law designed for 5: no warning
+        assert 'sample age p99' not in one.message
+        return
+    assert f'sample age p99 5.00 periods > aftc.loop_delay {designed}' in one.message
     assert one.level == DiagnosticStatus.WARN
 
 

@@ -22,10 +22,11 @@ import numpy as np
 
 from ptss_aftc import jit
 from ptss_aftc.control import aftc_kernel
-from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, AftcGains, NominalModel
+from ptss_aftc.control.aftc_gains import AUTO, DEFAULT_GAINS, AftcGains, NominalModel
 from ptss_aftc.control.contract import LoopSettings
 from ptss_aftc.control.control_input import (INTERNAL_LABELS, ControlInput,
                                              ControllerInputError, check_step)
+from ptss_aftc.control.loop_delay import PreparedDesign, checked_latency
 from ptss_aftc.control.lti import DiscreteLti, LtiObserver, TransferFunction
 from ptss_aftc.control.margins import design_bounds
 
@@ -103,6 +104,8 @@ class AftcController:
     backend : {'auto', 'compiled', 'python'}, optional
         How the law runs: 'auto' compiled where numba is installed and PTSS_NO_JIT is
         unset, else in Python; the same numbers either way.
+    latency : int, optional
+        The loop's latency (samples, >= 0) loop_delay 'auto' is designed for (loop_delay.py).
 
     Attributes
     ----------
@@ -113,6 +116,8 @@ class AftcController:
     bounds : GainBounds or None
         With D2 (``gains.bound_gains``), the loop-gain box (margins.design_bounds):
         K1_max (rad/(s·N·m)), K2_max (V/(rad/s)); else None.
+    loop_delay : int
+        Samples the law is designed for: gains.loop_delay, or for 'auto' the latency.
 
     Raises
     ------
@@ -129,9 +134,11 @@ class AftcController:
 
     def __init__(self, gains: AftcGains = DEFAULT_GAINS, model: NominalModel = NominalModel(),
                  voltage_limit: float = 10.0, rate_hz: float = 2000.0,
-                 adapt: bool = True, xd_dot_cutoff_hz: float = 100.0, backend: str = 'auto'):
+                 adapt: bool = True, xd_dot_cutoff_hz: float = 100.0, backend: str = 'auto',
+                 latency: int = 0):
         if not (math.isfinite(voltage_limit) and voltage_limit > 0.0):
             raise ValueError(f'voltage_limit must be a finite number > 0 V, got {voltage_limit!r}')
+        self._latency = checked_latency(latency)
         self.backend = jit.backend(backend)
         self._kernel = aftc_kernel.kernel(self.backend)
         self._model = model
@@ -170,22 +177,51 @@ class AftcController:
     @gains.setter
     def gains(self, gains: AftcGains) -> None:
         """New gains; with D2 the loop-gain box is derived again for them (loop_delay,
-        margins, the nominal model and the rate).
+        or the latency for 'auto', margins, the nominal model and the rate).
 
         Raises
         ------
         MarginError
             No loop gains have the margins asked for.
         """
+        delay = self._latency if gains.loop_delay == AUTO else gains.loop_delay
         bounds = None
         if gains.bound_gains:
             m = self._model
-            bounds = design_bounds(gains.loop_delay, self.rate_hz, m.Km, m.Ks, m.Jm, m.Bm,
-                                   gains.k1, gains.k2, gains.gain_margin_db,
-                                   gains.phase_margin_deg)
-        self.bounds, self._gains = bounds, gains
+            bounds = design_bounds(delay, self.rate_hz, m.Km, m.Ks, m.Jm, m.Bm, gains.k1,
+                                   gains.k2, gains.gain_margin_db, gains.phase_margin_deg)
+        self.bounds, self._gains, self.loop_delay = bounds, gains, delay
         if self._p is not None:
             self._pack()
+
+    @property
+    def latency(self) -> int:
+        """Samples: the loop latency 'auto' is designed for; setting another designs
+        again (with D2, margins.design_bounds: tens of ms, not for a tick)."""
+        return self._latency
+
+    @latency.setter
+    def latency(self, samples: int) -> None:
+        self._latency = checked_latency(samples)
+        if self._gains.loop_delay == AUTO and self.loop_delay != self._latency:
+            self.gains = self._gains
+
+    def prepared(self, delay: int, bounds) -> PreparedDesign:
+        """The law for 'auto' at ``delay`` samples with ``bounds`` (its D2 box, computed
+        elsewhere; None without D2), not in use until :meth:`install`."""
+        return PreparedDesign(self._gains, self._estimator, delay, bounds,
+                              self._packed(delay, bounds))
+
+    def install(self, design: PreparedDesign) -> bool:
+        """Swap in a prepared design (between ticks; a few assignments): whether it was,
+        not if the gains or the discretization it was packed for changed since."""
+        if design.gains is not self._gains or design.estimator is not self._estimator:
+            return False
+        P, p = aftc_kernel.P, design.p
+        p[P.voltage_limit], p[P.adapt] = self._voltage_limit, float(self._adapt)
+        self._latency = self.loop_delay = design.delay
+        self.bounds, self._p = design.bounds, p
+        return True
 
     @property
     def model(self) -> NominalModel:
@@ -263,7 +299,7 @@ class AftcController:
         gains : AftcGains
             The new gains (with D2, the loop-gain box is designed again for them).
         settings : LoopSettings
-            Its ``voltage_limit`` (V) and ``adapt`` are taken; its rate and model are not
+            Its ``voltage_limit`` (V), ``adapt`` and ``latency`` are taken; its rate and model are not
             (they are the controller's own, fixed when it was built).
 
         Raises
@@ -271,6 +307,7 @@ class AftcController:
         MarginError
             No loop gains have the margins asked for (D2).
         """
+        self._latency = checked_latency(settings.latency)
         self.gains = gains
         self.voltage_limit = settings.voltage_limit
         self.adapt = settings.adapt
@@ -293,10 +330,15 @@ class AftcController:
         return LtiObserver(self._tf, dt, bw) if bw > 0.0 else DiscreteLti(self._tf, dt)
 
     def _pack(self) -> None:
-        """p from the gains, the model, the settings and the actuator model."""
-        g, m, b = self._gains, self._model, self.bounds
+        self._p = self._packed(self.loop_delay, self.bounds)
+
+    def _packed(self, delay: int, b):
+        """p from the gains at ``delay`` with box ``b``, the model, the settings and the
+        actuator model."""
+        g, m = self._gains, self._model
         values = {f.name: getattr(g, f.name) for f in fields(g)}
         values.update(
+            loop_delay=delay,
             k1_base=b.k1 if b else g.k1, k2_base=b.k2 if b else g.k2,
             K1_max=b.K1_max if b else math.inf, K2_max=b.K2_max if b else math.inf,
             sync=m.Ks / m.g1_min if g.velocity_sync else 0.0, Ks=m.Ks, Km=m.Km, Jm=m.Jm,
@@ -305,7 +347,7 @@ class AftcController:
             four_rho2_sq=4.0 * g.rho2 ** 2, voltage_limit=self._voltage_limit,
             adapt=self._adapt, rate_cutoff_hz=self._cutoff_hz)
         p = [float(values[name]) for name in aftc_kernel.PARAMS] + self._estimator.pack()
-        self._p = np.array(p) if self.backend == 'compiled' else p
+        return np.array(p) if self.backend == 'compiled' else p
 
     def _new_period(self, inp: ControlInput, dt: float) -> None:
         """A step at another period than the last: checked, and the actuator model

@@ -11,7 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import math
 
-__all__ = ['GA_NUM', 'GA_DEN', 'TORQUE_RESOLUTION', 'PSI_WEIGHT', 'NominalModel',
+from ptss_aftc.params.spec import Validator
+
+__all__ = ['GA_NUM', 'GA_DEN', 'TORQUE_RESOLUTION', 'PSI_WEIGHT', 'AUTO', 'MAX_LOOP_DELAY',
+           'loop_delay_value', 'LOOP_DELAY', 'NominalModel',
            'AftcGains', 'PAPER_GAINS', 'DEFAULT_GAINS', 'LATENCY_TOLERANT_GAINS', 'PRESETS']
 
 GA_NUM: tuple[float, ...] = (7328.0,)
@@ -25,6 +28,36 @@ GA_DEN: tuple[float, ...] = (1.0, 108.0, 7372.0)  # Eq. (71), the identified act
 # stays finite (test_parameter_table.py runs it at both ends of every range).
 TORQUE_RESOLUTION = 1e-2  # N·m: the torque sensor's step, 600 N·m / 2^16 = 0.009 N·m
 PSI_WEIGHT = dict(unit='1', low=1e-3, high=1e3)  # γi, ρi: they divide, squared, in ψi
+AUTO = 'auto'  # loop_delay chosen by the controller (ptss_aftc.control.loop_delay)
+MAX_LOOP_DELAY = 20  # samples: 10 ms at 2 kHz, beyond any loop this rig can close
+
+
+def loop_delay_value(value: int | str) -> int | str:
+    """``value`` as a loop_delay: 'auto', or a whole number of samples 0-MAX_LOOP_DELAY
+    (its text accepted: a ROS string parameter).
+
+    Raises:
+        ValueError: anything else.
+    """
+    if isinstance(value, str) and value != AUTO and value.strip().isdigit():
+        value = int(value)
+    if value != AUTO and (isinstance(value, bool) or not isinstance(value, int)
+                          or not 0 <= value <= MAX_LOOP_DELAY):
+        raise ValueError(f'loop_delay must be {AUTO!r} or a whole number of samples 0-'
+                         f'{MAX_LOOP_DELAY}, got {value!r}')
+    return value
+
+
+def _loop_delay_problem(value: str) -> str | None:
+    try:
+        loop_delay_value(value)
+    except ValueError:
+        return f'neither {AUTO} nor a whole number of samples 0-{MAX_LOOP_DELAY}'
+    return None
+
+
+LOOP_DELAY = Validator(f'{AUTO}, or a whole number of samples 0-{MAX_LOOP_DELAY}',
+                       _loop_delay_problem)
 
 
 @dataclass(frozen=True)
@@ -123,11 +156,12 @@ class AftcGains:
     bound_gains: bool = field(default=False, metadata=dict(
         description='keep K1 = k1 + λ̂1ψ1 and K2 = k2 + λ̂2ψ2 in the box derived from the '
                     'sampled-data margins at loop_delay (D2); false: unbounded (paper)'))
-    loop_delay: int = field(default=3, metadata=dict(
-        unit='samples', low=0, high=20,
-        description='sample-to-voltage delay the loop gains are designed for (D2) and the '
-                    'reference feed-forward leads by (D9); set it to the p99 latency of the '
-                    'loop (make bench)'))
+    loop_delay: int | str = field(default=AUTO, metadata=dict(
+        validator=LOOP_DELAY,
+        description='sample-to-voltage delay (samples) the loop gains are designed for (D2) and the '
+                    'reference feed-forward leads by (D9); auto: chosen by the controller, 0 '
+                    'on sim time, in real time 6 until the latency is measured, then its p99 '
+                    '+ 1 sample (docs/realtime.md, "The loop delay"); a number: that delay'))
     gain_margin_db: float = field(default=10.0, metadata=dict(
         unit='dB', low=0.0, high=20.0,
         description='gain margin every corner of the loop-gain box keeps at loop_delay (D2)'))
@@ -231,6 +265,9 @@ class AftcGains:
         unit='rad/s²', low=1e-3, high=1e7,
         description='fuzzy universe of w2 mapped onto [-3, 3] (decision 3; divides)'))
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'loop_delay', loop_delay_value(self.loop_delay))
+
 
 PAPER_GAINS = AftcGains(
     k1=1.1, k2=0.5, Gamma1=0.2, Gamma2=0.6, sigma1=0.15, sigma2=0.25,
@@ -238,7 +275,7 @@ PAPER_GAINS = AftcGains(
 
 DEFAULT_GAINS = replace(
     PAPER_GAINS, k1=0.05, k2=0.15, lambda10=0.4, lambda20=8.0,
-    bound_gains=True, loop_delay=3, lambda_max=10.0, dead_zone_e1=0.6, dead_zone_e2=0.02,
+    bound_gains=True, loop_delay=AUTO, lambda_max=10.0, dead_zone_e1=0.6, dead_zone_e2=0.02,
     torque_scale=300.0, rate_scale=3000.0, w2_scale=500.0, e1_scale=1.0, e2_scale=0.1,
     feedforward=True, observer_bandwidth=300.0, friction_rate=20.0,
     adapt_rate_Jm=3e-3, adapt_rate_Bm=4.0, adapt_rate_Km=0.03, model_leakage=0.02,

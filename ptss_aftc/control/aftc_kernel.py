@@ -200,7 +200,7 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
         dxi1_dx1 = dn1_dz * dz1_dx1 / (2.0 * xi1)
         dpsi1_dx1 = (dn1_dz * dz1_dx1 / p[P.four_gamma1_sq]
                      + 2.0 * q1 * (1.0 + axd) * dxi1_dx1 / four_r1)
-        sgn = (xd > 0.0) - (xd < 0.0)
+        sgn = 1.0 if xd > 0.0 else -1.0 if xd < 0.0 else 0.0  # numpy bools do not subtract
         dpsi1_dxd = 2.0 * q1 * sgn * xi1 / torque_scale / four_r1
         dmu_dlam1 = -psi1 * e1                                      # ∂μ/∂λ̂1
     dmu_dx1 = -K1 - lam1 * e1 * dpsi1_dx1                           # ∂μ/∂x1

@@ -22,12 +22,15 @@ __all__ = ['LoopSettings', 'Controller']
 class LoopSettings:
     """What every controller is built for, whatever its law: the control rate (Hz), the
     output clamp (V), the identified plant it may use (Table 1, Eq. 71) and whether its
-    adaptive laws run (a law without adaptation ignores ``adapt``)."""
+    adaptive laws run (a law without adaptation ignores ``adapt``); ``latency`` is the
+    loop's sample-to-voltage latency (samples) that a law designed for its delay takes
+    when told ``auto`` (the AFTC's ``loop_delay``; ptss_aftc.control.loop_delay)."""
 
     rate_hz: float = 2000.0
     voltage_limit: float = 10.0
     model: NominalModel = NominalModel()
     adapt: bool = True
+    latency: int = 0
 
 
 @runtime_checkable

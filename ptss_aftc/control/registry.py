@@ -119,7 +119,7 @@ def controller_entry(name: str) -> ControllerEntry:
 
 def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0,
                     rate_hz: float = 2000.0, model: NominalModel = NominalModel(),
-                    adapt: bool = True) -> Controller:
+                    adapt: bool = True, latency: int = 0) -> Controller:
     """A fresh controller of a registered law, in its initial state.
 
     Parameters
@@ -145,6 +145,9 @@ def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0
     adapt : bool, optional
         Whether the adaptive laws run (False holds them at their initial values; a
         law without adaptation ignores it).
+    latency : int, optional
+        The loop's sample-to-voltage latency (samples, >= 0) that the AFTC's
+        ``loop_delay`` 'auto' is designed for (ptss_aftc.control.loop_delay).
 
     Returns
     -------
@@ -166,7 +169,7 @@ def make_controller(name: str, gains: Any = None, *, voltage_limit: float = 10.0
         gains = entry.gains(gains)
     elif gains is None:
         gains = entry.default_gains
-    return entry.build(gains, LoopSettings(rate_hz, voltage_limit, model, adapt))
+    return entry.build(gains, LoopSettings(rate_hz, voltage_limit, model, adapt, latency))
 
 
 def _aftc_keeps_state(old: AftcGains, new: AftcGains) -> bool:
@@ -178,7 +181,7 @@ def _build_aftc(gains: AftcGains, s: LoopSettings) -> Controller:
     """The AFTC, its law compiled where numba is installed and PTSS_NO_JIT unset (the
     same numbers as Python: AftcController's backend 'auto')."""
     return AftcController(gains, s.model, voltage_limit=s.voltage_limit, rate_hz=s.rate_hz,
-                          adapt=s.adapt)
+                          adapt=s.adapt, latency=s.latency)
 
 
 register(ControllerEntry(

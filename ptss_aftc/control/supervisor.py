@@ -21,7 +21,7 @@ is :attr:`Supervisor.played_xd`, set by the node before each tick.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Callable, Sequence
 
 from ptss_aftc.control.adaptive_state import adaptive_state, format_state
 from ptss_aftc.control.clock_check import ClockSource
@@ -86,6 +86,7 @@ class Supervisor:
         self._last_tick_ns: int | None = None
         self.internals = [0.0] * len(INTERNAL_LABELS)  # this tick's, in INTERNAL_LABELS order
         self._pending: tuple[LoopConfig, Mover] | None = None
+        self._swap: Callable[[], object] | None = None
         # reference.mode scenario: the xd (N·m) the node's scenario player gives this
         # tick (ptss_aftc.loading.play), 0 while none plays.
         self.played_xd = 0.0
@@ -95,19 +96,27 @@ class Supervisor:
         by ``move(core, old, new)`` (ptss_aftc.params.controller_params.retune)."""
         self._pending = (config, move)
 
+    def between_ticks(self, swap: Callable[[], object]) -> None:
+        """Call ``swap()`` at the next :meth:`apply_retune`, after a pending configuration
+        (a design prepared off the tick path swapped into the core: delay_design.py)."""
+        self._swap = swap
+
     def apply_retune(self) -> None:
-        """Swap in a pending configuration (at the start of a tick, so that no tick sees
-        half a set); ``move`` raising trips ``controller_fault``."""
-        if self._pending is None:
+        """Swap in a pending configuration, then a pending swap (at the start of a tick, so
+        that no tick sees half a set); either raising trips ``controller_fault``."""
+        if self._pending is None and self._swap is None:
             return
-        (config, move), self._pending = self._pending, None
+        pending, swap, self._pending, self._swap = self._pending, self._swap, None, None
         try:
-            self.core = move(self.core, self.config, config)
+            if pending is not None:
+                config, move = pending
+                self.core = move(self.core, self.config, config)
+                self.config = config
+                self._monitor.limits = config.loss_of_control
+            if swap is not None:
+                swap()
         except Exception as exc:  # noqa: BLE001 - the loop must outlive any core failure
             self._core_fault(f'{type(exc).__name__}: {exc}')
-            return
-        self.config = config
-        self._monitor.limits = config.loss_of_control
 
     def counts(self) -> dict[str, int]:
         """The cumulative counts by name (``rejected.<reason>`` for rejections)."""

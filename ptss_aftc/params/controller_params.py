@@ -169,6 +169,7 @@ class ControllerConfig:
     gains: Mapping[str, Any]
     model: NominalModel
     input_conflict: str = MODES[0]
+    latency: int = 0  # samples: what aftc.loop_delay auto is designed for (not a parameter)
 
     @classmethod
     def from_values(cls, values: Mapping[str, Any]) -> 'ControllerConfig':
@@ -221,8 +222,10 @@ class ControllerConfig:
 
     @property
     def settings(self) -> LoopSettings:
-        """Rate, voltage limit, nominal model and ``adapt``, as every controller takes them."""
-        return LoopSettings(self.rate_hz, self.voltage_limit, self.model, self.adapt)
+        """Rate, voltage limit, nominal model, ``adapt`` and ``latency``, as every controller
+        takes them."""
+        return LoopSettings(self.rate_hz, self.voltage_limit, self.model, self.adapt,
+                            self.latency)
 
     def build(self) -> Controller:
         """A fresh core controller (its registry entry's ``build``).

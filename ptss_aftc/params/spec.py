@@ -102,8 +102,8 @@ class ParamSpec:
         return f'{self.description}{unit}; allowed: {self.allowed()}'
 
     def coerce(self, value: Any) -> Value:
-        """``value`` in this parameter's type (ints accepted for doubles, sequences
-        for arrays).
+        """``value`` in this parameter's type (ints accepted for doubles, a whole
+        number's text for strings, sequences for arrays).
 
         Raises:
             ParameterError: the value has the wrong type.
@@ -118,6 +118,8 @@ class ParamSpec:
             ok = isinstance(value, (int, float)) and not isinstance(value, bool)
             value = float(value) if ok else value
         elif kind is str:
+            if isinstance(value, int) and not isinstance(value, bool):
+                value = str(value)  # a params file's 3 for a text parameter (aftc.loop_delay)
             ok = isinstance(value, str)
         else:
             try:

@@ -37,6 +37,7 @@ from std_srvs.srv import Trigger
 
 from ptss_aftc.cli import node_parser
 from ptss_aftc.control.control_input import INTERNAL_LABELS
+from ptss_aftc.control.delay_design import AutoLoopDelay
 from ptss_aftc.control.supervisor import Supervisor
 from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE,
                                  ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
@@ -75,7 +76,11 @@ class ControllerNode(LifecycleNode):
         preset = declare_table(self, {'aftc.preset': table['aftc.preset']})
         rest = {k: s for k, s in table.items() if k != 'aftc.preset'}
         self._values = {**preset, **declare_table(self, rest, preset_values(preset['aftc.preset']))}
+        # aftc.loop_delay auto: chosen for the clock and the measured latency, designed
+        # off the tick path (ptss_aftc.control.delay_design); a number wins.
         config = ControllerConfig.from_values(self._values)
+        self.loop_delay = AutoLoopDelay(config, self._sim_time(), self.get_logger().info)
+        config = self.loop_delay.configured(config)
         self.supervisor = Supervisor(config, config.build(), DIAGNOSTICS_PERIOD)
         self.add_pre_set_parameters_callback(self._load_preset)
         self.add_on_set_parameters_callback(self._check_update)
@@ -119,7 +124,11 @@ class ControllerNode(LifecycleNode):
 
     def destroy_node(self) -> None:
         self._gc.stop()
+        self.loop_delay.cancel()
         super().destroy_node()
+
+    def _sim_time(self) -> bool:
+        return bool(self.get_parameter('use_sim_time').value)
 
     @property
     def lifecycle_state(self) -> str:
@@ -163,6 +172,7 @@ class ControllerNode(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start from rest: controller reset, no trip, fresh inputs required; start the loop."""
         self._input_watch.check()  # the graph and the clock as they are now, for the first tick
+        self.loop_delay.activate(self.supervisor, self._sim_time())
         self.supervisor.start(self._now())
         if self._values['trigger'] == 'timer':
             self._tick_timer = self.create_timer(1.0 / self.supervisor.config.rate_hz, self._tick)
@@ -237,7 +247,7 @@ class ControllerNode(LifecycleNode):
         if reason is None:
             try:
                 self._values, config = checked_update(self._values, params)
-                self.supervisor.retune(config, retune)
+                self.supervisor.retune(self.loop_delay.configured(config), retune)
             except ParameterError as exc:
                 reason = str(exc)
         return SetParametersResult(successful=reason is None, reason=reason or '')
@@ -315,11 +325,15 @@ class ControllerNode(LifecycleNode):
         return response
 
     def _publish_report(self) -> None:
-        status, log = self._report.build(self.supervisor, self._now(), self.lifecycle_state,
-                                         self._values['trigger'], self.realtime_refused)
+        sup = self.supervisor
+        status, log = self._report.build(sup, self._now(), self.lifecycle_state,
+                                         self._values['trigger'], self.realtime_refused,
+                                         self.loop_delay.values(sup))
         if log is not None:
             self.get_logger().warning(log)
         publish(self._diag_pub, self.get_clock(), status)
+        w = self._report.window
+        self.loop_delay.report(sup, w.age_p99, len(w.ages))
         self._gc.collect()  # realtime.gc manual: here, between ticks, never inside one
 
 

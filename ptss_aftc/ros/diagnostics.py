@@ -21,6 +21,7 @@ from rclpy.publisher import Publisher
 
 from ptss_aftc.control.adaptive_state import adaptive_state, format_state
 from ptss_aftc.control.input_conflict import TOPICS
+from ptss_aftc.control.loop_window import WindowSummary
 from ptss_aftc.control.supervisor import REJECT_REASONS, Supervisor
 from ptss_aftc.params.controller_params import ControllerConfig
 from ptss_aftc.ros.dds import transport as dds_transport
@@ -84,17 +85,20 @@ class LoopReport:
     def __init__(self, name: str) -> None:
         self.name = name
         self._reported_trips = self._reported_conflicts = 0
+        self.window: WindowSummary | None = None  # the last window a report closed
 
     def build(self, sup: Supervisor, now_ns: int, state: str, trigger: str,
-              realtime_refused: Sequence[str]) -> tuple[DiagnosticStatus, str | None]:
+              realtime_refused: Sequence[str],
+              extra: Mapping[str, Any] | None = None) -> tuple[DiagnosticStatus, str | None]:
         """The status at ``now_ns`` (ns) in lifecycle ``state``, the loop triggered by
         ``trigger`` ('timer' or 'sample'), and the line to log
         (None unless inputs were rejected, the reference went stale or a trip came
-        since the last report). The sample-age p99 warns above aftc.loop_delay, the
-        periods of latency the gains are designed for."""
+        since the last report); ``extra`` keys are added (the loop delay's). The
+        sample-age p99 warns above the AFTC's loop delay in use, the periods of latency
+        its gains are designed for."""
         cfg: ControllerConfig = sup.config
-        loop_delay = cfg.gains['aftc'].loop_delay
-        w = sup.window.close(now_ns, sup.counts(), sup.running)
+        loop_delay = getattr(sup.core, 'loop_delay', None)
+        w = self.window = sup.window.close(now_ns, sup.counts(), sup.running)
         d = w.increases
         rejected_now = {k: d[f'rejected.{k}'] for k in REJECT_REASONS if d[f'rejected.{k}']}
         problems = []
@@ -115,7 +119,7 @@ class LoopReport:
                             f'{d["reference_stale_ticks"]} ticks')
         if w.rate < LOOP_RATE_WARN * cfg.rate_hz:
             problems.append(f'loop rate {w.rate:.1f} Hz < {LOOP_RATE_WARN:g} · rate_hz')
-        if w.age_p99 > loop_delay:
+        if loop_delay is not None and w.age_p99 > loop_delay:
             problems.append(f'sample age p99 {w.age_p99:.2f} periods > aftc.loop_delay '
                             f'{loop_delay} the loop gains are designed for')
         problems += realtime_problems(realtime_refused)
@@ -171,5 +175,6 @@ class LoopReport:
             'lambda1_hat': f'{internals["lambda1_hat"]:.6g}',
             'lambda2_hat': f'{internals["lambda2_hat"]:.6g}',
             'adaptive_state': format_state(adaptive_state(sup.core)),
+            **(extra or {}),
         }
         return status(level, self.name, 'els', message, values), log

@@ -42,13 +42,14 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 def ros_value(spec: ParamSpec, value: Value) -> Any:
     """A table value in the form ``declare_parameter`` takes (arrays as lists)."""
-    return list(value) if spec.kind is tuple else value
+    return list(value) if spec.kind is tuple else str(value) if spec.kind is str else value
 
 
 def integers_as_doubles(node: Node, params: list[Parameter]) -> list[Parameter]:
     """``params`` with a whole number given for a declared double (or double array)
     turned into that double: ``ros2 param set /n k1 -1`` sends an INTEGER, which rclpy
-    would refuse as the wrong type before the range check. For a pre-set callback."""
+    would refuse as the wrong type before the range check (and a whole number for a
+    string, such as ``aftc.loop_delay 3``, its text). For a pre-set callback."""
     out = []
     for p in params:
         want = node.describe_parameter(p.name).type if node.has_parameter(p.name) else None
@@ -57,6 +58,8 @@ def integers_as_doubles(node: Node, params: list[Parameter]) -> list[Parameter]:
         elif (want == ParameterType.PARAMETER_DOUBLE_ARRAY
               and p.type_ == Parameter.Type.INTEGER_ARRAY):
             p = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in p.value])
+        elif want == ParameterType.PARAMETER_STRING and p.type_ == Parameter.Type.INTEGER:
+            p = Parameter(p.name, Parameter.Type.STRING, str(p.value))  # aftc.loop_delay 3
         out.append(p)
     return out
 
