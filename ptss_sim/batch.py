@@ -142,7 +142,7 @@ def simulate(controller: Controller, scenario: Scenario, *, plant_params: PlantP
     n = int(round(scenario.duration * rate_hz))
     plant = ElsPlant(plant_params, actuator if actuator is not None else actuator_for(scenario),
                      seed=seed)
-    if isinstance(controller, AftcController):  # 'auto': the loop's latency, d
+    if hasattr(controller, 'latency'):  # an AFTC (or a wrapper of one): 'auto' takes d
         controller.latency = delay_samples
     controller.reset()
     t = np.arange(n + 1) * dt

@@ -17,7 +17,9 @@ import pytest
 from ptss_aftc import jit
 from ptss_aftc.control.aftc_gains import DEFAULT_GAINS, PAPER_GAINS, AftcGains, NominalModel
 from ptss_aftc.control.aftc import AftcController
+from ptss_aftc.control.contract import LoopSettings
 from ptss_aftc.control.control_input import ControlInput, ControllerInputError
+from ptss_aftc.control.margins import design_bounds
 from ptss_aftc.control.registry import make_controller
 
 DT = 1.0 / 2000.0
@@ -388,3 +390,50 @@ def test_a_refused_input_raises_the_controllers_error_and_changes_nothing(backen
 def test_finite_inputs_whose_sum_overflows_are_stepped(backend):
     u = AftcController(backend=backend).step(ControlInput(1.7e308, 1.7e308, 0.0, 0.0, 0.0), DT)
     assert abs(u) <= 10.0
+
+
+# --- loop_delay auto (ptss_aftc.control.loop_delay) ------------------------------------
+
+def _box(delay):
+    m, g = NominalModel(), DEFAULT_GAINS
+    return design_bounds(delay, 2000.0, m.Km, m.Ks, m.Jm, m.Bm, g.k1, g.k2, g.gain_margin_db,
+                         g.phase_margin_deg)
+
+
+def test_auto_is_designed_for_the_latency_it_is_given_and_a_number_wins():
+    assert DEFAULT_GAINS.loop_delay == 'auto'
+    assert AftcController().loop_delay == 0 and AftcController().bounds == _box(0)
+    c = AftcController(latency=3)
+    assert c.loop_delay == 3 and c.bounds == _box(3)
+    c.latency = 1  # designed again
+    assert c.loop_delay == 1 and c.bounds == _box(1)
+    fixed = AftcController(replace(DEFAULT_GAINS, loop_delay=4), latency=1)
+    fixed.latency = 2
+    assert fixed.loop_delay == 4 and fixed.bounds == _box(4)
+    with pytest.raises(ValueError, match='latency'):
+        AftcController(latency=-1)
+
+
+def _steps(c, n=400):
+    inputs = [ControlInput(5.0 * math.sin(0.01 * k), 0.0, 0.0, 0.0,
+                           20.0 * math.sin(2 * math.pi * 6.0 * k / 2000.0)) for k in range(n)]
+    return [c.step(i, 5e-4) for i in inputs]
+
+
+def test_a_prepared_design_is_the_law_designed_in_place_once_installed():
+    # The node designs the box elsewhere and swaps the packed law in between ticks.
+    c, ref = AftcController(latency=6), AftcController(latency=2)
+    d = c.prepared(2, _box(2))
+    assert c.loop_delay == 6  # not in use until installed
+    assert c.install(d) and c.loop_delay == c.latency == 2 and c.bounds == _box(2)
+    assert _steps(c) == _steps(ref)  # the D2 box and the D9 lead both at 2 samples
+
+
+def test_a_prepared_design_is_refused_once_the_gains_changed():
+    c = AftcController(latency=6)
+    d = c.prepared(2, _box(2))
+    c.retune(replace(DEFAULT_GAINS, k2=0.1), LoopSettings(latency=6))
+    assert not c.install(d) and c.loop_delay == 6 and c.gains.k2 == 0.1
+    c.voltage_limit = 5.0
+    d = c.prepared(2, _box(2))
+    assert c.install(d) and max(abs(u) for u in _steps(c)) <= 5.0  # the limit carried over

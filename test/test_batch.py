@@ -6,12 +6,17 @@ reports 82 % of the open-loop extra torque removed; we require 85 %, with the
 Static loading: eF <= 2 % of 80 N·m at 1 Hz and <= 5 % of 40 N·m at 6 Hz; gradient
 loading: eF <= 15 % of the 20 N·m command amplitude.
 """
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from ptss_aftc.control.aftc_gains import PRESETS
+from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.metrics import extra_torque_removed
+from ptss_aftc.loading.scenarios import get_scenario
 from ptss_aftc.params.spec import ParameterError
-from ptss_sim.batch import run
+from ptss_sim.batch import run, simulate
 
 
 @pytest.fixture(scope='module')
@@ -82,3 +87,13 @@ def test_command_line_preset_selects_the_pid_gains(capsys):
     assert f'| pid (paper) | static_6hz | {m.eM:.3f} | {m.eF:.3f} |' in out
     assert main(['--controller', 'fuzzy', '--preset', 'paper']) == 2
     assert "fuzzy preset = 'paper' rejected: allowed one of default" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('delay', [0, 2])
+def test_an_aftc_on_auto_is_designed_for_the_delay_the_batch_runner_simulates(delay):
+    # As the node's measurement would find the latency of that loop.
+    sc = get_scenario('extra_torque').with_duration(0.5)
+    auto = make_controller('aftc', latency=5)
+    fixed = make_controller('aftc', replace(PRESETS['default'], loop_delay=delay))
+    a, b = (simulate(c, sc, delay_samples=delay) for c in (auto, fixed))
+    assert auto.loop_delay == delay and np.array_equal(a.voltage, b.voltage)

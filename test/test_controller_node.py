@@ -12,12 +12,13 @@ import pytest
 from rclpy.parameter import Parameter
 from std_msgs.msg import Bool, Float64MultiArray
 
-from fake_rig import Rig, controller_process
+from fake_rig import Probe, Rig, controller_process
 from node_procs import stop
 from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.interface import AFTC_INTERNAL, COMMAND_ACTIVE
 from ptss_aftc.params.controller_params import preset_values
 from ptss_aftc.ros.qos import LATCHED_QOS
+from ptss_aftc.ros.controller_node import ControllerNode
 
 pytestmark = pytest.mark.ros
 
@@ -83,10 +84,12 @@ def test_a_preset_loads_its_gains_unless_given_in_the_same_call_from_the_next_ti
     assert preset['aftc.loop_delay'] != rig.sup.config.gains['aftc'].loop_delay
     (res,) = rig.set_parameters([Parameter('aftc.preset', value='latency_tolerant')])
     assert res.successful, res.reason
-    assert rig.ctl.get_parameter('aftc.loop_delay').value == preset['aftc.loop_delay']
+    # A string parameter ('auto' or samples): the preset's 6 is declared as its text.
+    assert rig.ctl.get_parameter('aftc.loop_delay').value == str(preset['aftc.loop_delay'])
     assert rig.sup.config.gains['aftc'].loop_delay != preset['aftc.loop_delay']  # not yet
     rig.step(10.0)
     assert rig.sup.config.gains['aftc'].loop_delay == preset['aftc.loop_delay']
+    assert rig.sup.core.loop_delay == preset['aftc.loop_delay'] == 6  # explicit wins
     paper = preset_values('paper')
     res = rig.set_parameters([Parameter('aftc.preset', value='paper'),
                               Parameter('aftc.k1', value=0.07)], atomically=True)
@@ -107,3 +110,32 @@ def test_a_bad_startup_parameter_ends_the_process_with_exit_code_1():
     finally:
         stop([proc])
 
+
+
+def test_loop_delay_auto_is_zero_on_sim_time_and_a_number_set_live_wins(rig):
+    assert rig.sup.core.loop_delay == 0  # the rig runs the controller on sim time
+    assert 'sim time' in rig.ctl.loop_delay.values(rig.sup)['loop_delay_reason']
+    # ros2 param set ... aftc.loop_delay 3 sends an INTEGER: taken as the string '3'.
+    (res,) = rig.set_parameters([Parameter('aftc.loop_delay', value=3)])
+    assert res.successful, res.reason
+    rig.step(10.0)
+    assert rig.sup.core.loop_delay == 3 and rig.ctl.get_parameter('aftc.loop_delay').value == '3'
+    (res,) = rig.set_parameters([Parameter('aftc.loop_delay', value='auto')])
+    assert res.successful, res.reason
+    rig.step(10.0)
+    assert rig.sup.core.loop_delay == 0
+    for bad in ('fast', 21):
+        (res,) = rig.set_parameters([Parameter('aftc.loop_delay', value=bad)])
+        assert not res.successful and 'aftc.loop_delay' in res.reason, res.reason
+    assert rig.sup.core.loop_delay == 0
+
+
+def test_on_the_wall_clock_auto_starts_at_six_samples_until_the_latency_is_measured():
+    probe = Probe('rt_delay', '/rt_delay')
+    try:
+        ctl = probe.add(ControllerNode(context=probe.context, namespace='/rt_delay',
+                                       parameter_overrides=[Parameter('autostart', value=False)]))
+        assert ctl.supervisor.core.loop_delay == 6 and ctl.loop_delay.resolver.measuring
+        assert 'measured' in ctl.loop_delay.values(ctl.supervisor)['loop_delay_reason']
+    finally:
+        probe.close()

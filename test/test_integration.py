@@ -77,11 +77,14 @@ def batch_loop(scenario, controller_params, sim_params, n):
 @pytest.mark.parametrize('delay', [0, 2])
 def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb(delay):
     # delay: the simulator's plant.voltage_delay, the batch runner's delay_samples (the
-    # default preset is stable with two samples of delay: test_batch.py).
+    # default preset is stable with two samples of delay: test_batch.py). A node on sim
+    # time takes aftc.loop_delay auto as 0 (it cannot see the simulator's FIFO), the batch
+    # runner as the delay it simulates: both are told the delay.
     scenario = get_scenario('extra_torque').with_duration(2.0)
     sim = {'plant.torque_noise_std': 0.2, 'seed': 7, 'plant.voltage_delay': delay}
-    run = run_lockstep(scenario, {}, sim)
-    e1, u = batch_loop(scenario, {}, sim, len(run.t))
+    params = {'aftc.loop_delay': delay}
+    run = run_lockstep(scenario, params, sim)
+    e1, u = batch_loop(scenario, params, sim, len(run.t))
     assert run.timeouts == 0 and run.stale_ticks == 0
     assert len(run.t) == 4000 and len(run.sample_t) == 4000
     assert np.max(np.abs(run.internals['e1'] - e1)) <= TORQUE_LSB
@@ -91,7 +94,7 @@ def test_lockstep_extra_torque_equals_the_batch_loop_to_one_torque_lsb(delay):
     # The samples on els/joint_states are the ones the controller acted on.
     assert np.array_equal(run.torque, run.internals['x1'])
     # The core's batch runner models the same sample timing (ptss_sim.batch.simulate).
-    core = simulate(make_controller('aftc'), scenario, seed=7,
+    core = simulate(make_controller('aftc'), scenario, seed=7,  # auto: delay_samples
                     plant_params=PlantParams(torque_noise_std=0.2), delay_samples=delay)
     assert np.max(np.abs(core.error - run.internals['e1'])) <= TORQUE_LSB
     assert abs(run.metrics.eF - core.metrics.eF) <= TORQUE_LSB

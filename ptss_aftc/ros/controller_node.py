@@ -236,7 +236,7 @@ class ControllerNode(LifecycleNode):
     def _load_preset(self, params: list[Parameter]) -> list[Parameter]:
         """Pre-set: a whole number for a double becomes that double (then range-checked as
         any double); setting aftc.preset also sets every aftc gain not in the same call."""
-        return add_preset_gains(integers_as_doubles(self, params))
+        return integers_as_doubles(self, add_preset_gains(params))
 
     def _check_update(self, params: list[Parameter]) -> SetParametersResult:
         """On-set: check every value and the resulting whole set; it runs from the next tick."""

@@ -101,6 +101,15 @@ class Frozen:
     def step(self, inp, dt):
         return self.inner.step(inp, dt)
 
+    @property
+    def latency(self) -> int:
+        """The inner law's loop latency (samples; batch.simulate sets an AFTC's)."""
+        return self.inner.latency
+
+    @latency.setter
+    def latency(self, samples: int) -> None:
+        self.inner.latency = samples
+
 
 GAP_RATE = 2000.0  # Hz, the batch runs' rate: a gap's onset (s) as a tick index
 
@@ -126,6 +135,15 @@ class Stalled:
         if not self.first <= k < self.first + self.periods:
             self._u = self.inner.step(inp, dt)
         return self._u
+
+    @property
+    def latency(self) -> int:
+        """The inner law's loop latency (samples; batch.simulate sets an AFTC's)."""
+        return self.inner.latency
+
+    @latency.setter
+    def latency(self, samples: int) -> None:
+        self.inner.latency = samples
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,15 @@ class CommandWithheld:
     def step(self, inp: ControlInput, dt: float) -> float:
         return self.inner.step(replace(inp, theta_d=0.0), dt)
 
+    @property
+    def latency(self) -> int:
+        """The inner law's loop latency (samples; batch.simulate sets an AFTC's)."""
+        return self.inner.latency
+
+    @latency.setter
+    def latency(self, samples: int) -> None:
+        self.inner.latency = samples
+
 
 @dataclass(frozen=True)
 class SyncCase:
