@@ -25,8 +25,9 @@ from ptss_aftc.errors import PtssError
 from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed, is_bounded, tracking_metrics
 from ptss_aftc.loading.scenarios import get_scenario
 
-# (voltage_delay, aftc.loop_delay): the batch evidence cases, and the node's default
-# loop_delay (3) against a loop of 2 samples.
+# (voltage_delay, aftc.loop_delay): the batch evidence cases, and the default before auto
+# (loop_delay 3) against a loop of 2 samples. Each delay is stated: a node on sim time
+# takes auto as 0 (it cannot see the simulator's voltage FIFO).
 CASES: tuple[tuple[int, int], ...] = ((0, 0), (1, 1), (1, 0), (2, 2), (2, 1), (2, 3), (3, 3),
                                       (3, 2), (4, 4), (4, 3), (6, 6), (6, 5))
 
