@@ -22,7 +22,7 @@ def feed(r: LoopDelayResolver, p99: float, reports: int) -> list:
 @pytest.mark.parametrize('lockstep', [False, True])
 def test_an_explicit_delay_wins_and_no_measurement_moves_it(lockstep):
     r = LoopDelayResolver(3, lockstep)
-    assert r.choice.delay == 3 and '3' in r.choice.reason and not r.measuring
+    assert r.choice.delay == 3 and 'explicitly' in r.choice.reason and not r.measuring
     assert feed(r, 9.0, WINDOW_REPORTS + 1) == [] and r.choice.delay == 3
     assert LoopDelayResolver('4', lockstep).choice.delay == 4  # a ROS string parameter's text
 

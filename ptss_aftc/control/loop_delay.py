@@ -79,7 +79,7 @@ class LoopDelayResolver:
         self.setting, self.lockstep = loop_delay_value(setting), bool(lockstep)
         self._p99s: deque[float] = deque(maxlen=WINDOW_REPORTS)
         if self.setting != AUTO:
-            self.choice = LoopDelayChoice(self.setting, f'aftc.loop_delay {self.setting} set')
+            self.choice = LoopDelayChoice(self.setting, 'set explicitly (a number wins over auto)')
         elif self.lockstep:
             self.choice = LoopDelayChoice(0, 'auto: on sim time (lockstep) the loop has no '
                                              'latency')
