@@ -153,7 +153,10 @@ def test_fresh_tests_repeat_where_a_carried_over_one_does_not(tmp_path):
     procs = [subprocess.Popen(
         [sys.executable, '-m', module, '--ros-args', *args], env=clean_env(domain), cwd=ROOT,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for module, args in (
-            ('ptss_aftc.ros.controller_node', ['-p', 'use_sim_time:=true']),
+            # loop_delay 3, not auto (0 on sim time): the narrower box leaves the learned
+            # friction and model more to do, which is what this test compares.
+            ('ptss_aftc.ros.controller_node', ['-p', 'use_sim_time:=true',
+                                               '-p', 'aftc.loop_delay:=3']),
             ('ptss_sim.ros.simulator_node', ['-p', 'lockstep:=true']))]
     try:
         ef1, bag1 = _loading_test(domain, tmp_path / 'fresh1')  # the default: fresh
