@@ -205,3 +205,14 @@ def test_the_clock_wait_status_is_a_warning_naming_use_sim_time():
     assert one.level == DiagnosticStatus.WARN
     assert one.message.startswith('waiting for /clock (use_sim_time is true)')
     assert values == {'state': 'active', 'clock': 'waiting for /clock', 'clock_publishers': '0'}
+
+
+def test_the_loop_delay_keys_of_the_node_are_added_and_the_window_kept():
+    # The node adds its loop-delay keys (delay_design.AutoLoopDelay.values) and reads
+    # the closed window's sample-age p99 back for the next choice.
+    report = LoopReport('aftc_controller: torque loop')
+    one, _ = report.build(running(), (WINDOW + 1) * T_NS, 'active', 'timer', [],
+                          {'loop_delay': '2', 'loop_delay_reason': 'auto: measured'})
+    values = {kv.key: kv.value for kv in one.values}
+    assert values['loop_delay'] == '2' and values['loop_delay_reason'] == 'auto: measured'
+    assert report.window is not None and len(report.window.ages) > 0
