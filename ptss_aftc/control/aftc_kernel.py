@@ -147,20 +147,28 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
     # The reference: xd' (decision 6) analytic if given, else a filtered difference; xd''
     # (D4) the same filter on xd'. D9: the filtered xd' lags by 1/(2π fc) + dt/2 and the
     # voltage acts loop_delay samples late; a smooth reference is predicted over both.
+    # A rate is differenced only once it is one (its own input has had two samples): the
+    # first rate after a reset is not a step from 0 that the next stage would turn into
+    # an impulse.
+    dot_valid = has_xd_dot or s[S.xd_seen] != 0.0
+    ddot_valid = dot_valid and s[S.xd_dot_seen] != 0.0
     if has_xd_dot:
         s[S.xd_last] = xd                                           # FilteredRate.hold
         s[S.xd_seen] = 1.0
         xd_dot = xd_dot_in
     else:
         xd_dot = _rate(s, S.xd_last, S.xd_seen, S.xd_rate, xd, span, cutoff, held)
-    xd_ddot = (_rate(s, S.xd_dot_last, S.xd_dot_seen, S.xd_dot_rate, xd_dot, span, cutoff, held)
-               if feedforward else 0.0)                             # D4
+    xd_ddot = 0.0
+    if feedforward and dot_valid:                                   # D4
+        xd_ddot = _rate(s, S.xd_dot_last, S.xd_dot_seen, S.xd_dot_rate, xd_dot, span, cutoff,
+                        held)
     x1_u2 = x1                                                      # the torque u2 balances
     if reference_lead:                                              # D9
         lead = 1.0 / (2.0 * math.pi * cutoff) + 0.5 * dt + loop_delay * dt
         xd_dot += lead * xd_ddot
-        xd_ddot += lead * _rate(s, S.xd_ddot_last, S.xd_ddot_seen, S.xd_ddot_rate, xd_ddot,
-                                span, cutoff, held)
+        if ddot_valid:
+            xd_ddot += lead * _rate(s, S.xd_ddot_last, S.xd_ddot_seen, S.xd_ddot_rate,
+                                    xd_ddot, span, cutoff, held)
         x1_u2 = x1 + loop_delay * dt * xd_dot
     # (ω̂a, ω̂a') from the identified actuator model (71) driven by θd; with D6 corrected
     # by the measured actuator angle θm - Tl/Ks_hat of Eq. (16).
