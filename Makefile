@@ -63,7 +63,7 @@ study: $(STAMP)
 study-integrity: $(STAMP)
 	$(PY) -m ptss_sim.closed_loop.robustness_study config/studies/control_integrity.yaml --out results/integrity
 
-## The AFTC in a real loop (ROS-free): delay-and-noise evidence, adaptive vs frozen, ablation → results/studies.md
+## The AFTC in a real loop (ROS-free): delay-and-noise evidence, adaptive vs frozen, ablation, friction family → results/studies.md, docs/img/friction_learned.png
 studies: $(STAMP)
 	@mkdir -p results
 	$(PY) -m ptss_sim.closed_loop.studies all --output results/studies.md

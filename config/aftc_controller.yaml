@@ -51,8 +51,13 @@
       feedforward: true
       observer_bandwidth: 300.0
       friction_rate: 20.0
-      friction_max: 10.0
+      friction_max: 30.0
       friction_smoothing: 0.05
+      fuzzy_friction_rules: 5
+      fuzzy_friction_span: 2.5
+      fuzzy_friction_spacing: 1.0
+      fuzzy_friction_measured: true
+      fuzzy_friction_leakage: 0.05
       adapt_rate_Jm: 0.003
       adapt_rate_Bm: 4.0
       adapt_rate_Km: 0.03

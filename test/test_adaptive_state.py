@@ -20,10 +20,17 @@ DT = T_NS * 1e-9
 
 
 def _initial(gains, model) -> dict[str, float]:
-    """The start values the paper and D7/D8 give: λ̂i = λi0, T̂c = 0, Ĵm and B̂m
-    nominal, κ̂ = 1."""
+    """The start values the paper and D7/D8/D11 give: λ̂i = λi0, T̂c = 0, Ĵm and B̂m
+    nominal, κ̂ = 1, every friction weight 0."""
     return {'lambda1_hat': gains.lambda10, 'lambda2_hat': gains.lambda20, 'Tc_hat': 0.0,
-            'Jm_hat': model.Jm, 'Bm_hat': model.Bm, 'kappa_hat': 1.0}
+            'Jm_hat': model.Jm, 'Bm_hat': model.Bm, 'kappa_hat': 1.0,
+            **{k: 0.0 for k in ADAPTIVE_STATE if k.startswith('theta_f')}}
+
+
+def _used(gains) -> list[str]:
+    """ADAPTIVE_STATE but D11's weights past its rule count (they stay 0)."""
+    return [k for k in ADAPTIVE_STATE
+            if not k.startswith('theta_f') or int(k[7:]) < gains.fuzzy_friction_rules]
 
 
 # Without the D2 gain box: at the default preset K1, K2 sit on its bound from λ0 on,
@@ -50,7 +57,7 @@ def test_after_steps_and_a_reset_the_estimates_are_back_at_their_initial_values(
     c = AftcController(UNBOUNDED)
     _drive(c)
     moved, initial = adaptive_state(c), _initial(c.gains, c.model)
-    assert all(moved[k] != initial[k] for k in ADAPTIVE_STATE), moved
+    assert all(moved[k] != initial[k] for k in _used(c.gains)), moved
     c.reset()
     assert adaptive_state(c) == _initial(c.gains, c.model)
 
@@ -96,7 +103,7 @@ def test_reset_adaptation_restarts_the_estimates_and_says_what_they_were():
     _run(sup, 1, 400)
     was = adaptive_state(sup.core)
     initial = _initial(sup.config.gains['aftc'], sup.config.model)
-    assert all(was[k] != initial[k] for k in ADAPTIVE_STATE), was
+    assert all(was[k] != initial[k] for k in _used(sup.config.gains['aftc'])), was
     ticks = sup.ticks
     message = sup.reset_adaptation()
     assert adaptive_state(sup.core) == initial

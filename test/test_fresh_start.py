@@ -36,7 +36,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 def _initial(sup) -> dict[str, float]:
     g, m = sup.config.gains['aftc'], sup.config.model
     return {'lambda1_hat': g.lambda10, 'lambda2_hat': g.lambda20, 'Tc_hat': 0.0,
-            'Jm_hat': m.Jm, 'Bm_hat': m.Bm, 'kappa_hat': 1.0}
+            'Jm_hat': m.Jm, 'Bm_hat': m.Bm, 'kappa_hat': 1.0,
+            **{k: 0.0 for k in ADAPTIVE_STATE if k.startswith('theta_f')}}  # D11's weights
 
 
 @pytest.fixture
@@ -164,13 +165,16 @@ def test_fresh_tests_repeat_where_a_carried_over_one_does_not(tmp_path):
     a1, a2, a3 = (b.metadata['adaptive_state'] for b in (bag1, bag2, bag3))
     assert [a['start_mode'] for a in (a1, a2, a3)] == ['fresh', 'carried_over', 'fresh']
     assert a1['start']['values'] == a3['start']['values']
-    assert a1['start']['values']['Tc_hat'] == 0.0  # D7 starts from no friction
+    weights = [k for k in ADAPTIVE_STATE if k.startswith('theta_f')]  # D11's
+    assert a1['start']['values']['Tc_hat'] == 0.0  # D7, D11 start from no friction
+    assert all(a1['start']['values'][k] == 0.0 for k in weights)
     assert a3['reset'].startswith('adaptation reset to') and a2['reset'] is None
     # The carried-over test starts where the first one ended (the idle loop between
     # them moves the estimates a little: its leakage and the residual error).
-    assert a2['start']['values']['Tc_hat'] == pytest.approx(a1['end']['values']['Tc_hat'],
-                                                            rel=0.05)
-    assert a1['end']['values']['Tc_hat'] > 1.0  # it learned the friction during the test
+    start, end = a2['start']['values'], a1['end']['values']
+    assert [start[k] for k in weights] == pytest.approx([end[k] for k in weights], rel=0.05,
+                                                        abs=0.05)
+    assert max(end[k] for k in weights) > 1.0  # it learned the friction during the test
     assert all(a['end']['age_s'] is not None and a['end']['age_s'] >= 0.0 for a in (a1, a2, a3))
     # Learned friction and model: the carried-over test tracks better. The fresh ones
     # repeat within the lockstep loop's own spread (a set-point may reach the controller

@@ -45,10 +45,11 @@ def _slot(name: str, kind: type) -> property:
 class AftcState:
     """What evolves, a live view of a controller's state: λ̂1, λ̂2 of Eq. (37), (56),
     Tc_hat (N·m, D7), Jm_hat (kg·m²), Bm_hat (N·m·s/rad) and kappa_hat (D8), the count
-    of saturated steps, and the last internals. Setting one sets the controller's."""
+    of saturated steps, the friction weights theta_f0... (N·m, D11), and the last
+    internals. Setting one sets the controller's."""
 
     FIELDS: tuple[str, ...] = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
-                               'kappa_hat', 'saturated_steps')
+                               'kappa_hat', 'saturated_steps') + aftc_kernel.FRICTION_WEIGHTS
     __slots__ = ('_s', '_internals')
     lambda1_hat = _slot('lambda1_hat', float)
     lambda2_hat = _slot('lambda2_hat', float)
@@ -60,6 +61,12 @@ class AftcState:
 
     def __init__(self, s, internals) -> None:
         self._s, self._internals = s, internals
+
+    @property
+    def friction_weights(self) -> tuple[float, ...]:
+        """D11: every weight θ̂i (N·m), rule 0 first (those past the gains' rule count
+        stay 0)."""
+        return tuple(getattr(self, name) for name in aftc_kernel.FRICTION_WEIGHTS)
 
     @property
     def internals(self) -> dict[str, float]:
@@ -75,6 +82,10 @@ class AftcState:
 
     def __repr__(self) -> str:
         return f'AftcState({self.as_dict()!r})'
+
+
+for _name in aftc_kernel.FRICTION_WEIGHTS:
+    setattr(AftcState, _name, _slot(_name, float))
 
 
 class AftcController:
@@ -274,6 +285,22 @@ class AftcController:
         self.gains = gains
         self.voltage_limit = settings.voltage_limit
         self.adapt = settings.adapt
+
+    def friction_curve(self, velocity) -> np.ndarray:
+        """The friction the law compensates at the feed-forward velocity ``velocity``
+        (rad/s, array-like), N·m: D11's θ̂ᵀξ(|v|)·tanh(v/εf), or D7's T̂c·tanh(v/εf);
+        0 without friction compensation."""
+        g, s = self._gains, self._s
+        v = np.asarray(velocity, dtype=float)
+        if g.friction_rate <= 0.0:
+            return np.zeros_like(v)
+        rules, base = g.fuzzy_friction_rules, aftc_kernel.S.theta_f0
+        level = np.full_like(v, float(s[aftc_kernel.S.Tc_hat]))
+        if rules > 0:
+            for k, vk in np.ndenumerate(v):
+                i, w = aftc_kernel.friction_rule(self._p, float(vk), rules)
+                level[k] = (1.0 - w) * s[base + i] + w * s[base + min(i + 1, rules - 1)]
+        return level * np.tanh(v / g.friction_smoothing)
 
     def kernel_arrays(self) -> tuple:
         """The law's arrays, live, for code that steps this law in its own loop

@@ -6,7 +6,7 @@ Two-step backstepping on the strict-feedback plant (19): x1 = Tl (N·m), x2 = ω
 μ2 from the identified actuator model (28); step 2 makes the voltage u = u1 + u2 with
 model compensation u2 (44). Each step has one adaptive scalar λ̂i that scales a fuzzy
 robust term ψi (the T-S fuzzy systems enter only through ||ξi||). Each line is marked
-``# Eq. (n)``, and the deviations D1-D10 of docs/deviations.md ``# D<n>``, each behind
+``# Eq. (n)``, and the deviations D1-D11 of docs/deviations.md ``# D<n>``, each behind
 a switch or a gain that preset ``paper`` leaves off. The actuator model is exact ZOH
 (lti.advance_packed), the λ̂ laws are integrated exactly for the sample-held ψ·e²
 (decision 7) and frozen while the voltage saturates (decision 8).
@@ -28,13 +28,13 @@ import sys
 
 from ptss_aftc import jit
 from ptss_aftc.control import aftc_gains, control_input, fuzzy, lti
-from ptss_aftc.control.aftc_gains import AftcGains
+from ptss_aftc.control.aftc_gains import FRICTION_RULES_MAX, AftcGains
 from ptss_aftc.control.control_input import INTERNAL_LABELS, clamp
 from ptss_aftc.control.fuzzy import norm_sq_1d, norm_sq_1d_with_derivative, scale
 from ptss_aftc.control.lti import advance_packed
 
-__all__ = ['DERIVED', 'param_names', 'PARAMS', 'P', 'STATE', 'S', 'INTERNALS', 'I', 'step',
-           'DEPENDENCIES', 'register', 'kernel']
+__all__ = ['DERIVED', 'param_names', 'PARAMS', 'P', 'FRICTION_WEIGHTS', 'STATE', 'S',
+           'INTERNALS', 'I', 'friction_rule', 'step', 'DEPENDENCIES', 'register', 'kernel']
 
 DERIVED: tuple[str, ...] = (
     'k1_base', 'k2_base', 'K1_max', 'K2_max',        # D1, D2: the box's corner and bound
@@ -54,9 +54,17 @@ def param_names(gains_type: type = AftcGains) -> tuple[str, ...]:
 PARAMS = param_names()
 P = jit.layout('P', PARAMS)
 
+FRICTION_WEIGHTS: tuple[str, ...] = tuple(f'theta_f{i}' for i in range(FRICTION_RULES_MAX))
+"""D11: the weights θ̂i of the fuzzy friction approximator (N·m), rule 0 at rest."""
+_HISTORY = 22  # D11: the regressors of the last loop_delay + 2 samples (loop_delay <= 20)
+
 STATE: tuple[str, ...] = (
     'lambda1_hat', 'lambda2_hat',                    # Eq. (37), (56)
     'Tc_hat',                                        # D7, N·m
+    *FRICTION_WEIGHTS,                               # D11, N·m
+    # D11: ring buffers of the regressor (rule + w, tanh) of the last samples, the head.
+    *(f'friction_pos{i}' for i in range(_HISTORY)),
+    *(f'friction_sgn{i}' for i in range(_HISTORY)), 'friction_head',
     'Jm_hat', 'Bm_hat', 'kappa_hat',                 # D8
     'saturated_steps',                               # decision 8
     'stepped',                                       # 1 once stepped since the reset
@@ -68,7 +76,7 @@ S = jit.layout('S', STATE)
 
 INTERNALS: tuple[str, ...] = INTERNAL_LABELS + (
     'Jm_hat', 'Bm_hat', 'kappa_hat', 'q1', 'q2', 'w2', 'dmu_dx1', 'dmu_dxd', 'dmu_dlam1',
-    'xd_dot')
+    'xd_dot') + FRICTION_WEIGHTS
 """The keys of ``AftcController.internals()``, in its order: the columns of ``out``."""
 I = jit.layout('I', INTERNALS)  # noqa: E741 - I for internals, beside P and S
 
@@ -89,6 +97,40 @@ def _leaky_update(lam: float, gain: float, drive: float, sigma: float, lam0: flo
         return lam + gain * drive * dt
     target = lam0 + drive / sigma
     return target + (lam - target) * math.exp(-a * dt)
+
+
+@jit.register_jitable
+def friction_rule(p, v: float, rules: int) -> tuple[int, float]:
+    """D11: the triangular memberships of |v| (rad/s) over ``rules`` centres
+    c_j = span·(j/(rules - 1))^spacing, a partition of unity: rule i has ξ = 1 - w,
+    rule i + 1 has ξ = w, the others 0; (0, 0.0) for one rule. Beyond the span the
+    last rule alone."""
+    if rules <= 1:
+        return 0, 0.0
+    r = min(abs(v) / p[P.fuzzy_friction_span], 1.0)             # |v| / span, in [0, 1]
+    power, last = p[P.fuzzy_friction_spacing], rules - 1.0
+    i = min(int(last * r ** (1.0 / power)), rules - 2)           # c_i <= |v| < c_(i+1)
+    lo, hi = (i / last) ** power, ((i + 1.0) / last) ** power
+    return i, min(max((r - lo) / (hi - lo), 0.0), 1.0)
+
+
+@jit.register_jitable
+def _learn_friction(p, s, rules: int, i: int, w: float, drive: float, dt: float) -> None:
+    """D11: θ̂' = -Γf·ξ·tanh(μ_ff/εf)·e2 (``drive`` = Γf·tanh·e2·dt, ξ = the pair of
+    friction_rule), the leakage towards the weights' mean (exact over dt; the mean
+    itself does not move), projection onto [0, friction_max]."""
+    base = S.theta_f0
+    s[base + i] -= drive * (1.0 - w)
+    if w > 0.0:
+        s[base + i + 1] -= drive * w
+    a = 1.0 - math.exp(-p[P.fuzzy_friction_leakage] * dt)
+    mean = 0.0
+    for j in range(rules):
+        mean += s[base + j]
+    mean /= rules
+    top = p[P.friction_max]
+    for j in range(rules):
+        s[base + j] = min(max(s[base + j] + a * (mean - s[base + j]), 0.0), top)
 
 
 @jit.register_jitable
@@ -235,12 +277,18 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
     ez2 = _dead_zone(e2, p[P.dead_zone_e2])                         # D5
     en2 = ez2 / p[P.e2_scale]                                       # D3: e2 in Eq. (56)
     drive2 = 0.0 if capped2 else psi2 * (en2 * en2)                 # D5: none on the bound
-    friction_rate = p[P.friction_rate]
-    sgn_ff = 0.0
+    friction_rate, rules = p[P.friction_rate], int(p[P.fuzzy_friction_rules])
+    sgn_ff, rule, w_rule, level = 0.0, 0, 0.0, Tc_hat
     if friction_rate > 0.0:
         # D7: Coulomb Tf of f2 (21), Tc_hat' = -Γf e2 tanh(μ_ff/ε_f), switched by μ_ff.
         sgn_ff = math.tanh(mu_ff / p[P.friction_smoothing])
-        u += Tc_hat * sgn_ff / Km_hat
+        if rules > 0:
+            # D11: the level a T-S fuzzy system of |μ_ff| (or |ωm|), θ̂ᵀξ, triangular ξ.
+            v_rule = x2 if p[P.fuzzy_friction_measured] != 0.0 else mu_ff
+            rule, w_rule = friction_rule(p, v_rule, rules)
+            level = ((1.0 - w_rule) * s[S.theta_f0 + rule]
+                     + w_rule * s[S.theta_f0 + min(rule + 1, rules - 1)])
+        u += level * sgn_ff / Km_hat
 
     limit = p[P.voltage_limit]
     saturated = not (-limit <= u <= limit)
@@ -253,7 +301,19 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
         lam2 = _leaky_update(lam2, p[P.Gamma2], drive2, p[P.sigma2], p[P.lambda20], dt)  # (56)
         s[S.lambda1_hat] = min(max(lam1, 0.0), lam_max)             # D5
         s[S.lambda2_hat] = min(max(lam2, 0.0), lam_max)
-        if friction_rate > 0.0:
+        if friction_rate > 0.0 and rules > 0:                       # D11
+            # The voltage of this sample acts loop_delay samples late, and the hold and
+            # the encoder difference add about one more: e2 now answers the regressor
+            # of loop_delay + 1 samples ago.
+            head = int(s[S.friction_head])
+            s[S.friction_pos0 + head], s[S.friction_sgn0 + head] = rule + w_rule, sgn_ff
+            back = (head - int(loop_delay) - 1 + _HISTORY) % _HISTORY
+            pos, sgn_back = s[S.friction_pos0 + back], s[S.friction_sgn0 + back]
+            r_back = min(int(pos), max(rules - 2, 0))
+            _learn_friction(p, s, rules, r_back, pos - r_back,
+                            friction_rate * ez2 * sgn_back * dt, dt)
+            s[S.friction_head] = float((head + 1) % _HISTORY)
+        elif friction_rate > 0.0:
             tc = Tc_hat - friction_rate * ez2 * sgn_ff * dt         # D7
             s[S.Tc_hat] = min(max(tc, 0.0), p[P.friction_max])
         if feedforward:
@@ -272,16 +332,22 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
                 kk = kappa_hat - rate_Km * (x1 * ez2 / Km_hat + sig * (kappa_hat - 1.0)) * dt
                 s[S.kappa_hat] = min(max(kk, 1.0 - b), 1.0 + b)
     s[S.stepped] = 1.0
+    if rules > 0:  # D11: the level at this sample's velocity, after its update (as D7's)
+        level = ((1.0 - w_rule) * s[S.theta_f0 + rule]
+                 + w_rule * s[S.theta_f0 + min(rule + 1, rules - 1)])
     row = out[k]
     row[I.xd], row[I.x1], row[I.e1], row[I.e2], row[I.mu] = xd, x1, e1, e2, mu
     row[I.omega_a_hat], row[I.lambda1_hat], row[I.lambda2_hat] = (
         omega_a_hat, s[S.lambda1_hat], s[S.lambda2_hat])
     row[I.K1], row[I.K2], row[I.psi1], row[I.psi2] = K1, K2, psi1, psi2
     row[I.Tc_hat], row[I.u], row[I.Jm_hat], row[I.Bm_hat] = (
-        s[S.Tc_hat], u_out, s[S.Jm_hat], s[S.Bm_hat])
+        s[S.Tc_hat] if rules == 0 else level, u_out, s[S.Jm_hat], s[S.Bm_hat])
+
     row[I.kappa_hat], row[I.q1], row[I.q2], row[I.w2] = s[S.kappa_hat], q1, q2, w2
     row[I.dmu_dx1], row[I.dmu_dxd], row[I.dmu_dlam1], row[I.xd_dot] = (
         dmu_dx1, dmu_dxd, dmu_dlam1, xd_dot)
+    for j in range(FRICTION_RULES_MAX):
+        row[I.theta_f0 + j] = s[S.theta_f0 + j]
     return u_out
 
 

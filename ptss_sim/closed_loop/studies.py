@@ -1,6 +1,6 @@
 """Long-run evidence for the AFTC in a loop with delay and noise (ROS-free).
 
-Four studies, each a Markdown table from fresh batch runs (``python -m ptss_sim.closed_loop.studies``):
+Five studies, each a Markdown table from fresh batch runs (``python -m ptss_sim.closed_loop.studies``):
 
 * ``evidence``: 120 s runs with 0.2 N·m torque-sensor noise, the metric on the
   noise-free torque, at 0-6 samples of delay, with ``loop_delay`` equal to the delay
@@ -14,6 +14,9 @@ Four studies, each a Markdown table from fresh batch runs (``python -m ptss_sim.
 * ``gaps``: one scheduling gap of the controller (no tick for n periods, the plant
   holding its last voltage, as the simulator does) in the extra-torque test: the
   error it leaves, against n.
+* ``friction``: the extra-torque test over a family of friction curves, D11's fuzzy
+  approximator against D7's single level (:mod:`ptss_sim.closed_loop.friction_study`),
+  and a figure of the learned curve against the plant's.
 
 Runs go to a process pool (one worker per core; :mod:`ptss_sim.closed_loop.study_runs`);
 each is deterministic (seeded).
@@ -23,6 +26,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 import math
+import os
 import sys
 import time
 from typing import Callable, Sequence
@@ -33,6 +37,7 @@ from ptss_aftc.control.aftc_gains import PRESETS, AftcGains
 from ptss_aftc.loading.metrics import OPEN_LOOP_EF, extra_torque_removed
 
 from ptss_sim.batch import emit
+from ptss_sim.closed_loop import friction_study
 from ptss_sim.closed_loop.study_runs import MISMATCH_SET, NOMINAL, Condition, Job, run_all, run_job
 
 __all__ = ['evidence', 'adaptation', 'ABLATIONS', 'ablation', 'GAP_ONSETS', 'GAP_PERIODS',
@@ -175,7 +180,8 @@ ABLATIONS: tuple[tuple[str, Callable[[AftcGains], AftcGains] | None, bool], ...]
     ('no velocity synchronization μ2 (Eq. 28)', lambda g: replace(g, velocity_sync=False), True),
     ('D4 feed-forward off', lambda g: replace(g, feedforward=False), True),
     ('D6 observer off (open-loop Ga)', lambda g: replace(g, observer_bandwidth=0.0), True),
-    ('D7 friction estimate off', lambda g: replace(g, friction_rate=0.0), True),
+    ('D7 friction estimate off (D11 with it)', lambda g: replace(g, friction_rate=0.0), True),
+    ('D11 fuzzy friction off (D7 level)', lambda g: replace(g, fuzzy_friction_rules=0), True),
     ('λ̂1, λ̂2 frozen (T̂c, D8 adaptive)', lambda g: replace(g, Gamma1=0.0, Gamma2=0.0), True),
     ('everything frozen (adapt off)', None, False),
     ('‖ξ‖² held at 1', lambda g: replace(g, fuzzy_basis=False), True),
@@ -260,6 +266,11 @@ def gaps(duration: float = 10.0, delay: int = 2, workers: int | None = None) -> 
     return '\n'.join(lines) + '\n'
 
 
+def _link(path: str, output: str | None) -> str:
+    """``path`` relative to the directory of ``output`` (the Markdown that links it)."""
+    return os.path.relpath(path, os.path.dirname(os.path.abspath(output))) if output else path
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m ptss_sim.closed_loop.studies {evidence,adaptation,ablation,gaps,all}``.
 
@@ -276,12 +287,15 @@ def main(argv: list[str] | None = None) -> int:
         The exit status, 0; the tables go to stdout and to ``--output`` if given.
     """
     parser = argparse.ArgumentParser(prog='aftc_studies', description=__doc__.split('\n')[0])
-    parser.add_argument('study', choices=('evidence', 'adaptation', 'ablation', 'gaps', 'all'))
+    parser.add_argument('study', choices=('evidence', 'adaptation', 'ablation', 'gaps', 'friction',
+                                          'all'))
     parser.add_argument('--duration', type=float, default=None, help='s per run')
     parser.add_argument('--delay', type=int, default=None,
                         help='samples (adaptation, ablation: default 3; gaps: default 2)')
     parser.add_argument('--workers', type=int, default=None)
     parser.add_argument('--output', help='also write the Markdown here')
+    parser.add_argument('--figure', default='docs/img/friction_learned.png',
+                        help='friction: the learned-curve figure (PNG)')
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     parts = []
@@ -304,6 +318,14 @@ def main(argv: list[str] | None = None) -> int:
         parts += [f'### One stall of the controller, extra torque, delay {delay}: largest |e| '
                   'around it (N·m; python -m ptss_sim.closed_loop.studies gaps)', '',
                   gaps(args.duration or 10.0, delay, args.workers)]
+    if args.study in ('friction', 'all'):
+        delay = 2 if args.delay is None else args.delay
+        st = friction_study.friction_study(args.duration or 60.0, delay, workers=args.workers)
+        friction_study.figure(st, args.figure)
+        parts += [f'### Friction family, extra torque, delay {delay}, noise 0.2 N·m, '
+                  f'{st["duration"]:g} s (python -m ptss_sim.closed_loop.studies friction)', '',
+                  friction_study.table(st), f'![learned friction]({_link(args.figure, args.output)})',
+                  '']
     emit('\n'.join(parts), args.output, t0)
     return 0
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from ptss_aftc.control.aftc_gains import AftcGains
 from ptss_aftc.control.aftc import AftcController
+from ptss_aftc.control.aftc_kernel import FRICTION_WEIGHTS
 from ptss_aftc.loading.metrics import is_bounded
 from ptss_aftc.loading.scenarios import get_scenario
 
@@ -26,13 +27,15 @@ from ptss_sim.plant import FrictionParams, PlantParams
 __all__ = ['ADAPTIVE_STATE', 'Condition', 'NOMINAL', 'MISMATCH_SET', 'Frozen', 'GAP_RATE',
            'Stalled', 'Job', 'run_job', 'run_all']
 
-ADAPTIVE_STATE = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat', 'kappa_hat')
+ADAPTIVE_STATE = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
+                  'kappa_hat') + FRICTION_WEIGHTS
 
 
 @dataclass(frozen=True)
 class Condition:
-    """A plant condition: factors on the nominal plant, noise, and an optional ramp
-    (Km and friction factors reached linearly between ramp[0] and ramp[1] s)."""
+    """A plant condition: factors on the nominal plant, noise, an optional ramp
+    (Km and friction factors reached linearly between ramp[0] and ramp[1] s), and an
+    optional friction curve (Tc, Ts in N·m, ωs in rad/s) in place of the nominal one."""
 
     label: str
     Jm: float = 1.0
@@ -44,9 +47,12 @@ class Condition:
     ramp: tuple[float, float] | None = None
     ramp_Km: float = 1.0
     ramp_friction: float = 1.0
+    curve: tuple[float, float, float] | None = None
 
     def params(self, Km_f: float = 1.0, fr_f: float = 1.0) -> PlantParams:
         p, f = PlantParams(), FrictionParams()
+        if self.curve is not None:
+            f = replace(f, Tc=self.curve[0], Ts=self.curve[1], omega_s=self.curve[2])
         fr = self.friction * fr_f
         return replace(p, Jm=p.Jm * self.Jm, Bm=p.Bm * self.Bm, Km=p.Km * self.Km * Km_f,
                        Ks=p.Ks * self.Ks, torque_noise_std=self.noise,
