@@ -60,7 +60,7 @@
       fuzzy_friction_rules: 5
       fuzzy_friction_span: 2.5
       fuzzy_friction_spacing: 1.0
-      fuzzy_friction_measured: true
+      fuzzy_friction_measured: false
       fuzzy_friction_leakage: 0.05
       adapt_rate_Jm: 0.003
       adapt_rate_Bm: 4.0
