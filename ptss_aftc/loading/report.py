@@ -13,6 +13,7 @@ from pathlib import Path
 import sys
 from typing import Any
 
+from ptss_aftc.control.aftc_gains import FRICTION_RULES_MAX
 from ptss_aftc.errors import PtssError
 from ptss_aftc.cli import OneLineParser
 from ptss_aftc.loading.analysis import BagAnalysis, ReportError, analyze_bag, invalid_reasons
@@ -21,7 +22,8 @@ from ptss_aftc.loading.figures import require_matplotlib, write_plots
 
 _START_MODES = {'fresh': 'fresh', 'carried_over': 'carried over'}
 _SYMBOLS = {'lambda1_hat': 'λ̂1', 'lambda2_hat': 'λ̂2', 'Tc_hat': 'T̂c (N·m)',
-            'Jm_hat': 'Ĵm (kg·m²)', 'Bm_hat': 'B̂m (N·m·s/rad)', 'kappa_hat': 'κ̂'}
+            'Jm_hat': 'Ĵm (kg·m²)', 'Bm_hat': 'B̂m (N·m·s/rad)', 'kappa_hat': 'κ̂',
+            **{f'theta_f{i}': f'θ̂f{i} (N·m, D11 rule {i})' for i in range(FRICTION_RULES_MAX)}}
 
 
 def _num(x: float | None, fmt: str = '.3f') -> str:
