@@ -20,7 +20,7 @@ DT = T_NS * 1e-9
 
 
 def _initial(gains, model) -> dict[str, float]:
-    """The start values the paper and D7/D8/D11 give: λ̂i = λi0, T̂c = 0, Ĵm and B̂m
+    """The start values the paper and D7/D8/D12 give: λ̂i = λi0, T̂c = 0, Ĵm and B̂m
     nominal, κ̂ = 1, every friction weight 0."""
     return {'lambda1_hat': gains.lambda10, 'lambda2_hat': gains.lambda20, 'Tc_hat': 0.0,
             'Jm_hat': model.Jm, 'Bm_hat': model.Bm, 'kappa_hat': 1.0,
@@ -28,7 +28,7 @@ def _initial(gains, model) -> dict[str, float]:
 
 
 def _used(gains) -> list[str]:
-    """ADAPTIVE_STATE but D11's weights past its rule count (they stay 0)."""
+    """ADAPTIVE_STATE but D12's weights past its rule count (they stay 0)."""
     return [k for k in ADAPTIVE_STATE
             if not k.startswith('theta_f') or int(k[7:]) < gains.fuzzy_friction_rules]
 

@@ -37,7 +37,7 @@ def _initial(sup) -> dict[str, float]:
     g, m = sup.config.gains['aftc'], sup.config.model
     return {'lambda1_hat': g.lambda10, 'lambda2_hat': g.lambda20, 'Tc_hat': 0.0,
             'Jm_hat': m.Jm, 'Bm_hat': m.Bm, 'kappa_hat': 1.0,
-            **{k: 0.0 for k in ADAPTIVE_STATE if k.startswith('theta_f')}}  # D11's weights
+            **{k: 0.0 for k in ADAPTIVE_STATE if k.startswith('theta_f')}}  # D12's weights
 
 
 @pytest.fixture
@@ -165,8 +165,8 @@ def test_fresh_tests_repeat_where_a_carried_over_one_does_not(tmp_path):
     a1, a2, a3 = (b.metadata['adaptive_state'] for b in (bag1, bag2, bag3))
     assert [a['start_mode'] for a in (a1, a2, a3)] == ['fresh', 'carried_over', 'fresh']
     assert a1['start']['values'] == a3['start']['values']
-    weights = [k for k in ADAPTIVE_STATE if k.startswith('theta_f')]  # D11's
-    assert a1['start']['values']['Tc_hat'] == 0.0  # D7, D11 start from no friction
+    weights = [k for k in ADAPTIVE_STATE if k.startswith('theta_f')]  # D12's
+    assert a1['start']['values']['Tc_hat'] == 0.0  # D7, D12 start from no friction
     assert all(a1['start']['values'][k] == 0.0 for k in weights)
     assert a3['reset'].startswith('adaptation reset to') and a2['reset'] is None
     # The carried-over test starts where the first one ended (the idle loop between

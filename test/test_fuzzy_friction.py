@@ -1,4 +1,4 @@
-"""D11, the fuzzy friction approximator of the AFTC (ptss_aftc.control.aftc_kernel): its
+"""D12, the fuzzy friction approximator of the AFTC (ptss_aftc.control.aftc_kernel): its
 memberships, its learning law with leakage and projection, and what it learns of a
 Stribeck curve on the simulated plant (the family of curves is test_friction_study.py's)."""
 from __future__ import annotations
@@ -91,7 +91,7 @@ def test_projection_holds_every_weight_in_zero_to_friction_max():
 
 def test_one_rule_compensates_as_d7_does():
     # Frozen at the same level, a one-rule approximator and D7's T̂c give the same
-    # voltages; what differs while they adapt is only D11's delayed regressor.
+    # voltages; what differs while they adapt is only D12's delayed regressor.
     sc = get_scenario('extra_torque').with_duration(0.5)
     one = AftcController(replace(DEFAULT_GAINS, fuzzy_friction_rules=1), adapt=False)
     d7 = AftcController(replace(DEFAULT_GAINS, fuzzy_friction_rules=0), adapt=False)

@@ -43,7 +43,7 @@ def test_a_job_gives_the_numbers_of_the_same_direct_batch_run():
 
 
 def test_a_frozen_aftc_holds_its_estimates_through_the_run():
-    # The default's friction estimate is D11's weights (its Tc_hat internal their level).
+    # The default's friction estimate is D12's weights (its Tc_hat internal their level).
     values = {'lambda1_hat': 0.4, 'lambda2_hat': 0.2, 'theta_f0': 2.0, 'theta_f2': 1.5}
     r = run_job(Job(PRESETS['default'], 'extra_torque', 0.6, frozen=tuple(sorted(values.items()))))
     for k, v in values.items():

@@ -15,8 +15,8 @@ from ptss_aftc.control.aftc_gains import FRICTION_RULES_MAX
 ADAPTIVE_STATE: tuple[str, ...] = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
                                    'kappa_hat') + tuple(f'theta_f{i}'
                                                         for i in range(FRICTION_RULES_MAX))
-"""λ̂1, λ̂2 (Eq. 37, 56), T̂c (N·m, D7; with D11 the learned friction level at the
-present velocity), Ĵm (kg·m²), B̂m (N·m·s/rad), κ̂ (D8), the weights θ̂i of D11's fuzzy
+"""λ̂1, λ̂2 (Eq. 37, 56), T̂c (N·m, D7; with D12 the learned friction level at the
+present velocity), Ĵm (kg·m²), B̂m (N·m·s/rad), κ̂ (D8), the weights θ̂i of D12's fuzzy
 friction approximator (N·m; 0 past its rule count), in this order: what /diagnostics
 reports and a loading test's bag keeps at its end. A baseline law reports 0 for those
 on aftc/internal (INTERNAL_LABELS) and nothing for the others; a PID's integral is reset with the rest of its state but not

@@ -45,7 +45,7 @@ def _slot(name: str, kind: type) -> property:
 class AftcState:
     """What evolves, a live view of a controller's state: λ̂1, λ̂2 of Eq. (37), (56),
     Tc_hat (N·m, D7), Jm_hat (kg·m²), Bm_hat (N·m·s/rad) and kappa_hat (D8), the count
-    of saturated steps, the friction weights theta_f0... (N·m, D11), and the last
+    of saturated steps, the friction weights theta_f0... (N·m, D12), and the last
     internals. Setting one sets the controller's."""
 
     FIELDS: tuple[str, ...] = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
@@ -64,7 +64,7 @@ class AftcState:
 
     @property
     def friction_weights(self) -> tuple[float, ...]:
-        """D11: every weight θ̂i (N·m), rule 0 first (those past the gains' rule count
+        """D12: every weight θ̂i (N·m), rule 0 first (those past the gains' rule count
         stay 0)."""
         return tuple(getattr(self, name) for name in aftc_kernel.FRICTION_WEIGHTS)
 
@@ -288,7 +288,7 @@ class AftcController:
 
     def friction_curve(self, velocity) -> np.ndarray:
         """The friction the law compensates at the feed-forward velocity ``velocity``
-        (rad/s, array-like), N·m: D11's θ̂ᵀξ(|v|)·tanh(v/εf), or D7's T̂c·tanh(v/εf);
+        (rad/s, array-like), N·m: D12's θ̂ᵀξ(|v|)·tanh(v/εf), or D7's T̂c·tanh(v/εf);
         0 without friction compensation."""
         g, s = self._gains, self._s
         v = np.asarray(velocity, dtype=float)

@@ -25,7 +25,7 @@ GA_DEN: tuple[float, ...] = (1.0, 108.0, 7372.0)  # Eq. (71), the identified act
 # stays finite (test_parameter_table.py runs it at both ends of every range).
 TORQUE_RESOLUTION = 1e-2  # N·m: the torque sensor's step, 600 N·m / 2^16 = 0.009 N·m
 PSI_WEIGHT = dict(unit='1', low=1e-3, high=1e3)  # γi, ρi: they divide, squared, in ψi
-FRICTION_RULES_MAX = 12  # D11: the state holds this many friction weights
+FRICTION_RULES_MAX = 12  # D12: the state holds this many friction weights
 
 
 @dataclass(frozen=True)
@@ -173,33 +173,33 @@ class AftcGains:
     friction_max: float = field(default=10.0, metadata=dict(
         unit='N·m', low=0.0, high=300.0,
         description='projection bound of the friction estimates: T̂c (D7) and every weight '
-                    'of the fuzzy friction approximator (D11) kept in [0, friction_max]'))
+                    'of the fuzzy friction approximator (D12) kept in [0, friction_max]'))
     friction_smoothing: float = field(default=0.05, metadata=dict(
         unit='rad/s', low=1e-4, high=100.0,
         description='εf, velocity scale of the switching function tanh(μ_ff/εf) of the '
                     'friction compensation (D7); it divides, so > 0'))
-    # D11: the Coulomb level of D7 becomes a T-S fuzzy system over the motor velocity,
+    # D12: the Coulomb level of D7 becomes a T-S fuzzy system over the motor velocity,
     # f̂ = Σ θ̂i·ξi(|ωm|)·tanh(μ_ff/εf), ξ triangular on centres span·(i/(n - 1))^spacing;
     # θ̂i' = -Γf·ξi·tanh(μ_ff/εf)·e2, Γf and εf D7's (the one-rule case is D7).
     fuzzy_friction_rules: int = field(default=0, metadata=dict(
         unit='rules', low=0, high=FRICTION_RULES_MAX,
-        description='rules of the fuzzy friction approximator over |ωm| (D11): 0 = off '
+        description='rules of the fuzzy friction approximator over |ωm| (D12): 0 = off '
                     '(D7\'s single Coulomb level T̂c), 1 = the same level, n >= 2: a learned '
                     'friction curve of n weights'))
     fuzzy_friction_span: float = field(default=2.5, metadata=dict(
         unit='rad/s', low=1e-3, high=1e3,
-        description='velocity of the last rule of the fuzzy friction approximator (D11); '
+        description='velocity of the last rule of the fuzzy friction approximator (D12); '
                     'beyond it the last weight holds; it divides'))
     fuzzy_friction_spacing: float = field(default=1.0, metadata=dict(
         unit='1', low=1.0, high=4.0,
-        description='the rules of D11 sit at span·(i/(n - 1))^spacing: 1 evenly spaced, '
+        description='the rules of D12 sit at span·(i/(n - 1))^spacing: 1 evenly spaced, '
                     'above 1 denser near zero velocity, where the Stribeck hump is'))
     fuzzy_friction_measured: bool = field(default=False, metadata=dict(
-        description='the rules of D11 fire on the measured motor velocity ωm (true) or on '
+        description='the rules of D12 fire on the measured motor velocity ωm (true) or on '
                     'the feed-forward velocity μ_ff (false); the sign is μ_ff\'s either way'))
     fuzzy_friction_leakage: float = field(default=0.05, metadata=dict(
         unit='1/s', low=0.0, high=1e3,
-        description='leakage of each weight of D11 towards the mean of the weights: a rule '
+        description='leakage of each weight of D12 towards the mean of the weights: a rule '
                     'the motion stops visiting relaxes to the common level at this rate'))
     # D8: the identified inertia, damping and torque constant of f2 (21) adapted online.
     # Ĵm' = -Γ_J·μ_ff'·e2, B̂m' = -Γ_B·μ_ff·e2, κ̂' = -Γ_κ·x1·e2 (κ̂ scales u2 = κ̂·x1/Km_hat).

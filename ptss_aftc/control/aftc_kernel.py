@@ -6,7 +6,7 @@ Two-step backstepping on the strict-feedback plant (19): x1 = Tl (N·m), x2 = ω
 μ2 from the identified actuator model (28); step 2 makes the voltage u = u1 + u2 with
 model compensation u2 (44). Each step has one adaptive scalar λ̂i that scales a fuzzy
 robust term ψi (the T-S fuzzy systems enter only through ||ξi||). Each line is marked
-``# Eq. (n)``, and the deviations D1-D11 of docs/deviations.md ``# D<n>``, each behind
+``# Eq. (n)``, and the deviations D1-D12 of docs/deviations.md ``# D<n>``, each behind
 a switch or a gain that preset ``paper`` leaves off. The actuator model is exact ZOH
 (lti.advance_packed), the λ̂ laws are integrated exactly for the sample-held ψ·e²
 (decision 7) and frozen while the voltage saturates (decision 8).
@@ -55,14 +55,14 @@ PARAMS = param_names()
 P = jit.layout('P', PARAMS)
 
 FRICTION_WEIGHTS: tuple[str, ...] = tuple(f'theta_f{i}' for i in range(FRICTION_RULES_MAX))
-"""D11: the weights θ̂i of the fuzzy friction approximator (N·m), rule 0 at rest."""
-_HISTORY = 22  # D11: the regressors of the last loop_delay + 2 samples (loop_delay <= 20)
+"""D12: the weights θ̂i of the fuzzy friction approximator (N·m), rule 0 at rest."""
+_HISTORY = 22  # D12: the regressors of the last loop_delay + 2 samples (loop_delay <= 20)
 
 STATE: tuple[str, ...] = (
     'lambda1_hat', 'lambda2_hat',                    # Eq. (37), (56)
     'Tc_hat',                                        # D7, N·m
-    *FRICTION_WEIGHTS,                               # D11, N·m
-    # D11: ring buffers of the regressor (rule + w, tanh) of the last samples, the head.
+    *FRICTION_WEIGHTS,                               # D12, N·m
+    # D12: ring buffers of the regressor (rule + w, tanh) of the last samples, the head.
     *(f'friction_pos{i}' for i in range(_HISTORY)),
     *(f'friction_sgn{i}' for i in range(_HISTORY)), 'friction_head',
     'Jm_hat', 'Bm_hat', 'kappa_hat',                 # D8
@@ -101,7 +101,7 @@ def _leaky_update(lam: float, gain: float, drive: float, sigma: float, lam0: flo
 
 @jit.register_jitable
 def friction_rule(p, v: float, rules: int) -> tuple[int, float]:
-    """D11: the triangular memberships of |v| (rad/s) over ``rules`` centres
+    """D12: the triangular memberships of |v| (rad/s) over ``rules`` centres
     c_j = span·(j/(rules - 1))^spacing, a partition of unity: rule i has ξ = 1 - w,
     rule i + 1 has ξ = w, the others 0; (0, 0.0) for one rule. Beyond the span the
     last rule alone."""
@@ -116,7 +116,7 @@ def friction_rule(p, v: float, rules: int) -> tuple[int, float]:
 
 @jit.register_jitable
 def _learn_friction(p, s, rules: int, i: int, w: float, drive: float, dt: float) -> None:
-    """D11: θ̂' = -Γf·ξ·tanh(μ_ff/εf)·e2 (``drive`` = Γf·tanh·e2·dt, ξ = the pair of
+    """D12: θ̂' = -Γf·ξ·tanh(μ_ff/εf)·e2 (``drive`` = Γf·tanh·e2·dt, ξ = the pair of
     friction_rule), the leakage towards the weights' mean (exact over dt; the mean
     itself does not move), projection onto [0, friction_max]."""
     base = S.theta_f0
@@ -283,7 +283,7 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
         # D7: Coulomb Tf of f2 (21), Tc_hat' = -Γf e2 tanh(μ_ff/ε_f), switched by μ_ff.
         sgn_ff = math.tanh(mu_ff / p[P.friction_smoothing])
         if rules > 0:
-            # D11: the level a T-S fuzzy system of |μ_ff| (or |ωm|), θ̂ᵀξ, triangular ξ.
+            # D12: the level a T-S fuzzy system of |μ_ff| (or |ωm|), θ̂ᵀξ, triangular ξ.
             v_rule = x2 if p[P.fuzzy_friction_measured] != 0.0 else mu_ff
             rule, w_rule = friction_rule(p, v_rule, rules)
             level = ((1.0 - w_rule) * s[S.theta_f0 + rule]
@@ -301,7 +301,7 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
         lam2 = _leaky_update(lam2, p[P.Gamma2], drive2, p[P.sigma2], p[P.lambda20], dt)  # (56)
         s[S.lambda1_hat] = min(max(lam1, 0.0), lam_max)             # D5
         s[S.lambda2_hat] = min(max(lam2, 0.0), lam_max)
-        if friction_rate > 0.0 and rules > 0:                       # D11
+        if friction_rate > 0.0 and rules > 0:                       # D12
             # The voltage of this sample acts loop_delay samples late, and the hold and
             # the encoder difference add about one more: e2 now answers the regressor
             # of loop_delay + 1 samples ago.
@@ -332,7 +332,7 @@ def step(p, s, x, out, k: int, torque: float, theta_m: float, omega_m: float,
                 kk = kappa_hat - rate_Km * (x1 * ez2 / Km_hat + sig * (kappa_hat - 1.0)) * dt
                 s[S.kappa_hat] = min(max(kk, 1.0 - b), 1.0 + b)
     s[S.stepped] = 1.0
-    if rules > 0:  # D11: the level at this sample's velocity, after its update (as D7's)
+    if rules > 0:  # D12: the level at this sample's velocity, after its update (as D7's)
         level = ((1.0 - w_rule) * s[S.theta_f0 + rule]
                  + w_rule * s[S.theta_f0 + min(rule + 1, rules - 1)])
     row = out[k]

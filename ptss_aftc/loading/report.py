@@ -23,7 +23,7 @@ from ptss_aftc.loading.figures import require_matplotlib, write_plots
 _START_MODES = {'fresh': 'fresh', 'carried_over': 'carried over'}
 _SYMBOLS = {'lambda1_hat': 'λ̂1', 'lambda2_hat': 'λ̂2', 'Tc_hat': 'T̂c (N·m)',
             'Jm_hat': 'Ĵm (kg·m²)', 'Bm_hat': 'B̂m (N·m·s/rad)', 'kappa_hat': 'κ̂',
-            **{f'theta_f{i}': f'θ̂f{i} (N·m, D11 rule {i})' for i in range(FRICTION_RULES_MAX)}}
+            **{f'theta_f{i}': f'θ̂f{i} (N·m, D12 rule {i})' for i in range(FRICTION_RULES_MAX)}}
 
 
 def _num(x: float | None, fmt: str = '.3f') -> str:

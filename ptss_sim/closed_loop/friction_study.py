@@ -5,10 +5,10 @@ family (:func:`family`) spans Ts/Tc from 1 to 3, ωs from 0.01 to 0.5 rad/s and 
 0.5× to 2× the nominal 3.3 N·m; a curve with Ts = Tc has no hump, so ωs is not varied
 for it. Each curve runs the extra-torque test with ``delay`` samples between a sample
 and its voltage, ``aftc.loop_delay`` matched to it, and torque-sensor noise, for the
-AFTC's variants (:data:`VARIANTS`: D11's fuzzy friction approximator, D7's single
+AFTC's variants (:data:`VARIANTS`: D12's fuzzy friction approximator, D7's single
 Coulomb level, no friction compensation) and the open loop on the same plant; the
 removal is 1 - eF/eF(open loop on that plant), eF of the noise-free torque.
-:func:`figure` draws what D11 learned against the plant's true curve.
+:func:`figure` draws what D12 learned against the plant's true curve.
 
 ``python -m ptss_sim.closed_loop.studies friction`` prints the table and writes the figure.
 """
@@ -41,15 +41,15 @@ OMEGA_S = (0.01, 0.07, 0.5)           # rad/s, about evenly spaced in log
 TC_FACTORS = (0.5, 1.0, 2.0)          # × the nominal Tc = 3.3 N·m
 
 VARIANTS: tuple[tuple[str, Callable[[AftcGains], AftcGains]], ...] = (
-    ('D11 fuzzy friction (default)', lambda g: g),
-    ('D11 off (D7 level T̂c)', lambda g: replace(g, fuzzy_friction_rules=0)),
-    ('D7 as before D11 (T̂c ≤ 10 N·m)', lambda g: replace(g, fuzzy_friction_rules=0,
+    ('D12 fuzzy friction (default)', lambda g: g),
+    ('D12 off (D7 level T̂c)', lambda g: replace(g, fuzzy_friction_rules=0)),
+    ('D7 as before D12 (T̂c ≤ 10 N·m)', lambda g: replace(g, fuzzy_friction_rules=0,
                                                           friction_max=10.0)),
     ('no friction compensation', lambda g: replace(g, friction_rate=0.0)),
 )
 """(label, gains from the default preset's): the approximator; switched off, which
-leaves D7's single Coulomb level (with D11's bound of 30 N·m); D7 with its bound of
-10 N·m, the default before D11; no friction estimate at all."""
+leaves D7's single Coulomb level (with D12's bound of 30 N·m); D7 with its bound of
+10 N·m, the default before D12; no friction estimate at all."""
 
 
 def family() -> list[tuple[float, float, float]]:

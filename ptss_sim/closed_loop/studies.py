@@ -14,7 +14,7 @@ Five studies, each a Markdown table from fresh batch runs (``python -m ptss_sim.
 * ``gaps``: one scheduling gap of the controller (no tick for n periods, the plant
   holding its last voltage, as the simulator does) in the extra-torque test: the
   error it leaves, against n.
-* ``friction``: the extra-torque test over a family of friction curves, D11's fuzzy
+* ``friction``: the extra-torque test over a family of friction curves, D12's fuzzy
   approximator against D7's single level (:mod:`ptss_sim.closed_loop.friction_study`),
   and a figure of the learned curve against the plant's.
 
@@ -180,8 +180,8 @@ ABLATIONS: tuple[tuple[str, Callable[[AftcGains], AftcGains] | None, bool], ...]
     ('no velocity synchronization μ2 (Eq. 28)', lambda g: replace(g, velocity_sync=False), True),
     ('D4 feed-forward off', lambda g: replace(g, feedforward=False), True),
     ('D6 observer off (open-loop Ga)', lambda g: replace(g, observer_bandwidth=0.0), True),
-    ('D7 friction estimate off (D11 with it)', lambda g: replace(g, friction_rate=0.0), True),
-    ('D11 fuzzy friction off (D7 level)', lambda g: replace(g, fuzzy_friction_rules=0), True),
+    ('D7 friction estimate off (D12 with it)', lambda g: replace(g, friction_rate=0.0), True),
+    ('D12 fuzzy friction off (D7 level)', lambda g: replace(g, fuzzy_friction_rules=0), True),
     ('λ̂1, λ̂2 frozen (T̂c, D8 adaptive)', lambda g: replace(g, Gamma1=0.0, Gamma2=0.0), True),
     ('everything frozen (adapt off)', None, False),
     ('‖ξ‖² held at 1', lambda g: replace(g, fuzzy_basis=False), True),
