@@ -42,8 +42,9 @@ def test_the_mismatch_table_ends_with_the_mean_over_the_set():
 
 def test_without_friction_the_aftcs_friction_estimate_has_nothing_to_do():
     # Tc = Ts = 0: T̂c (D7) stays near 0, so the AFTC with and without it agree; with the
-    # calibrated friction the estimate is what separates them.
-    text = lb.friction(duration=2.0, factors=(0.0, 1.0))
+    # calibrated friction the estimate is what separates them (5 s: D12 shares the
+    # learning among its rules, and after 2 s it has removed less than half).
+    text = lb.friction(duration=5.0, factors=(0.0, 1.0))
     rows = [line.split(' | ') for line in text.splitlines()[2:]]
     on, off = float(rows[0][1]), float(rows[0][2])
     assert off == pytest.approx(on, rel=0.1)

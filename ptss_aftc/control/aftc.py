@@ -22,6 +22,7 @@ import numpy as np
 
 from ptss_aftc import jit
 from ptss_aftc.control import aftc_kernel
+from ptss_aftc.control.aftc_state import AftcState
 from ptss_aftc.control.aftc_gains import AUTO, DEFAULT_GAINS, AftcGains, NominalModel
 from ptss_aftc.control.contract import LoopSettings
 from ptss_aftc.control.control_input import (INTERNAL_LABELS, ControlInput,
@@ -31,51 +32,6 @@ from ptss_aftc.control.lti import DiscreteLti, LtiObserver, TransferFunction
 from ptss_aftc.control.margins import design_bounds
 
 __all__ = ['AftcState', 'AftcController']
-
-
-def _slot(name: str, kind: type) -> property:
-    def get(self) -> float:
-        return kind(self._s[getattr(aftc_kernel.S, name)])
-
-    def put(self, value: float) -> None:
-        self._s[getattr(aftc_kernel.S, name)] = float(value)
-
-    return property(get, put, doc=f'{name}, the slot of the state (aftc_kernel.STATE)')
-
-
-class AftcState:
-    """What evolves, a live view of a controller's state: λ̂1, λ̂2 of Eq. (37), (56),
-    Tc_hat (N·m, D7), Jm_hat (kg·m²), Bm_hat (N·m·s/rad) and kappa_hat (D8), the count
-    of saturated steps, and the last internals. Setting one sets the controller's."""
-
-    FIELDS: tuple[str, ...] = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
-                               'kappa_hat', 'saturated_steps')
-    __slots__ = ('_s', '_internals')
-    lambda1_hat = _slot('lambda1_hat', float)
-    lambda2_hat = _slot('lambda2_hat', float)
-    Tc_hat = _slot('Tc_hat', float)
-    Jm_hat = _slot('Jm_hat', float)
-    Bm_hat = _slot('Bm_hat', float)
-    kappa_hat = _slot('kappa_hat', float)
-    saturated_steps = _slot('saturated_steps', int)
-
-    def __init__(self, s, internals) -> None:
-        self._s, self._internals = s, internals
-
-    @property
-    def internals(self) -> dict[str, float]:
-        """The controller's ``internals()``."""
-        return self._internals()
-
-    def as_dict(self) -> dict:
-        return {**{name: getattr(self, name) for name in self.FIELDS},
-                'internals': self.internals}
-
-    def __eq__(self, other: object) -> bool:
-        return isinstance(other, AftcState) and self.as_dict() == other.as_dict()
-
-    def __repr__(self) -> str:
-        return f'AftcState({self.as_dict()!r})'
 
 
 class AftcController:
@@ -311,6 +267,22 @@ class AftcController:
         self.gains = gains
         self.voltage_limit = settings.voltage_limit
         self.adapt = settings.adapt
+
+    def friction_curve(self, velocity) -> np.ndarray:
+        """The friction the law compensates at the feed-forward velocity ``velocity``
+        (rad/s, array-like), N·m: D12's θ̂ᵀξ(|v|)·tanh(v/εf), or D7's T̂c·tanh(v/εf);
+        0 without friction compensation."""
+        g, s = self._gains, self._s
+        v = np.asarray(velocity, dtype=float)
+        if g.friction_rate <= 0.0:
+            return np.zeros_like(v)
+        rules, base = g.fuzzy_friction_rules, aftc_kernel.S.theta_f0
+        level = np.full_like(v, float(s[aftc_kernel.S.Tc_hat]))
+        if rules > 0:
+            for k, vk in np.ndenumerate(v):
+                i, w = aftc_kernel.friction_rule(self._p, float(vk), rules)
+                level[k] = (1.0 - w) * s[base + i] + w * s[base + min(i + 1, rules - 1)]
+        return level * np.tanh(v / g.friction_smoothing)
 
     def kernel_arrays(self) -> tuple:
         """The law's arrays, live, for code that steps this law in its own loop
