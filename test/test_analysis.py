@@ -10,8 +10,11 @@ import pytest
 from loading_fixtures import (DT, F, SCENARIO, T0_NS, A, TRIPS, error_amplitude,
                               write_sine_test, write_tripped_test)
 from ptss_aftc.loading.analysis import ReportError, analyze_bag, sine_phasors, tone_response
-from ptss_aftc.loading.bag_messages import FLOAT64, JOINT_STATE, float64_msg, joint_state_msg
+from ptss_aftc.loading.bag_messages import (FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, BagError,
+                                            float64_cdr, float64_msg, joint_state_cdr,
+                                            joint_state_msg)
 from ptss_aftc.loading.bag_writer import BagRecorder
+from ptss_aftc.loading.loop_record import BlockPacker
 from ptss_aftc.loading.metrics import MetricsError
 from ptss_aftc.loading.scenarios import get_scenario
 
@@ -204,3 +207,72 @@ def test_trip_onsets_from_diagnostics_are_at_the_tick_of_the_trip(tmp_path):
     plain = tmp_path / 'plain'
     write_sine_test(plain)
     assert analyze_bag(plain).trips == ()
+
+
+def _one_loop_recorded_two_ways(tmp_path, ratio: float = 0.9, lag: float = 10.0):
+    """One 2 kHz loop (xd = A sin ωt, Tl = R A sin(ωt − φ) at the sample stamps, a
+    sample every 0.5 ms, a tick 0.15 ms after each, every fifth sample held on a second
+    tick too), recorded as its topics ('topics') and as the controller's blocks only
+    ('blocks'), with the same test window; returns the paths and the samples' values."""
+    k = np.arange(int(round(3.0 / DT)) + 1)
+    stamp = T0_NS + k * 500_000
+    w = 2 * math.pi * F
+    xd = A * np.sin(w * (stamp - T0_NS) * 1e-9)
+    tl = ratio * A * np.sin(w * (stamp - T0_NS) * 1e-9 - math.radians(lag))
+    u = 0.001 * k
+    window = {'start_ns': T0_NS + 500_000_000, 'end_ns': T0_NS + 2_500_000_000, 'clock': 'wall'}
+    paths = {'topics': tmp_path / 'topics', 'blocks': tmp_path / 'blocks'}
+    with BagRecorder(paths['topics'], scenario=SCENARIO, parameters={}) as bag:
+        for topic, msgtype in (('load/torque_reference', FLOAT64),
+                               ('els/joint_states', JOINT_STATE),
+                               ('els/motor_voltage', FLOAT64)):
+            bag.add_topic(topic, msgtype)
+        for i in k:
+            # The reference for sample i, the sample, then the voltage of its tick.
+            bag.write_raw('load/torque_reference', int(stamp[i]), float64_cdr(xd[i]))
+            bag.write_raw('els/joint_states', int(stamp[i]) + 100_000,
+                          joint_state_cdr(int(stamp[i]), 'load_motor', 0.0, 0.0, tl[i]))
+            bag.write_raw('els/motor_voltage', int(stamp[i]) + 150_000, float64_cdr(u[i]))
+        bag.annotate('test_window', window)
+    packer, tick = BlockPacker(), 0
+    with BagRecorder(paths['blocks'], scenario=SCENARIO, parameters={}) as bag:
+        bag.add_topic('aftc/loop_record', FLOAT64_MULTI_ARRAY)
+        for i in k:
+            for again in ((0, 1) if i % 5 == 0 else (0,)):
+                tick += 1
+                now = int(stamp[i]) + 150_000 + again * 250_000
+                block = packer.add(tick, now, (int(stamp[i]), tl[i], 0.0, 0.0), 0.0, xd[i],
+                                   u[i], i + 1)
+                if block is not None:
+                    bag.write_raw('aftc/loop_record', now, block)
+        bag.annotate('test_window', window)
+    return paths, {'stamp': stamp, 'xd': xd, 'tl': tl, 'u': u}
+
+
+def test_a_bag_of_blocks_only_analyses_to_the_numbers_of_the_topics(tmp_path):
+    paths, sig = _one_loop_recorded_two_ways(tmp_path)
+    topics, blocks = analyze_bag(paths['topics']), analyze_bag(paths['blocks'])
+    assert topics.signals == 'els/joint_states' and blocks.signals == 'aftc/loop_record'
+    inside = (sig['stamp'] >= T0_NS + 500_000_000) & (sig['stamp'] <= T0_NS + 2_500_000_000)
+    # The blocks end at the last full one, short of the record's end but not of the window.
+    assert blocks.metrics.samples == topics.metrics.samples == int(np.sum(inside))
+    for name in ('eM', 'eF', 'rms', 'rms_final'):
+        assert getattr(blocks.metrics, name) == getattr(topics.metrics, name), name
+    assert blocks.metrics.eF == pytest.approx(error_amplitude(0.9, 10.0), rel=1e-4)
+    np.testing.assert_array_equal(blocks.t, topics.t)
+    np.testing.assert_array_equal(blocks.xd, sig['xd'][inside])
+    # The voltage the tick computed from each sample; the topics hold the one in force
+    # when the sample reached the recorder, the tick before's.
+    np.testing.assert_array_equal(blocks.voltage, sig['u'][inside])
+    np.testing.assert_array_equal(topics.voltage[1:], sig['u'][inside][:-1])
+    assert blocks.response.phase_lag_deg == pytest.approx(10.0, abs=1e-6)
+
+
+def test_the_blocks_are_chosen_when_the_bag_says_so_or_has_no_samples(tmp_path):
+    paths, _ = _one_loop_recorded_two_ways(tmp_path)
+    with pytest.raises(BagError, match='no aftc/loop_record blocks'):
+        analyze_bag(paths['topics'], signals='loop_record')
+    with pytest.raises(BagError, match='missing topic.*els/joint_states'):
+        analyze_bag(paths['blocks'], signals='topics')
+    with pytest.raises(ReportError, match='signals must be one of'):
+        analyze_bag(paths['blocks'], signals='raw')

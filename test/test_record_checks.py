@@ -3,7 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ptss_aftc.loading.record_checks import MIN_WINDOW_COVERAGE, rate_warnings, window_problem
+from ptss_aftc.loading.bag_messages import float64_multiarray_fields
+from ptss_aftc.loading.loop_record import BlockPacker, unpack_blocks
+from ptss_aftc.loading.record_checks import (MIN_WINDOW_COVERAGE, block_problems, rate_warnings,
+                                             window_problem)
 
 T0 = 1_700_000_000_000_000_000
 RATE = 2000.0
@@ -116,3 +119,57 @@ def test_a_loop_that_stopped_before_the_window_ended_is_invalid():
     assert any('gap(s) in the els/joint_states' in p and '100 ms' in p for p in problems)
     assert any('% missing' in p for p in problems)
     assert 'no els/joint_states sample' in _loop(_stamps(1.2, 1.5))[0]
+
+
+def _loop_blocks(seconds: float = 2.0, stall: tuple[float, float] | None = None,
+                 skip_every: int = 0, stale_from: float | None = None) -> list:
+    """The blocks of a 2 kHz loop from T0: tick k at T0 + k·T using sample k (stamped
+    0.2 ms before), no tick during ``stall`` (s), every ``skip_every``-th sample never
+    received, the sample frozen from ``stale_from`` s on."""
+    packer, blocks, received, tick = BlockPacker(), [], 0, 0
+    sample = None
+    for k in range(int(seconds * RATE)):
+        now = T0 + k * 500_000
+        if skip_every and k % skip_every == 0:
+            pass
+        elif stale_from is None or k < stale_from * RATE:
+            received += 1
+            sample = (now - 200_000, 1.0, 0.0, 0.0)
+        if stall is not None and stall[0] * RATE <= k < stall[1] * RATE:
+            continue
+        tick += 1
+        block = packer.add(tick, now, sample, 0.0, 0.0, 0.0, received)
+        if block is not None:
+            blocks.append(float64_multiarray_fields(block)[1])
+    return blocks
+
+
+def test_a_held_loop_record_has_no_problem():
+    window = (T0 + 200_000_000, T0 + 1_800_000_000)
+    assert block_problems(unpack_blocks(_loop_blocks()), *window, RATE) == []
+    # One sample in 200 never arriving (0.5 %) is within MAX_MISSING.
+    assert block_problems(unpack_blocks(_loop_blocks(skip_every=200)), *window, RATE) == []
+
+
+def test_a_lost_block_or_a_starved_loop_in_the_record_is_invalid():
+    window = (T0 + 200_000_000, T0 + 1_800_000_000)
+    blocks = _loop_blocks()
+    lost = block_problems(unpack_blocks(blocks[:30] + blocks[31:]), *window, RATE)
+    assert any('blocks missing' in r and '40 ticks lost' in r for r in lost)
+    # The recorder took the blocks only from 0.5 s on, and lost the last ones.
+    assert any('blocks missing' in r for r in block_problems(
+        unpack_blocks(blocks[25:]), *window, RATE))
+    assert any('blocks missing' in r for r in block_problems(
+        unpack_blocks(blocks[:-15]), *window, RATE))
+    # The loop stalled 20 ms (40 periods): ticks missing and a gap in them.
+    stalled = block_problems(unpack_blocks(_loop_blocks(stall=(1.0, 1.02))), *window, RATE)
+    assert any('gap(s) in the ticks' in r for r in stalled)
+    # Every 20th sample lost on the way (5 %).
+    starved = block_problems(unpack_blocks(_loop_blocks(skip_every=20)), *window, RATE)
+    assert any('samples received by the controller' in r and '5.0 % missing' in r
+               for r in starved)
+    # The sensor froze for the last 0.3 s of the window: stale ticks, a gap in the samples.
+    frozen = block_problems(unpack_blocks(_loop_blocks(stale_from=1.5)), *window, RATE)
+    assert any('held no sample or one older' in r for r in frozen)
+    assert any('gap(s) in the samples the ticks used' in r for r in frozen)
+    assert 'no aftc/loop_record tick' in block_problems(unpack_blocks([]), *window, RATE)[0]

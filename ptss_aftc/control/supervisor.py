@@ -89,6 +89,7 @@ class Supervisor:
         # reference.mode scenario: the xd (N·m) the node's scenario player gives this
         # tick (ptss_aftc.loading.play), 0 while none plays.
         self.played_xd = 0.0
+        self.used_xd = 0.0  # N·m, the xd of the last tick that stepped the core
 
     def retune(self, config: LoopConfig, move: Mover) -> None:
         """Run with ``config`` from the next :meth:`apply_retune` on, the core moved to it
@@ -367,6 +368,7 @@ class Supervisor:
             xd = 0.0
         else:
             xd = self.xd
+        self.used_xd = xd
         u = self.core.step(ControlInput(sample[1], sample[2], sample[3], theta_d, xd), self._dt)
         internals = self._core_internals()
         if not (-cfg.voltage_limit <= u <= cfg.voltage_limit) or not math.isfinite(sum(internals)):

@@ -10,7 +10,9 @@ header stamps (the sample time; receive times if the stamps are missing). The to
 reference, the voltage and ``aftc/internal`` are held (zero-order) at each sample:
 the last value received at or before the sample's receive time, which is what the
 controller had when it used that sample. Samples before the first reference are
-dropped.
+dropped. From the controller's ``aftc/loop_record`` blocks instead (a real-time test
+the nodes played), each sample the controller used, with the xd and voltage of the
+tick that first used it.
 """
 from __future__ import annotations
 
@@ -24,15 +26,17 @@ from typing import Any
 import numpy as np
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.interface import (AFTC_INTERNAL, ELS_JOINT_STATES, MOTOR_VOLTAGE,
-                                 TORQUE_REFERENCE)
+from ptss_aftc.interface import (AFTC_INTERNAL, AFTC_LOOP_RECORD, ELS_JOINT_STATES,
+                                 MOTOR_VOLTAGE, TORQUE_REFERENCE)
 from ptss_aftc.loading.bag_messages import DIAGNOSTICS_TOPIC
+from ptss_aftc.loading.bag_messages import BagError
 from ptss_aftc.loading.bag_reader import BagData, TopicSeries, read_bag
+from ptss_aftc.loading.loop_record import LoopRecord, LoopRecordError, unpack_blocks
 from ptss_aftc.loading.metrics import TrackingMetrics, extra_torque_removed, tracking_metrics
 
 __all__ = ['REQUIRED_TOPICS', 'ReportError', 'ToneResponse', 'Trip', 'BagAnalysis',
            'sine_phasors', 'tone_response', 'hold', 'controller_trips', 'analyze_bag',
-           'invalid_reasons']
+           'invalid_reasons', 'loop_record_of', 'SIGNALS']
 
 REQUIRED_TOPICS = (ELS_JOINT_STATES, TORQUE_REFERENCE)
 _MIN_REFERENCE_AMPLITUDE = 1e-6  # N·m; below it xd has no tone to compare Tl with
@@ -105,6 +109,8 @@ class BagAnalysis:
     warnings: tuple[str, ...] = field(default=())
     trips: tuple[Trip, ...] = field(default=())
     """The controller's trips (:class:`Trip`) from /diagnostics, in time order."""
+    signals: str = ELS_JOINT_STATES
+    """The topic the samples came from: els/joint_states or aftc/loop_record."""
 
     @property
     def scenario_name(self) -> str:
@@ -235,7 +241,8 @@ def _defaults(bag: BagData, period: float | None, frequency: float | None
 
 def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
                 frequency: float | None = None,
-                open_loop: str | os.PathLike[str] | None = None) -> BagAnalysis:
+                open_loop: str | os.PathLike[str] | None = None,
+                signals: str = 'auto') -> BagAnalysis:
     """Analyse one loading-test bag (and optionally its open-loop reference run).
 
     A bag that stores its ``test_window`` (loading_test does) is analysed over the
@@ -245,27 +252,47 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
     open-loop bag is analysed with the same period and frequency; the extra torque
     removed is 100·(1 − eF/eF_open_loop) %.
 
+    ``signals``: where the samples come from. 'topics': els/joint_states, with
+    load/torque_reference and els/motor_voltage held at each sample; 'loop_record':
+    the controller's record of its ticks (aftc/loop_record), each sample the
+    controller used at its stamp with the xd and voltage of the tick that first used
+    it; 'auto' (default): the record when the bag says it holds the loop's signals
+    (``signals`` metadata, a real-time test the nodes played) or has no
+    els/joint_states, else the topics.
+
     Raises:
         BagError: the bag cannot be read or lacks els/joint_states or
-            load/torque_reference.
+            load/torque_reference (and aftc/loop_record), or ``signals`` is
+            'loop_record' without one.
         ReportError: no period, no torque in the samples, no sample with a torque
             reference (inside the test window), or too short for a tone.
         MetricsError: a record shorter than two periods.
     """
-    bag = read_bag(path, required=REQUIRED_TOPICS)
+    bag = read_bag(path)
+    blocks = _use_blocks(bag, signals)
+    if not blocks:
+        missing = [n for n in REQUIRED_TOPICS if n not in bag.series]
+        if missing:
+            raise BagError(f'{bag.path}: missing topic(s) {", ".join(missing)} and no '
+                           f'{AFTC_LOOP_RECORD} (has: {", ".join(sorted(bag.series))})')
     p, p_src, f, f_src = _defaults(bag, period, frequency)
     warnings = list(bag.warnings)
-    js = bag.topic(ELS_JOINT_STATES)
-    ref = bag.topic(TORQUE_REFERENCE)
-    stamps = js.stamp_ns
-    if stamps is not None and np.ptp(stamps) > 0 and np.all(np.diff(stamps) >= 0):
-        sample_ns, time_base = stamps, 'header stamps'
+    if blocks:
+        sample_ns, torque, xd, u_held, recv = _block_signals(bag)
+        time_base = 'header stamps'
     else:
-        sample_ns, time_base = js.receive_ns, 'receive times'
-        warnings.append('els/joint_states header stamps are missing or not increasing; '
-                        'using receive times')
-    torque = js.fields['effort']
-    xd = hold(ref, js.receive_ns, ref.fields['data'])
+        js = bag.topic(ELS_JOINT_STATES)
+        ref = bag.topic(TORQUE_REFERENCE)
+        stamps = js.stamp_ns
+        if stamps is not None and np.ptp(stamps) > 0 and np.all(np.diff(stamps) >= 0):
+            sample_ns, time_base = stamps, 'header stamps'
+        else:
+            sample_ns, time_base = js.receive_ns, 'receive times'
+            warnings.append('els/joint_states header stamps are missing or not increasing; '
+                            'using receive times')
+        torque = js.fields['effort']
+        xd = hold(ref, js.receive_ns, ref.fields['data'])
+        recv, u_held = js.receive_ns, None
     finite = np.isfinite(xd) & np.isfinite(torque)
     in_test = np.ones_like(finite)
     window = bag.metadata.get('test_window')
@@ -287,17 +314,17 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
                  and time_base == 'header stamps' else 'in the bag')
         raise ReportError(f'{bag.path}: no els/joint_states sample with a torque reference '
                           f'{where} ({int(np.sum(in_test))} samples there, '
-                          f'{js.receive_ns.size} in all)')
-    recv = js.receive_ns[keep]
+                          f'{sample_ns.size} in all)')
+    recv = recv[keep]
     t = (sample_ns[keep] - sample_ns[keep][0]) * 1e-9
     xd, torque = xd[keep], torque[keep]
     error = torque - xd
-    voltage = None
-    if MOTOR_VOLTAGE in bag.series:
+    voltage = None if u_held is None else u_held[keep]
+    if not blocks and MOTOR_VOLTAGE in bag.series:
         u = bag.series[MOTOR_VOLTAGE]
         voltage = hold(u, recv, u.fields['data'])
     internals: dict[str, np.ndarray] = {}
-    if AFTC_INTERNAL in bag.series:
+    if not blocks and AFTC_INTERNAL in bag.series:
         ai = bag.series[AFTC_INTERNAL]
         internals = {k: hold(ai, recv, v) for k, v in ai.fields.items()}
     metrics = tracking_metrics(t, error, p)
@@ -319,7 +346,45 @@ def analyze_bag(path: str | os.PathLike[str], *, period: float | None = None,
                                  stamps=on_stamps)
     return BagAnalysis(Path(path), dict(bag.metadata), p, p_src, f, f_src, time_base, t, xd,
                        torque, error, voltage, internals, metrics, response, ol, removed,
-                       tuple(warnings), tuple(trips))
+                       tuple(warnings), tuple(trips),
+                       AFTC_LOOP_RECORD if blocks else ELS_JOINT_STATES)
+
+
+SIGNALS = ('auto', 'topics', 'loop_record')
+"""Where :func:`analyze_bag` takes the samples from."""
+
+
+def _use_blocks(bag: BagData, signals: str) -> bool:
+    if signals not in SIGNALS:
+        raise ReportError(f'signals must be one of {", ".join(SIGNALS)}, got {signals!r}')
+    has = AFTC_LOOP_RECORD in bag.series
+    if signals == 'loop_record' and not has:
+        raise BagError(f'{bag.path}: no {AFTC_LOOP_RECORD} blocks (has: '
+                       f'{", ".join(sorted(bag.series))})')
+    if signals == 'auto':
+        return has and (bag.metadata.get('signals') == AFTC_LOOP_RECORD
+                        or ELS_JOINT_STATES not in bag.series)
+    return signals == 'loop_record'
+
+
+def loop_record_of(bag: BagData) -> LoopRecord:
+    """The bag's aftc/loop_record blocks, unpacked.
+
+    Raises:
+        BagError: no blocks, or blocks of another layout.
+    """
+    try:
+        return unpack_blocks(bag.topic(AFTC_LOOP_RECORD).fields['blocks'])
+    except (KeyError, LoopRecordError) as exc:
+        raise BagError(f'{bag.path}: {AFTC_LOOP_RECORD}: {exc}') from None
+
+
+def _block_signals(bag: BagData) -> tuple[np.ndarray, ...]:
+    """(stamp ns, Tl, xd, u, the tick's node time ns) of each sample the controller
+    used, from the tick that first used it, in stamp order."""
+    rec = loop_record_of(bag)
+    idx = rec.samples()
+    return (rec.stamp_ns[idx], rec.torque[idx], rec.xd[idx], rec.u[idx], rec.tick_ns[idx])
 
 
 def invalid_reasons(analysis: BagAnalysis) -> list[str]:

@@ -28,7 +28,8 @@ from rosbags.typesys.store import Typestore
 from ptss_aftc import __version__
 from ptss_aftc.errors import PtssError
 from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL,
-                                 ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+                                 AFTC_LOOP_RECORD, ELS_JOINT_STATES, MOTOR_VOLTAGE,
+                                 TORQUE_REFERENCE)
 from ptss_aftc.loading.scenarios import Scenario, Sine
 
 ROSBAGS_TESTED = ('0.11.9', '0.12')
@@ -51,6 +52,7 @@ TOPIC_TYPES: dict[str, str] = {
     MOTOR_VOLTAGE: FLOAT64,
     ACTUATOR_JOINT_STATES: JOINT_STATE,
     AFTC_INTERNAL: FLOAT64_MULTI_ARRAY,
+    AFTC_LOOP_RECORD: FLOAT64_MULTI_ARRAY,
     DIAGNOSTICS_TOPIC: DIAGNOSTIC_ARRAY,
     METADATA_TOPIC: STRING,
 }

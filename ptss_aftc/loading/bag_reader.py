@@ -38,6 +38,7 @@ from ptss_aftc.loading.bag_messages import (CUSTOM_DATA_PREFIX, DIAGNOSTIC_ARRAY
                                             float64_value, jazzy_typestore,
                                             joint_state_fields, one_line)
 from ptss_aftc.loading.bag_writer import RECORDING_DIR, SEGMENT_DURATION
+from ptss_aftc.loading.loop_record import LABEL as LOOP_RECORD_LABEL
 
 __all__ = ['SERIES_TYPES', 'TopicSeries', 'BagData', 'read_bag', 'BagError']
 
@@ -54,7 +55,8 @@ class TopicSeries:
     JointState → 'position' (rad), 'velocity' (rad/s), 'effort' (N·m) of the first
     joint, NaN where the message leaves the sequence empty; Float64 → 'data';
     Float64MultiArray → one array per label of ``layout.dim[0].label``
-    (``data0``, ``data1``... without labels); String → 'data' (object array of str);
+    (``data0``, ``data1``... without labels), or 'blocks' (one row of values per
+    message) for the loop's record (:mod:`~ptss_aftc.loading.loop_record`); String → 'data' (object array of str);
     DiagnosticArray → 'level', the highest status level of each message, and the
     controller's 'trip_cause', 'trip_detail', 'trips', 'tripped_ticks'
     (``_controller_fields``).
@@ -311,6 +313,12 @@ def _controller_fields(msgs: list[Any]) -> dict[str, np.ndarray]:
 def _multiarray_fields(path: Path, topic: str, msgs: list[tuple[str, Any]]
                        ) -> dict[str, np.ndarray]:
     """msgs: (the first dimension's label, '' without one; the values) of each."""
+    if msgs[0][0] == LOOP_RECORD_LABEL:  # blocks of the loop's record: 'blocks', one row each
+        sizes = {len(m[1]) for m in msgs}
+        if any(m[0] != LOOP_RECORD_LABEL for m in msgs) or len(sizes) > 1:
+            raise BagError(f'{path}: {topic}: loop-record blocks mixed with other arrays or '
+                           f'of different sizes ({sorted(sizes)} values)')
+        return {'blocks': np.array([m[1] for m in msgs], dtype=np.float64)}
     def labels_of(m: tuple[str, Any]) -> tuple[str, ...]:
         if m[0]:
             return tuple(x.strip() for x in m[0].split(','))

@@ -7,13 +7,17 @@ window (samples or voltages missing, or a gap in either), :func:`window_problem`
 window the recorder did not fill (the samples that carry a torque reference cover too
 little of it for the metrics). Each makes the result INVALID: a torque error measured
 while the loop was not held is the machine's, not the controller's, and a "degraded"
-result reported as valid gets used. The record itself is kept.
+result reported as valid gets used. The record itself is kept. :func:`block_problems` judges a loop from the
+controller's own record of its ticks (``aftc/loop_record``), which a real-time test the
+nodes play records instead of the 2 kHz topics.
 """
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 import numpy as np
+
+from ptss_aftc.loading.loop_record import LoopRecord
 
 MAX_MISSING = 0.01
 """Fraction of the expected set-points, els/joint_states samples or els/motor_voltage
@@ -158,6 +162,69 @@ def loop_problems(joint_stamps: Sequence[int] | np.ndarray,
                        f'({100.0 * missing:.1f} % missing > {100.0 * MAX_MISSING:g} %): the '
                        'loop was not held')
     for what, (n, longest) in gaps.items():
+        if n:
+            out.append(f'{n} gap(s) in the {what} longer than {MAX_GAP_PERIODS} periods '
+                       f'({limit_ns * 1e-6:.3g} ms), the longest {longest * 1e-6:.3g} ms: '
+                       'the loop was not held')
+    return out
+
+
+def block_problems(record: LoopRecord, start_ns: int, end_ns: int, rate: float) -> list[str]:
+    """Why the loop was not held inside the test window [``start_ns``, ``end_ns``]
+    (node-clock ns), judged from the controller's own record of its ticks
+    (``aftc/loop_record`` blocks, :mod:`~ptss_aftc.loading.loop_record`), as reasons
+    (empty: it was).
+
+    INVALID when a block is missing (a hole in the tick numbers, or a window edge more
+    than MAX_GAP_PERIODS periods from the nearest recorded tick); when more than
+    MAX_MISSING of the expected ticks (voltages) or of the expected samples (the
+    els/joint_states messages the controller received) are missing; when ticks, or the
+    samples the ticks used (by header stamp), have a gap over MAX_GAP_PERIODS periods;
+    or when more than MAX_MISSING of the ticks held no sample or one older than
+    MAX_GAP_PERIODS periods (stale).
+    """
+    period_ns = 1e9 / rate
+    limit_ns = MAX_GAP_PERIODS * period_ns
+    expected = (end_ns - start_ns) * 1e-9 * rate
+    inside = (record.tick_ns >= start_ns) & (record.tick_ns <= end_ns)
+    if not np.any(inside):
+        return [f'no aftc/loop_record tick inside the {expected / rate:.3g} s test window '
+                f'({record.blocks.size} blocks recorded): the blocks were lost or the loop '
+                'did not run']
+    where = np.flatnonzero(inside)
+    # One row either side of the window, where there is one, shows a hole at its edges.
+    lo, hi = max(where[0] - 1, 0), min(where[-1] + 1, len(record) - 1)
+    lost = int(np.sum(np.clip(np.diff(record.tick[lo:hi + 1]) - 1, 0, None)))
+    out = []
+    ticks = record.tick_ns[where]
+    if lost or ticks[0] - start_ns > limit_ns or end_ns - ticks[-1] > limit_ns:
+        out.append(f'aftc/loop_record blocks missing in the test window ({lost} ticks lost '
+                   f'inside, first tick {(ticks[0] - start_ns) * 1e-6:.3g} ms after its '
+                   f'start, last {(end_ns - ticks[-1]) * 1e-6:.3g} ms before its end; '
+                   f'{record.missing_blocks()} of {record.blocks[-1] - record.blocks[0] + 1} '
+                   'blocks missing in all): the record is incomplete')
+    before = record.received[lo] if lo < where[0] else record.received[where[0]]
+    delivered = int(record.received[where[-1]] - before)
+    used = record.samples()
+    used = used[(record.stamp_ns[used] >= start_ns) & (record.stamp_ns[used] <= end_ns)]
+    age = record.tick_ns[where] - record.stamp_ns[where]
+    stale = int(np.sum(~record.has_sample[where] | (age > limit_ns)))
+    for what, n, want in (('ticks (voltages)', where.size + lost, expected),
+                          ('els/joint_states samples received by the controller',
+                           delivered, expected)):
+        missing = 1.0 - n / max(want, 1.0)
+        if missing > MAX_MISSING:
+            out.append(f'{n} {what} inside the test window of about {want:.0f} expected '
+                       f'({100.0 * missing:.1f} % missing > {100.0 * MAX_MISSING:g} %): the '
+                       'loop was not held')
+    if stale > MAX_MISSING * where.size:
+        out.append(f'{stale} of {where.size} ticks inside the test window held no sample or '
+                   f'one older than {MAX_GAP_PERIODS} periods ({100.0 * stale / where.size:.1f} '
+                   f'% > {100.0 * MAX_MISSING:g} %): the loop was not held')
+    for what, times in (('ticks (by node-clock time)', ticks),
+                        ('samples the ticks used (by header stamp)',
+                         np.sort(record.stamp_ns[used]))):
+        n, longest = _gaps(np.concatenate(([start_ns], times, [end_ns])), limit_ns)
         if n:
             out.append(f'{n} gap(s) in the {what} longer than {MAX_GAP_PERIODS} periods '
                        f'({limit_ns * 1e-6:.3g} ms), the longest {longest * 1e-6:.3g} ms: '

@@ -29,9 +29,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.interface import ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE
-from ptss_aftc.loading.bag_messages import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY, JOINT_STATE, METADATA_TOPIC, TOPIC_TYPES)
+from ptss_aftc.interface import (AFTC_LOOP_RECORD, ELS_JOINT_STATES, MOTOR_VOLTAGE,
+                                 TORQUE_REFERENCE)
+from ptss_aftc.loading.bag_messages import (DIAGNOSTIC_ARRAY, FLOAT64, FLOAT64_MULTI_ARRAY,
+                                            JOINT_STATE, METADATA_TOPIC, TOPIC_TYPES,
+                                            float64_multiarray_fields)
 from ptss_aftc.loading.bag_writer import BagRecorder
+from ptss_aftc.loading.loop_record import COLUMNS, HEADER, LABEL, LoopRecord, unpack_blocks
 from ptss_aftc.ros.cdr import CdrError, header_stamp_ns
 from ptss_aftc.ros.spinning import StopSignals, spin_until
 from ptss_aftc.ros.watch import SaturationCounter
@@ -79,6 +83,10 @@ class BagTap(Node):
         """Header stamps and receive times (ns) of every els/joint_states recorded."""
         self.voltage_received = array('q')
         """Receive times (ns) of every els/motor_voltage recorded (record_checks)."""
+        self.blocks: list[tuple[float, ...]] = []
+        """The data of every aftc/loop_record block recorded (:meth:`loop_record`)."""
+        self.last_tick_ns = 0
+        """Node time (ns) of the newest tick in a recorded block."""
         self._referenced = False
         self._only: frozenset[str] | None = None
         self._subs = {
@@ -112,7 +120,32 @@ class BagTap(Node):
                     self.referenced_stamps.append(stamp)
             elif topic == TORQUE_REFERENCE:
                 self._referenced = True
+            elif topic == AFTC_LOOP_RECORD:
+                self._on_block(data)
         return on_message
+
+    def _on_block(self, data: bytes) -> None:
+        fields = float64_multiarray_fields(data)
+        if fields is None or fields[0] != LABEL or len(fields[1]) < HEADER:
+            return  # recorded as it came; unpack_blocks names what is wrong with it
+        values = fields[1]
+        self.blocks.append(values)
+        n = len(COLUMNS)
+        last = len(values) - n
+        if last >= HEADER:
+            self.last_tick_ns = max(self.last_tick_ns, int(values[4]) * 1_000_000_000
+                                    + int(values[5]) + int(values[last + 1]))
+        if self.saturation is not None:  # the voltage of every tick, in tick order
+            for u in values[HEADER + COLUMNS.index('u')::n]:
+                self.saturation.update(u)
+
+    def loop_record(self) -> LoopRecord:
+        """The aftc/loop_record blocks recorded so far, unpacked.
+
+        Raises:
+            LoopRecordError: a block of another layout.
+        """
+        return unpack_blocks(self.blocks)
 
     def attach(self, bag: BagRecorder) -> None:
         """Declare every topic in ``bag`` and record into it from now on.

@@ -4,7 +4,9 @@ The node only adapts messages: ptss_aftc.control.supervisor checks every input, 
 the trips and calls the core (docs/safety.md). Each
 tick of a timer at ``rate_hz`` (node clock, so ``use_sim_time`` works), or each valid
 sample with ``trigger: sample``, publishes the supervisor's voltage on
-els/motor_voltage and the core's internals on aftc/internal; ``~/reset``
+els/motor_voltage, the core's internals on aftc/internal and, every
+``loop_record.BLOCK_TICKS`` ticks, a block of the ticks' rows on aftc/loop_record (what
+a real-time loading test records); ``~/reset``
 (std_srvs/Trigger) asks the supervisor to clear a trip, ``~/reset_adaptation`` to restart
 the core's adaptive state (a trip stays latched; loading_test --fresh); /diagnostics
 (ptss_aftc.ros.diagnostics) and the log lines come from a 2 Hz timer, never the tick.
@@ -38,20 +40,22 @@ from std_srvs.srv import Trigger
 from ptss_aftc.cli import node_parser
 from ptss_aftc.control.control_input import INTERNAL_LABELS
 from ptss_aftc.control.supervisor import Supervisor
-from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, COMMAND_ACTIVE,
-                                 ELS_JOINT_STATES, MOTOR_VOLTAGE, TORQUE_REFERENCE)
+from ptss_aftc.interface import (ACTUATOR_COMMAND, AFTC_INTERNAL, AFTC_LOOP_RECORD,
+                                 COMMAND_ACTIVE, ELS_JOINT_STATES, MOTOR_VOLTAGE,
+                                 TORQUE_REFERENCE)
 from ptss_aftc.params.controller_params import (ControllerConfig, controller_table,
                                                 preset_values, retune)
 from ptss_aftc.params.spec import ParameterError
 from ptss_aftc.ros.cdr import CdrError, PreparedDoubles, parse_float64, parse_joint_state
 from ptss_aftc.ros.diagnostics import LoopReport, publish, realtime_problems
+from ptss_aftc.loading.loop_record import BlockPacker
 from ptss_aftc.loading.play import ROLE_XD, xd_problem
 from ptss_aftc.ros.input_watch import InputWatch
 from ptss_aftc.ros.param_updates import (add_preset_gains, checked_update,
                                         refused_while_active)
 from ptss_aftc.ros.params import declare_table, integers_as_doubles
 from ptss_aftc.ros.player_endpoint import PlayEndpoint
-from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, PUBLISHER_QOS
+from ptss_aftc.ros.qos import INPUT_QOS, LATCHED_QOS, LOOP_RECORD_QOS, PUBLISHER_QOS
 from ptss_aftc.ros.rclpy_shim import clock_reader, lifecycle_state, refuse_invalid_transitions
 from ptss_aftc.ros.realtime import GcControl, RealtimeSettings, apply as apply_realtime
 from ptss_aftc.ros.spinning import StopSignals, run_node, spin
@@ -83,7 +87,10 @@ class ControllerNode(LifecycleNode):
         self._now = clock_reader(self.get_clock())  # the node clock's time, ns
         self.tick_hook: Callable[[], None] | None = None
         """Called after every tick (spinning.spin_until_ticked); None: nothing."""
-        self._voltage_pub = self._internal_pub = self._diag_pub = None
+        self._voltage_pub = self._internal_pub = self._record_pub = self._diag_pub = None
+        # aftc/loop_record: each tick's row, published in blocks (ptss_aftc.loading.loop_record)
+        self._record = BlockPacker()
+        self._samples_in = 0  # els/joint_states messages received, a column of the record
         self._input_subs: list = []
         self._matched: list[Callable[[], int]] = []  # publishers matched, per input
         self._input_watch: InputWatch | None = None
@@ -138,6 +145,8 @@ class ControllerNode(LifecycleNode):
         self._voltage_pub = self.create_lifecycle_publisher(Float64, MOTOR_VOLTAGE, PUBLISHER_QOS)
         self._internal_pub = self.create_lifecycle_publisher(
             Float64MultiArray, AFTC_INTERNAL, PUBLISHER_QOS)
+        self._record_pub = self.create_lifecycle_publisher(
+            Float64MultiArray, AFTC_LOOP_RECORD, LOOP_RECORD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', PUBLISHER_QOS)
         sup = self.supervisor
         # raw=True: the callbacks get the CDR bytes and parse what they need (ros/cdr.py).
@@ -207,7 +216,7 @@ class ControllerNode(LifecycleNode):
             self._tick_timer = None
 
     def _destroy_entities(self) -> None:
-        for pub in (self._voltage_pub, self._internal_pub):
+        for pub in (self._voltage_pub, self._internal_pub, self._record_pub):
             if pub is not None:
                 self.destroy_lifecycle_publisher(pub)
         if self._diag_pub is not None:
@@ -218,7 +227,8 @@ class ControllerNode(LifecycleNode):
             self.destroy_timer(self._report_timer)
         if self._input_watch is not None:
             self._input_watch.destroy()
-        self._voltage_pub = self._internal_pub = self._diag_pub = self._report_timer = None
+        self._voltage_pub = self._internal_pub = self._record_pub = None
+        self._diag_pub = self._report_timer = None
         self._input_subs, self._matched, self._input_watch = [], [], None
 
     # Parameters ---------------------------------------------------------------------------
@@ -245,6 +255,7 @@ class ControllerNode(LifecycleNode):
     # Inputs and the loop ------------------------------------------------------------------
 
     def _on_joint_states(self, cdr: bytes) -> None:
+        self._samples_in += 1
         try:
             stamp, names, position, velocity, effort = parse_joint_state(cdr)
         except CdrError:
@@ -287,6 +298,10 @@ class ControllerNode(LifecycleNode):
         self._voltage_pub.publish(self._voltage_cdr.pack(u))
         if sup.ticks % self._values['internal_decimation'] == 0:
             self._internal_pub.publish(self._internal_cdr.pack(*sup.internals))
+        block = self._record.add(sup.ticks, now, sup.sample, sup.theta_d, sup.used_xd, u,
+                                 self._samples_in)
+        if block is not None:
+            self._record_pub.publish(block)
         if self.tick_hook is not None:
             self.tick_hook()
 

@@ -48,12 +48,15 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from ptss_aftc.errors import PtssError
-from ptss_aftc.interface import (ACTUATOR_JOINT_STATES, AFTC_INTERNAL, CLOCK,
-                                 ELS_JOINT_STATES)
+from ptss_aftc.interface import (ACTUATOR_COMMAND, ACTUATOR_JOINT_STATES, AFTC_INTERNAL,
+                                 AFTC_LOOP_RECORD, CLOCK, ELS_JOINT_STATES, MOTOR_VOLTAGE,
+                                 TORQUE_REFERENCE)
 from ptss_aftc.loading.bag_messages import DIAGNOSTICS_TOPIC
 from ptss_aftc.loading.bag_writer import BagRecorder
 from ptss_aftc.loading.analysis import BagAnalysis, analyze_bag
-from ptss_aftc.loading.record_checks import loop_problems, rate_warnings, window_problem
+from ptss_aftc.loading.loop_record import LoopRecordError
+from ptss_aftc.loading.record_checks import (block_problems, loop_problems, rate_warnings,
+                                             window_problem)
 from ptss_aftc.loading.scenarios import (Scenario, ScenarioError)
 from ptss_aftc.ros import dds
 from ptss_aftc.ros.bag_tap import BagTap, LoadingTestError, fetch_parameters
@@ -71,10 +74,16 @@ EXIT_INVALID = 3
 tripped, was not active or saturated for longer than --max-saturation during it, a
 second publisher of els/joint_states appeared, too few samples were recorded inside
 its window for the metrics, or the loop was not held: ``record_checks``)."""
-REALTIME_UNRECORDED = (AFTC_INTERNAL, ACTUATOR_JOINT_STATES)
+REALTIME_UNRECORDED = (AFTC_INTERNAL, ACTUATOR_JOINT_STATES, ELS_JOINT_STATES,
+                       MOTOR_VOLTAGE, ACTUATOR_COMMAND, TORQUE_REFERENCE)
 """Left out of a test the nodes play in real time (unless --record-all): one Python
-recorder cannot take six 2 kHz topics beside two 2 kHz nodes on a 2-core machine; the
-loop's own topics (samples, voltages, set-points) and /diagnostics stay whole."""
+recorder cannot take 2 kHz topics whole beside two 2 kHz nodes on a 2-core machine,
+and what it takes costs the nodes CPU. The loop records itself instead: the
+controller's aftc/loop_record blocks hold each tick's sample, set-points and voltage
+(ptss_aftc.loading.loop_record), and the test is judged and analysed from them
+(``record_checks.block_problems``); /diagnostics stays whole. With --record-all the
+2 kHz topics are kept as a best-effort extra, the verdict still comes from the
+blocks."""
 def _print_metrics(analysis: BagAnalysis, rec: BagRecorder, ticks: int,
                    reasons: Sequence[str] = ()) -> None:
     m = analysis.metrics
@@ -150,7 +159,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 # be queued: record until the end phase's samples are in.
                 last_ns = start_ns + int((scenario.duration + args.end_ramp) * 1e9) \
                     if start_ns is not None else 0
-                spin(lambda: bool(tap.joint_stamps) and tap.joint_stamps[-1] >= last_ns, args.wait)
+                spin(lambda: tap.last_tick_ns >= last_ns, args.wait)
                 finished_ns = tap.get_clock().now().nanoseconds
                 ticks = client.ticks()
                 end_ns = None if start_ns is None else \
@@ -216,17 +225,32 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 spin(lambda: (pubs.poll(force=True), named(pubs.extra[1]))[1], 1.0)
             reasons = controller_problems(before, watch.seen, final)
             sat = tap.saturation
+            record, used, samples = None, None, tap.counts[ELS_JOINT_STATES]
+            if client is not None:  # the loop's own record judges the nodes' test
+                try:
+                    record = tap.loop_record()
+                except LoopRecordError as exc:
+                    reasons.append(f'{AFTC_LOOP_RECORD}: {exc}')
+                used = record.stamp_ns[record.samples()] if record is not None else []
+                samples = len(used)
+                rec.annotate('signals', AFTC_LOOP_RECORD)
             window = (None if start_ns is None else
-                      window_problem(tap.referenced_stamps, start_ns, end_ns, rate,
-                                     scenario.period))
+                      window_problem(tap.referenced_stamps if client is None else used,
+                                     start_ns, end_ns, rate, scenario.period))
             for problem in (sat.problem(rate, args.max_saturation), pubs.problem(), window,
                             not_done):
                 if problem is not None:
                     reasons.append(problem)
-            if start_ns is not None:
+            if start_ns is not None and client is None:
                 reasons += loop_problems(tap.joint_stamps, tap.joint_received,
                                          tap.voltage_received, start_ns, end_ns, rate,
                                          voltage_gaps=not lockstep)
+            elif start_ns is not None and record is not None:
+                reasons += block_problems(record, start_ns, end_ns, rate)
+                rec.annotate('loop_record', {
+                    'blocks': int(record.blocks.size), 'missing_blocks': record.missing_blocks(),
+                    'rows_per_block': record.rows_per_block, 'ticks': len(record),
+                    'samples_used': samples})
             if begun is not None:
                 rec.annotate('adaptive_state',
                              adaptive_record(begun, final, start_ns, finished_ns))
@@ -242,7 +266,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                     'description': 'node-clock time (ns, the els/joint_states header-stamp '
                                    'base) of the first set-point and of the scenario end; '
                                    'metrics end at end_ns'})
-            warnings = rate_warnings(scenario.duration, rate, ticks, tap.counts[ELS_JOINT_STATES],
+            warnings = rate_warnings(scenario.duration, rate, ticks, samples,
                                      end_ns - start_ns if start_ns is not None else 0,
                                      args.end_ramp + args.end_hold)
             reasons += warnings  # a starved source or loop: not held, never "degraded"

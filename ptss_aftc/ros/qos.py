@@ -30,6 +30,10 @@ SUBSCRIBER_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
 INPUT_DEPTH = 10
 INPUT_QOS = QoSProfile(depth=INPUT_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+# aftc/loop_record: a block every BLOCK_TICKS ticks; reliable, and 2 s of blocks kept
+# for a recorder held up by its machine (never blocking the tick: keep-last).
+LOOP_RECORD_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
 # actuator/command_active: the newest state reaches a controller started later.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
