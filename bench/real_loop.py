@@ -16,9 +16,10 @@ lock as in ``make soak``); a third process drives the test, one run after anothe
   SCHED_FIFO nodes it can be starved of CPU: it says so, and the run is INVALID).
 
 Each run's validity (the bag's ``validity``, ``loading_test``'s exit status 3 when the
-loop was not held) is a column of its own. Each run is judged on the **true** torque, the simulator's ground truth
-(``actuator/joint_states`` effort, Ks (θm − θa)), at its header stamps inside the
-test window (the driver's first set-point to the scenario's end):
+loop was not held) is a column of its own. The nodes' runs are judged on the measured
+torque of each sample the controller used (the ``aftc/loop_record`` blocks the test
+records), against lockstep's measured torque; the others on the **true** torque
+(``actuator/joint_states`` effort, Ks (θm − θa)); inside the test window:
 
 - eF, the largest |e| over the last two periods, at most ``RATIO`` × the lockstep eF
   of the same parameters and duration (``ptss_sim.batch.run``: the lockstep graph
@@ -47,7 +48,7 @@ from bench.nodes import (PROFILES, ROOT, SCHEDULING, SIMULATOR_YAML, clean_env, 
                          rt_nodes, scheduling_text, start_children, stop_and_read_first_log)
 from bench.output import load_average, private_domain, publish, table_head
 from ptss_aftc.interface import ACTUATOR_JOINT_STATES, TORQUE_REFERENCE
-from ptss_aftc.loading.analysis import hold
+from ptss_aftc.loading.analysis import analyze_bag, hold
 from ptss_aftc.loading.bag_reader import read_bag
 from ptss_aftc.loading.metrics import tracking_metrics
 from ptss_aftc.loading.scenarios import get_scenario
@@ -111,15 +112,23 @@ def true_error(bag: Path) -> tuple[np.ndarray, np.ndarray]:
     return (stamps - stamps[0]) * 1e-9, e[keep]
 
 
-def lockstep_reference(profile: str, duration: float) -> Verdict:
+def sensor_error(bag: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(t, e): the measured torque minus xd at each sample the controller used inside
+    the bag's test window, from its aftc/loop_record blocks (``analyze_bag``)."""
+    a = analyze_bag(bag)
+    return a.t, a.error
+
+
+def lockstep_reference(profile: str, duration: float, true: bool = True) -> Verdict:
     """The same test in the ideal loop: ``ptss_sim.batch.run`` with the profile's
-    controller parameters, true torque. Its ``met`` compares it with itself."""
+    controller parameters, on the true torque (``true``) or the measured one. Its
+    ``met`` compares it with itself."""
     from ptss_sim import batch
 
     params = flatten_ros_yaml(PROFILES[profile].read_text(encoding='utf-8'), 'aftc_controller')
     r = batch.run(params, SCENARIO, duration=duration)
-    eF = r.metrics_true.eF
-    return judge(r.t, r.torque_true - r.xd, r.scenario.period, eF)
+    e = (r.torque_true if true else r.torque) - r.xd
+    return judge(r.t, e, r.scenario.period, (r.metrics_true if true else r.metrics).eF)
 
 
 def drive(duration: float, rate_hz: float, out: Path, settle: float = SETTLE_DISCOVERY,
@@ -217,7 +226,7 @@ def lean_error(path: Path) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def one_run(driver: str, duration: float, rate_hz: float, where: Path,
-            settle: float = SETTLE_DISCOVERY, priority: int = 0
+            settle: float = SETTLE_DISCOVERY, priority: int = 0, record_all: bool = False
             ) -> tuple[int, str, tuple[np.ndarray, np.ndarray] | None]:
     """Run the third process once: (exit code, a note, (t, e) or None)."""
     if driver == 'lean':
@@ -226,10 +235,11 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
                '--rate', str(rate_hz), '--npz', str(out), '--settle', str(settle),
                '--priority', str(priority)]
     else:
+        # The nodes' test records the loop's blocks; --record-all adds the 2 kHz topics.
         cmd = [sys.executable, '-m', 'ptss_aftc.ros.loading_test', SCENARIO, '--duration',
                str(duration), '--reset', '--wait', '30', '--bag', str(where), '--player',
                'nodes' if driver == 'nodes' else 'driver',
-               '--record-all']  # the target is judged on the true torque (actuator/joint_states)
+               *(['--record-all'] if record_all or driver != 'nodes' else [])]
     try:
         proc = subprocess.run(cmd, env=clean_env(), cwd=ROOT, capture_output=True, text=True,
                               timeout=duration + 120.0)
@@ -246,7 +256,7 @@ def one_run(driver: str, duration: float, rate_hz: float, where: Path,
                 note = (note + '; ' if note else '') + (f'driver published {ticks} of '
                                                         f'{expected} set-points')
             return proc.returncode, note, (t, e)
-        return proc.returncode, note, true_error(where)
+        return proc.returncode, note, (sensor_error if driver == 'nodes' else true_error)(where)
     except Exception as exc:  # a run that did not record is a row, not the end
         last = lines[-1] if lines else '(no output)'
         return proc.returncode, f'{str(exc)[:160]}; last line: `{last[-200:]}`', None
@@ -267,11 +277,13 @@ def validity(bag: Path) -> str:
 def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
               rate_hz: float = LEAN_RATE, keep: Path | None = None,
               settle: float = SETTLE_DISCOVERY, priority: int = 0, law: str = 'compiled',
-              scheduling: str = 'fifo') -> str:
+              scheduling: str = 'fifo', record_all: bool = False) -> str:
     """The report of ``runs`` runs; each run's data (.npz or bag) under ``keep`` if
     given, else in a temporary directory removed at the end. ``law``: 'python' runs the
     controller with PTSS_NO_JIT=1 (its law as Python; the simulator unchanged)."""
-    ref = lockstep_reference(profile, duration)
+    ref = lockstep_reference(profile, duration, true=driver != 'nodes')
+    torque = ('measured torque (the controller\'s aftc/loop_record)' if driver == 'nodes'
+              else 'true torque (actuator/joint_states)')
     period = get_scenario(SCENARIO).period
     cmds = rt_nodes(profile, scheduling)
     if driver == 'nodes':  # the controller plays xd itself (ptss_aftc.loading.play)
@@ -286,7 +298,7 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
             Path(tmp).mkdir(parents=True, exist_ok=True)
             for i in range(runs):
                 rc, note, series = one_run(driver, duration, rate_hz, Path(tmp) / f'run{i + 1}',
-                                            settle, priority)
+                                            settle, priority, record_all)
                 load = load_average()
                 verdict = validity(Path(tmp) / f'run{i + 1}') if driver != 'lean' else ''
                 valid += verdict == 'valid'
@@ -310,7 +322,8 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
                    f'{rate_hz:g} Hz, first set-point {settle:g} s after its endpoints matched'
                    f'{fifo})',
            'nodes': f'`loading_test {SCENARIO} --reset --player nodes` (the simulator plays '
-                    'θd, the controller, `reference.mode:=scenario`, plays xd)',
+                    'θd, the controller, `reference.mode:=scenario`, plays xd'
+                    f'{"; --record-all" if record_all else ""})',
            'loading_test': f'`loading_test {SCENARIO} --reset --player driver`'}[driver]
     lines = [f'# Real loop: {runs} extra-torque tests of {duration:g} s, two processes, '
              'real-time settings', '',
@@ -319,10 +332,10 @@ def real_loop(runs: int, duration: float, profile: str, driver: str = 'nodes',
              f'same; the controller\'s law {law_text}; '
              f'the test from a third process: {how}. Started {started}; load '
              f'average at the end {load_average()}.', '',
-             f'Lockstep (the batch run of the same parameters, {duration:g} s, true torque): '
+             f'Lockstep (the batch run of the same parameters, {duration:g} s, {torque}): '
              f'eF {ref.eF:.3f} N·m, largest |e| after {SETTLE:g} s {ref.late_max:.2f} N·m.', '',
              f'Target per run: eF ≤ {RATIO:g} × lockstep = {RATIO * ref.eF:.3f} N·m and '
-             f'|e| ≤ {BOUND:g} N·m after {SETTLE:g} s, true torque (actuator/joint_states), '
+             f'|e| ≤ {BOUND:g} N·m after {SETTLE:g} s, {torque}, '
              'and the third process ended normally (exit 0).', '',
              *table_head('run', 'driver exit', 'validity', 'eF (N·m)', '× lockstep',
                          f'largest |e| after {SETTLE:g} s (N·m)', 'verdict',
@@ -365,6 +378,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--law', choices=('compiled', 'python'), default='compiled',
                         help="the controller's AFTC law: compiled (numba, the default) or as "
                         'Python (PTSS_NO_JIT=1 for the controller only)')
+    parser.add_argument('--record-all', action='store_true',
+                        help='nodes driver: loading_test --record-all (the 2 kHz topics too, '
+                        'best effort, beside the loop\'s blocks)')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'real_loop.md')
     parser.add_argument('--keep', type=Path, metavar='DIR',
                         help="keep each run's data here (run1.npz ..., or bags)")
@@ -374,7 +390,8 @@ def main(argv: list[str] | None = None) -> int:
                      f'the first {SETTLE:g} s')
     private_domain()
     publish(real_loop(args.runs, args.duration, args.profile, args.driver, args.rate,
-                      args.keep, args.settle, args.driver_priority, args.law, args.scheduling),
+                      args.keep, args.settle, args.driver_priority, args.law, args.scheduling,
+                      args.record_all),
             args.output)
     return 0
 
