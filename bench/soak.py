@@ -102,16 +102,23 @@ def rss_kb(pid: int) -> int:
 
 def missing_samples(bag_path: Path) -> int:
     """Samples missing from a loading test's bag: els/joint_states header stamps inside
-    its test window more than :data:`PERIOD_NS` apart, counted in periods.
+    its test window more than :data:`PERIOD_NS` apart, counted in periods. A bag of the
+    loop's own record (a test the nodes played): the stamps of the samples the
+    controller used (a lost aftc/loop_record block leaves a gap in them).
 
     Raises:
         ptss_aftc.loading.bag_reader.BagError: no such bag, or not readable.
     """
+    from ptss_aftc.loading.analysis import loop_record_of
     from ptss_aftc.loading.bag_reader import read_bag
 
     bag = read_bag(bag_path)
     window = bag.metadata.get('test_window') or {}
-    stamps = bag.topic('els/joint_states').stamp_ns
+    if bag.metadata.get('signals') == 'aftc/loop_record':
+        rec = loop_record_of(bag)
+        stamps = rec.stamp_ns[rec.samples()]  # in stamp order
+    else:
+        stamps = bag.topic('els/joint_states').stamp_ns
     if 'start_ns' in window:
         stamps = stamps[(stamps >= window['start_ns']) & (stamps <= window['end_ns'])]
     steps = [int(d) for d in stamps[1:] - stamps[:-1]]

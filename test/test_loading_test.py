@@ -15,12 +15,15 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import yaml
 
 from ptss_aftc import __version__
+from ptss_aftc.loading.analysis import analyze_bag
 from ptss_aftc.loading.bag_reader import read_bag
 from ptss_aftc.loading.bag_writer import SEGMENT_DURATION
+from ptss_aftc.loading.loop_record import unpack_blocks
 from ptss_aftc.ros.bag_tap import RECORDED_TOPICS
 from ptss_aftc.ros.loading_test import main
 
@@ -171,6 +174,36 @@ def test_a_realtime_run_nothing_trips_is_valid_records_every_topic_and_prints_me
     # runs Python timers slower).
     assert 100 <= ticks <= 1.4 * REALTIME_RATE + 1
     assert len(bag.topic('els/joint_states')) > 0.5 * REALTIME_RATE
+
+
+@pytest.mark.realtime
+def test_a_realtime_run_the_nodes_play_is_recorded_and_judged_from_the_loops_blocks(
+        untrippable_realtime_loop, tmp_path):
+    bag_path = tmp_path / 'blocks'
+    proc = _loading_test(untrippable_realtime_loop, 'extra_torque', '--duration', '1.0',
+                         '--bag', str(bag_path), '--wait', '90', '--reset', '--player',
+                         'nodes')
+    out, err = _finish(proc, 240.0)
+    bag = read_bag(bag_path)
+    validity = bag.metadata['validity']
+    starved = [r for r in validity.get('reasons', []) if 'not held' in r]
+    if starved and not FIFO:
+        pytest.skip(f'this machine starved the real-time loop: {starved[0]}')
+    assert proc.returncode == 0, out + err
+    assert validity['valid'] is True, validity
+    # The loop's own record, not its 2 kHz topics: one message per 40 ticks.
+    assert 'els/joint_states' not in bag.series and 'els/motor_voltage' not in bag.series
+    assert bag.metadata['signals'] == 'aftc/loop_record'
+    record = unpack_blocks(bag.topic('aftc/loop_record').fields['blocks'])
+    assert record.missing_blocks() == 0 and bag.metadata['loop_record']['missing_blocks'] == 0
+    window = bag.metadata['test_window']
+    inside = (record.tick_ns >= window['start_ns']) & (record.tick_ns <= window['end_ns'])
+    assert np.sum(inside) >= 0.99 * REALTIME_RATE * 1.0
+    analysis = analyze_bag(bag_path)
+    assert analysis.signals == 'aftc/loop_record'
+    assert analysis.metrics.samples >= 0.99 * REALTIME_RATE * 1.0
+    (last,) = [line for line in out.splitlines() if 'eM =' in line]
+    assert f'eF = {analysis.metrics.eF:.3f} N·m' in last
 
 
 @pytest.mark.realtime

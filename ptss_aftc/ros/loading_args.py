@@ -63,8 +63,12 @@ def parser() -> argparse.ArgumentParser:
                    'them at rate_hz; auto (default): nodes in real time against a controller '
                    'with reference.mode scenario, else driver')
     p.add_argument('--record-all', action='store_true', help='with the nodes playing, '
-                   'record aftc/internal and actuator/joint_states too (left out by default: '
-                   'a Python recorder cannot keep up with them beside a 2 kHz loop)')
+                   'record the 2 kHz topics too (els/joint_states, els/motor_voltage, the '
+                   'set-points, aftc/internal, actuator/joint_states), best effort: by '
+                   'default the test records the controller\'s aftc/loop_record blocks, '
+                   'which hold each tick, and /diagnostics; a Python recorder taking the '
+                   '2 kHz topics beside a 2 kHz loop on a small machine falls behind and may '
+                   'lose blocks too (the run is then INVALID)')
     p.add_argument('--controller-node', default='aftc_controller', metavar='NAME',
                    help='node whose parameters are stored in the bag (default: %(default)s)')
     p.add_argument('--reset', action='store_true', help='clear a latched trip of the '
