@@ -23,7 +23,7 @@ from ptss_aftc import __version__
 from ptss_aftc.loading.analysis import analyze_bag
 from ptss_aftc.loading.bag_reader import read_bag
 from ptss_aftc.loading.bag_writer import SEGMENT_DURATION
-from ptss_aftc.loading.loop_record import unpack_blocks
+from ptss_aftc.loading.loop_record import BLOCK_TICKS, unpack_blocks
 from ptss_aftc.ros.bag_tap import RECORDED_TOPICS
 from ptss_aftc.ros.loading_test import main
 
@@ -33,7 +33,8 @@ from node_procs import clean_env, stop
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parent.parent
-LOOP_TOPICS = [t for t in RECORDED_TOPICS if t != '/diagnostics']
+LOOP_TOPICS = [t for t in RECORDED_TOPICS if t not in ('/diagnostics', 'aftc/loop_record')]
+"""The loop's topics of one message per tick."""
 
 
 REALTIME_RATE = 250.0
@@ -305,6 +306,8 @@ def test_lockstep_against_separate_processes_follows_the_simulator_clock(tmp_pat
     # message of each loop topic per tick, whatever the wall time.
     ticks = round((0.5 + 0.2 + 0.2) * 2000)
     assert {t: len(bag.topic(t)) for t in LOOP_TOPICS} == dict.fromkeys(LOOP_TOPICS, ticks)
+    # And one aftc/loop_record block per BLOCK_TICKS of them (aligned to the node's ticks).
+    assert abs(len(bag.topic('aftc/loop_record')) - ticks / BLOCK_TICKS) <= 1
     # The first sample recorded is the one the first set-point was published for.
     assert int(js.stamp_ns[0]) == bag.metadata['test_window']['start_ns'] + 500_000
 

@@ -75,7 +75,9 @@ class BagTap(Node):
         self.ignored = 0
         self.last_message = time.monotonic()
         self.saturation: SaturationCounter | None = None
-        """When set, every recorded els/motor_voltage is counted into it."""
+        """When set, every recorded els/motor_voltage is counted into it (or, with
+        :attr:`voltages_from_blocks`, every voltage of a recorded aftc/loop_record block)."""
+        self.voltages_from_blocks = False
         self.referenced_stamps = array('q')
         """Header stamps (ns) of the els/joint_states recorded since the first recorded
         load/torque_reference (those the analysis can use; unreadable ones left out)."""
@@ -107,7 +109,7 @@ class BagTap(Node):
             self.counts[topic] += 1
             if topic == MOTOR_VOLTAGE:
                 self.voltage_received.append(received)
-                if self.saturation is not None:
+                if self.saturation is not None and not self.voltages_from_blocks:
                     self.saturation.update_raw(data)
             elif topic == ELS_JOINT_STATES:
                 try:
@@ -135,7 +137,7 @@ class BagTap(Node):
         if last >= HEADER:
             self.last_tick_ns = max(self.last_tick_ns, int(values[4]) * 1_000_000_000
                                     + int(values[5]) + int(values[last + 1]))
-        if self.saturation is not None:  # the voltage of every tick, in tick order
+        if self.saturation is not None and self.voltages_from_blocks:  # every tick's, in order
             for u in values[HEADER + COLUMNS.index('u')::n]:
                 self.saturation.update(u)
 

@@ -123,6 +123,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
             # Matched before the preflight: a publisher the controller matches joining a
             # running loop has stalled it for 0.33 s (shared notes), so not mid-test.
             client = PlayClient(context, stopped=lambda: stop.signum is not None)
+            tap.voltages_from_blocks = True
             if not args.record_all:
                 tap.drop(REALTIME_UNRECORDED)
             if not spin(client.matched, args.wait) and stop.signum is None:
