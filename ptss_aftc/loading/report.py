@@ -73,7 +73,8 @@ def markdown_summary(analysis: BagAnalysis, plots: Sequence[str | os.PathLike[st
         f'| scenario | {scenario.get("name", "not stored")}'
         + (f' — {scenario["description"]}' if scenario.get('description') else '') + ' |',
         f'| package version | {a.metadata.get("package_version", "not stored")} |',
-        f'| samples | {m.samples} over {a.t[-1]:.3f} s (time base: {a.time_base}) |',
+        f'| samples | {m.samples} over {a.t[-1]:.3f} s (time base: {a.time_base}; from '
+        f'{a.signals}) |',
         f'| period t_p | {a.period:g} s ({a.period_source}) |',
         f'| test frequency | {_num(a.frequency, "g")} Hz ({a.frequency_source}) |',
         *([f'| adaptive state at the start | {_START_MODES.get(adaptive.get("start_mode"))} |']
