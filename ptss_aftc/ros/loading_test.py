@@ -11,7 +11,9 @@ and, at the end, prints the tracking metrics of the finished bag
 - the simulator or a rig in real time (``--mode realtime``: wall clock, no /clock);
   against a controller with ``reference.mode`` scenario (``--player auto|nodes``) it
   publishes no set-point: the simulator plays θd and the controller xd on their own
-  clocks from one play request (``ptss_aftc.ros.loading_play``).
+  clocks from one play request (``ptss_aftc.ros.loading_play``); it then records the
+  controller's record of its ticks (aftc/loop_record, :data:`REALTIME_UNRECORDED`),
+  from which the run is judged and analysed.
 
 The bag also stores the scenario, the controller node's parameters (fetched from it
 with a parameter client), the package version and the controller's adaptive state at
@@ -233,7 +235,10 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 except LoopRecordError as exc:
                     reasons.append(f'{AFTC_LOOP_RECORD}: {exc}')
                 used = record.stamp_ns[record.samples()] if record is not None else []
-                samples = len(used)
+                # The samples the controller received over the record (a tick may hold
+                # one twice when the two nodes' timers drift: received, not skipped).
+                samples = (int(record.received[-1] - record.received[0]) + 1
+                           if record is not None and len(record) else 0)
                 rec.annotate('signals', AFTC_LOOP_RECORD)
             window = (None if start_ns is None else
                       window_problem(tap.referenced_stamps if client is None else used,
@@ -251,7 +256,7 @@ def _run(args: argparse.Namespace, scenario: Scenario, bag_path: Path, ros_args:
                 rec.annotate('loop_record', {
                     'blocks': int(record.blocks.size), 'missing_blocks': record.missing_blocks(),
                     'rows_per_block': record.rows_per_block, 'ticks': len(record),
-                    'samples_used': samples})
+                    'samples_received': samples, 'samples_used': len(used)})
             if begun is not None:
                 rec.annotate('adaptive_state',
                              adaptive_record(begun, final, start_ns, finished_ns))
