@@ -39,6 +39,7 @@ import argparse
 from collections import defaultdict
 from pathlib import Path
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -103,8 +104,8 @@ def rss_kb(pid: int) -> int:
 def missing_samples(bag_path: Path) -> int:
     """Samples missing from a loading test's bag: els/joint_states header stamps inside
     its test window more than :data:`PERIOD_NS` apart, counted in periods. A bag of the
-    loop's own record (a test the nodes played): the stamps of the samples the
-    controller used (a lost aftc/loop_record block leaves a gap in them).
+    loop's own record (a test the nodes played): the ticks missing from its
+    aftc/loop_record blocks inside the window (each tick holds the sample it used).
 
     Raises:
         ptss_aftc.loading.bag_reader.BagError: no such bag, or not readable.
@@ -115,8 +116,20 @@ def missing_samples(bag_path: Path) -> int:
     bag = read_bag(bag_path)
     window = bag.metadata.get('test_window') or {}
     if bag.metadata.get('signals') == 'aftc/loop_record':
+        # Every tick's row is in the record unless its block was lost: the ticks missing
+        # from it (a hole in their numbers) inside the window.
         rec = loop_record_of(bag)
-        stamps = rec.stamp_ns[rec.samples()]  # in stamp order
+        ticks, edges = rec.tick, 0
+        if 'start_ns' in window:
+            inside = (rec.tick_ns >= window['start_ns']) & (rec.tick_ns <= window['end_ns'])
+            at = rec.tick_ns[inside]
+            ticks = ticks[inside]
+            # Ticks before the first recorded one or after the last (none: the window).
+            late = (int(at[0]) - window['start_ns'], window['end_ns'] - int(at[-1])) \
+                if at.size else (window['end_ns'] - window['start_ns'], 0)
+            edges = sum(round(d / PERIOD_NS) for d in late if d > 1.5 * PERIOD_NS)
+        return edges + sum(int(b) - int(a) - 1 for a, b in zip(ticks[:-1], ticks[1:])
+                           if b - a > 1)
     else:
         stamps = bag.topic('els/joint_states').stamp_ns
     if 'start_ns' in window:
@@ -126,7 +139,8 @@ def missing_samples(bag_path: Path) -> int:
 
 
 def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
-         visit: float = 10.0, transport: str = 'default', scheduling: str = 'fifo') -> str:
+         visit: float = 10.0, transport: str = 'default', scheduling: str = 'fifo',
+         keep: Path | None = None) -> str:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
@@ -234,6 +248,8 @@ def soak(minutes: float, profile: str = 'rt', driver: str = 'loading_test',
         rclpy.try_shutdown(context=ctx)
         ctl_log = stop_and_read_first_log(nodes, logs)
         gaps = bag_gaps(bags if driver == 'loading_test' else [])
+        if keep is not None:  # the tests' bags, for a look at the ones missing samples
+            shutil.copytree(scratch.name, keep, dirs_exist_ok=True)
         scratch.cleanup()
     return report(minutes, per_min, rss, tests, ctl_log, profile, failed, driver,
                   dict(visits), visit, chosen, gaps, scheduling)
@@ -350,10 +366,11 @@ def main(argv: list[str] | None = None) -> int:
                         help='fifo: both nodes SCHED_FIFO 50 with memory locked (the two '
                              'real-time processes); default: the default scheduler')
     parser.add_argument('--output', type=Path, default=ROOT / 'results' / 'soak.md')
+    parser.add_argument('--keep', type=Path, metavar='DIR', help="copy the tests' bags here")
     args = parser.parse_args(argv)
     private_domain()
     publish(soak(args.minutes, args.profile, args.driver, args.visitors, args.transport,
-                 args.scheduling),
+                 args.scheduling, args.keep),
             args.output)
     return 0
 

@@ -218,10 +218,9 @@ def test_the_soak_visitors_check_holds_its_targets(trips, gaps, rss_mb, verdict)
     assert text.endswith(f'{verdict}.'), text
 
 
-def _blocks_bag(path, lose_block=None, skip_sample=None):
+def _blocks_bag(path, lose_block=None):
     """A bag of the loop's own record only (as loading_test --player nodes writes it):
-    2 s of ticks at 2 kHz each on a fresh sample; one block lost and one sample never
-    used if asked."""
+    2 s of ticks at 2 kHz each on a fresh sample; one block lost if asked."""
     from ptss_aftc.loading.bag_messages import FLOAT64_MULTI_ARRAY
     from ptss_aftc.loading.bag_writer import BagRecorder
     from ptss_aftc.loading.loop_record import BlockPacker
@@ -231,8 +230,7 @@ def _blocks_bag(path, lose_block=None, skip_sample=None):
         bag.add_topic('aftc/loop_record', FLOAT64_MULTI_ARRAY)
         for k in range(4000):
             now = t0 + k * T_NS
-            stamp = now - (2 * T_NS if k == skip_sample else 100_000)
-            block = packer.add(k + 1, now, (stamp, 1.0, 0.0, 0.0), 0.0, 0.0, 0.0, k + 1)
+            block = packer.add(k + 1, now, (now - 100_000, 1.0, 0.0, 0.0), 0.0, 0.0, 0.0, k + 1)
             if block is not None and packer.blocks - 1 != lose_block:
                 bag.write_raw('aftc/loop_record', now, block)
         bag.annotate('signals', 'aftc/loop_record')
@@ -246,5 +244,7 @@ def test_soak_counts_the_samples_missing_from_a_bag_of_the_loops_record(tmp_path
     assert missing_samples(tmp_path / 'whole') == 0
     _blocks_bag(tmp_path / 'lost', lose_block=20)      # ticks 801-840, inside the window
     assert missing_samples(tmp_path / 'lost') == 40
-    _blocks_bag(tmp_path / 'skip', skip_sample=1000)   # tick 1001 used the sample before
-    assert missing_samples(tmp_path / 'skip') == 1
+    _blocks_bag(tmp_path / 'early', lose_block=2)      # ticks 81-120, before the window
+    assert missing_samples(tmp_path / 'early') == 0
+    _blocks_bag(tmp_path / 'first', lose_block=10)     # ticks 401-440: the window's first
+    assert missing_samples(tmp_path / 'first') == 40
