@@ -27,7 +27,8 @@ from node_procs import clean_env, stop  # noqa: E402
 from ptss_aftc.interface import ACTUATOR_COMMAND, TORQUE_REFERENCE  # noqa: E402
 from ptss_aftc.loading.bag_reader import read_bag  # noqa: E402
 from ptss_aftc.loading.play import PROGRESS_TOPIC  # noqa: E402
-from ptss_aftc.loading.record_checks import loop_problems  # noqa: E402
+from ptss_aftc.loading.loop_record import unpack_blocks  # noqa: E402
+from ptss_aftc.loading.record_checks import block_problems  # noqa: E402
 from ptss_aftc.loading.scenarios import get_scenario  # noqa: E402
 from ptss_aftc.ros.loading_play import PlayClient  # noqa: E402
 from ptss_aftc.ros.player_endpoint import PROGRESS_QOS  # noqa: E402
@@ -138,11 +139,14 @@ def test_the_nodes_play_the_scenario_and_loading_test_publishes_no_set_point(pla
     bag = read_bag(bag_path)
     window = bag.metadata['test_window']
     sc = get_scenario('gradient').with_duration(DURATION)
-    cmd, ref = bag.topic(ACTUATOR_COMMAND), bag.topic(TORQUE_REFERENCE)
-    # Every set-point recorded is the played signal's value, in scenario order, from its
+    # The test recorded the loop's own record: every tick's θd (as the simulator played
+    # it on actuator/command) and xd (as the controller played it), not the 2 kHz topics.
+    assert ACTUATOR_COMMAND not in bag.series and TORQUE_REFERENCE not in bag.series
+    record = unpack_blocks(bag.topic('aftc/loop_record').fields['blocks'])
+    # Every set-point of a tick is the played signal's value, in scenario order, from its
     # start through the end phase, and the test's whole range of it was played.
-    for topic, f in ((cmd, sc.theta_d), (ref, sc.xd)):
-        values = topic.fields['data']
+    for values, f in ((record.theta_d, sc.theta_d), (record.xd, sc.xd)):
+        values = values[np.r_[True, np.diff(values) != 0]]  # each value once
         scale = float(np.max(np.abs(f(np.linspace(0, DURATION, 1000)))))
         assert values.size > 0.5 * (DURATION + sum(END)) * REALTIME_RATE
         assert _follows(values, f, DURATION, 1e-4 * scale) == values.size
@@ -151,9 +155,7 @@ def test_the_nodes_play_the_scenario_and_loading_test_publishes_no_set_point(pla
         # A signal that is not the scenario's does not pass (the check can fail).
         assert _follows(values + 0.01 * scale, f, DURATION, 1e-4 * scale) < values.size
     # The bag's verdict agrees with the loop checks recomputed from what it holds.
-    js, volts = bag.topic('els/joint_states'), bag.topic('els/motor_voltage')
-    problems = loop_problems(js.stamp_ns, js.receive_ns, volts.receive_ns,
-                             window['start_ns'], window['end_ns'], REALTIME_RATE)
+    problems = block_problems(record, window['start_ns'], window['end_ns'], REALTIME_RATE)
     validity = bag.metadata['validity']
     assert validity['valid'] == (proc.returncode == 0) and validity['warnings'] == []
     if problems:
