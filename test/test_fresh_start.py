@@ -175,7 +175,9 @@ def test_fresh_tests_repeat_where_a_carried_over_one_does_not(tmp_path):
     # The carried-over test starts where the first one ended (the idle loop between
     # them moves the estimates a little: its leakage and the residual error).
     start, end = a2['start']['values'], a1['end']['values']
-    assert [start[k] for k in weights] == pytest.approx([end[k] for k in weights], rel=0.05,
+    # D12's leakage pulls each weight towards their mean at fuzzy_friction_leakage 0.05/s:
+    # over the idle seconds between the tests about a tenth of the way.
+    assert [start[k] for k in weights] == pytest.approx([end[k] for k in weights], rel=0.15,
                                                         abs=0.05)
     assert max(end[k] for k in weights) > 1.0  # it learned the friction during the test
     assert all(a['end']['age_s'] is not None and a['end']['age_s'] >= 0.0 for a in (a1, a2, a3))

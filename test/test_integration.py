@@ -257,14 +257,17 @@ def test_the_no_real_time_profile_starts_a_controller_with_its_values():
     ctx = Context()
     rclpy.init(context=ctx, args=['--ros-args', '--params-file',
                                   str(ROOT / 'config' / 'aftc_controller_no_rt.yaml')])
+    node = None
     try:
         node = ControllerNode(context=ctx)
         assert node.supervisor.config.sensor_timeout == 0.05
         assert node.get_parameter('aftc.preset').value == 'latency_tolerant'
+        # A string parameter ('auto' or a number of samples), the preset's number as text.
         assert node.get_parameter('aftc.loop_delay').value == \
-            preset_values('latency_tolerant')['aftc.loop_delay']
-        node.destroy_node()
+            str(preset_values('latency_tolerant')['aftc.loop_delay'])
     finally:
+        if node is not None:
+            node.destroy_node()  # also the manual collector's stop: gc on again
         rclpy.try_shutdown(context=ctx)
 
 
