@@ -12,7 +12,7 @@ machine where loading_test cannot keep up beside the two nodes. Every ``RSS_EVER
 from /proc; the controller's /diagnostics give trips, loop rate and its own sample-age
 percentiles. ``results/soak.md``: per minute, the late-window share (loop rate below
 0.95 · rate_hz), sample-age p50/p99/max (periods), eM/eF of the tests that ended in that
-minute, RSS of each process; at the end RSS growth from minute 1 (start-up excluded)
+minute, RSS of each process; at the end RSS growth from minute 1 on (start-up excluded; the trend, ``rss_growth``)
 against the 2 MB target; trip causes, and the last line of each loading test that did not
 measure.
 
@@ -44,6 +44,8 @@ import subprocess
 import sys
 import tempfile
 import time
+
+import numpy as np
 
 from bench.nodes import (PROFILES, ROOT, SCHEDULING, TRANSPORTS, check_children, clean_env,
                          rt_nodes, scheduling_text, start_children, stop_and_read_first_log, stop_children,
@@ -306,10 +308,12 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
                      f' | {tests} | {mem_cell} |')
     after = [r for r in rss if r[0] >= 60.0] or rss
     if after:
-        grow = [(after[-1][i] - after[0][i]) / 1024 for i in (1, 2)]
-        lines += ['', f'RSS growth from {after[0][0]:.0f} s to {after[-1][0]:.0f} s: controller '
-                  f'{grow[0]:+.2f} MB, simulator {grow[1]:+.2f} MB (target ≤ 2 MB each: '
-                  f'{"met" if max(grow) <= 2.0 else "**not met**"}).']
+        grow = rss_growth(rss)
+        ends = [(after[-1][i] - after[0][i]) / 1024 for i in (1, 2)]
+        lines += ['', f'RSS growth from {after[0][0]:.0f} s to {after[-1][0]:.0f} s (the trend of '
+                  f'{len(after)} readings): controller {grow[0]:+.2f} MB, simulator {grow[1]:+.2f} MB '
+                  f'(target ≤ 2 MB each: {"met" if max(grow) <= 2.0 else "**not met**"}); last '
+                  f'reading minus first: {ends[0]:+.2f} / {ends[1]:+.2f} MB.']
     trips = [ln for ln in ctl_log.splitlines() if 'TRIPPED' in ln]
     causes: dict[str, int] = defaultdict(int)
     for ln in trips:
@@ -325,6 +329,23 @@ def report(minutes: float, per_min, rss, tests: int, ctl_log: str, profile: str 
     return '\n'.join(lines) + '\n'
 
 
+def rss_growth(rss) -> tuple[float, float]:
+    """RSS growth (MB) of the controller and the simulator from 60 s on (start-up
+    excluded): the least-squares line through the readings, over their span. Under
+    mlockall the RSS moves by several MB between readings and comes back (locked
+    allocations made and freed); a leak is a trend, and two end readings are two draws of
+    that noise. Two readings give their difference; none, 0."""
+    after = [r for r in rss if r[0] >= 60.0] or list(rss)
+    if len(after) < 2:
+        return 0.0, 0.0
+    t = np.array([r[0] for r in after], dtype=float)
+    span = t[-1] - t[0]
+    if span <= 0.0:
+        return 0.0, 0.0
+    return tuple(float(np.polyfit(t, np.array([r[i] for r in after], dtype=float) / 1024, 1)[0]
+                       * span) for i in (1, 2))
+
+
 def visitors_summary(visits: dict[str, int] | None, visit: float, per_min,
                      gaps: list[int | None], rss, driver: str) -> list[str]:
     """The visitors check: participants joined, trips, bags missing a sample, RSS growth,
@@ -332,8 +353,7 @@ def visitors_summary(visits: dict[str, int] | None, visit: float, per_min,
     trips = max((int(w['trips']) for m in per_min.values() for w in m['windows']), default=0)
     read = [g for g in gaps if g is not None]
     short = [g for g in read if g > 0]
-    after = [r for r in rss if r[0] >= 60.0] or rss
-    grow = max(((after[-1][i] - after[0][i]) / 1024 for i in (1, 2)), default=0.0) if after else 0.0
+    grow = max(rss_growth(rss))
     joined = ', '.join(f'{n} {k}' for k, n in sorted((visits or {}).items())) or 'none'
     bag_cell = (f'{len(short)} of {len(read)} bags read missing a sample'
                 + (f' ({sum(short)} samples)' if short else '')

@@ -218,6 +218,23 @@ def test_the_soak_visitors_check_holds_its_targets(trips, gaps, rss_mb, verdict)
     assert text.endswith(f'{verdict}.'), text
 
 
+def test_soak_rss_growth_is_the_trend_not_two_readings():
+    from bench.soak import rss_growth
+
+    t = np.arange(60.0, 610.0, 10.0)
+    # kB: a reading in five 3 MB up (the last one too), the others at the start: no trend
+    swing = np.where(np.arange(len(t)) % 5 == 4, 3 * 1024, 0)
+    leak = 3.0 * 1024 * (t - 60.0) / 540.0                  # kB: 3 MB from 60 s to 600 s
+    flat = [(x, 500_000 + int(a), 400_000) for x, a in zip(t, swing)]
+    grow = rss_growth(flat)
+    assert abs(grow[0]) < 0.6 and abs(grow[1]) < 1e-9
+    assert (flat[-1][1] - flat[0][1]) / 1024 == 3.0  # where the end readings say 3 MB
+    leaking = [(x, 500_000 + int(a), 400_000 + int(b)) for x, a, b in zip(t, swing, leak)]
+    assert rss_growth(leaking)[1] == pytest.approx(3.0, abs=0.05)
+    assert rss_growth([(60.0, 1024, 0), (600.0, 3 * 1024, 0)]) == (2.0, 0.0)
+    assert rss_growth([]) == (0.0, 0.0)
+
+
 def _blocks_bag(path, lose_block=None):
     """A bag of the loop's own record only (as loading_test --player nodes writes it):
     2 s of ticks at 2 kHz each on a fresh sample; one block lost if asked."""
