@@ -24,8 +24,8 @@ from ptss_aftc.loading.scenarios import get_scenario
 from ptss_sim.batch import simulate
 from ptss_sim.plant import FrictionParams, PlantParams
 
-__all__ = ['ADAPTIVE_STATE', 'Condition', 'NOMINAL', 'MISMATCH_SET', 'Frozen', 'GAP_RATE',
-           'Stalled', 'Job', 'run_job', 'run_all']
+__all__ = ['ADAPTIVE_STATE', 'Condition', 'NOMINAL', 'MISMATCH_SET', 'PassesLatency', 'Frozen',
+           'GAP_RATE', 'Stalled', 'Job', 'run_job', 'run_all']
 
 ADAPTIVE_STATE = ('lambda1_hat', 'lambda2_hat', 'Tc_hat', 'Jm_hat', 'Bm_hat',
                   'kappa_hat') + FRICTION_WEIGHTS
@@ -87,7 +87,21 @@ MISMATCH_SET: tuple[Condition, ...] = (
 )
 
 
-class Frozen:
+class PassesLatency:
+    """For a wrapper of a law (``self.inner``): the inner law's ``latency``, which
+    batch.simulate sets on an AFTC for the delay it simulates."""
+
+    @property
+    def latency(self) -> int:
+        """The inner law's loop latency (samples)."""
+        return self.inner.latency
+
+    @latency.setter
+    def latency(self, samples: int) -> None:
+        self.inner.latency = samples
+
+
+class Frozen(PassesLatency):
     """An AFTC whose adaptive estimates are held at given values (adapt off)."""
 
     name = 'aftc'
@@ -107,20 +121,11 @@ class Frozen:
     def step(self, inp, dt):
         return self.inner.step(inp, dt)
 
-    @property
-    def latency(self) -> int:
-        """The inner law's loop latency (samples; batch.simulate sets an AFTC's)."""
-        return self.inner.latency
-
-    @latency.setter
-    def latency(self, samples: int) -> None:
-        self.inner.latency = samples
-
 
 GAP_RATE = 2000.0  # Hz, the batch runs' rate: a gap's onset (s) as a tick index
 
 
-class Stalled:
+class Stalled(PassesLatency):
     """A controller that does not run for ``periods`` ticks from tick ``first``: its
     last voltage is held, and the samples of those ticks never reach it."""
 
@@ -141,15 +146,6 @@ class Stalled:
         if not self.first <= k < self.first + self.periods:
             self._u = self.inner.step(inp, dt)
         return self._u
-
-    @property
-    def latency(self) -> int:
-        """The inner law's loop latency (samples; batch.simulate sets an AFTC's)."""
-        return self.inner.latency
-
-    @latency.setter
-    def latency(self, samples: int) -> None:
-        self.inner.latency = samples
 
 
 @dataclass(frozen=True)

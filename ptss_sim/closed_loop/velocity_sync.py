@@ -26,9 +26,10 @@ from ptss_aftc.control.registry import make_controller
 from ptss_aftc.loading.scenarios import Scenario, get_scenario
 
 from ptss_sim.batch import RunResult, simulate
+from ptss_sim.closed_loop.study_runs import PassesLatency
 
 
-class CommandWithheld:
+class CommandWithheld(PassesLatency):
     """Wraps a controller so that it sees θd = 0 every tick (the plant, driven by the
     batch runner, still gets the scenario's θd). Same step/reset/internals interface."""
 
@@ -44,15 +45,6 @@ class CommandWithheld:
 
     def step(self, inp: ControlInput, dt: float) -> float:
         return self.inner.step(replace(inp, theta_d=0.0), dt)
-
-    @property
-    def latency(self) -> int:
-        """The inner law's loop latency (samples; batch.simulate sets an AFTC's)."""
-        return self.inner.latency
-
-    @latency.setter
-    def latency(self, samples: int) -> None:
-        self.inner.latency = samples
 
 
 @dataclass(frozen=True)
